@@ -1,0 +1,1 @@
+"""Classifiers used as transition guards: estimators, features, training, evaluation."""

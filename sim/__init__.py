@@ -1,0 +1,1 @@
+"""The pybullet assembly cell, run as its own process (``python -m sim``)."""

@@ -1,0 +1,1 @@
+"""Motion primitives and learned strategies; they reach arms only through the bus."""
