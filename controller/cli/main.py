@@ -5,14 +5,14 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import pkgutil
 import sys
 from collections.abc import Sequence
+from types import ModuleType
 
 from controller import __version__
+from controller.cli import commands
 from controller.cli.errors import CliError
-
-#: Subcommand modules, in the order ``cell --help`` lists them. Each has ``register(subparsers)``.
-COMMAND_MODULES: list[str] = []
 
 LOG_LEVELS = ("debug", "info", "warning", "error", "critical")
 
@@ -38,9 +38,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+    for module in command_modules():
+        module.register(sub)
     return parser
+
+
+def command_modules() -> list[ModuleType]:
+    """The subcommand modules of :mod:`controller.cli.commands`, in ``--help`` order."""
+    found = [
+        importlib.import_module(f"{commands.__name__}.{info.name}")
+        for info in pkgutil.iter_modules(commands.__path__)
+        if not info.name.startswith("_")
+    ]
+    return sorted(found, key=lambda m: (getattr(m, "ORDER", 100), m.__name__))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
