@@ -8,7 +8,7 @@ position it was read from, so that validation can say ``FILE:LINE:COL``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 from typing import Any
 
 
@@ -24,7 +24,7 @@ class SourcePos:
         return f"{self.file}:{self.line}:{self.col}"
 
 
-class ArcKind(str, Enum):
+class ArcKind(StrEnum):
     """How an arc connects a place to a transition."""
 
     NORMAL = "normal"  #: consumes ``weight`` tokens (input) or produces them (output)
