@@ -1,6 +1,7 @@
 """The net model: places, arcs, transitions, nets.
 
-These are plain data. Loading (YAML, PNML) builds them, the engine executes them and the
+These are plain data; source positions are not part of their equality, so a net read
+from a file equals the same net written elsewhere. Loading (YAML, PNML) builds them, the engine executes them and the
 analysis explores them; none of that lives here. Every element may carry the source
 position it was read from, so that validation can say ``FILE:LINE:COL``.
 """
@@ -39,7 +40,7 @@ class Arc:
     place: str
     weight: int = 1
     kind: ArcKind = ArcKind.NORMAL
-    pos: SourcePos | None = None
+    pos: SourcePos | None = field(default=None, compare=False)
 
 
 @dataclass
@@ -53,7 +54,7 @@ class Action:
 
     name: str
     params: dict[str, Any] = field(default_factory=dict)
-    pos: SourcePos | None = None
+    pos: SourcePos | None = field(default=None, compare=False)
 
 
 @dataclass
@@ -70,7 +71,9 @@ class Place:
     subnet: str | None = None
     #: outcome name: a token arriving here ends the net with this outcome
     final: str | None = None
-    pos: SourcePos | None = None
+    pos: SourcePos | None = field(default=None, compare=False)
+    #: where each key's value was written (``action``, ``subnet``...), for validation
+    key_pos: dict[str, SourcePos] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def initial_count(self) -> int:
@@ -97,7 +100,9 @@ class Transition:
     priority: int = 0
     #: token data set on the produced tokens: field name -> expression source
     bindings: dict[str, str] = field(default_factory=dict)
-    pos: SourcePos | None = None
+    #: where each key's value was written (``guard``, ``on``, ``set.try``...), for validation
+    key_pos: dict[str, SourcePos] = field(default_factory=dict, compare=False, repr=False)
+    pos: SourcePos | None = field(default=None, compare=False)
 
 
 @dataclass
@@ -113,8 +118,12 @@ class Net:
     transitions: dict[str, Transition] = field(default_factory=dict)
     #: nets this one may run from its places (``Place.subnet``), by id
     subnets: dict[str, Net] = field(default_factory=dict)
-    source: str | None = None  #: the file it was loaded from
-    pos: SourcePos | None = None
+    #: names of host things the net relies on, by kind (``events``, ``functions``,
+    #: ``variables``, ``actions``); validation accepts these besides the host's own
+    uses: dict[str, list[str]] = field(default_factory=dict)
+    source: str | None = field(default=None, compare=False)  #: the file it was loaded from
+    pos: SourcePos | None = field(default=None, compare=False)
+    key_pos: dict[str, SourcePos] = field(default_factory=dict, compare=False, repr=False)
 
     def initial_marking(self) -> dict[str, int]:
         """Token counts of the initial marking, by place id (places with tokens only)."""
