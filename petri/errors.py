@@ -21,6 +21,20 @@ class NetError(Exception):
         self.message = message
         self.pos = pos
         self.file = pos.file if pos is not None else file
+        #: every problem found, when one error stands for several (loading collects them all)
+        self.problems: list[NetError] = [self]
+
+    @classmethod
+    def collect(cls, problems: list[NetError]) -> NetError:
+        """One error standing for ``problems`` (non-empty): it reads as the first, sorted."""
+        ordered = sorted(problems, key=NetError.sort_key)
+        first = ordered[0]
+        error = cls(first.message, first.pos, first.file)
+        if len(ordered) > 1:
+            error.message = f"{first.message} (and {len(ordered) - 1} more problems)"
+            error.args = (error.message,)
+        error.problems = ordered
+        return error
 
     def __str__(self) -> str:
         if self.pos is not None:

@@ -1,0 +1,465 @@
+"""Reading and writing nets in petricell's YAML format (see ``docs/petri.md``).
+
+Reading composes the YAML node graph with a ``yaml.SafeLoader`` subclass and walks the nodes
+itself, so that every element and every key keeps its line and column, duplicate keys are
+errors (a plain ``safe_load`` silently keeps the last one), YAML 1.1 surprises do not apply to
+keys (``on:`` stays the string ``on``, not ``True``), and every problem is collected and
+reported at once rather than only the first. Only safe YAML tags are constructed.
+
+This module checks the *format*; :mod:`petri.validate` checks the *meaning* (unknown places,
+expressions, events, cycles...).
+"""
+
+from __future__ import annotations
+
+import difflib
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from petri.env import KINDS
+from petri.errors import NetError
+from petri.model import Action, Arc, ArcKind, Net, Place, SourcePos, Transition
+from petri.schema import (
+    ACTION_KEYS,
+    NET_KEYS,
+    PLACE_KEYS,
+    SUBNET_FILE_KEYS,
+    TRANSITION_KEYS,
+    USES_KEYS,
+)
+
+_STR = "tag:yaml.org,2002:str"
+_INT = "tag:yaml.org,2002:int"
+_FLOAT = "tag:yaml.org,2002:float"
+_NULL = "tag:yaml.org,2002:null"
+
+ARC_KEYS = {"in": ArcKind.NORMAL, "out": ArcKind.NORMAL, "inhibit": ArcKind.INHIBITOR, "read": ArcKind.READ}
+
+
+class LocatingLoader(yaml.SafeLoader):
+    """A SafeLoader whose nodes we walk ourselves; kept as a class so the policy is named."""
+
+
+def loads_yaml(text: str, source: str = "<string>", base_dir: str | Path | None = None) -> Net:
+    """Read a net from YAML ``text``; ``source`` names it in errors, ``base_dir`` resolves
+    ``subnets: {x: {file: ...}}`` (default: the directory of ``source``, or the cwd).
+
+    Raises :class:`NetError` carrying every format problem found (``.problems``).
+    """
+    net, problems = read_yaml(text, source, base_dir)
+    if problems or net is None:
+        raise NetError.collect(problems or [NetError("no net", file=source)])
+    return net
+
+
+def load_yaml(path: str | Path) -> Net:
+    """Read a net from a YAML file."""
+    net, problems = read_yaml_file(path)
+    if problems or net is None:
+        raise NetError.collect(problems or [NetError("no net", file=str(path))])
+    return net
+
+
+def read_yaml_file(path: str | Path, _stack: tuple[Path, ...] = ()) -> tuple[Net | None, list[NetError]]:
+    """Read a YAML net file, returning the net (None if unusable) and every problem found."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        return None, [NetError(f"cannot read: {reason}", file=str(path))]
+    return read_yaml(text, str(path), path.parent, (*_stack, path.resolve()))
+
+
+def read_yaml(
+    text: str,
+    source: str = "<string>",
+    base_dir: str | Path | None = None,
+    _stack: tuple[Path, ...] = (),
+) -> tuple[Net | None, list[NetError]]:
+    """Read a net from YAML text, returning the net (None if unusable) and every problem."""
+    if base_dir is None:
+        base_dir = Path(source).parent if source and not source.startswith("<") else Path.cwd()
+    reader = _Reader(source, Path(base_dir), _stack)
+    loader = LocatingLoader(text)
+    try:
+        node = loader.get_single_node()
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        pos = SourcePos(source, mark.line + 1, mark.column + 1) if mark else None
+        return None, [NetError(f"YAML syntax error: {exc.problem or exc.context}", pos, source)]
+    except yaml.YAMLError as exc:
+        return None, [NetError(f"YAML error: {exc}", file=source)]
+    finally:
+        loader.dispose()
+    if node is None:
+        return None, [NetError("empty file: expected a net (a mapping with 'net' and 'places')", file=source)]
+    reader.loader = loader
+    net = reader.net(node, top=True)
+    return net, reader.problems
+
+
+class _Reader:
+    def __init__(self, file: str, base_dir: Path, stack: tuple[Path, ...]) -> None:
+        self.file = file
+        self.base_dir = base_dir
+        self.stack = stack
+        self.problems: list[NetError] = []
+        self.loader: LocatingLoader | None = None
+
+    # -- helpers -------------------------------------------------------------------------
+
+    def pos(self, node: yaml.Node) -> SourcePos:
+        return SourcePos(self.file, node.start_mark.line + 1, node.start_mark.column + 1)
+
+    def text_pos(self, node: yaml.Node) -> SourcePos:
+        """Where a scalar's text starts (after its opening quote)."""
+        pos = self.pos(node)
+        if isinstance(node, yaml.ScalarNode) and node.style in ("'", '"'):
+            return SourcePos(pos.file, pos.line, pos.col + 1)
+        return pos
+
+    def problem(self, node: yaml.Node | None, message: str) -> None:
+        self.problems.append(NetError(message, self.pos(node) if node is not None else None, self.file))
+
+    def mapping(
+        self, node: yaml.Node, what: str, keys: dict[str, str] | None
+    ) -> dict[str, tuple[yaml.Node, yaml.Node]] | None:
+        """The entries of a mapping node by key text; reports non-mappings, non-string and
+        duplicate keys, and (when ``keys`` is given) unknown keys with a suggestion."""
+        if isinstance(node, yaml.ScalarNode) and node.tag == _NULL:
+            return {}
+        if not isinstance(node, yaml.MappingNode):
+            self.problem(node, f"{what} must be a mapping, not {_kind(node)}")
+            return None
+        assert self.loader is not None
+        self.loader.flatten_mapping(node)  # resolve '<<' merge keys
+        out: dict[str, tuple[yaml.Node, yaml.Node]] = {}
+        for key_node, value_node in node.value:
+            if not isinstance(key_node, yaml.ScalarNode) or key_node.tag == _NULL:
+                self.problem(key_node, f"keys of {what} must be names, not {_kind(key_node)}")
+                continue
+            key = key_node.value
+            if key in out:
+                first = self.pos(out[key][0])
+                self.problem(key_node, f"duplicate key '{key}' in {what} (first at line {first.line})")
+                continue
+            if keys is not None and key not in keys:
+                hint = difflib.get_close_matches(key, keys, n=1)
+                suggestion = f" (did you mean '{hint[0]}'?)" if hint else f"; expected one of: {', '.join(keys)}"
+                self.problem(key_node, f"unknown key '{key}' in {what}{suggestion}")
+                continue
+            out[key] = (key_node, value_node)
+        return out
+
+    def string(self, node: yaml.Node, what: str) -> str | None:
+        if not isinstance(node, yaml.ScalarNode) or (node.tag == _NULL and node.style is None):
+            self.problem(node, f"{what} must be a string, not {_kind(node)}")
+            return None
+        return str(node.value)
+
+    def data(self, node: yaml.Node, what: str) -> Any:
+        """Plain data (token fields, action parameters), with duplicate keys rejected."""
+        if isinstance(node, yaml.MappingNode):
+            entries = self.mapping(node, what, None) or {}
+            return {k: self.data(v, f"{what}.{k}") for k, (_kn, v) in entries.items()}
+        if isinstance(node, yaml.SequenceNode):
+            return [self.data(item, f"{what}[{i}]") for i, item in enumerate(node.value)]
+        assert self.loader is not None
+        try:
+            return self.loader.construct_object(node, deep=True)
+        except yaml.constructor.ConstructorError as exc:
+            self.problem(node, f"{what}: {exc.problem}")
+            return None
+
+    def integer(self, node: yaml.Node, what: str, minimum: int | None = None) -> int | None:
+        value = self.data(node, what) if isinstance(node, yaml.ScalarNode) else None
+        if not isinstance(node, yaml.ScalarNode) or node.tag != _INT or not isinstance(value, int):
+            self.problem(node, f"{what} must be an integer, not {_kind(node)}")
+            return None
+        if minimum is not None and value < minimum:
+            self.problem(node, f"{what} must be at least {minimum}, not {value}")
+            return None
+        return value
+
+    # -- elements ------------------------------------------------------------------------
+
+    def net(self, node: yaml.Node, top: bool = False, default_id: str | None = None) -> Net | None:
+        what = "the net" if top else f"subnet '{default_id}'"
+        entries = self.mapping(node, what, NET_KEYS)
+        if entries is None:
+            return None
+        net = Net(id=default_id or "", source=self.file, pos=self.pos(node))
+        if "net" in entries:
+            key_node, value = entries["net"]
+            net.key_pos["net"] = self.pos(value)
+            net.id = self.string(value, "'net' (the net id)") or net.id
+        elif top:
+            self.problem(node, "missing key 'net' (the net id)")
+        if "places" not in entries:
+            self.problem(node, f"{what} has no 'places'")
+        for key, (key_node, value) in entries.items():
+            net.key_pos[key] = self.pos(key_node)
+            if key == "uses":
+                self.uses(net, value)
+            elif key == "places":
+                for pid, (pkey, pnode) in (self.mapping(value, "'places'", None) or {}).items():
+                    net.places[pid] = self.place(pid, pkey, pnode)
+            elif key == "transitions":
+                for tid, (tkey, tnode) in (self.mapping(value, "'transitions'", None) or {}).items():
+                    transition = self.transition(tid, tkey, tnode)
+                    if transition is not None:
+                        net.transitions[tid] = transition
+            elif key == "subnets":
+                for sid, (_skey, snode) in (self.mapping(value, "'subnets'", None) or {}).items():
+                    sub = self.subnet(sid, snode)
+                    if sub is not None:
+                        net.subnets[sid] = sub
+        return net
+
+    def uses(self, net: Net, node: yaml.Node) -> None:
+        for kind, (_k, value) in (self.mapping(node, "'uses'", USES_KEYS) or {}).items():
+            if not isinstance(value, yaml.SequenceNode):
+                self.problem(value, f"uses.{kind} must be a list of names, not {_kind(value)}")
+                continue
+            names = [self.string(item, f"uses.{kind} items") for item in value.value]
+            net.uses[kind] = [n for n in names if n is not None]
+            for item, name in zip(value.value, names, strict=True):
+                if name is not None:
+                    net.key_pos.setdefault(f"uses.{kind}.{name}", self.pos(item))
+
+    def place(self, pid: str, key_node: yaml.Node, node: yaml.Node) -> Place:
+        place = Place(id=pid, pos=self.pos(key_node))
+        what = f"place '{pid}'"
+        for key, (_k, value) in (self.mapping(node, what, PLACE_KEYS) or {}).items():
+            place.key_pos[key] = self.text_pos(value)
+            if key == "name":
+                place.name = self.string(value, f"{what}: name")
+            elif key == "tokens":
+                place.initial = self.tokens(value, what)
+            elif key == "capacity":
+                place.capacity = self.integer(value, f"{what}: capacity", minimum=1)
+            elif key == "action":
+                place.action = self.action(value, what)
+            elif key == "subnet":
+                place.subnet = self.string(value, f"{what}: subnet")
+            elif key == "final":
+                place.final = self.string(value, f"{what}: final")
+        return place
+
+    def tokens(self, node: yaml.Node, what: str) -> list[dict[str, Any]]:
+        if isinstance(node, yaml.ScalarNode):
+            count = self.integer(node, f"{what}: tokens", minimum=0)
+            return [{} for _ in range(count or 0)]
+        if isinstance(node, yaml.SequenceNode):
+            out: list[dict[str, Any]] = []
+            for i, item in enumerate(node.value):
+                if isinstance(item, yaml.ScalarNode) and item.tag == _NULL:
+                    out.append({})
+                elif isinstance(item, yaml.MappingNode):
+                    out.append(self.data(item, f"{what}: tokens[{i}]"))
+                else:
+                    self.problem(item, f"{what}: tokens[{i}] must be a mapping of token data, not {_kind(item)}")
+            return out
+        self.problem(node, f"{what}: tokens must be a count or a list of token-data mappings")
+        return []
+
+    def action(self, node: yaml.Node, what: str) -> Action | None:
+        if isinstance(node, yaml.ScalarNode):
+            name = self.string(node, f"{what}: action")
+            return Action(name, pos=self.text_pos(node)) if name else None
+        entries = self.mapping(node, f"{what}: action", ACTION_KEYS)
+        if entries is None:
+            return None
+        if "name" not in entries:
+            self.problem(node, f"{what}: action has no 'name'")
+            return None
+        name = self.string(entries["name"][1], f"{what}: action name")
+        params: dict[str, Any] = {}
+        if "params" in entries:
+            pnode = entries["params"][1]
+            if isinstance(pnode, yaml.MappingNode) or (
+                isinstance(pnode, yaml.ScalarNode) and pnode.tag == _NULL
+            ):
+                params = self.data(pnode, f"{what}: action params") or {}
+            else:
+                self.problem(pnode, f"{what}: action params must be a mapping, not {_kind(pnode)}")
+        return Action(name, params, pos=self.pos(node)) if name else None
+
+    def transition(self, tid: str, key_node: yaml.Node, node: yaml.Node) -> Transition | None:
+        what = f"transition '{tid}'"
+        entries = self.mapping(node, what, TRANSITION_KEYS)
+        if entries is None:
+            return None
+        t = Transition(id=tid, pos=self.pos(key_node))
+        for key, (_k, value) in entries.items():
+            t.key_pos[key] = self.text_pos(value)
+            if key in ARC_KEYS:
+                arcs = self.arcs(value, f"{what}: {key}", ARC_KEYS[key])
+                {"in": t.inputs, "out": t.outputs, "inhibit": t.inhibitors, "read": t.reads}[key].extend(arcs)
+            elif key == "name":
+                t.name = self.string(value, f"{what}: name")
+            elif key == "on":
+                t.on = self.string(value, f"{what}: on")
+            elif key == "guard":
+                t.guard = self.string(value, f"{what}: guard")
+            elif key == "after":
+                number = self.data(value, f"{what}: after") if isinstance(value, yaml.ScalarNode) else None
+                if (
+                    not isinstance(value, yaml.ScalarNode)
+                    or value.tag not in (_INT, _FLOAT)
+                    or not isinstance(number, int | float)
+                    or number < 0
+                    or number != number
+                ):
+                    self.problem(value, f"{what}: after must be a number of seconds >= 0")
+                else:
+                    t.after = float(number)
+            elif key == "priority":
+                priority = self.integer(value, f"{what}: priority")
+                t.priority = priority if priority is not None else 0
+            elif key == "set":
+                for field_name, (_fk, fv) in (self.mapping(value, f"{what}: set", None) or {}).items():
+                    if not isinstance(fv, yaml.ScalarNode):
+                        self.problem(fv, f"{what}: set.{field_name} must be an expression, not {_kind(fv)}")
+                        continue
+                    t.bindings[field_name] = str(fv.value)
+                    t.key_pos[f"set.{field_name}"] = self.text_pos(fv)
+        return t
+
+    def arcs(self, node: yaml.Node, what: str, kind: ArcKind) -> list[Arc]:
+        arcs: list[Arc] = []
+        seen: dict[str, Arc] = {}
+        if isinstance(node, yaml.SequenceNode):
+            for item in node.value:
+                pid = self.string(item, f"{what} items (place ids)")
+                if pid is None:
+                    continue
+                if pid in seen:
+                    self.problem(item, f"{what}: place '{pid}' listed twice (write {{{pid}: 2}} for weight 2)")
+                    continue
+                seen[pid] = arc = Arc(pid, 1, kind, self.pos(item))
+                arcs.append(arc)
+        elif isinstance(node, yaml.MappingNode):
+            for pid, (key_node, wnode) in (self.mapping(node, what, None) or {}).items():
+                weight = self.integer(wnode, f"{what}: weight of '{pid}'", minimum=1)
+                if weight is not None:
+                    arcs.append(Arc(pid, weight, kind, self.pos(key_node)))
+        elif isinstance(node, yaml.ScalarNode) and node.tag == _STR:
+            arcs.append(Arc(node.value, 1, kind, self.pos(node)))
+        elif not (isinstance(node, yaml.ScalarNode) and node.tag == _NULL):
+            self.problem(node, f"{what} must be a list of place ids or a mapping id -> weight")
+        return arcs
+
+    def subnet(self, sid: str, node: yaml.Node) -> Net | None:
+        if isinstance(node, yaml.MappingNode) and any(
+            isinstance(k, yaml.ScalarNode) and k.value == "file" for k, _v in node.value
+        ):
+            entries = self.mapping(node, f"subnet '{sid}'", SUBNET_FILE_KEYS)
+            if not entries or "file" not in entries:
+                return None
+            fnode = entries["file"][1]
+            rel = self.string(fnode, f"subnet '{sid}': file")
+            if rel is None:
+                return None
+            path = self.base_dir / rel
+            if path.resolve() in self.stack:
+                self.problem(fnode, f"subnet '{sid}': file {rel} includes itself (cycle of subnet files)")
+                return None
+            if not path.is_file():
+                self.problem(fnode, f"subnet '{sid}': no such file {rel} (relative to {self.base_dir})")
+                return None
+            sub, problems = read_yaml_file(path, self.stack)
+            self.problems.extend(problems)
+            return sub
+        return self.net(node, default_id=sid)
+
+
+def _kind(node: yaml.Node) -> str:
+    if isinstance(node, yaml.MappingNode):
+        return "a mapping"
+    if isinstance(node, yaml.SequenceNode):
+        return "a list"
+    if node.tag == _NULL:
+        return "null"
+    return f"the scalar {node.value!r}"
+
+
+# -- writing ---------------------------------------------------------------------------------
+
+
+def net_to_data(net: Net, inline_id: str | None = None) -> dict[str, Any]:
+    """The plain-data form of ``net`` (what :func:`dump_yaml` writes)."""
+    data: dict[str, Any] = {}
+    if inline_id is None or net.id != inline_id:
+        data["net"] = net.id
+    uses = {kind: list(net.uses[kind]) for kind in KINDS if net.uses.get(kind)}
+    if uses:
+        data["uses"] = uses
+    data["places"] = {pid: _place_data(p) for pid, p in net.places.items()}
+    if net.transitions:
+        data["transitions"] = {tid: _transition_data(t) for tid, t in net.transitions.items()}
+    if net.subnets:
+        data["subnets"] = {sid: net_to_data(sub, inline_id=sid) for sid, sub in net.subnets.items()}
+    return data
+
+
+def _place_data(p: Place) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if p.name is not None:
+        out["name"] = p.name
+    if p.initial:
+        out["tokens"] = len(p.initial) if all(not t for t in p.initial) else [dict(t) for t in p.initial]
+    if p.capacity is not None:
+        out["capacity"] = p.capacity
+    if p.action is not None:
+        out["action"] = (
+            {"name": p.action.name, "params": dict(p.action.params)} if p.action.params else p.action.name
+        )
+    if p.subnet is not None:
+        out["subnet"] = p.subnet
+    if p.final is not None:
+        out["final"] = p.final
+    return out
+
+
+def _arcs_data(arcs: list[Arc]) -> list[str] | dict[str, int]:
+    if all(a.weight == 1 for a in arcs) and len({a.place for a in arcs}) == len(arcs):
+        return [a.place for a in arcs]
+    return {a.place: a.weight for a in arcs}
+
+
+def _transition_data(t: Transition) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if t.name is not None:
+        out["name"] = t.name
+    for key, arcs in (("in", t.inputs), ("out", t.outputs), ("inhibit", t.inhibitors), ("read", t.reads)):
+        if arcs:
+            out[key] = _arcs_data(arcs)
+    if t.on is not None:
+        out["on"] = t.on
+    if t.guard is not None:
+        out["guard"] = t.guard
+    if t.after is not None:
+        out["after"] = t.after
+    if t.priority:
+        out["priority"] = t.priority
+    if t.bindings:
+        out["set"] = dict(t.bindings)
+    return out
+
+
+class _Dumper(yaml.SafeDumper):
+    """Block style for structure; short flow lists for arcs would need per-node control."""
+
+
+def dump_yaml(net: Net) -> str:
+    """Write ``net`` as YAML text that :func:`loads_yaml` reads back as an equal net.
+
+    Subnets are written inline (a subnet read from ``{file: ...}`` is inlined).
+    """
+    return yaml.dump(
+        net_to_data(net), Dumper=_Dumper, sort_keys=False, allow_unicode=True, default_flow_style=False
+    )
