@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from petri.errors import NetError
 from petri.model import Net
 
 #: upper bound meaning "no upper bound" (fits int64 comparisons)
@@ -72,6 +73,13 @@ def compile_net(net: Net) -> Compiled:
     }
     los, his, deltas, pres = [], [], [], []
     for t in net.transitions.values():
+        for a in (*t.inputs, *t.outputs, *t.inhibitors, *t.reads):
+            if a.place not in index:
+                raise NetError(
+                    f"transition {t.id!r}: arc to unknown place {a.place!r}", a.pos or t.pos, net.source
+                )
+            if a.weight < 1:
+                raise NetError(f"transition {t.id!r}: arc weight must be >= 1", a.pos or t.pos, net.source)
         pre: dict[int, int] = {}
         post: dict[int, int] = {}
         for a in t.inputs:

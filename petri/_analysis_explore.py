@@ -360,7 +360,18 @@ class _Explorer:
             out.final_states = np.concatenate(finals) if finals else np.zeros(0, bool)
         return out
 
-    def _result(self, n, edges, complete, mip, mt, nd, dead_rows, fired, witness) -> Explored:  # noqa: ANN001
+    def _result(
+        self,
+        n: int,
+        edges: int,
+        complete: bool,
+        mip: np.ndarray,
+        mt: int,
+        nd: int,
+        dead_rows: list[np.ndarray],
+        fired: np.ndarray,
+        witness: list[int],
+    ) -> Explored:
         P = self.c.num_places
         return Explored(
             num_states=n,
