@@ -16,8 +16,11 @@ node types and compiled into a tree of Python closures; user text is never passe
 from __future__ import annotations
 
 import ast
+import io
+import keyword
 import math
 import operator
+import tokenize
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -81,6 +84,8 @@ class Expr:
     uses: list[NameUse] = field(default_factory=list)
     #: True when it is a constant (its value is ``fn(None)``)
     constant: bool = False
+    #: context names it reads (``event``, ``token``, ``tokens``, ``now``)
+    context: frozenset[str] = frozenset()
 
     def __call__(self, ctx: EvalContext) -> Any:
         return self.fn(ctx)
@@ -216,15 +221,50 @@ def parse(source: str) -> Expr:
         raise ExprError(f"an expression must be a string, not {type(source).__name__}")
     if not source.strip():
         raise ExprError("empty expression")
+    text, renamed = _free_keyword_fields(source.strip())
     try:
-        tree = ast.parse(source.strip(), mode="eval")
+        tree = ast.parse(text, mode="eval")
     except SyntaxError as exc:
         lead = len(source) - len(source.lstrip())
         col = max((exc.offset or 1) - 1, 0) + (lead if (exc.lineno or 1) == 1 else 0)
         raise ExprError(f"syntax error in expression: {exc.msg}", exc.lineno or 1, col) from None
-    compiler = _Compiler(len(source) - len(source.lstrip()))
+    compiler = _Compiler(len(source) - len(source.lstrip()), renamed)
     fn = compiler.compile(tree.body)
-    return Expr(source, fn, compiler.uses, constant=isinstance(tree.body, ast.Constant))
+    return Expr(
+        source,
+        fn,
+        compiler.uses,
+        constant=isinstance(tree.body, ast.Constant),
+        context=frozenset(compiler.context),
+    )
+
+
+def _free_keyword_fields(text: str) -> tuple[str, dict[tuple[int, int], str]]:
+    """Let fields be named like Python keywords (``token.try``, as seed 002's retry counter
+    is): after a ``.``, a keyword is replaced by a same-length placeholder, whose position
+    the compiler maps back to the real name. Offsets stay exact."""
+    renamed: dict[tuple[int, int], str] = {}
+    try:
+        toks = list(tokenize.generate_tokens(io.StringIO(text).readline))
+    except (tokenize.TokenError, SyntaxError):
+        return text, renamed
+    lines = text.split("\n")
+    prev = None
+    for tok in toks:
+        if (
+            tok.type == tokenize.NAME
+            and keyword.iskeyword(tok.string)
+            and prev is not None
+            and prev.type == tokenize.OP
+            and prev.string == "."
+        ):
+            (line, col) = tok.start
+            row = lines[line - 1]
+            lines[line - 1] = row[:col] + "Z" * len(tok.string) + row[col + len(tok.string) :]
+            renamed[(line, col)] = tok.string
+        if tok.type not in (tokenize.NL, tokenize.COMMENT):
+            prev = tok
+    return "\n".join(lines), renamed
 
 
 def constant(value: Any) -> Expr:
@@ -233,8 +273,10 @@ def constant(value: Any) -> Expr:
 
 
 class _Compiler:
-    def __init__(self, lead: int) -> None:
+    def __init__(self, lead: int, renamed: dict[tuple[int, int], str] | None = None) -> None:
+        self.renamed = renamed or {}
         self.uses: list[NameUse] = []
+        self.context: set[str] = set()
         self.lead = lead  # leading blanks stripped before parsing
 
     def _pos(self, node: ast.AST) -> tuple[int, int]:
@@ -255,6 +297,9 @@ class _Compiler:
         if isinstance(node, ast.Name):
             return self._name(node)
         if isinstance(node, ast.Attribute):
+            if self.renamed and node.end_lineno is not None and node.end_col_offset is not None:
+                key = (node.end_lineno, node.end_col_offset - len(node.attr))
+                node.attr = self.renamed.get(key, node.attr)
             if node.attr.startswith("_"):
                 raise self.fail(node, f"field '{node.attr}' is not allowed (starts with '_')")
             obj, attr = c(node.value), node.attr
@@ -318,6 +363,8 @@ class _Compiler:
 
     def _name(self, node: ast.Name) -> Evaluator:
         name = node.id
+        if name in CONTEXT_NAMES:
+            self.context.add(name)
         if name == "event":
             return lambda ctx: ctx.event
         if name == "token":
@@ -342,7 +389,7 @@ class _Compiler:
                 raise self.fail(node, f"comparison {type(op).__name__} is not allowed")
             rest.append((fn, self.compile(comp)))
         if len(rest) == 1:
-            (fn, right), = rest
+            ((fn, right),) = rest
             return lambda ctx: fn(first(ctx), right(ctx))
 
         def chain(ctx: EvalContext) -> bool:
