@@ -23,6 +23,7 @@ outcome is posted back as an event whose type is the outcome name. A token reach
 
 from __future__ import annotations
 
+import contextlib
 import heapq
 import itertools
 import threading
@@ -157,10 +158,7 @@ def _structurally_enabled(m: list[list[Token]], ct: CTransition) -> bool:
     for p, w in ct.inhib:
         if len(m[p]) >= w:
             return False
-    for p, cap, d in ct.caps:
-        if len(m[p]) + d > cap:
-            return False
-    return True
+    return all(len(m[p]) + d <= cap for p, cap, d in ct.caps)
 
 
 class Engine:
@@ -763,7 +761,5 @@ class Engine:
                 fault = Fault(self.clock.now(), "observer", "", type(obs).__name__, f"{method}: {exc}")
                 for other in list(self._observers):
                     if other is not obs:
-                        try:
+                        with contextlib.suppress(Exception):
                             other.on_fault(fault)
-                        except Exception:
-                            pass
