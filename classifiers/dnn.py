@@ -66,6 +66,8 @@ class DNNClassifier(StandardScaling, GuardClassifier):
     """
 
     kind = "dnn"
+    #: ``fit`` takes ``eval_set=(X, y)`` to record held-out curves in ``history_``.
+    accepts_eval_set = True
 
     def __init__(
         self,
