@@ -1,17 +1,18 @@
 """Fast reachability exploration: breadth-first, one frontier chunk at a time, in numpy.
 
-Markings are packed into 64-bit words (a bit field per place, as wide as the place needs), so
-a successor is ``words[src] + delta_words[t]``: a few integer additions per edge however many
-places the net has. Field widths start at what the initial marking needs and are widened (all
-stored states re-packed) as soon as an enabled firing would overflow one, so packing is exact.
+States get ids in BFS order, so the frontier is always an id range: the search takes the next
+chunk of ids, and for all of its markings at once:
 
-Per chunk of the frontier (a contiguous range of state ids, as BFS numbers states in order):
-candidate (state, transition) pairs come from a pivot input place per transition that must be
-marked; each candidate's enabling intervals are checked at once with one gather; successors
-are keyed (the word itself for one-word nets, else a 64-bit mix of the words), looked up in a
-sorted array of known keys and de-duplicated with ``np.unique``. Keys are verified against the
-stored words, so a hash collision can never merge two markings: if one occurs the exploration
-restarts with another seed.
+* candidate (state, transition) pairs come from a pivot input place per transition, which must
+  be marked; one gather checks every candidate's enabling intervals (inputs, reads,
+  inhibitors, capacities);
+* successors are identified by two independent 64-bit *linear* hashes of the marking
+  (``h(m) = sum m[p] * r[p] mod 2**64`` with random odd ``r``), so ``h(m') = h(m) + h(delta_t)``:
+  one addition per edge, however many places the net has. The first hash is looked up in a
+  sorted array of known states, the second must then agree; for two different markings both
+  agree with probability below 2**-100, and a disagreement restarts with new multipliers;
+* only markings not seen before are materialised, and stored bit-packed (while every count is
+  0 or 1) or as byte rows that widen when a count needs it.
 """
 
 from __future__ import annotations
@@ -23,31 +24,14 @@ import numpy as np
 from petri._analysis_compile import UNBOUNDED, Compiled
 
 _U64 = np.uint64
-_C1 = _U64(0xFF51AFD7ED558CCD)
-_C2 = _U64(0xC4CEB9FE1A85EC53)
-_S33 = _U64(33)
 _MASK64 = (1 << 64) - 1
-_MAX_BITS = 62
 #: target work (gathered values) per chunk: bounds memory and keeps numpy calls long
 _CHUNK_WORK = 1 << 21
 DEADLOCKS_KEPT = 20
 
 
 class _Collision(Exception):
-    """Two different markings got the same 64-bit key (astronomically rare): retry."""
-
-
-class Unbounded(Exception):
-    """Raised internally when a new marking strictly covers one of its ancestors."""
-
-
-def _fmix(x: np.ndarray) -> np.ndarray:
-    x = x ^ (x >> _S33)
-    x *= _C1
-    x ^= x >> _S33
-    x *= _C2
-    x ^= x >> _S33
-    return x
+    """Two different markings got the same 128-bit key (astronomically rare): retry."""
 
 
 def _ragged(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
@@ -59,42 +43,61 @@ def _ragged(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
     return np.arange(total, dtype=np.int64) + np.repeat(starts - ex, counts)
 
 
-class _Layout:
-    """Where each place's bit field sits in the packed words."""
+class _Store:
+    """All explored markings by id: bit-packed while every count is 0 or 1, else byte rows.
 
-    def __init__(self, bits: np.ndarray) -> None:
-        self.bits = bits.astype(np.int64)
-        word = np.zeros(len(bits), dtype=np.int64)
-        shift = np.zeros(len(bits), dtype=np.int64)
-        w = used = 0
-        for p, b in enumerate(self.bits):
-            if used + b > 64:
-                w, used = w + 1, 0
-            word[p], shift[p] = w, used
-            used += int(b)
-        self.num_words = w + 1
-        self.word = word
-        self.shift = shift.astype(np.uint64)
-        self.shift_int = shift
-        self.mask = ((np.ones(len(bits), dtype=np.uint64) << self.bits.astype(np.uint64)) - _U64(1))
-        self.fieldmax = (np.int64(1) << self.bits) - 1
-        self.starts = np.flatnonzero(np.r_[True, word[1:] != word[:-1]])
+    The row dtype widens (uint8, uint16, uint32, int64) the first time a count needs it.
+    """
 
-    def encode(self, rows: np.ndarray) -> np.ndarray:
-        v = rows.astype(np.uint64) << self.shift
-        return np.add.reduceat(v, self.starts, axis=1)
+    _DTYPES = (np.uint8, np.uint16, np.uint32, np.int64)
 
-    def decode(self, words: np.ndarray) -> np.ndarray:
-        return ((words[:, self.word] >> self.shift) & self.mask).astype(np.int64)
+    def __init__(self, num_places: int) -> None:
+        self.P = num_places
+        self.bits = True
+        self.dtype: type = np.uint8
+        self.n = 0
+        self.data = np.zeros((1024, (num_places + 7) // 8), dtype=np.uint8)
 
-    def encode_delta(self, delta: list[dict[int, int]]) -> np.ndarray:
-        out = [[0] * self.num_words for _ in delta]
-        for t, d in enumerate(delta):
-            row = out[t]
-            for p, v in d.items():
-                w = self.word[p]
-                row[w] = (row[w] + (v << int(self.shift_int[p]))) & _MASK64
-        return np.array(out, dtype=np.uint64).reshape(len(delta), self.num_words)
+    def rows(self, a: int, b: int) -> np.ndarray:
+        """Markings ``a..b-1`` as a (b - a) x P array."""
+        return self._unpack(self.data[a:b])
+
+    def take(self, ids: np.ndarray) -> np.ndarray:
+        """Markings of ``ids`` as a len(ids) x P array."""
+        return self._unpack(self.data[ids])
+
+    def _unpack(self, d: np.ndarray) -> np.ndarray:
+        if self.bits:
+            return np.unpackbits(d, axis=1, count=self.P, bitorder="little")
+        return d
+
+    def append(self, rows: np.ndarray) -> None:
+        """Store new markings (any integer dtype, counts >= 0)."""
+        top = int(rows.max(initial=0))
+        if (self.bits and top > 1) or (not self.bits and top > np.iinfo(self.dtype).max):
+            self._convert(False, self._fit(top))
+        m = len(rows)
+        if self.n + m > len(self.data):
+            grown = np.zeros((max(2 * len(self.data), self.n + m), self.data.shape[1]), self.data.dtype)
+            grown[: self.n] = self.data[: self.n]
+            self.data = grown
+        if self.bits:
+            self.data[self.n : self.n + m] = np.packbits(rows.astype(np.uint8), axis=1, bitorder="little")
+        else:
+            self.data[self.n : self.n + m] = rows
+        self.n += m
+
+    def _fit(self, top: int) -> type:
+        for dt in self._DTYPES:
+            if top <= np.iinfo(dt).max:
+                return dt
+        raise OverflowError("a place exceeds 2**63 tokens")
+
+    def _convert(self, bits: bool, dtype: type) -> None:
+        old = self.rows(0, self.n)
+        self.bits, self.dtype = bits, dtype
+        self.data = np.zeros((max(len(self.data), 1024), self.P), dtype=dtype)
+        self.data[: self.n] = old
 
 
 @dataclass
@@ -124,10 +127,9 @@ class _Explorer:
         self.m0 = np.zeros(self.P, dtype=np.int64)
         self.m0[: c.num_places] = c.m0
         self.final_cols = np.flatnonzero(c.final)
-        rng = np.random.default_rng(0x5EED + seed)
-        self.seed = _U64(int(rng.integers(1, 1 << 62)) | 1)
+        self.seed_index = seed
         self._build_enabling()
-        self._build_positive_deltas()
+        self._build_deltas()
 
     # -- static structures --------------------------------------------------------------
     def _build_enabling(self) -> None:
@@ -172,30 +174,18 @@ class _Explorer:
         self.piv_t = np.array([t for p in cols for t in pivots[p]], dtype=np.int64)
         self.free = np.array(free, dtype=np.int64)
 
-    def _build_positive_deltas(self) -> None:
+    def _build_deltas(self) -> None:
         ptr, ps, vs = [0], [], []
-        dmax = np.zeros(self.P, dtype=np.int64)
         for d in self.c.delta:
             for p, v in d.items():
-                if v > 0:
-                    ps.append(p)
-                    vs.append(v)
-                    dmax[p] = max(dmax[p], v)
+                ps.append(p)
+                vs.append(v)
             ptr.append(len(ps))
-        self.pd_ptr = np.array(ptr, dtype=np.int64)
-        self.pd_cnt = np.diff(self.pd_ptr)
-        self.pd_p = np.array(ps, dtype=np.int64)
-        self.pd_v = np.array(vs, dtype=np.int64)
-        self.dmax = dmax
-
-    # -- keys -------------------------------------------------------------------------------
-    def _keys(self, words: np.ndarray) -> np.ndarray:
-        if words.shape[1] == 1:
-            return words[:, 0].copy()
-        h = _fmix(words[:, 0] ^ self.seed)
-        for j in range(1, words.shape[1]):
-            h = _fmix(h ^ words[:, j])
-        return h
+        self.d_ptr = np.array(ptr, dtype=np.int64)
+        self.d_cnt = np.diff(self.d_ptr)
+        self.d_p = np.array(ps, dtype=np.int64)
+        self.d_v = np.array(vs, dtype=np.int64)
+        self.d_max = int(np.abs(self.d_v).max(initial=0))
 
     # -- enabling ---------------------------------------------------------------------------
     def _enabled(self, rows: np.ndarray, active: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
@@ -221,39 +211,46 @@ class _Explorer:
             ci, ct = ci[ok], ct[ok]
         return ci, ct
 
-    def _overflow(self, rows: np.ndarray, ci: np.ndarray, ct: np.ndarray, layout: _Layout) -> dict[int, int]:
-        """Places some enabled firing would push past its bit field: place -> value needed."""
-        risky = rows.max(axis=0) + self.dmax > layout.fieldmax
-        if not risky.any():
-            return {}
-        n = self.pd_cnt[ct]
-        idx = _ragged(self.pd_ptr[ct], n)
-        p = self.pd_p[idx]
-        sel = risky[p]
-        if not sel.any():
-            return {}
-        p = p[sel]
-        val = rows[np.repeat(ci, n)[sel], p] + self.pd_v[idx[sel]]
-        over = val > layout.fieldmax[p]
-        if not over.any():
-            return {}
-        need = np.zeros(self.P, dtype=np.int64)
-        np.maximum.at(need, p[over], val[over])
-        return {int(q): int(need[q]) for q in np.flatnonzero(need)}
-
     # -- main loop --------------------------------------------------------------------------
+    def _hash_deltas(self, mult: np.ndarray) -> np.ndarray:
+        """Per transition: how its firing changes the linear hash ``m . mult`` (mod 2**64)."""
+        out = np.zeros(self.T, dtype=np.uint64)
+        for t, d in enumerate(self.c.delta):
+            acc = 0
+            for p, v in d.items():
+                acc += v * int(mult[p])
+            out[t] = acc & _MASK64
+        return out
+
+    def _apply(self, rows: np.ndarray, ts: np.ndarray) -> np.ndarray:
+        """``rows[i]`` after firing ``ts[i]`` (a copy, wide enough for the result)."""
+        top = np.iinfo(rows.dtype).max + self.d_max
+        out = rows.astype(np.int16 if top < 1 << 15 else np.int32 if top < 1 << 31 else np.int64)
+        n = self.d_cnt[ts]
+        idx = _ragged(self.d_ptr[ts], n)
+        # a transition changes each place at most once, so the (row, place) pairs are distinct
+        out[np.repeat(np.arange(len(ts)), n), self.d_p[idx]] += self.d_v[idx]
+        return out
+
     def run(self, max_states: int | None, need_graph: bool, check_cover: bool) -> Explored:
-        bits = np.array([max(1, int(v).bit_length()) for v in self.m0], dtype=np.int64)
-        layout = _Layout(bits)
-        words0 = layout.encode(self.m0[None, :])
+        rng = np.random.default_rng(0x5EED + self.seed_index)
+        # Two independent linear hashes of the marking: h(m') = h(m) + h(delta_t), one
+        # addition per edge whatever the number of places. h1 orders the index, h2 checks it.
+        r1 = rng.integers(0, 1 << 63, size=self.P, dtype=np.uint64) * _U64(2) + _U64(1)
+        r2 = rng.integers(0, 1 << 63, size=self.P, dtype=np.uint64) * _U64(2) + _U64(1)
+        hd1, hd2 = self._hash_deltas(r1), self._hash_deltas(r2)
+        m0u = self.m0.astype(np.uint64)
         cap = 1024
-        all_words = np.zeros((cap, layout.num_words), dtype=np.uint64)
-        all_words[0] = words0[0]
+        h1 = np.zeros(cap, dtype=np.uint64)
+        h2 = np.zeros(cap, dtype=np.uint64)
+        h1[0] = (m0u * r1).sum()
+        h2[0] = (m0u * r2).sum()
+        store = _Store(self.P)
+        store.append(self.m0[None, :])
         parent = np.full(cap, -1, dtype=np.int64) if check_cover else None
         n = 1
-        seen_k = self._keys(words0)
+        seen_k = h1[:1].copy()
         seen_id = np.zeros(1, dtype=np.int64)
-        wd = layout.encode_delta(self.c.delta)
         max_in_place = np.zeros(self.P, dtype=np.int64)
         max_total = 0
         num_edges = 0
@@ -268,32 +265,16 @@ class _Explorer:
         s = 0
         while s < n:
             # states are numbered in BFS order, so any id range continues the search
-            k = int(min(n - s, max(1, _CHUNK_WORK / max(work_per_state, self.P))))
+            k = int(min(n - s, max(1, _CHUNK_WORK / max(work_per_state, self.P / 8))))
             e = s + k
-            words = all_words[s:e]
-            rows = layout.decode(words)
+            rows = store.rows(s, e)
             active = None
             if len(self.final_cols):
-                is_final = rows[:, self.final_cols].any(axis=1)
-                active = ~is_final
+                active = ~rows[:, self.final_cols].any(axis=1)
             ci, ct = self._enabled(rows, active)
-            need = self._overflow(rows, ci, ct, layout)
-            if need:
-                for p, v in need.items():
-                    bits[p] = max(2 * bits[p], v.bit_length())
-                if bits.max() > _MAX_BITS:
-                    raise OverflowError("a place exceeds 2**62 tokens")
-                old = layout
-                layout = _Layout(bits)
-                all_words = self._repack(all_words[:n], old, layout, cap)
-                wd = layout.encode_delta(self.c.delta)
-                seen_k, seen_id = self._index(all_words[:n])
-                continue  # redo this chunk with the wider fields
-            work_per_state = 0.7 * work_per_state + 0.3 * (
-                (len(ct) * (4 + layout.num_words) + self.P) / k
-            )
-            max_in_place = np.maximum(max_in_place, rows.max(axis=0))
-            max_total = max(max_total, int(rows.sum(axis=1).max()))
+            work_per_state = 0.7 * work_per_state + 0.3 * ((len(ct) * 6 + self.P / 8) / k)
+            np.maximum(max_in_place, rows.max(axis=0), out=max_in_place)
+            max_total = max(max_total, int(rows.sum(axis=1, dtype=np.int64).max()))
             deg = np.bincount(ci, minlength=k)
             dead = deg == 0 if active is None else (deg == 0) & active
             nd = int(dead.sum())
@@ -305,38 +286,40 @@ class _Explorer:
             num_edges += len(ct)
             if need_graph:
                 finals.append(~active if active is not None else np.zeros(k, dtype=bool))
-            sw = words[ci] + wd[ct]
-            keys = self._keys(sw)
-            pos = np.searchsorted(seen_k, keys)
+            g = ci + s
+            k1 = h1[g] + hd1[ct]
+            k2 = h2[g] + hd2[ct]
+            pos = np.searchsorted(seen_k, k1)
             np.minimum(pos, len(seen_k) - 1, out=pos)
-            hit = seen_k[pos] == keys
+            hit = seen_k[pos] == k1
             hit_ids = seen_id[pos[hit]]
-            multi = layout.num_words > 1
-            if multi and not (all_words[hit_ids] == sw[hit]).all():
+            if not (h2[hit_ids] == k2[hit]).all():
                 raise _Collision
-            miss = ~hit
-            new_keys = keys[miss]
-            uk, first, inv = np.unique(new_keys, return_index=True, return_inverse=True)
-            new_sw = sw[miss]
-            if multi and not (new_sw == new_sw[first][inv]).all():
+            miss = np.flatnonzero(~hit)
+            uk, first, inv = np.unique(k1[miss], return_index=True, return_inverse=True)
+            k2m = k2[miss]
+            if not (k2m == k2m[first][inv]).all():
                 raise _Collision
             m = len(uk)
             if m:
                 if n + m > cap:
                     cap = max(2 * cap, n + m)
-                    grown = np.zeros((cap, layout.num_words), dtype=np.uint64)
-                    grown[:n] = all_words[:n]
-                    all_words = grown
+                    h1 = np.resize(h1, cap)
+                    h2 = np.resize(h2, cap)
                     if parent is not None:
                         parent = np.concatenate([parent, np.full(cap - len(parent), -1, np.int64)])
-                all_words[n : n + m] = new_sw[first]
+                src_new = ci[miss[first]]
+                new_rows = self._apply(rows[src_new], ct[miss[first]])
+                store.append(new_rows)
+                h1[n : n + m] = uk
+                h2[n : n + m] = k2m[first]
                 ids = np.arange(n, n + m, dtype=np.int64)
                 ins = np.searchsorted(seen_k, uk)
                 seen_k = np.insert(seen_k, ins, uk)
                 seen_id = np.insert(seen_id, ins, ids)
                 if parent is not None:
-                    parent[n : n + m] = s + ci[miss][first]
-                    witness = self._covers(all_words, parent, layout, ids)
+                    parent[n : n + m] = s + src_new
+                    witness = self._covers(store, parent, new_rows, ids)
                     if witness:
                         return self._result(
                             n + m, num_edges, False, max_in_place, max_total, num_dead, dead_rows,
@@ -346,7 +329,7 @@ class _Explorer:
                 dst = np.empty(len(ct), dtype=np.int64)
                 dst[hit] = hit_ids
                 dst[miss] = n + inv.reshape(-1)
-                srcs.append(s + ci)
+                srcs.append(g)
                 dsts.append(dst)
             n += m
             s = e
@@ -385,31 +368,14 @@ class _Explorer:
             unbounded_places=witness,
         )
 
-    def _repack(self, words: np.ndarray, old: _Layout, new: _Layout, cap: int) -> np.ndarray:
-        out = np.zeros((max(cap, len(words)), new.num_words), dtype=np.uint64)
-        step = max(1, (1 << 20) // self.P)
-        for a in range(0, len(words), step):
-            part = words[a : a + step]
-            out[a : a + len(part)] = new.encode(old.decode(part))
-        return out
-
-    def _index(self, words: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        keys = self._keys(words)
-        order = np.argsort(keys, kind="stable")
-        keys = keys[order]
-        if len(keys) > 1 and (keys[1:] == keys[:-1]).any():
-            raise _Collision
-        return keys, order.astype(np.int64)
-
-    def _covers(self, all_words: np.ndarray, parent: np.ndarray, layout: _Layout, ids: np.ndarray) -> list[int]:
+    def _covers(self, store: _Store, parent: np.ndarray, rows: np.ndarray, ids: np.ndarray) -> list[int]:
         """Places that grow, if a new marking strictly covers one of its BFS ancestors."""
-        rows = layout.decode(all_words[ids])
         anc = parent[ids]
         live = anc >= 0
         while live.any():
             r = rows[live]
             a = anc[live]
-            ar = layout.decode(all_words[a])
+            ar = store.take(a)
             ge = (r >= ar).all(axis=1)
             gt = (r > ar).any(axis=1)
             hit = np.flatnonzero(ge & gt)
