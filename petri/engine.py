@@ -165,7 +165,8 @@ class Engine:
     """Executes a net: ``post`` events, then ``run_until_idle``/``run``/``step``.
 
     ``net`` is a :class:`~petri.model.Net` (validated and compiled here against ``env``;
-    problems raise :class:`~petri.errors.NetError`) or an already compiled net. ``clock``
+    problems raise :class:`~petri.errors.NetError`) or an already compiled net. With
+    ``env=None`` the net's ``uses:`` declarations are not checked against a host. ``clock``
     defaults to a :class:`~petri.clock.VirtualClock`. The engine is driven from one thread;
     :meth:`post`, :meth:`stop` and :meth:`ActionRun.finish` may be called from any thread.
     """
@@ -177,8 +178,10 @@ class Engine:
         clock: Clock | None = None,
         observers: Iterable[Observer] = (),
     ) -> None:
+        # without a host environment the net's own ``uses:`` declarations are taken on trust
+        # (events can be posted by hand; undeclared functions fail safe at run time)
+        self.cnet = net if isinstance(net, CompiledNet) else compile_net(net, env)
         self.env = env if env is not None else Environment()
-        self.cnet = net if isinstance(net, CompiledNet) else compile_net(net, self.env)
         self.clock: Clock = clock if clock is not None else VirtualClock()
         self._observers: list[Observer] = list(observers)
         self._ctx = EvalContext(self.env.functions, self.env.variables)
@@ -685,6 +688,8 @@ class Engine:
     def _cancel_activity(self, tok: Token) -> None:
         activity, tok.activity = tok.activity, None
         if isinstance(activity, ActionRun):
+            if not activity.active:  # already finished: nothing to cancel
+                return
             activity.active = False
             if self._observers:
                 self._notify("on_action_cancel", activity)
@@ -717,6 +722,7 @@ class Engine:
         if self._observers:
             self._notify("on_outcome", inst.path, outcome)
         if inst.parent is None:
+            self._rebuild_instances()
             with self._cond:
                 self.outcome = outcome
                 self._inbox.clear()
