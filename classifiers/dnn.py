@@ -25,7 +25,12 @@ from classifiers.base import GuardClassifier, check_shape
 from classifiers.errors import ModelFormatError
 from classifiers.scaling import StandardScaling
 
-_ACTIVATIONS = {"tanh": (torch.nn.Tanh, np.tanh), "relu": (torch.nn.ReLU, lambda a: np.maximum(a, 0.0))}
+
+def _relu(a: np.ndarray) -> np.ndarray:
+    return np.maximum(a, 0.0)
+
+
+_ACTIVATIONS = {"tanh": (torch.nn.Tanh, np.tanh), "relu": (torch.nn.ReLU, _relu)}
 
 #: The five actions of the centering DNN in the cell's frame, in Table 1 pattern order.
 #: Seed 002 inserts along -Y with the error plane X-Z; our cell inserts along world -z with the

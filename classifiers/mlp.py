@@ -15,12 +15,21 @@ from classifiers.base import GuardClassifier, check_shape
 from classifiers.errors import ModelFormatError
 from classifiers.scaling import StandardScaling
 
-_ACTIVATIONS = {
-    "relu": lambda a: np.maximum(a, 0.0),
-    "tanh": np.tanh,
-    "logistic": lambda a: 1.0 / (1.0 + np.exp(-a)),
-    "identity": lambda a: a,
-}
+
+def _relu(a: np.ndarray) -> np.ndarray:
+    return np.maximum(a, 0.0)
+
+
+def _logistic(a: np.ndarray) -> np.ndarray:
+    return 1.0 / (1.0 + np.exp(-a))
+
+
+def _identity(a: np.ndarray) -> np.ndarray:
+    return a
+
+
+# Module-level functions, not lambdas, so a fitted model stays picklable for sklearn tooling.
+_ACTIVATIONS = {"relu": _relu, "tanh": np.tanh, "logistic": _logistic, "identity": _identity}
 
 
 class MLPClassifier(StandardScaling, GuardClassifier):
@@ -74,6 +83,7 @@ class MLPClassifier(StandardScaling, GuardClassifier):
             warnings.simplefilter("ignore", ConvergenceWarning)
             estimator.fit(Xs, y)
         self.estimator_ = estimator
+        self.n_iter_ = int(estimator.n_iter_)
         self.layers_ = [
             (np.asarray(W, dtype=np.float64), np.asarray(b, dtype=np.float64))
             for W, b in zip(estimator.coefs_, estimator.intercepts_, strict=True)
