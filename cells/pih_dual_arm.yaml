@@ -1,0 +1,47 @@
+# Peg-in-hole, two arms (seed 002's dual-arm setup): one Panda holds the peg, the other holds
+# the part with the hole; each has a wrist F/T sensor. Insertion along world +y; the error
+# plane is x-z, as in seed 002. Units: metres, kilograms, degrees.
+hardware:
+  arms:
+    - name: peg_arm
+      base_position: [0.0, -0.55, 0.0]
+      base_yaw_deg: 90
+      holds: peg
+      home:
+        position: [0.0, 0.03, 0.45]
+        z_axis: [0, 1, 0]
+        x_axis: [1, 0, 0]
+    - name: hole_arm
+      base_position: [0.0, 0.55, 0.0]
+      base_yaw_deg: -90
+      holds: hole_part
+      home:
+        position: [0.0, 0.10, 0.45]
+        z_axis: [0, -1, 0]
+        x_axis: [1, 0, 0]
+  ft_sensors:
+    - {name: peg_wrist, mount: peg_arm}
+    - {name: hole_wrist, mount: hole_arm}
+  camera:
+    name: camera
+    width: 320
+    height: 240
+    fov_deg: 45
+    eye: [0.35, -0.05, 0.62]
+    target: [0.0, 0.06, 0.45]
+    up: [0, 0, 1]
+  sim:
+    timestep: 0.001
+    solver_iterations: 20
+    seed: 0
+    friction: 0.3
+    peg: {shape: square, size: 0.030, length: 0.060, mass: 0.10, grasp_from_top: 0.015}
+    hole: {clearance: 0.0004, chamfer: 0.0015, depth: 0.020}
+    hole_part: {mount: hole_arm, size: [0.07, 0.07], thickness: 0.030, mass: 0.3, standoff: 0.01}
+    noise: {force_std: 0.4, torque_std: 0.0067}
+    sensor_batch: 10
+    state_rate_hz: 100
+    max_speed: 0.1
+    max_angular_speed_deg: 45
+    errors:
+      target_offset: [0.0, 0.0]

@@ -1,0 +1,374 @@
+"""A Franka Panda under Cartesian impedance control, stepped at the physics rate.
+
+The control law needs no matrix inverse in the 1 kHz loop::
+
+    tau = J^T (K (x_d - x) - D xdot + F_ff + F_payload) + g(q) + c(q, qdot) + N (K_n (q_0 - q) - D_n qdot)
+
+``J`` is the Jacobian at the TCP, ``g + c`` comes from pybullet's inverse dynamics, and the
+null-space projector ``N = I - J^T (J J^T + lambda I)^-1 J`` (a 6x6 solve) is refreshed every
+``NULLSPACE_EVERY`` steps, because it changes slowly. Torques are clipped to the Panda's
+limits; pybullet enforces the joint limits. Stiffness, damping and the feed-forward wrench
+are in the world frame, rotations as rotation vectors.
+
+The set-point never jumps: pose targets are followed along a smoothstep ramp whose duration
+respects the speed limits, velocity commands are reached with bounded acceleration.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as pb
+
+from sim.rotations import Quat, Vec, integrate, qangle, qconj, qmul, qrotate, rotation_error, slerp
+
+ARM_JOINTS = (0, 1, 2, 3, 4, 5, 6)
+FINGER_JOINTS = (9, 10)
+ALL_JOINTS = ARM_JOINTS + FINGER_JOINTS
+HAND_JOINT = 8  # fixed joint flange -> hand: the wrist F/T sensor
+GRASP_LINK = 11  # panda_grasptarget: between the fingertips
+TORQUE_LIMITS_L = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
+FINGER_OPEN = 0.04
+FINGER_FORCE = 20.0
+NULLSPACE_EVERY = 10
+NULLSPACE_STIFFNESS = 2.0  # Nm/rad towards the home posture, projected: no Cartesian effect
+NULLSPACE_DAMPING = 0.5  # Nm s/rad
+JOINT_DAMPING = 0.05  # Nm s/rad, unprojected: viscous joint friction as on the real arm
+DEFAULT_STIFFNESS = (2000.0, 2000.0, 2000.0, 60.0, 60.0, 60.0)
+MAX_STIFFNESS = (5000.0, 5000.0, 5000.0, 300.0, 300.0, 300.0)
+EFFECTIVE_MASS = (2.0, 2.0, 2.0, 0.03, 0.03, 0.03)  # for the default, critical damping
+MAX_ACCEL = 1.0  # m/s^2 of the velocity set-point
+MAX_ANG_ACCEL = 4.0  # rad/s^2
+GUARD_WINDOW = 10  # samples averaged by a force guard (10 ms)
+MAX_WRENCH_FF = (60.0, 60.0, 60.0, 5.0, 5.0, 5.0)
+
+
+def critical_damping(stiffness: tuple[float, ...]) -> tuple[float, ...]:
+    """Damping for a damping ratio of about 1 with the Panda's apparent mass."""
+    return tuple(2.0 * math.sqrt(k * m) for k, m in zip(stiffness, EFFECTIVE_MASS, strict=True))
+
+
+@dataclass
+class Guard:
+    """Stop a velocity move when the force norm (eq. 6 of seed 002) crosses a limit."""
+
+    sensor: str
+    fmax: float | None = None
+    fmin: float | None = None
+    window: deque = field(default_factory=lambda: deque(maxlen=GUARD_WINDOW))
+
+
+@dataclass
+class Motion:
+    """What the arm is doing, as reported on the bus."""
+
+    kind: str = "hold"  # hold | pose | velocity
+    command_id: int = 0
+    status: str = "idle"  # idle | moving | done | guard_fmax | guard_fmin | timeout | stopped | watchdog
+    started: float = 0.0
+
+
+class PandaArm:
+    """One Panda in a pybullet world, torque-controlled by a Cartesian impedance law.
+
+    ``frame_offset`` is the error between the controller's belief and the world: targets
+    are shifted by it before use and reported poses are shifted back, so a controller that
+    aims at the nominal hole ends up ``frame_offset`` away from it (seed 000's target error).
+    """
+
+    def __init__(self, client: int, name: str, base_pos: Vec, base_yaw: float, tcp_offset: float,
+                 timestep: float, max_speed: float, max_angular_speed: float) -> None:
+        import pybullet_data
+
+        self.c = client
+        self.name = name
+        self.dt = timestep
+        self.max_speed = max_speed
+        self.max_ang = max_angular_speed
+        base_orn = pb.getQuaternionFromEuler((0, 0, base_yaw))
+        self.body = pb.loadURDF(
+            f"{pybullet_data.getDataPath()}/franka_panda/panda.urdf", base_pos, base_orn,
+            useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=client,
+        )
+        self.tcp_local = (0.0, 0.0, tcp_offset)
+        self.frame_offset: Vec = (0.0, 0.0, 0.0)
+        self.q_home = np.zeros(7)
+        self.zeros9 = [0.0] * 9
+        self._null = np.eye(7)
+        self._steps = 0
+        self.payload_mass = 0.0
+        self.payload_com: Vec = (0.0, 0.0, 0.0)  # in the grasp link frame
+        self.gravity = 9.81
+        self.tau = [0.0] * 7
+        self._null_tau = [0.0] * 7
+        self.finger_target = FINGER_OPEN
+        self.set_gains(DEFAULT_STIFFNESS, None)
+        self.wrench_ff = (0.0,) * 6
+        self.motion = Motion()
+        # set-point state (world frame, physical)
+        self.sp_pos: Vec = (0.0, 0.0, 0.0)
+        self.sp_orn: Quat = (0.0, 0.0, 0.0, 1.0)
+        self._ramp: tuple | None = None
+        self._vel_cmd = (0.0,) * 6
+        self._vel_cur = [0.0] * 6
+        self._vel_deadline = math.inf
+        self.guard: Guard | None = None
+        # cached per-step state
+        self.q9 = [0.0] * 9
+        self.dq9 = [0.0] * 9
+        self.fingers = (0.0, 0.0)
+        self.pos: Vec = (0.0, 0.0, 0.0)
+        self.orn: Quat = (0.0, 0.0, 0.0, 1.0)
+        self.vel = (0.0,) * 6
+
+    # ----------------------------------------------------------------- set-up
+    def home(self, pos: Vec, orn: Quat, fingers: float) -> None:
+        """Put the arm at the TCP pose ``pos, orn`` (physical) by IK, with the motors off."""
+        c, body = self.c, self.body
+        lower = [pb.getJointInfo(body, j, physicsClientId=c)[8] for j in ALL_JOINTS]
+        upper = [pb.getJointInfo(body, j, physicsClientId=c)[9] for j in ALL_JOINTS]
+        rest = [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785, fingers, fingers]
+        for j, q in zip(ALL_JOINTS, rest, strict=True):
+            pb.resetJointState(body, j, q, physicsClientId=c)
+        for _ in range(20):
+            # the IK target is the grasp link; the TCP sits tcp_local further along its z
+            link_pos = tuple(p - d for p, d in zip(pos, qrotate(orn, self.tcp_local), strict=True))
+            sol = pb.calculateInverseKinematics(
+                body, GRASP_LINK, link_pos, orn, lowerLimits=lower, upperLimits=upper,
+                jointRanges=[u - lo for u, lo in zip(upper, lower, strict=True)], restPoses=rest,
+                maxNumIterations=200, residualThreshold=1e-7, physicsClientId=c,
+            )
+            for j, q in zip(ARM_JOINTS, sol[:7], strict=True):
+                pb.resetJointState(body, j, q, physicsClientId=c)
+        for j in FINGER_JOINTS:
+            pb.resetJointState(body, j, fingers, physicsClientId=c)
+        # pybullet's IK stops around a millimetre; a few damped Newton steps finish the job
+        for _ in range(100):
+            self.read()
+            eo = rotation_error(orn, self.orn)
+            e = np.array([pos[0] - self.pos[0], pos[1] - self.pos[1], pos[2] - self.pos[2], *eo])
+            if np.abs(e).max() < 1e-7:
+                break
+            jt, jr = pb.calculateJacobian(body, GRASP_LINK, self.tcp_local, self.q9, self.zeros9, self.zeros9, physicsClientId=c)
+            J = np.array(jt + jr)[:, :7]
+            dq = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(6), e)
+            for j, q in zip(ARM_JOINTS, self.q + dq, strict=True):
+                pb.resetJointState(body, j, float(q), physicsClientId=c)
+        pb.setJointMotorControlArray(body, ARM_JOINTS, pb.VELOCITY_CONTROL, forces=[0.0] * 7, physicsClientId=c)
+        self.finger_target = fingers
+        self._drive_fingers()
+        self.read()
+        err = math.dist(self.pos, pos)
+        if err > 1e-3 or qangle(self.orn, orn) > 0.01:
+            raise ValueError(f"arm {self.name}: home pose out of reach ({err * 1000:.1f} mm off)")
+        self.q_home = self.q.copy()
+        self.sp_pos, self.sp_orn = self.pos, self.orn
+        self._ramp = None
+        self.motion = Motion()
+
+    def _drive_fingers(self) -> None:
+        pb.setJointMotorControlArray(
+            self.body, FINGER_JOINTS, pb.POSITION_CONTROL, targetPositions=[self.finger_target] * 2,
+            forces=[FINGER_FORCE] * 2, physicsClientId=self.c,
+        )
+
+    # ----------------------------------------------------------------- commands
+    def set_gains(self, stiffness: tuple[float, ...], damping: tuple[float, ...] | None) -> None:
+        """Per-axis stiffness (N/m x3, Nm/rad x3) and damping (None: critical)."""
+        self.Kl = tuple(float(k) for k in stiffness)
+        self.Dl = tuple(float(d) for d in (damping if damping is not None else critical_damping(tuple(stiffness))))
+
+    @property
+    def wrench_ff(self) -> tuple[float, ...]:
+        """Feed-forward wrench added to the impedance force (world frame, N and Nm)."""
+        return self.ffl
+
+    @wrench_ff.setter
+    def wrench_ff(self, w: tuple[float, ...]) -> None:
+        self.ffl = tuple(float(x) for x in w)
+
+    def to_physical(self, pos: Vec) -> Vec:
+        """A position in the controller's frame, in the world."""
+        o = self.frame_offset
+        return (pos[0] + o[0], pos[1] + o[1], pos[2] + o[2])
+
+    def to_reported(self, pos: Vec) -> Vec:
+        """A world position, in the controller's frame."""
+        o = self.frame_offset
+        return (pos[0] - o[0], pos[1] - o[1], pos[2] - o[2])
+
+    def move_to(self, pos: Vec, orn: Quat, t: float, command_id: int, speed: float | None = None,
+                duration: float | None = None) -> None:
+        """Ramp the set-point to a pose (controller frame) at most at ``speed`` (m/s)."""
+        goal = self.to_physical(pos)
+        v = min(speed or self.max_speed, self.max_speed)
+        dist = math.dist(goal, self.sp_pos)
+        ang = qangle(orn, self.sp_orn)
+        # smoothstep peaks at 1.5x its mean speed
+        t_min = 1.5 * max(dist / v, ang / self.max_ang, 0.02)
+        T = max(t_min, duration or 0.0)
+        self._ramp = (self.sp_pos, self.sp_orn, goal, orn, t, T)
+        self._vel_cmd, self._vel_cur = (0.0,) * 6, [0.0] * 6
+        self.guard = None
+        self.motion = Motion("pose", command_id, "moving", t)
+
+    def move_velocity(self, vel: tuple[float, ...], t: float, command_id: int, timeout: float,
+                      guard: Guard | None) -> None:
+        """Move the set-point at a Cartesian twist until ``guard`` trips or ``timeout`` passes."""
+        self._ramp = None
+        self._vel_cmd = tuple(vel)
+        self._vel_deadline = t + timeout
+        self.guard = guard
+        self.motion = Motion("velocity", command_id, "moving", t)
+
+    def stop(self, status: str = "stopped", command_id: int | None = None) -> None:
+        """Freeze the set-point where it is now (contact forces it holds stay)."""
+        self._ramp = None
+        self._vel_cmd, self._vel_cur = (0.0,) * 6, [0.0] * 6
+        self.guard = None
+        if self.motion.status == "moving" or command_id is not None:
+            self.motion.status = status
+        if command_id is not None:
+            self.motion.command_id = command_id
+        self.motion.kind = "hold"
+
+    def set_fingers(self, width: float) -> None:
+        """Drive both fingers to a total opening of ``width`` (m)."""
+        self.finger_target = max(0.0, min(FINGER_OPEN, width / 2))
+        self._drive_fingers()
+
+    # ----------------------------------------------------------------- 1 kHz loop
+    def read(self) -> None:
+        """Refresh joint and TCP state from pybullet."""
+        c, body = self.c, self.body
+        js = pb.getJointStates(body, ALL_JOINTS, physicsClientId=c)
+        self.q9 = [s[0] for s in js]
+        self.dq9 = [s[1] for s in js]
+        self.fingers = (self.q9[7], self.q9[8])
+        ls = pb.getLinkState(body, GRASP_LINK, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c)
+        lpos, orn, v, w = ls[4], ls[5], ls[6], ls[7]
+        r = qrotate(orn, self.tcp_local)
+        self.link_pos = lpos
+        self.pos = (lpos[0] + r[0], lpos[1] + r[1], lpos[2] + r[2])
+        self.orn = orn
+        # v_tcp = v_link + w x r
+        self.vel = (v[0] + w[1] * r[2] - w[2] * r[1], v[1] + w[2] * r[0] - w[0] * r[2],
+                    v[2] + w[0] * r[1] - w[1] * r[0], w[0], w[1], w[2])
+
+    @property
+    def q(self) -> np.ndarray:
+        """Arm joint positions (rad)."""
+        return np.array(self.q9[:7])
+
+    @property
+    def dq(self) -> np.ndarray:
+        """Arm joint velocities (rad/s)."""
+        return np.array(self.dq9[:7])
+
+    def _advance_setpoint(self, t: float, guard_force: float | None) -> None:
+        if self._ramp is not None:
+            p0, q0, pg, qg, t0, T = self._ramp
+            tau = min(1.0, (t - t0) / T)
+            s = tau * tau * (3.0 - 2.0 * tau)
+            self.sp_pos = (p0[0] + s * (pg[0] - p0[0]), p0[1] + s * (pg[1] - p0[1]), p0[2] + s * (pg[2] - p0[2]))
+            self.sp_orn = slerp(q0, qg, s)
+            if tau >= 1.0:
+                self._ramp = None
+                self.motion.status = "done"
+                self.motion.kind = "hold"
+            return
+        if self.motion.kind != "velocity":
+            return
+        g = self.guard
+        if g is not None and guard_force is not None:
+            g.window.append(guard_force)
+            if len(g.window) == g.window.maxlen:
+                f = sum(g.window) / len(g.window)
+                if g.fmax is not None and f >= g.fmax:
+                    self.stop("guard_fmax")
+                    return
+                if g.fmin is not None and f <= g.fmin:
+                    self.stop("guard_fmin")
+                    return
+        if t >= self._vel_deadline:
+            self.stop("timeout")
+            return
+        cur, cmd, dt = self._vel_cur, self._vel_cmd, self.dt
+        for i in range(6):
+            lim = (MAX_ACCEL if i < 3 else MAX_ANG_ACCEL) * dt
+            cur[i] += max(-lim, min(lim, cmd[i] - cur[i]))
+        p = self.sp_pos
+        self.sp_pos = (p[0] + cur[0] * dt, p[1] + cur[1] * dt, p[2] + cur[2] * dt)
+        self.sp_orn = integrate(self.sp_orn, (cur[3], cur[4], cur[5]), dt)
+
+    def control(self, t: float, guard_force: float | None = None) -> None:
+        """Read the state, advance the set-point and apply the impedance torques for one step.
+
+        Written with plain floats where numpy's per-call overhead would dominate (6- and
+        7-vectors): this is most of the sim's time budget besides ``stepSimulation``.
+        """
+        self.read()
+        self._advance_setpoint(t, guard_force)
+        c, body = self.c, self.body
+        sp, x, o, v = self.sp_pos, self.pos, self.orn, self.vel
+        eo = rotation_error(self.sp_orn, o)
+        K, D, ff = self.Kl, self.Dl, self.ffl
+        F = [
+            K[0] * (sp[0] - x[0]) - D[0] * v[0] + ff[0],
+            K[1] * (sp[1] - x[1]) - D[1] * v[1] + ff[1],
+            K[2] * (sp[2] - x[2]) - D[2] * v[2] + ff[2],
+            K[3] * eo[0] - D[3] * v[3] + ff[3],
+            K[4] * eo[1] - D[4] * v[4] + ff[4],
+            K[5] * eo[2] - D[5] * v[5] + ff[5],
+        ]
+        if self.payload_mass > 0.0:
+            # hold the payload's weight, as the real arm does with its load configured
+            com = qrotate(o, self.payload_com)
+            lp = self.link_pos
+            rx, ry = lp[0] + com[0] - x[0], lp[1] + com[1] - x[1]
+            fz = self.payload_mass * self.gravity
+            F[2] += fz
+            F[3] += ry * fz
+            F[4] -= rx * fz
+        q9, dq9 = self.q9, self.dq9
+        jt, jr = pb.calculateJacobian(body, GRASP_LINK, self.tcp_local, q9, self.zeros9, self.zeros9, physicsClientId=c)
+        J = np.array(jt + jr)[:, :7]
+        if self._steps % NULLSPACE_EVERY == 0:
+            # refreshed at 100 Hz: the projector and the posture torque change slowly
+            self._null = np.eye(7) - J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), J)
+            q, dq = np.array(q9[:7]), np.array(dq9[:7])
+            tau0 = NULLSPACE_STIFFNESS * (self.q_home - q) - NULLSPACE_DAMPING * dq
+            self._null_tau = (self._null @ tau0).tolist()
+        self._steps += 1
+        bias = pb.calculateInverseDynamics(body, q9, dq9, self.zeros9, physicsClientId=c)
+        jtf = (J.T @ F).tolist()
+        nt, lim = self._null_tau, TORQUE_LIMITS_L
+        tau = [0.0] * 7
+        for i in range(7):
+            u = jtf[i] + bias[i] + nt[i] - JOINT_DAMPING * dq9[i]
+            tau[i] = lim[i] if u > lim[i] else (-lim[i] if u < -lim[i] else u)
+        self.tau = tau
+        pb.setJointMotorControlArray(body, ARM_JOINTS, pb.TORQUE_CONTROL, forces=tau, physicsClientId=c)
+
+    # ----------------------------------------------------------------- reporting
+    def reported_pose(self) -> tuple[Vec, Quat]:
+        """TCP pose in the controller's frame."""
+        return self.to_reported(self.pos), self.orn
+
+    def reported_setpoint(self) -> tuple[Vec, Quat]:
+        """Set-point in the controller's frame."""
+        return self.to_reported(self.sp_pos), self.sp_orn
+
+    def gripper_width(self) -> float:
+        """Current total finger opening (m)."""
+        return self.fingers[0] + self.fingers[1]
+
+
+def relative_pose(pos_a: Vec, orn_a: Quat, pos_b: Vec, orn_b: Quat) -> tuple[Vec, Quat]:
+    """Pose of frame b expressed in frame a."""
+    inv = qconj(orn_a)
+    d = (pos_b[0] - pos_a[0], pos_b[1] - pos_a[1], pos_b[2] - pos_a[2])
+    return qrotate(inv, d), qmul(inv, orn_b)

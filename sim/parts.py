@@ -1,0 +1,190 @@
+"""Generated URDF models of the peg and of the part with the hole.
+
+The hole part is built from primitive pieces so that pybullet's contact stays exact:
+a floor box, wall boxes (square hole) or a ring of sector prisms (round hole), and a
+chamfer layer of convex prisms at the rim. Its frame has its origin at the centre of the
+back (bottom) face and z out of the hole's opening; the opening is at ``z = thickness``.
+The peg's frame has its origin at the nominal tip and z along the peg towards its top.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from sim.config import HoleConfig, HolePartConfig, PegConfig
+
+ROUND_SEGMENTS = 32
+DEFAULT_OVERSIZE = 0.001  # m over the nominal peg size: bigger than any allowed clearance
+DEFAULT_BEND = 0.002  # m of lateral tip displacement of a bent peg
+# pybullet's URDF importer gives convex-hull meshes a 1 mm collision margin (the hull is
+# inflated by it); the mesh pieces are drawn that much smaller so their surfaces end up exact.
+MESH_MARGIN = 0.001
+_SLOPE_SHIFT = MESH_MARGIN * math.sqrt(2.0)  # horizontal shift of a 45 degree face by the margin
+
+
+@dataclass(frozen=True)
+class PegGeometry:
+    """What the rest of the sim needs to know about the peg that was built."""
+
+    urdf: Path
+    size: float
+    length: float
+    tip: tuple[float, float, float]  # physical tip in the peg frame (differs when bent)
+
+
+@dataclass(frozen=True)
+class HoleGeometry:
+    """What the rest of the sim needs to know about the hole part that was built."""
+
+    urdf: Path
+    half_opening: float  # half the hole size (square side or diameter) + clearance / 2
+    chamfer: float
+    depth: float
+    thickness: float
+    com: tuple[float, float, float]  # centre of mass in the part frame
+
+
+def _box_inertia(m: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    return (m * (y * y + z * z) / 12, m * (x * x + z * z) / 12, m * (x * x + y * y) / 12)
+
+
+def _inertial(mass: float, com: tuple[float, float, float], inertia: tuple[float, float, float]) -> str:
+    ix, iy, iz = inertia
+    return (
+        f'<inertial><origin xyz="{com[0]:.6f} {com[1]:.6f} {com[2]:.6f}"/><mass value="{mass:.6f}"/>'
+        f'<inertia ixx="{ix:.8f}" iyy="{iy:.8f}" izz="{iz:.8f}" ixy="0" ixz="0" iyz="0"/></inertial>'
+    )
+
+
+def _box(center: tuple[float, float, float], size: tuple[float, float, float], rpy: tuple[float, float, float] = (0, 0, 0), color: str = "") -> str:
+    geo = f'<geometry><box size="{size[0]:.6f} {size[1]:.6f} {size[2]:.6f}"/></geometry>'
+    org = f'<origin xyz="{center[0]:.6f} {center[1]:.6f} {center[2]:.6f}" rpy="{rpy[0]:.6f} {rpy[1]:.6f} {rpy[2]:.6f}"/>'
+    return f"<collision>{org}{geo}</collision><visual>{org}{geo}{color}</visual>"
+
+
+def _mesh(path: Path, vertices: list[tuple[float, float, float]], color: str) -> str:
+    """A convex prism given by its 8 vertices, written as an OBJ (pybullet uses its hull)."""
+    faces = [(1, 2, 3, 4), (5, 8, 7, 6), (1, 5, 6, 2), (2, 6, 7, 3), (3, 7, 8, 4), (4, 8, 5, 1)]
+    lines = [f"v {x:.7f} {y:.7f} {z:.7f}" for x, y, z in vertices]
+    lines += ["f " + " ".join(str(i) for i in f) for f in faces]
+    path.write_text("\n".join(lines) + "\n", encoding="ascii")
+    geo = f'<geometry><mesh filename="{path}"/></geometry>'
+    return f"<collision>{geo}</collision><visual>{geo}{color}</visual>"
+
+
+def _square_chamfer_piece(side: str, a: float, ch: float, wx: float, wy: float, z0: float, z1: float) -> list[tuple[float, float, float]]:
+    """The rim piece on one side of a square hole: its inner face slopes from a (z0) to a+ch (z1)."""
+    # Built for the +x side, then rotated to the requested side.
+    pts = [
+        (a, -wy, z0), (wx, -wy, z0), (wx, wy, z0), (a, wy, z0),
+        (a + ch, -wy, z1), (wx, -wy, z1), (wx, wy, z1), (a + ch, wy, z1),
+    ]
+    rot = {"+x": (1, 0, 0, 1), "-x": (-1, 0, 0, -1), "+y": (0, -1, 1, 0), "-y": (0, 1, -1, 0)}[side]
+    c, s1, s2, d = rot
+    return [(c * x + s1 * y, s2 * x + d * y, z) for x, y, z in pts]
+
+
+def _sector_piece(k: int, n: int, r0_bottom: float, r0_top: float, r1: float, z0: float, z1: float) -> list[tuple[float, float, float]]:
+    """One sector of a ring of ``n`` around a round hole, inner radius sloping r0_bottom..r0_top."""
+    half = math.pi / n
+    t = math.tan(half)
+    th = 2 * half * k
+    ct, st = math.cos(th), math.sin(th)
+
+    def p(r: float, side: float, z: float) -> tuple[float, float, float]:
+        # polygon annulus: point at apothem r, tangential offset side * r * tan(half)
+        x, y = r, side * r * t
+        return (ct * x - st * y, st * x + ct * y, z)
+
+    return [
+        p(r0_bottom, -1, z0), p(r1, -1, z0), p(r1, 1, z0), p(r0_bottom, 1, z0),
+        p(r0_top, -1, z1), p(r1, -1, z1), p(r1, 1, z1), p(r0_top, 1, z1),
+    ]
+
+
+def build_hole_part(
+    out_dir: Path, part: HolePartConfig, hole: HoleConfig, peg_shape: str, peg_size: float, clearance: float, fixture: bool
+) -> HoleGeometry:
+    """Write the hole part's URDF (with a fixed mount and a sensor joint when ``fixture``)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    hw, hl = part.size[0] / 2, part.size[1] / 2
+    th, depth, ch = part.thickness, hole.depth, hole.chamfer
+    a = (peg_size + clearance) / 2
+    grey = '<material name="plate"><color rgba="0.55 0.57 0.6 1"/></material>'
+    pieces = [_box((0, 0, (th - depth) / 2), (2 * hw, 2 * hl, th - depth), color=grey)]
+    z_wall0, z_wall1 = th - depth, th - ch
+    if peg_shape == "square":
+        if z_wall1 > z_wall0:
+            zc, hz = (z_wall0 + z_wall1) / 2, z_wall1 - z_wall0
+            pieces.append(_box(((a + hw) / 2, 0, zc), (hw - a, 2 * hl, hz), color=grey))
+            pieces.append(_box((-(a + hw) / 2, 0, zc), (hw - a, 2 * hl, hz), color=grey))
+            pieces.append(_box((0, (a + hl) / 2, zc), (2 * a, hl - a, hz), color=grey))
+            pieces.append(_box((0, -(a + hl) / 2, zc), (2 * a, hl - a, hz), color=grey))
+        if ch > 0:
+            for i, (side, wx, wy) in enumerate((("+x", hw, hl), ("-x", hw, hl), ("+y", hl, hw), ("-y", hl, hw))):
+                verts = _square_chamfer_piece(side, a + _SLOPE_SHIFT, ch - MESH_MARGIN, wx - MESH_MARGIN, wy - MESH_MARGIN, z_wall1, th - MESH_MARGIN)
+                pieces.append(_mesh(out_dir / f"chamfer{i}.obj", verts, grey))
+    else:
+        n = ROUND_SEGMENTS
+        # ring out to r1, then a square frame whose inner corners the ring covers
+        r1 = 1.5 * (a + ch) + 0.003
+        b = ((a + ch) + r1 / math.sqrt(2)) / 2
+        for k in range(n):
+            if z_wall1 > z_wall0:
+                m = MESH_MARGIN
+                pieces.append(_mesh(out_dir / f"ring{k}.obj", _sector_piece(k, n, a + m, a + m, r1, z_wall0 + m, z_wall1 - m), grey))
+            if ch > 0:
+                rim = _sector_piece(k, n, a + _SLOPE_SHIFT, a + ch + _SLOPE_SHIFT - MESH_MARGIN, r1, z_wall1, th - MESH_MARGIN)
+                pieces.append(_mesh(out_dir / f"rim{k}.obj", rim, grey))
+        zc, hz = (z_wall0 + th) / 2, depth
+        pieces.append(_box(((b + hw) / 2, 0, zc), (hw - b, 2 * hl, hz), color=grey))
+        pieces.append(_box((-(b + hw) / 2, 0, zc), (hw - b, 2 * hl, hz), color=grey))
+        pieces.append(_box((0, (b + hl) / 2, zc), (2 * b, hl - b, hz), color=grey))
+        pieces.append(_box((0, -(b + hl) / 2, zc), (2 * b, hl - b, hz), color=grey))
+    com = (0.0, 0.0, th / 2)
+    inertial = _inertial(part.mass, com, _box_inertia(part.mass, 2 * hw, 2 * hl, th))
+    body = f'<link name="hole_part">{inertial}{"".join(pieces)}</link>'
+    if fixture:
+        mount = '<link name="mount"><inertial><mass value="0"/><inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        joint = '<joint name="fixture_ft" type="fixed"><parent link="mount"/><child link="hole_part"/><origin xyz="0 0 0"/></joint>'
+        xml = f'<?xml version="1.0"?><robot name="hole_part">{mount}{body}{joint}</robot>'
+    else:
+        xml = f'<?xml version="1.0"?><robot name="hole_part">{body}</robot>'
+    urdf = out_dir / "hole_part.urdf"
+    urdf.write_text(xml, encoding="utf-8")
+    return HoleGeometry(urdf=urdf, half_opening=a, chamfer=ch, depth=depth, thickness=th, com=com)
+
+
+def build_peg(out_dir: Path, peg: PegConfig, bad_part: str, amount: float) -> PegGeometry:
+    """Write the peg's URDF; ``bad_part`` 'oversize' widens it, 'bent' kinks its lower half."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    size, length = peg.size, peg.length
+    if bad_part == "oversize":
+        size += amount or DEFAULT_OVERSIZE
+    orange = '<material name="peg"><color rgba="0.95 0.55 0.1 1"/></material>'
+
+    def shape(center: tuple[float, float, float], h: float, rpy: tuple[float, float, float] = (0, 0, 0)) -> str:
+        if peg.shape == "square":
+            return _box(center, (size, size, h), rpy, orange)
+        org = f'<origin xyz="{center[0]:.6f} {center[1]:.6f} {center[2]:.6f}" rpy="{rpy[0]:.6f} {rpy[1]:.6f} {rpy[2]:.6f}"/>'
+        geo = f'<geometry><cylinder radius="{size / 2:.6f}" length="{h:.6f}"/></geometry>'
+        return f"<collision>{org}{geo}</collision><visual>{org}{geo}{orange}</visual>"
+
+    tip = (0.0, 0.0, 0.0)
+    if bad_part == "bent":
+        offset = amount or DEFAULT_BEND
+        half = length / 2
+        beta = math.asin(min(1.0, offset / half))
+        # upper half straight, lower half rotated by beta about x at the middle
+        lower_c = (0.0, (half / 2) * math.sin(beta), half - (half / 2) * math.cos(beta))
+        pieces = shape((0, 0, 1.5 * half), half) + shape(lower_c, half, (beta, 0, 0))
+        tip = (0.0, half * math.sin(beta), half - half * math.cos(beta))
+    else:
+        pieces = shape((0, 0, length / 2), length)
+    inertial = _inertial(peg.mass, (0, 0, length / 2), _box_inertia(peg.mass, size, size, length))
+    xml = f'<?xml version="1.0"?><robot name="peg"><link name="peg">{inertial}{pieces}</link></robot>'
+    urdf = out_dir / "peg.urdf"
+    urdf.write_text(xml, encoding="utf-8")
+    return PegGeometry(urdf=urdf, size=size, length=length, tip=tip)

@@ -1,0 +1,367 @@
+"""The simulated cell: pybullet world, arms, parts, sensors, camera, errors and ground truth.
+
+Nothing here knows about the bus; :mod:`sim.node` puts a :class:`CellWorld` on Zenoh.
+A world is a pure function of its cell file, its seed and the commands it receives at given
+steps: :meth:`CellWorld.reset` rebuilds everything from scratch (``resetSimulation``), so the
+same seed and the same commands give the same trajectory, bit for bit, in DIRECT mode.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pybullet as pb
+
+from sim.arm import FINGER_OPEN, GRASP_LINK, HAND_JOINT, PandaArm
+from sim.camera import Camera, Snapshot
+from sim.config import CellConfig, ErrorConfig
+from sim.ftsensor import FTSensor
+from sim.injection import CycleErrors, resolve
+from sim.parts import HoleGeometry, PegGeometry, build_hole_part, build_peg
+from sim.rotations import Quat, Vec, qconj, qmul, qrotate, quat_from_axes
+
+SETTLE_STEPS = 300  # physics steps at reset before taring and t = 0
+FULL_DEPTH_TOL = 0.001  # m short of the hole's depth still counts as full insertion
+PRIMITIVE_SPEED = 0.002  # m/s along the hole axis that separates insertion from extraction
+GRIPPER_WINDOW = 0.3  # s after a gripper command during which the primitive is pick_up/place
+GRASP_REACH = 0.015  # m: closing the gripper grasps a part whose grasp point is this close
+CONTACT_STATES = ("no_contact", "surface_contact", "chamfer_crossing", "insertion", "full_insertion")
+PRIMITIVES = ("pick_up", "place", "free_air", "insertion", "extraction")
+FLIP_X: Quat = (1.0, 0.0, 0.0, 0.0)  # rotation by pi about x: the peg points out of the hand
+
+
+def compose(pa: Vec, qa: Quat, pb_: Vec, qb: Quat) -> tuple[Vec, Quat]:
+    """Frame b given in a, expressed in the world (a given in the world)."""
+    r = qrotate(qa, pb_)
+    return (pa[0] + r[0], pa[1] + r[1], pa[2] + r[2]), qmul(qa, qb)
+
+
+def invert(p: Vec, q: Quat) -> tuple[Vec, Quat]:
+    """Inverse of a rigid transform."""
+    qi = qconj(q)
+    r = qrotate(qi, p)
+    return (-r[0], -r[1], -r[2]), qi
+
+
+def _axis_quat(axis: str, angle: float) -> Quat:
+    s, c = math.sin(angle / 2), math.cos(angle / 2)
+    return {"x": (s, 0.0, 0.0, c), "y": (0.0, s, 0.0, c), "z": (0.0, 0.0, s, c)}[axis]
+
+
+@dataclass
+class Held:
+    """A part rigidly held by an arm (a fixed constraint stands in for the fingers' grip)."""
+
+    body: int
+    constraint: int | None
+    grasp_local: Vec  # grasp point in the part's COM frame
+    mass: float
+    width: float  # finger opening when holding it
+
+
+class CellWorld:
+    """One simulated cell, stepped by the caller at the physics rate."""
+
+    def __init__(self, cell: CellConfig, gui: bool = False) -> None:
+        self.cell = cell
+        self.gui = gui
+        self.dt = cell.sim.timestep
+        self.c = pb.connect(pb.GUI if gui else pb.DIRECT)
+        if self.c < 0:
+            raise RuntimeError("cannot connect to pybullet" + (" (no display for --gui?)" if gui else ""))
+        self._tmp = Path(tempfile.mkdtemp(prefix="petricell-sim-"))
+        self.errors_spec: ErrorConfig = cell.sim.errors
+        self.steps = 0
+        self.ft_out: list[tuple[str, float, np.ndarray]] = []
+        self.reset(cell.sim.seed)
+
+    # ------------------------------------------------------------------ lifecycle
+    def close(self) -> None:
+        """Disconnect pybullet and remove the generated models."""
+        if self.c >= 0:
+            with contextlib.suppress(pb.error):
+                pb.disconnect(self.c)
+            self.c = -1
+        shutil.rmtree(self._tmp, ignore_errors=True)
+
+    @property
+    def time(self) -> float:
+        """Simulated seconds since the last reset."""
+        return self.steps * self.dt
+
+    def reset(self, seed: int | None = None, errors: ErrorConfig | None = None) -> CycleErrors:
+        """Rebuild the cell for a new cycle (same process); returns the cycle's errors."""
+        cell, c = self.cell, self.c
+        if errors is not None:
+            self.errors_spec = errors
+        self.seed = cell.sim.seed if seed is None else int(seed)
+        self.errors, self.rng = resolve(cell, self.errors_spec, self.seed)
+        e = self.errors
+        pb.resetSimulation(physicsClientId=c)
+        if self.gui:
+            pb.configureDebugVisualizer(pb.COV_ENABLE_RENDERING, 0, physicsClientId=c)
+        pb.setPhysicsEngineParameter(
+            fixedTimeStep=self.dt, numSolverIterations=cell.sim.solver_iterations,
+            deterministicOverlappingPairs=1, numSubSteps=0, physicsClientId=c,
+        )
+        pb.setGravity(0, 0, -cell.sim.gravity, physicsClientId=c)
+        self.steps = 0
+        self.ft_out = []
+        self._gripper_events: dict[str, tuple[float, str]] = {}
+        self._last_primitive = "free_air"
+        cycle_dir = self._tmp / f"cycle{self.seed}"
+        shutil.rmtree(cycle_dir, ignore_errors=True)
+        peg_cfg = cell.sim.peg
+        self.peg_geo: PegGeometry = build_peg(cycle_dir, peg_cfg, e.bad_part, e.bad_part_amount)
+        part_cfg = cell.sim.hole_part
+        fixture = part_cfg.mount == "fixture"
+        self.hole_geo: HoleGeometry = build_hole_part(
+            cycle_dir, part_cfg, cell.sim.hole, peg_cfg.shape, peg_cfg.size, e.clearance, fixture
+        )
+        # arms
+        self.arms: dict[str, PandaArm] = {}
+        for a in cell.arms:
+            tcp = peg_cfg.length - peg_cfg.grasp_from_top if a.holds == "peg" else 0.0
+            arm = PandaArm(c, a.name, a.base_position, a.base_yaw, tcp, self.dt, cell.sim.max_speed, cell.sim.max_angular_speed)
+            arm.gravity = cell.sim.gravity
+            self.arms[a.name] = arm
+        self.peg_arm = next(self.arms[a.name] for a in cell.arms if a.holds == "peg")
+        holder = next((a for a in cell.arms if a.holds == "hole_part"), None)
+        self.hole_arm = self.arms[holder.name] if holder else None
+        # home poses (physical); the hole arm first, since the hole frame may follow it
+        homes = {a.name: (a.home.position, quat_from_axes(a.home.z_axis, a.home.x_axis)) for a in cell.arms}
+        if self.hole_arm is not None:
+            p, q = homes[self.hole_arm.name]
+            self.hole_arm.home(p, q, FINGER_OPEN)
+            hole_pos, hole_orn = compose(p, q, (0.0, 0.0, part_cfg.standoff + part_cfg.thickness), (0, 0, 0, 1))
+        else:
+            bp = part_cfg.position
+            hole_pos, hole_orn = (bp[0], bp[1], bp[2] + part_cfg.thickness), (0.0, 0.0, 0.0, 1.0)
+        self.nominal_hole = (hole_pos, hole_orn)
+        u = qrotate(hole_orn, (1.0, 0.0, 0.0))
+        v = qrotate(hole_orn, (0.0, 1.0, 0.0))
+        du, dv = e.target_offset
+        self.peg_arm.frame_offset = tuple(du * u[i] + dv * v[i] for i in range(3))  # type: ignore[assignment]
+        p, q = homes[self.peg_arm.name]
+        self.peg_arm.home(self.peg_arm.to_physical(p), q, peg_cfg.size / 2)
+        # the hole part
+        com = self.hole_geo.com
+        if fixture:
+            bp = part_cfg.position
+            self.part_body = pb.loadURDF(str(self.hole_geo.urdf), bp, useFixedBase=True, physicsClientId=c)
+            self.part_link = 0
+            self.part_held: Held | None = None
+        else:
+            self.part_body = pb.loadURDF(str(self.hole_geo.urdf), hole_pos, physicsClientId=c)
+            self.part_link = -1
+            grasp_local = (-com[0], -com[1], -part_cfg.standoff - com[2])
+            self.part_held = self._attach(self.hole_arm, self.part_body, (0.0, 0.0, 0.0), (0, 0, 0, 1), grasp_local, part_cfg.mass, FINGER_OPEN * 2)
+        pb.changeDynamics(self.part_body, self.part_link, lateralFriction=e.friction, physicsClientId=c)
+        # the peg, with the grasp error between the hand and the peg
+        self.peg_body = pb.loadURDF(str(self.peg_geo.urdf), (0, 0, 1), physicsClientId=c)
+        pb.changeDynamics(self.peg_body, -1, lateralFriction=1.0, physicsClientId=c)  # bullet multiplies frictions
+        gx, gy = e.grasp_offset
+        rel_q = qmul(_axis_quat(e.grasp_angle_axis, e.grasp_angle), FLIP_X)
+        peg_grasp_local = (0.0, 0.0, peg_cfg.length / 2 - peg_cfg.grasp_from_top)  # COM at mid-length
+        self.peg_held: Held | None = self._attach(self.peg_arm, self.peg_body, (gx, gy, 0.0), rel_q, peg_grasp_local, peg_cfg.mass, peg_cfg.size)
+        # sensors
+        self.sensors: dict[str, FTSensor] = {}
+        for s in cell.sensors:
+            if s.arm is None:
+                body, joint = self.part_body, 0
+            else:
+                body, joint = self.arms[s.arm].body, HAND_JOINT
+            self.sensors[s.name] = FTSensor(c, s.name, body, joint, cell.sim.sensor_batch, cell.sim.noise.force_std, cell.sim.noise.torque_std, self.rng)
+        self.camera = Camera(c, cell.camera, self.gui)
+        self.part_names = {self.peg_body: "peg", self.part_body: "plate"}
+        for arm in self.arms.values():
+            self.part_names[arm.body] = arm.name
+        # settle, zero the sensors (tool weight removed), then add the cycle's sensor bias
+        for _ in range(SETTLE_STEPS):
+            self.step()
+        for s in self.sensors.values():
+            s.tare()
+            s.bias = np.array(e.sensor_bias[s.name])
+            s.n = 0
+        for arm in self.arms.values():
+            arm.stop("idle")
+            arm.motion.status = "idle"
+        self.steps = 0
+        self.ft_out = []
+        if self.gui:
+            pb.configureDebugVisualizer(pb.COV_ENABLE_RENDERING, 1, physicsClientId=c)
+        return self.errors
+
+    def _attach(self, arm: PandaArm, body: int, rel_p: Vec, rel_q: Quat, grasp_local: Vec, mass: float, width: float) -> Held:
+        """Place ``body`` so its grasp point sits at ``rel_p, rel_q`` in the grasp link, and fix it."""
+        c = self.c
+        ls = pb.getLinkState(arm.body, GRASP_LINK, computeForwardKinematics=1, physicsClientId=c)
+        gp, gq = compose(ls[4], ls[5], rel_p, rel_q)  # the part's grasp frame in the world
+        ip, iq = invert(grasp_local, (0, 0, 0, 1))
+        pos, orn = compose(gp, gq, ip, iq)
+        pb.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=c)
+        for link in (6, 7, 8, 9, 10, 11):
+            pb.setCollisionFilterPair(arm.body, body, link, -1, 0, physicsClientId=c)
+        cid = pb.createConstraint(
+            arm.body, GRASP_LINK, body, -1, pb.JOINT_FIXED, (0, 0, 0), rel_p, grasp_local,
+            parentFrameOrientation=rel_q, childFrameOrientation=(0, 0, 0, 1), physicsClientId=c,
+        )
+        pb.changeConstraint(cid, maxForce=1e5, physicsClientId=c)
+        arm.payload_mass = mass
+        # the payload's centre of mass in the grasp link frame
+        com_p, _ = compose(rel_p, rel_q, invert(grasp_local, (0, 0, 0, 1))[0], (0, 0, 0, 1))
+        arm.payload_com = com_p
+        arm.set_fingers(width)
+        return Held(body, cid, grasp_local, mass, width)
+
+    # ------------------------------------------------------------------ stepping
+    def step(self) -> None:
+        """Advance one physics step: control every arm, step, sample every sensor."""
+        t = self.steps * self.dt
+        for arm in self.arms.values():
+            g = arm.guard
+            arm.control(t, self.sensors[g.sensor].last_force_norm() if g is not None else None)
+        pb.stepSimulation(physicsClientId=self.c)
+        self.steps += 1
+        t_now = self.steps * self.dt
+        for s in self.sensors.values():
+            s.sample()
+            if s.n >= s.batch:
+                self.ft_out.append((s.name, t_now - (s.n - 1) * self.dt, s.take()))
+
+    def run(self, seconds: float) -> None:
+        """Step for ``seconds`` of simulated time."""
+        for _ in range(round(seconds / self.dt)):
+            self.step()
+
+    # ------------------------------------------------------------------ gripper
+    def gripper(self, arm_name: str, close: bool) -> str:
+        """Open (releasing what the arm holds) or close (grasping a part within reach)."""
+        arm = self.arms[arm_name]
+        self._gripper_events[arm_name] = (self.time, "pick_up" if close else "place")
+        held_attr = "peg_held" if arm is self.peg_arm else "part_held"
+        held: Held | None = getattr(self, held_attr)
+        if not close:
+            if held is not None and held.constraint is not None:
+                pb.removeConstraint(held.constraint, physicsClientId=self.c)
+                held.constraint = None
+                arm.payload_mass = 0.0
+            arm.set_fingers(2 * FINGER_OPEN)
+            return "opened"
+        if held is not None and held.constraint is not None:
+            return "already holding"
+        body = self.peg_body if arm is self.peg_arm else self.part_body
+        if held is not None and body is not None:
+            ls = pb.getLinkState(arm.body, GRASP_LINK, computeForwardKinematics=1, physicsClientId=self.c)
+            bp, bq = pb.getBasePositionAndOrientation(body, physicsClientId=self.c)
+            gp, gq = compose(bp, bq, held.grasp_local, (0, 0, 0, 1))
+            if math.dist(gp, ls[4]) <= GRASP_REACH:
+                # grasp it where it is: the relative pose becomes the new grasp error
+                ip, iq = invert(ls[4], ls[5])
+                rel_p, rel_q = compose(ip, iq, gp, gq)
+                cid = pb.createConstraint(
+                    arm.body, GRASP_LINK, body, -1, pb.JOINT_FIXED, (0, 0, 0), rel_p, held.grasp_local,
+                    parentFrameOrientation=rel_q, childFrameOrientation=(0, 0, 0, 1), physicsClientId=self.c,
+                )
+                pb.changeConstraint(cid, maxForce=1e5, physicsClientId=self.c)
+                held.constraint = cid
+                arm.payload_mass = held.mass
+                arm.set_fingers(held.width)
+                return "grasped"
+        arm.set_fingers(0.0)
+        return "closed empty"
+
+    def holding(self, arm_name: str) -> bool:
+        """Whether the arm holds its part."""
+        arm = self.arms[arm_name]
+        held = self.peg_held if arm is self.peg_arm else self.part_held
+        return held is not None and held.constraint is not None
+
+    # ------------------------------------------------------------------ observation
+    def hole_frame(self) -> tuple[Vec, Quat]:
+        """Where the hole's opening is now (origin at its centre, z out of the hole)."""
+        if self.part_link == 0:
+            return self.nominal_hole
+        p, q = pb.getBasePositionAndOrientation(self.part_body, physicsClientId=self.c)
+        com = self.hole_geo.com
+        return compose(p, q, (-com[0], -com[1], self.hole_geo.thickness - com[2]), (0, 0, 0, 1))
+
+    def peg_tip(self) -> tuple[Vec, Quat]:
+        """Physical tip of the peg and the peg's orientation (z from tip to top)."""
+        p, q = pb.getBasePositionAndOrientation(self.peg_body, physicsClientId=self.c)
+        t = self.peg_geo.tip
+        return compose(p, q, (t[0], t[1], t[2] - self.peg_geo.length / 2), (0, 0, 0, 1))
+
+    def snapshot(self) -> Snapshot:
+        """Camera image with instance masks (does not advance time)."""
+        return self.camera.snapshot(self.part_names)
+
+    def truth(self) -> dict:
+        """Ground truth for evaluation: errors, depth, contact state, task primitive."""
+        c = self.c
+        hp, hq = self.hole_frame()
+        tp, tq = self.peg_tip()
+        hi = qconj(hq)
+        d = qrotate(hi, (tp[0] - hp[0], tp[1] - hp[1], tp[2] - hp[2]))
+        depth = -d[2]
+        peg_axis = qrotate(hi, qrotate(tq, (0.0, 0.0, 1.0)))
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, peg_axis[2]))))
+        contacts = pb.getContactPoints(self.peg_body, self.part_body, physicsClientId=c)
+        normal = sum(cp[9] for cp in contacts)
+        g = self.hole_geo
+        lateral = max(abs(d[0]), abs(d[1])) if self.cell.sim.peg.shape == "square" else math.hypot(d[0], d[1])
+        peg_half = self.peg_geo.size / 2
+        in_mouth = lateral < g.half_opening + g.chamfer - peg_half
+        if depth >= g.depth - FULL_DEPTH_TOL:
+            state = "full_insertion"
+        elif depth > g.chamfer and lateral < g.half_opening:
+            state = "insertion"
+        elif contacts and in_mouth and depth > -0.0005:
+            state = "chamfer_crossing"
+        elif contacts:
+            state = "surface_contact"
+        else:
+            state = "no_contact"
+        # task primitive (seed 003), from the gripper and the motion along the hole axis
+        v_lin, _ = pb.getBaseVelocity(self.peg_body, physicsClientId=c)
+        v_in = -qrotate(hi, v_lin)[2]
+        prim = "free_air"
+        recent = [ev for ev in self._gripper_events.values() if self.time - ev[0] <= GRIPPER_WINDOW]
+        if recent:
+            prim = max(recent)[1]
+        elif contacts or (depth > 0 and lateral < g.half_opening + g.chamfer):
+            if v_in > PRIMITIVE_SPEED:
+                prim = "insertion"
+            elif v_in < -PRIMITIVE_SPEED:
+                prim = "extraction"
+            else:
+                prim = self._last_primitive if self._last_primitive in ("insertion", "extraction") else "insertion"
+        self._last_primitive = prim
+        arm = self.peg_arm
+        ls = pb.getLinkState(arm.body, GRASP_LINK, computeForwardKinematics=1, physicsClientId=c)
+        bp, bq = pb.getBasePositionAndOrientation(self.peg_body, physicsClientId=c)
+        ip, iq = invert(ls[4], ls[5])
+        gp, gq = compose(ip, iq, *compose(bp, bq, (0.0, 0.0, self.peg_geo.length / 2 - self.cell.sim.peg.grasp_from_top), (0, 0, 0, 1)))
+        return {
+            "t": self.time,
+            "seed": self.seed,
+            "errors": self.errors.to_dict(),
+            "peg_tip_in_hole": list(d),
+            "lateral_offset": [d[0], d[1]],
+            "insertion_depth": depth,
+            "inserted": state == "full_insertion",
+            "peg_tilt_deg": tilt,
+            "contact_state": state,
+            "contact_normal_force": normal,
+            "primitive": prim,
+            "holding": {name: self.holding(name) for name in self.arms},
+            "grasp_in_hand": {"position": list(gp), "orientation": list(gq)},
+            "hole_pose": {"position": list(hp), "orientation": list(hq)},
+            "true_wrench": {n: s.clean_now().tolist() for n, s in self.sensors.items()},
+        }
