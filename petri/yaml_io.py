@@ -35,6 +35,11 @@ _INT = "tag:yaml.org,2002:int"
 _FLOAT = "tag:yaml.org,2002:float"
 _NULL = "tag:yaml.org,2002:null"
 
+#: the only tags accepted: plain YAML data (anything else, e.g. ``!!python/...``, is refused)
+SAFE_TAGS = frozenset(
+    f"tag:yaml.org,2002:{t}" for t in ("str", "int", "float", "bool", "null", "seq", "map", "timestamp")
+)
+
 ARC_KEYS = {"in": ArcKind.NORMAL, "out": ArcKind.NORMAL, "inhibit": ArcKind.INHIBITOR, "read": ArcKind.READ}
 
 
@@ -98,7 +103,7 @@ def read_yaml(
         return None, [NetError("empty file: expected a net (a mapping with 'net' and 'places')", file=source)]
     reader.loader = loader
     net = reader.net(node, top=True)
-    return net, reader.problems
+    return net, sorted(reader.problems, key=NetError.sort_key)
 
 
 class _Reader:
@@ -134,6 +139,9 @@ class _Reader:
         if not isinstance(node, yaml.MappingNode):
             self.problem(node, f"{what} must be a mapping, not {_kind(node)}")
             return None
+        if node.tag not in SAFE_TAGS:
+            self.problem(node, f"{what}: tag {node.tag} is not allowed (plain YAML data only)")
+            return None
         assert self.loader is not None
         self.loader.flatten_mapping(node)  # resolve '<<' merge keys
         out: dict[str, tuple[yaml.Node, yaml.Node]] = {}
@@ -162,6 +170,9 @@ class _Reader:
 
     def data(self, node: yaml.Node, what: str) -> Any:
         """Plain data (token fields, action parameters), with duplicate keys rejected."""
+        if node.tag not in SAFE_TAGS:
+            self.problem(node, f"{what}: tag {node.tag} is not allowed (plain YAML data only)")
+            return None
         if isinstance(node, yaml.MappingNode):
             entries = self.mapping(node, what, None) or {}
             return {k: self.data(v, f"{what}.{k}") for k, (_kn, v) in entries.items()}
