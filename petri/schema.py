@@ -3,7 +3,8 @@
 The key tables here are the single source of truth: the YAML loader accepts exactly these
 keys (and suggests the nearest one for a typo), and :func:`net_schema` publishes them as JSON
 Schema so that editors can autocomplete and check net files. Regenerate the shipped file
-with ``python -m petri.schema > docs/schema/net.json`` (a test checks that it is current).
+with ``python -c "import petri.schema as s; s.main()" > docs/schema/net.json``
+(a test checks that it is current).
 """
 
 from __future__ import annotations
@@ -50,8 +51,6 @@ ACTION_KEYS: dict[str, str] = {
 SUBNET_FILE_KEYS: dict[str, str] = {"file": "Path of a YAML net file, relative to this file."}
 USES_KEYS: dict[str, str] = {kind: f"Host {kind} the net relies on." for kind in KINDS}
 
-_IDENT = "^[A-Za-z_][A-Za-z0-9_.-]*$"
-
 
 def _props(keys: dict[str, str], types: dict[str, dict[str, Any]]) -> dict[str, Any]:
     return {key: {"description": doc, **types[key]} for key, doc in keys.items()}
@@ -95,7 +94,7 @@ def net_schema() -> dict[str, Any]:
         "set": {"type": "object", "additionalProperties": expr_value},
     }
     net_types = {
-        "net": {"type": "string", "pattern": _IDENT},
+        "net": {"type": "string"},
         "uses": {"$ref": "#/$defs/uses"},
         "places": {"type": "object", "additionalProperties": {"$ref": "#/$defs/place"}},
         "transitions": {
@@ -167,5 +166,10 @@ def schema_text() -> str:
     return json.dumps(net_schema(), indent=2) + "\n"
 
 
-if __name__ == "__main__":
+def main() -> None:
+    """Write the schema to standard output."""
     sys.stdout.write(schema_text())
+
+
+if __name__ == "__main__":
+    main()

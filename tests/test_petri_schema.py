@@ -15,7 +15,8 @@ ROOT = Path(__file__).resolve().parent.parent
 def test_shipped_schema_is_what_the_code_generates() -> None:
     shipped = ROOT / "docs" / "schema" / "net.json"
     assert shipped.read_text(encoding="utf-8") == schema_text(), (
-        "docs/schema/net.json is stale: run `python -m petri.schema > docs/schema/net.json`"
+        "docs/schema/net.json is stale: regenerate it with\n"
+        """python -c "import petri.schema as s; s.main()" > docs/schema/net.json"""
     )
 
 
