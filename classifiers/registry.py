@@ -39,10 +39,10 @@ def register(name: str, cls: type[GuardClassifier]) -> type[GuardClassifier]:
     """Register ``cls`` under ``name`` (sets ``cls.kind`` if unset); returns ``cls``."""
     if not (inspect.isclass(cls) and issubclass(cls, GuardClassifier)):
         raise ClassifierError(f"classifier {name!r}: {cls!r} is not a GuardClassifier subclass")
-    if cls.kind and cls.kind != name:
-        raise ClassifierError(f"classifier {name!r}: class {cls.__name__} declares kind {cls.kind!r}")
     if name in _BUILTIN or (name in _registered and _registered[name] is not cls):
         raise ClassifierError(f"classifier name {name!r} is already taken")
+    if cls.kind and cls.kind != name:
+        raise ClassifierError(f"classifier {name!r}: class {cls.__name__} declares kind {cls.kind!r}")
     cls.kind = name
     _registered[name] = cls
     return cls
