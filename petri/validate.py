@@ -163,6 +163,26 @@ class _Checker:
                     self.add(f"{where}: subnet '{place.subnet}' runs itself (subnet cycle)", spos, net)
                 elif not any(p.final for p in sub.places.values()):
                     self.add(f"{where}: subnet '{place.subnet}' has no final place, so it never ends", spos, net)
+                else:
+                    self.outcomes_handled(net, pid, place.subnet, sub, spos)
+
+    def outcomes_handled(self, net: Net, pid: str, name: str, sub: Net, pos: SourcePos | None) -> None:
+        """Each outcome of a subnet place's net needs a transition waiting for it (or a
+        timeout leaving the place), else the token would stay there for ever."""
+        leaving = [
+            t for t in net.transitions.values() if any(a.place == pid for a in (*t.inputs, *t.reads))
+        ]
+        if any(t.after is not None for t in leaving):
+            return
+        handled = {t.on for t in leaving}
+        for outcome in dict.fromkeys(p.final for p in sub.places.values() if p.final):
+            if outcome not in handled:
+                self.add(
+                    f"place '{pid}': outcome '{outcome}' of subnet '{name}' is awaited by no "
+                    f"transition leaving the place (add one with on: {outcome})",
+                    pos,
+                    net,
+                )
 
     def reaches(self, net: Net, target: int, scope: dict[str, Net], seen: set[int]) -> bool:
         """Whether running ``net`` can (transitively) run the net with id ``target``."""

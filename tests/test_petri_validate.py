@@ -179,3 +179,21 @@ def test_cli_accepts_pnml(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     )
     assert main(["validate", "-q", str(path)]) == 0
     assert capsys.readouterr().out == ""
+
+
+def test_subnet_outcome_nobody_awaits_is_reported(tmp_path: Path) -> None:
+    text = """net: n
+places: {a: {tokens: 1, subnet: r}, b: {}}
+transitions:
+  ok: {in: [a], out: [b], on: recovered}
+subnets:
+  r:
+    places: {p: {tokens: 1}, q: {final: recovered}, z: {final: gave_up}}
+    transitions: {t: {in: [p], out: [q]}, u: {in: [p], out: [z]}}
+"""
+    assert check(tmp_path, text) == [
+        "n.yaml:2:33: place 'a': outcome 'gave_up' of subnet 'r' is awaited by no transition"
+        " leaving the place (add one with on: gave_up)"
+    ]
+    # a timeout leaving the place handles whatever else happens
+    assert check(tmp_path, text.replace("  ok:", "  late: {in: [a], out: [b], after: 9}\n  ok:")) == []
