@@ -1,0 +1,422 @@
+"""Guarded and contact motions: ``move_max``, ``move_min``, ``insert``, ``lateral_search``,
+``spiral_search``, ``center`` and ``wait_stable`` (seed 002, eq. 4-6 and Table 1)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from skills import geometry
+from skills._gains import COMPLIANT, DAMPING, STIFFNESS, Gains
+from skills.base import Outcome, Skill, SkillContext, SkillParams
+from skills.registry import register
+
+Direction = Literal["+x", "-x", "+y", "-y", "+z", "-z"] | tuple[float, float, float]
+
+
+def wrenches(ctx: SkillContext) -> dict[str, Any]:
+    """Contact data every contact skill reports: each sensor's newest wrench, ``ft`` (all
+    sensors' wrenches concatenated in the cell's sensor order: seed 002's eq. 8 vector)."""
+    r = ctx.readings
+    per = {s: r.latest(s).tolist() for s in r.sensors}
+    return {"wrench": per, "ft": [v for s in r.sensors for v in per[s]]}
+
+
+def _force(ctx: SkillContext, sensor: str | None, arm: str) -> float:
+    name = sensor or ctx.arm(arm).wrist_sensor
+    return ctx.readings.force(name) if name and ctx.readings.has(name) else 0.0
+
+
+# -- seed 002's guarded moves --------------------------------------------------------------------
+
+
+class GuardedParams(SkillParams):
+    direction: Direction = "-z"
+    speed_mps: float = Field(default=0.005, gt=0.0, le=1.0)
+    max_distance_m: float | None = Field(default=0.05, gt=0.0, le=10.0)
+    timeout_s: float = Field(default=20.0, gt=0.0, le=600.0)
+    sensor: str | None = Field(default=None, description="guarded sensor; None: the arm's wrist")
+    stiffness: Gains | None = None
+    damping: Gains | None = None
+    primitive: Literal["pick_up", "place", "free_air", "insertion", "extraction", "unknown"] = "insertion"
+
+
+class MoveMaxParams(GuardedParams):
+    f_max: float = Field(default=10.0, gt=0.0, description="stop when |f| >= f_max (N)")
+
+
+class MoveMinParams(GuardedParams):
+    f_min: float = Field(default=1.0, ge=0.0, description="stop when |f| <= f_min (N)")
+
+
+class _Guarded(Skill):
+    """A guarded velocity move whose force condition the driver checks at 1 kHz."""
+
+    guard = "max"
+
+    def limit(self) -> float:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def on_start(self, ctx: SkillContext) -> None:
+        self._origin = ctx.arm(self.arm_name).pose[:3].copy()
+        self._time_left = float(self.params.timeout_s)
+        self._travelled_before = 0.0
+        self._issue(ctx)
+
+    def _issue(self, ctx: SkillContext) -> None:
+        p = self.params
+        link = ctx.arm(self.arm_name)
+        self._leg_origin = link.pose[:3].copy()
+        self._leg_start = ctx.now
+        d = geometry.direction(p.direction)
+        left = None if p.max_distance_m is None else max(p.max_distance_m - self._travelled_before, 1e-4)
+        self._cmd = link.guarded(
+            [*(d * p.speed_mps), 0.0, 0.0, 0.0], self.guard, self.limit(),
+            timeout_s=max(self._time_left, 1e-3), max_distance_m=left, sensor=p.sensor,
+            stiffness=p.stiffness or STIFFNESS, damping=p.damping or DAMPING, primitive=p.primitive,
+        )
+
+    def travelled(self, ctx: SkillContext) -> float:
+        pose = ctx.arm(self.arm_name).pose[:3]
+        return self._travelled_before + float(np.linalg.norm(pose - self._leg_origin))
+
+    def on_update(self, ctx: SkillContext) -> Outcome | None:
+        status = ctx.arm(self.arm_name).settled(self._cmd)
+        if status is None:
+            return None
+        if status in ("guard_hit", "guard_expired"):
+            return self.result(ctx, contact=status == "guard_hit")
+        return Outcome.failed(f"arm {status} during {self.kind}", **wrenches(ctx))
+
+    def result(self, ctx: SkillContext, contact: bool) -> Outcome:
+        link = ctx.arm(self.arm_name)
+        return Outcome.done(
+            contact=contact, force=_force(ctx, self.params.sensor, self.arm_name),
+            travelled_m=self.travelled(ctx), pose=link.pose.tolist(), **wrenches(ctx),
+        )
+
+    def on_pause(self, ctx: SkillContext) -> None:
+        self._travelled_before = self.travelled(ctx)
+        self._time_left -= ctx.now - self._leg_start
+
+    def on_resume(self, ctx: SkillContext) -> None:
+        self._issue(ctx)  # the rest of the distance and time, from the current pose
+
+
+@register
+class MoveMax(_Guarded):
+    """Move while |f| < f_max (seed 002, eq. 4): the approach to first contact."""
+
+    kind = "move_max"
+    Params = MoveMaxParams
+    guard = "max"
+
+    def limit(self) -> float:
+        return self.params.f_max
+
+
+@register
+class MoveMin(_Guarded):
+    """Move while |f| > f_min (seed 002, eq. 5): back off until the contact is released."""
+
+    kind = "move_min"
+    Params = MoveMinParams
+    guard = "min"
+
+    def limit(self) -> float:
+        return self.params.f_min
+
+
+class InsertParams(SkillParams):
+    depth_m: float = Field(default=0.02, gt=0.0, le=0.5, description="travel down the hole axis")
+    speed_mps: float = Field(default=0.005, gt=0.0, le=0.5)
+    f_max: float = Field(default=20.0, gt=0.0, description="jam limit: stop when |f| >= f_max")
+    tolerance_m: float = Field(default=0.001, gt=0.0)
+    timeout_s: float = Field(default=30.0, gt=0.0)
+    sensor: str | None = None
+    stiffness: Gains | None = None
+    damping: Gains | None = None
+
+
+@register
+class Insert(_Guarded):
+    """Compliant insertion along -z to a depth; stops at the jam force (seed 002, S5)."""
+
+    kind = "insert"
+    Params = InsertParams
+    guard = "max"
+
+    def limit(self) -> float:
+        return self.params.f_max
+
+    def on_start(self, ctx: SkillContext) -> None:
+        self._origin = ctx.arm(self.arm_name).pose[:3].copy()
+        self._time_left = float(self.params.timeout_s)
+        self._travelled_before = 0.0
+        self._issue(ctx)
+
+    def _issue(self, ctx: SkillContext) -> None:
+        p = self.params
+        link = ctx.arm(self.arm_name)
+        self._leg_origin = link.pose[:3].copy()
+        self._leg_start = ctx.now
+        left = max(p.depth_m - self._depth(ctx), 1e-4)
+        self._cmd = link.guarded(
+            [0.0, 0.0, -p.speed_mps, 0.0, 0.0, 0.0], "max", p.f_max,
+            timeout_s=max(self._time_left, 1e-3), max_distance_m=left, sensor=p.sensor,
+            stiffness=p.stiffness or COMPLIANT, damping=p.damping or DAMPING, primitive="insertion",
+        )
+
+    def _depth(self, ctx: SkillContext) -> float:
+        return float(self._origin[2] - ctx.arm(self.arm_name).pose[2])
+
+    def result(self, ctx: SkillContext, contact: bool) -> Outcome:
+        depth = self._depth(ctx)
+        out = super().result(ctx, contact)
+        return Outcome.done(**out.data, depth_m=depth,
+                            inserted=depth >= self.params.depth_m - self.params.tolerance_m)
+
+    def on_pause(self, ctx: SkillContext) -> None:
+        self._time_left -= ctx.now - self._leg_start
+
+
+# -- searches that stream impedance targets ------------------------------------------------------
+
+
+class _Streaming(Skill):
+    """Moves the impedance target along a path the skill computes, pressing down lightly.
+
+    ``offset(s)`` gives the planar displacement after a path length ``s``; the target moves at
+    ``speed_mps`` and sits ``press_n / k_z`` below the contact height, so the peg keeps
+    touching the surface. The search ends when the tool drops by ``drop_m`` (the peg found the
+    hole), when the lateral force exceeds ``f_lateral`` (it hit the hole's wall), or at the
+    end of the path.
+    """
+
+    period_s = 0.01  # how often the target is re-sent
+
+    def path_length(self) -> float:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def offset(self, s: float) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def on_start(self, ctx: SkillContext) -> None:
+        link = ctx.arm(self.arm_name)
+        self._start = link.pose.copy()
+        self._contact_z = float(link.pose[2])
+        self._s = 0.0
+        self._last = ctx.now
+        self._sent = -math.inf
+        self._send(ctx)
+
+    def _gains(self) -> tuple[Gains, Gains]:
+        p = self.params
+        return p.stiffness or COMPLIANT, p.damping or DAMPING
+
+    def _send(self, ctx: SkillContext) -> None:
+        p = self.params
+        k, d = self._gains()
+        target = self._start.copy()
+        target[:2] += self.offset(self._s)[:2]
+        target[2] = self._contact_z - p.press_n / k[2]
+        self._cmd = ctx.arm(self.arm_name).impedance(target, k, d, ramp_s=self.period_s,
+                                                     primitive="insertion")
+        self._sent = ctx.now
+
+    def on_update(self, ctx: SkillContext) -> Outcome | None:
+        p = self.params
+        link = ctx.arm(self.arm_name)
+        dt = max(0.0, ctx.now - self._last)
+        self._last = ctx.now
+        self._s = min(self._s + p.speed_mps * dt, self.path_length())
+        wrist = link.wrist_sensor
+        w = ctx.readings.latest(wrist) if wrist and ctx.readings.has(wrist) else np.zeros(6)
+        lateral = float(math.hypot(w[0], w[1]))
+        drop = self._contact_z - float(link.pose[2])
+        if drop >= p.drop_m or lateral >= p.f_lateral:
+            ctx.arm(self.arm_name).stop()
+            return Outcome.done(found=True, dropped=drop >= p.drop_m, lateral=lateral >= p.f_lateral,
+                                drop_m=drop, searched_m=self._s, pose=link.pose.tolist(), **wrenches(ctx))
+        if self._s >= self.path_length():
+            return Outcome.done(found=False, dropped=False, lateral=False, drop_m=drop,
+                                searched_m=self._s, pose=link.pose.tolist(), **wrenches(ctx))
+        if ctx.now - self._sent >= self.period_s:
+            self._send(ctx)
+        return None
+
+    def on_resume(self, ctx: SkillContext) -> None:
+        self._last = ctx.now  # keep the path position: continue where it stopped
+        self._send(ctx)
+
+
+class LateralParams(SkillParams):
+    direction_class: int | None = Field(default=None, ge=0)
+    toward_deg: float | None = None
+    classes: int = Field(default=8, ge=2)
+    speed_mps: float = Field(default=0.004, gt=0.0, le=0.1)
+    max_distance_m: float = Field(default=0.008, gt=0.0, le=0.1)
+    press_n: float = Field(default=5.0, ge=0.0, le=100.0)
+    f_lateral: float = Field(default=8.0, gt=0.0)
+    drop_m: float = Field(default=0.0015, gt=0.0)
+    stiffness: Gains | None = None
+    damping: Gains | None = None
+
+    @model_validator(mode="after")
+    def _direction(self) -> LateralParams:
+        if (self.direction_class is None) == (self.toward_deg is None):
+            raise ValueError("give exactly one of direction_class or toward_deg")
+        return self
+
+
+@register
+class LateralSearch(_Streaming):
+    """Slide toward the hole while pressing, until the peg drops in or hits the hole's wall
+    (seed 002, Fig. 1c)."""
+
+    kind = "lateral_search"
+    Params = LateralParams
+
+    def on_start(self, ctx: SkillContext) -> None:
+        p = self.params
+        angle = (geometry.class_angle(p.direction_class, p.classes) if p.direction_class is not None
+                 else math.radians(p.toward_deg or 0.0))
+        self._dir = geometry.planar(angle)
+        super().on_start(ctx)
+
+    def path_length(self) -> float:
+        return self.params.max_distance_m
+
+    def offset(self, s: float) -> np.ndarray:
+        return self._dir * s
+
+
+class SpiralParams(SkillParams):
+    pitch_m: float = Field(default=0.001, gt=0.0, le=0.02, description="radius gained per turn")
+    max_radius_m: float = Field(default=0.006, gt=0.0, le=0.1)
+    speed_mps: float = Field(default=0.005, gt=0.0, le=0.1)
+    press_n: float = Field(default=5.0, ge=0.0, le=100.0)
+    f_lateral: float = Field(default=12.0, gt=0.0)
+    drop_m: float = Field(default=0.0015, gt=0.0)
+    stiffness: Gains | None = None
+    damping: Gains | None = None
+
+
+@register
+class SpiralSearch(_Streaming):
+    """An Archimedean spiral in the plate plane while pressing, until the peg drops in."""
+
+    kind = "spiral_search"
+    Params = SpiralParams
+
+    def path_length(self) -> float:
+        # length of r = b*theta up to R is about R^2 / (2b), b = pitch / 2pi
+        b = self.params.pitch_m / (2 * math.pi)
+        return self.params.max_radius_m ** 2 / (2 * b)
+
+    def offset(self, s: float) -> np.ndarray:
+        b = self.params.pitch_m / (2 * math.pi)
+        theta = math.sqrt(2 * s / b)
+        r = b * theta
+        return np.array([r * math.cos(theta), r * math.sin(theta), 0.0])
+
+
+# -- seed 002, S8: one centering step -------------------------------------------------------------
+
+
+class CenterParams(SkillParams):
+    move: Literal["+x", "-x", "+y", "-y", "insert"] = Field(
+        description="the centering rule's action (seed 002 Table 1, in our frame)")
+    step_m: float = Field(default=0.0005, gt=0.0, le=0.01)
+    lift_m: float = Field(default=0.0005, ge=0.0, le=0.01, description="unload before moving")
+    speed_mps: float = Field(default=0.005, gt=0.0, le=0.1)
+    stiffness: Gains | None = None
+    damping: Gains | None = None
+    timeout_s: float = Field(default=3.0, gt=0.0)
+
+
+@register
+class Center(Skill):
+    """One step of the centering rule: lift slightly and move one step in the chosen
+    direction; ``insert`` moves nothing (Table 1's pattern 5: continue inserting)."""
+
+    kind = "center"
+    Params = CenterParams
+
+    def on_start(self, ctx: SkillContext) -> None:
+        self._cmd = None
+        self._since = ctx.now
+        p = self.params
+        if p.move == "insert":
+            return
+        link = ctx.arm(self.arm_name)
+        goal = link.target.copy()
+        goal[:3] += geometry.direction(p.move) * p.step_m
+        goal[2] += p.lift_m
+        ramp = max((p.step_m + p.lift_m) / p.speed_mps, 0.01)
+        self._cmd = link.impedance(goal, p.stiffness or COMPLIANT, p.damping or DAMPING, ramp_s=ramp,
+                                   primitive="insertion")
+
+    def on_update(self, ctx: SkillContext) -> Outcome | None:
+        if self._cmd is None:
+            return Outcome.done(move=self.params.move, **wrenches(ctx))
+        status = ctx.arm(self.arm_name).settled(self._cmd)
+        if status == "holding":
+            return Outcome.done(move=self.params.move, **wrenches(ctx))
+        if status is not None:
+            return Outcome.failed(f"arm {status} during center", **wrenches(ctx))
+        if ctx.now - self._since > self.params.timeout_s:
+            return Outcome.failed(f"centering step not done within {self.params.timeout_s} s")
+        return None
+
+
+# -- waiting for the force to settle --------------------------------------------------------------
+
+
+class WaitStableParams(SkillParams):
+    window_s: float = Field(default=0.2, gt=0.0, le=4.0)
+    min_s: float = Field(default=0.3, ge=0.0, le=60.0)
+    max_s: float = Field(default=2.0, gt=0.0, le=60.0, description="seed 002 waits 1-2 s")
+    tolerance_n: float = Field(default=0.8, gt=0.0, description="std of |f| that counts as settled")
+    sensors: list[str] | None = Field(default=None, description="None: every sensor")
+
+
+@register
+class WaitStable(Skill):
+    """Hold still until the contact force settles; report the mean wrench of each sensor
+    over the window (the classifier's input, seed 002 §4.2)."""
+
+    kind = "wait_stable"
+    Params = WaitStableParams
+
+    def on_start(self, ctx: SkillContext) -> None:
+        self._since = ctx.now
+
+    def on_update(self, ctx: SkillContext) -> Outcome | None:
+        p = self.params
+        waited = ctx.now - self._since
+        if waited < p.min_s:
+            return None
+        r = ctx.readings
+        names = p.sensors or r.sensors
+        spread = max(
+            (float(np.std(np.linalg.norm(r.window(s, p.window_s)[:, :3], axis=1))) if r.has(s) else 0.0)
+            for s in names
+        )
+        if spread <= p.tolerance_n or waited >= p.max_s:
+            per = {s: r.mean(s, p.window_s).tolist() for s in r.sensors}
+            return Outcome.done(stable=spread <= p.tolerance_n, waited_s=waited, spread_n=spread,
+                                wrench=per, ft=[v for s in r.sensors for v in per[s]])
+        return None
+
+    def on_pause(self, ctx: SkillContext) -> None:
+        self._paused_after = ctx.now - self._since
+
+    def on_resume(self, ctx: SkillContext) -> None:
+        self._since = ctx.now - self._paused_after
+
+    def on_cancel(self, ctx: SkillContext) -> None:
+        """Waiting commanded nothing: nothing to stop (a stop would release the contact)."""

@@ -1,0 +1,90 @@
+"""The latest F/T readings of every sensor, with a short history.
+
+The controller feeds each :class:`bus.messages.WrenchBatch` in; skills and guards read
+``latest(sensor)`` and ``window(sensor, seconds)``. A ring buffer per sensor keeps the last
+few seconds so that "wait until the force settles" needs no extra subscription.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class SensorHistory:
+    """A ring buffer of ``(t, wrench)`` samples of one sensor."""
+
+    def __init__(self, capacity: int) -> None:
+        self.t = np.zeros(capacity)
+        self.wrench = np.zeros((capacity, 6))
+        self.capacity = capacity
+        self.count = 0  #: samples ever added
+        self.last_t = -np.inf
+
+    def extend(self, t: np.ndarray, wrench: np.ndarray) -> None:
+        n = len(t)
+        if n >= self.capacity:
+            t, wrench, n = t[-self.capacity :], wrench[-self.capacity :], self.capacity
+        start = self.count % self.capacity
+        first = min(n, self.capacity - start)
+        self.t[start : start + first] = t[:first]
+        self.wrench[start : start + first] = wrench[:first]
+        if first < n:
+            self.t[: n - first] = t[first:]
+            self.wrench[: n - first] = wrench[first:]
+        self.count += n
+        self.last_t = float(t[-1])
+
+    def latest(self) -> np.ndarray | None:
+        if self.count == 0:
+            return None
+        return self.wrench[(self.count - 1) % self.capacity].copy()
+
+    def window(self, seconds: float) -> np.ndarray:
+        """The samples of the last ``seconds`` (oldest first), shape (n, 6)."""
+        n = min(self.count, self.capacity)
+        if n == 0:
+            return np.zeros((0, 6))
+        end = self.count % self.capacity
+        order = np.r_[end:self.capacity, 0:end] if self.count >= self.capacity else np.arange(n)
+        t = self.t[order]
+        keep = t >= self.last_t - seconds + 1e-12
+        return self.wrench[order][keep]
+
+
+class Readings:
+    """Latest readings of the cell's F/T sensors (tared, sensor frame; see protocol §5)."""
+
+    def __init__(self, sensors: list[str], history_s: float = 4.0, rate_hz: float = 1000.0) -> None:
+        self.sensors = list(sensors)
+        cap = max(16, int(history_s * rate_hz))
+        self._hist = {name: SensorHistory(cap) for name in self.sensors}
+
+    def add(self, sensor: str, t: np.ndarray, wrench: np.ndarray) -> None:
+        """Append a batch of samples of ``sensor``."""
+        self._hist[sensor].extend(t, wrench)
+
+    def has(self, sensor: str) -> bool:
+        return sensor in self._hist
+
+    def latest(self, sensor: str) -> np.ndarray:
+        """The newest wrench of ``sensor`` (zeros before the first sample)."""
+        w = self._hist[sensor].latest()
+        return np.zeros(6) if w is None else w
+
+    def last_time(self, sensor: str) -> float:
+        """Time of the newest sample of ``sensor`` (-inf before the first)."""
+        return self._hist[sensor].last_t
+
+    def window(self, sensor: str, seconds: float) -> np.ndarray:
+        """Samples of ``sensor`` over the last ``seconds``, shape (n, 6)."""
+        return self._hist[sensor].window(seconds)
+
+    def mean(self, sensor: str, seconds: float) -> np.ndarray:
+        """Mean wrench of ``sensor`` over the last ``seconds``."""
+        w = self.window(sensor, seconds)
+        return w.mean(axis=0) if len(w) else self.latest(sensor)
+
+    def force(self, sensor: str) -> float:
+        """Force magnitude |f| of the newest sample (seed 002, eq. 6)."""
+        w = self.latest(sensor)
+        return float(np.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]))
