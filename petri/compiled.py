@@ -40,6 +40,7 @@ class CTransition:
         "priority",
         "reacts_to",
         "reads",
+        "touch",
     )
 
     def __init__(self) -> None:
@@ -62,6 +63,8 @@ class CTransition:
         self.pre_places: frozenset[int] = frozenset()
         #: places whose targeted events (action/subnet completions) it reacts to
         self.reacts_to: frozenset[int] = frozenset()
+        #: ranks of the transitions whose enabling its firing may change
+        self.touch: tuple[int, ...] = ()
 
 
 @dataclass
@@ -162,6 +165,8 @@ class _Compiler:
         for ct in cts:
             for p in {p for p, _w in (*ct.pre, *ct.reads, *ct.inhib)} | {p for p, _c, _d in ct.caps}:
                 affected[p].append(ct.index)
+        for ct in cts:
+            ct.touch = tuple(sorted({r for p, _w in (*ct.pre, *ct.post) for r in affected[p]}))
         by_event: dict[str, list[int]] = {}
         for ct in cts:
             if ct.on is not None:

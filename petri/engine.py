@@ -588,28 +588,22 @@ class Engine:
         m = inst.marking
         enabled = inst.enabled
         ts = inst.cnet.transitions
-        affected = inst.cnet.affected
-        seen: set[int] = set()
-        for p, _w in (*ct.pre, *ct.post):
-            for r in affected[p]:
-                if r in seen:
-                    continue
-                seen.add(r)
-                t = ts[r]
-                now = _structurally_enabled(m, t)
-                if now != enabled[r]:
-                    enabled[r] = now
-                    if t.on is None:
-                        if t.after is None:
-                            if now:
-                                inst.immediate.add(r)
-                            else:
-                                inst.immediate.discard(r)
-                        elif now:
-                            self._schedule(inst, t)
+        for r in ct.touch:
+            t = ts[r]
+            now = _structurally_enabled(m, t)
+            if now != enabled[r]:
+                enabled[r] = now
+                if t.on is None:
+                    if t.after is None:
+                        if now:
+                            inst.immediate.add(r)
                         else:
-                            inst.epoch[r] += 1
-                            inst.due.discard(r)
+                            inst.immediate.discard(r)
+                    elif now:
+                        self._schedule(inst, t)
+                    else:
+                        inst.epoch[r] += 1
+                        inst.due.discard(r)
         if ct.after is not None and enabled[ct.index]:
             self._schedule(inst, ct)  # fired and still enabled: its timeout starts again
         elif ct.after is not None:
