@@ -10,11 +10,9 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from skills import geometry
-from skills._gains import COMPLIANT, DAMPING, STIFFNESS, Gains
 from skills.base import Outcome, Skill, SkillContext, SkillParams
+from skills.params import COMPLIANT, DAMPING, STIFFNESS, Direction, FrameParams, Gains, Primitive
 from skills.registry import register
-
-Direction = Literal["+x", "-x", "+y", "-y", "+z", "-z"] | tuple[float, float, float]
 
 
 def wrenches(ctx: SkillContext) -> dict[str, Any]:
@@ -33,15 +31,15 @@ def _force(ctx: SkillContext, sensor: str | None, arm: str) -> float:
 # -- seed 002's guarded moves --------------------------------------------------------------------
 
 
-class GuardedParams(SkillParams):
-    direction: Direction = "-z"
+class GuardedParams(FrameParams):
+    direction: Direction | None = Field(default=None, description="None: along approach")
     speed_mps: float = Field(default=0.005, gt=0.0, le=1.0)
     max_distance_m: float | None = Field(default=0.05, gt=0.0, le=10.0)
     timeout_s: float = Field(default=20.0, gt=0.0, le=600.0)
     sensor: str | None = Field(default=None, description="guarded sensor; None: the arm's wrist")
     stiffness: Gains | None = None
     damping: Gains | None = None
-    primitive: Literal["pick_up", "place", "free_air", "insertion", "extraction", "unknown"] = "insertion"
+    primitive: Primitive = "insertion"
 
 
 class MoveMaxParams(GuardedParams):
@@ -71,7 +69,7 @@ class _Guarded(Skill):
         link = ctx.arm(self.arm_name)
         self._leg_origin = link.pose[:3].copy()
         self._leg_start = ctx.now
-        d = geometry.direction(p.direction)
+        d = p.frame().approach if p.direction is None else geometry.direction(p.direction)
         left = None if p.max_distance_m is None else max(p.max_distance_m - self._travelled_before, 1e-4)
         self._cmd = link.guarded(
             [*(d * p.speed_mps), 0.0, 0.0, 0.0], self.guard, self.limit(),
@@ -130,7 +128,7 @@ class MoveMin(_Guarded):
         return self.params.f_min
 
 
-class InsertParams(SkillParams):
+class InsertParams(FrameParams):
     depth_m: float = Field(default=0.02, gt=0.0, le=0.5, description="travel down the hole axis")
     speed_mps: float = Field(default=0.005, gt=0.0, le=0.5)
     f_max: float = Field(default=20.0, gt=0.0, description="jam limit: stop when |f| >= f_max")
@@ -143,7 +141,8 @@ class InsertParams(SkillParams):
 
 @register
 class Insert(_Guarded):
-    """Compliant insertion along -z to a depth; stops at the jam force (seed 002, S5)."""
+    """Compliant insertion along the approach axis to a depth; stops at the jam force
+    (seed 002, S5)."""
 
     kind = "insert"
     Params = InsertParams
@@ -165,13 +164,14 @@ class Insert(_Guarded):
         self._leg_start = ctx.now
         left = max(p.depth_m - self._depth(ctx), 1e-4)
         self._cmd = link.guarded(
-            [0.0, 0.0, -p.speed_mps, 0.0, 0.0, 0.0], "max", p.f_max,
+            [*(p.frame().approach * p.speed_mps), 0.0, 0.0, 0.0], "max", p.f_max,
             timeout_s=max(self._time_left, 1e-3), max_distance_m=left, sensor=p.sensor,
             stiffness=p.stiffness or COMPLIANT, damping=p.damping or DAMPING, primitive="insertion",
         )
 
     def _depth(self, ctx: SkillContext) -> float:
-        return float(self._origin[2] - ctx.arm(self.arm_name).pose[2])
+        moved = ctx.arm(self.arm_name).pose[:3] - self._origin
+        return float(np.dot(moved, self.params.frame().approach))
 
     def result(self, ctx: SkillContext, contact: bool) -> Outcome:
         depth = self._depth(ctx)
@@ -187,13 +187,13 @@ class Insert(_Guarded):
 
 
 class _Streaming(Skill):
-    """Moves the impedance target along a path the skill computes, pressing down lightly.
+    """Moves the impedance target along a path the skill computes, pressing lightly.
 
-    ``offset(s)`` gives the planar displacement after a path length ``s``; the target moves at
-    ``speed_mps`` and sits ``press_n / k_z`` below the contact height, so the peg keeps
-    touching the surface. The search ends when the tool drops by ``drop_m`` (the peg found the
-    hole), when the lateral force exceeds ``f_lateral`` (it hit the hole's wall), or at the
-    end of the path.
+    ``offset(s)`` gives the displacement in the error plane after a path length ``s``; the
+    target moves at ``speed_mps`` and sits ``press_n / k`` beyond the contact along the
+    approach axis, so the peg keeps touching the surface. The search ends when the tool sinks
+    by ``drop_m`` along approach (the peg found the hole), when the force across the approach
+    axis exceeds ``f_lateral`` (it hit the hole's wall), or at the end of the path.
     """
 
     period_s = 0.01  # how often the target is re-sent
@@ -206,8 +206,8 @@ class _Streaming(Skill):
 
     def on_start(self, ctx: SkillContext) -> None:
         link = ctx.arm(self.arm_name)
+        self._frame = self.params.frame()
         self._start = link.pose.copy()
-        self._contact_z = float(link.pose[2])
         self._s = 0.0
         self._last = ctx.now
         self._sent = -math.inf
@@ -220,9 +220,10 @@ class _Streaming(Skill):
     def _send(self, ctx: SkillContext) -> None:
         p = self.params
         k, d = self._gains()
+        a = self._frame.approach
+        stiffness_along = float(np.dot(np.abs(a), k[:3]))
         target = self._start.copy()
-        target[:2] += self.offset(self._s)[:2]
-        target[2] = self._contact_z - p.press_n / k[2]
+        target[:3] += self.offset(self._s) + a * (p.press_n / max(stiffness_along, 1.0))
         self._cmd = ctx.arm(self.arm_name).impedance(target, k, d, ramp_s=self.period_s,
                                                      primitive="insertion")
         self._sent = ctx.now
@@ -235,8 +236,9 @@ class _Streaming(Skill):
         self._s = min(self._s + p.speed_mps * dt, self.path_length())
         wrist = link.wrist_sensor
         w = ctx.readings.latest(wrist) if wrist and ctx.readings.has(wrist) else np.zeros(6)
+        # wrist wrenches are in the tool frame, whose z is the approach axis (protocol §5)
         lateral = float(math.hypot(w[0], w[1]))
-        drop = self._contact_z - float(link.pose[2])
+        drop = float(np.dot(link.pose[:3] - self._start[:3], self._frame.approach))
         if drop >= p.drop_m or lateral >= p.f_lateral:
             ctx.arm(self.arm_name).stop()
             return Outcome.done(found=True, dropped=drop >= p.drop_m, lateral=lateral >= p.f_lateral,
@@ -253,7 +255,7 @@ class _Streaming(Skill):
         self._send(ctx)
 
 
-class LateralParams(SkillParams):
+class LateralParams(FrameParams):
     direction_class: int | None = Field(default=None, ge=0)
     toward_deg: float | None = None
     classes: int = Field(default=8, ge=2)
@@ -284,17 +286,17 @@ class LateralSearch(_Streaming):
         p = self.params
         angle = (geometry.class_angle(p.direction_class, p.classes) if p.direction_class is not None
                  else math.radians(p.toward_deg or 0.0))
-        self._dir = geometry.planar(angle)
+        self._angle = angle
         super().on_start(ctx)
 
     def path_length(self) -> float:
         return self.params.max_distance_m
 
     def offset(self, s: float) -> np.ndarray:
-        return self._dir * s
+        return self._frame.planar(self._angle) * s
 
 
-class SpiralParams(SkillParams):
+class SpiralParams(FrameParams):
     pitch_m: float = Field(default=0.001, gt=0.0, le=0.02, description="radius gained per turn")
     max_radius_m: float = Field(default=0.006, gt=0.0, le=0.1)
     speed_mps: float = Field(default=0.005, gt=0.0, le=0.1)
@@ -307,7 +309,7 @@ class SpiralParams(SkillParams):
 
 @register
 class SpiralSearch(_Streaming):
-    """An Archimedean spiral in the plate plane while pressing, until the peg drops in."""
+    """An Archimedean spiral in the error plane while pressing, until the peg drops in."""
 
     kind = "spiral_search"
     Params = SpiralParams
@@ -320,14 +322,13 @@ class SpiralSearch(_Streaming):
     def offset(self, s: float) -> np.ndarray:
         b = self.params.pitch_m / (2 * math.pi)
         theta = math.sqrt(2 * s / b)
-        r = b * theta
-        return np.array([r * math.cos(theta), r * math.sin(theta), 0.0])
+        return self._frame.planar(theta) * (b * theta)
 
 
 # -- seed 002, S8: one centering step -------------------------------------------------------------
 
 
-class CenterParams(SkillParams):
+class CenterParams(FrameParams):
     move: Literal["+x", "-x", "+y", "-y", "insert"] = Field(
         description="the centering rule's action (seed 002 Table 1, in our frame)")
     step_m: float = Field(default=0.0005, gt=0.0, le=0.01)
@@ -353,9 +354,9 @@ class Center(Skill):
         if p.move == "insert":
             return
         link = ctx.arm(self.arm_name)
+        frame = p.frame()
         goal = link.target.copy()
-        goal[:3] += geometry.direction(p.move) * p.step_m
-        goal[2] += p.lift_m
+        goal[:3] += frame.axis(p.move) * p.step_m - frame.approach * p.lift_m
         ramp = max((p.step_m + p.lift_m) / p.speed_mps, 0.01)
         self._cmd = link.impedance(goal, p.stiffness or COMPLIANT, p.damping or DAMPING, ramp_s=ramp,
                                    primitive="insertion")

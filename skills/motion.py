@@ -9,8 +9,8 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from skills import geometry
-from skills._gains import DAMPING, STIFFNESS, Gains
 from skills.base import Outcome, Skill, SkillContext, SkillParams
+from skills.params import DAMPING, STIFFNESS, FrameParams, Gains, Primitive
 from skills.registry import register
 
 
@@ -72,7 +72,7 @@ class MoveToParams(SkillParams):
     damping: Gains | None = None
     tolerance_m: float = Field(default=0.002, gt=0.0)
     timeout_s: float = Field(default=10.0, gt=0.0)
-    primitive: Literal["pick_up", "place", "free_air", "insertion", "extraction", "unknown"] = "free_air"
+    primitive: Primitive = "free_air"
 
     @model_validator(mode="after")
     def _one_goal(self) -> MoveToParams:
@@ -97,7 +97,7 @@ class MoveTo(_PoseMotion):
         return here
 
 
-class RetractParams(SkillParams):
+class RetractParams(FrameParams):
     distance_m: float = Field(default=0.02, gt=0.0, le=0.5)
     speed_mps: float = Field(default=0.02, gt=0.0, le=1.0)
     angular_speed: float = Field(default=0.5, gt=0.0, le=3.0)
@@ -105,29 +105,30 @@ class RetractParams(SkillParams):
     damping: Gains | None = None
     tolerance_m: float = Field(default=0.002, gt=0.0)
     timeout_s: float = Field(default=10.0, gt=0.0)
-    upright: bool = Field(default=True, description="also turn the tool back to vertical")
+    upright: bool = Field(default=True, description="also align the tool with the approach axis")
     primitive: Literal["extraction", "free_air"] = "extraction"
 
 
 @register
 class Retract(_PoseMotion):
-    """Move straight up (against the insertion axis) by a distance."""
+    """Move back against the insertion axis by a distance."""
 
     kind = "retract"
     Params = RetractParams
 
     def goal(self, ctx: SkillContext) -> np.ndarray:
+        frame = self.params.frame()
         here = ctx.arm(self.arm_name).target.copy()
-        here[2] += self.params.distance_m
+        here[:3] -= frame.approach * self.params.distance_m
         if self.params.upright:
-            here[3:] = geometry.upright(here[3:])
+            here[3:] = frame.aligned(here[3:])
         return here
 
 
-class OrientParams(SkillParams):
+class OrientParams(FrameParams):
     direction_class: int | None = Field(default=None, ge=0, description="seed 002 error class")
     toward_deg: float | None = Field(default=None, description="tilt direction, deg from +x")
-    tilt_deg: float = Field(default=3.0, ge=0.0, le=30.0, description="0: upright")
+    tilt_deg: float = Field(default=3.0, ge=0.0, le=30.0, description="0: align with approach")
     classes: int = Field(default=8, ge=2)
     speed_mps: float = Field(default=0.02, gt=0.0, le=1.0)
     angular_speed: float = Field(default=0.2, gt=0.0, le=3.0)
@@ -151,16 +152,18 @@ class OrientParams(SkillParams):
 
 @register
 class Orient(_PoseMotion):
-    """Tilt the tool toward a direction (seed 002, Fig. 1b), or back upright (tilt 0)."""
+    """Tilt the tool toward a direction (seed 002, Fig. 1b), or align it with the approach
+    axis again (tilt 0, Fig. 1d)."""
 
     kind = "orient"
     Params = OrientParams
 
     def goal(self, ctx: SkillContext) -> np.ndarray:
-        here = ctx.arm(self.arm_name).target.copy()
-        up = geometry.upright(here[3:])
         p = self.params
-        here[3:] = geometry.tilted(up, p.toward(), math.radians(p.tilt_deg)) if p.tilt_deg else up
+        frame = p.frame()
+        here = ctx.arm(self.arm_name).target.copy()
+        up = frame.aligned(here[3:])
+        here[3:] = frame.tilted(up, p.toward(), math.radians(p.tilt_deg)) if p.tilt_deg else up
         return here
 
     def on_update(self, ctx: SkillContext) -> Outcome | None:
@@ -168,7 +171,8 @@ class Orient(_PoseMotion):
         status = link.settled(self._cmd)
         # In contact the position may not match exactly; the orientation is what counts.
         if status == "holding" and _angle_between(link.pose[3:], self._goal[3:]) < math.radians(1.0):
-            return Outcome.done(pose=link.pose.tolist(), tilt_deg=math.degrees(geometry.tilt_of(link.pose[3:])))
+            tilt = self.params.frame().tilt_of(link.pose[3:])
+            return Outcome.done(pose=link.pose.tolist(), tilt_deg=math.degrees(tilt))
         return super().on_update(ctx)
 
 

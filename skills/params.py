@@ -1,0 +1,31 @@
+"""Parameter pieces shared by the motion skills: default gains, directions, the task frame."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from skills import geometry
+from skills.base import SkillParams
+
+#: translational N/m x3, rotational Nm/rad x3: stiff enough to track, soft enough in contact
+STIFFNESS = (2000.0, 2000.0, 2000.0, 150.0, 150.0, 150.0)
+#: about critical damping for a ~2 kg effective mass
+DAMPING = (120.0, 120.0, 120.0, 8.0, 8.0, 8.0)
+#: compliant across the insertion axis so the chamfer can centre the peg (single-arm layout;
+#: cells with another approach axis give their own gains)
+COMPLIANT = (400.0, 400.0, 2000.0, 40.0, 40.0, 150.0)
+
+Gains = tuple[float, float, float, float, float, float]
+#: a world direction: an axis name or three numbers
+Direction = Literal["+x", "-x", "+y", "-y", "+z", "-z"] | tuple[float, float, float]
+Primitive = Literal["pick_up", "place", "free_air", "insertion", "extraction", "unknown"]
+
+
+class FrameParams(SkillParams):
+    """Where the insertion axis and the error plane lie (see :mod:`skills.geometry`)."""
+
+    approach: Direction = "-z"
+    plane_x: Direction = "+x"
+
+    def frame(self) -> geometry.TaskFrame:
+        return geometry.TaskFrame.of(self.approach, self.plane_x)
