@@ -11,7 +11,7 @@ from pydantic import Field, model_validator
 
 from skills import geometry
 from skills.base import Outcome, Skill, SkillContext, SkillParams
-from skills.params import COMPLIANT, DAMPING, STIFFNESS, Direction, FrameParams, Gains, Primitive
+from skills.params import DAMPING, STIFFNESS, Direction, FrameParams, Gains, Primitive
 from skills.registry import register
 
 
@@ -166,7 +166,7 @@ class Insert(_Guarded):
         self._cmd = link.guarded(
             [*(p.frame().approach * p.speed_mps), 0.0, 0.0, 0.0], "max", p.f_max,
             timeout_s=max(self._time_left, 1e-3), max_distance_m=left, sensor=p.sensor,
-            stiffness=p.stiffness or COMPLIANT, damping=p.damping or DAMPING, primitive="insertion",
+            stiffness=p.stiffness or p.compliant(), damping=p.damping or DAMPING, primitive="insertion",
         )
 
     def _depth(self, ctx: SkillContext) -> float:
@@ -215,7 +215,7 @@ class _Streaming(Skill):
 
     def _gains(self) -> tuple[Gains, Gains]:
         p = self.params
-        return p.stiffness or COMPLIANT, p.damping or DAMPING
+        return p.stiffness or p.compliant(), p.damping or DAMPING
 
     def _send(self, ctx: SkillContext) -> None:
         p = self.params
@@ -358,7 +358,7 @@ class Center(Skill):
         goal = link.target.copy()
         goal[:3] += frame.axis(p.move) * p.step_m - frame.approach * p.lift_m
         ramp = max((p.step_m + p.lift_m) / p.speed_mps, 0.01)
-        self._cmd = link.impedance(goal, p.stiffness or COMPLIANT, p.damping or DAMPING, ramp_s=ramp,
+        self._cmd = link.impedance(goal, p.stiffness or p.compliant(), p.damping or DAMPING, ramp_s=ramp,
                                    primitive="insertion")
 
     def on_update(self, ctx: SkillContext) -> Outcome | None:

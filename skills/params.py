@@ -11,9 +11,6 @@ from skills.base import SkillParams
 STIFFNESS = (2000.0, 2000.0, 2000.0, 150.0, 150.0, 150.0)
 #: about critical damping for a ~2 kg effective mass
 DAMPING = (120.0, 120.0, 120.0, 8.0, 8.0, 8.0)
-#: compliant across the insertion axis so the chamfer can centre the peg (single-arm layout;
-#: cells with another approach axis give their own gains)
-COMPLIANT = (400.0, 400.0, 2000.0, 40.0, 40.0, 150.0)
 
 Gains = tuple[float, float, float, float, float, float]
 #: a world direction: an axis name or three numbers
@@ -29,3 +26,11 @@ class FrameParams(SkillParams):
 
     def frame(self) -> geometry.TaskFrame:
         return geometry.TaskFrame.of(self.approach, self.plane_x)
+
+    def compliant(self) -> Gains:
+        """Gains soft across the approach axis and stiff along it, so that a chamfer can centre
+        the peg while the insertion force stays controlled."""
+        a = abs(self.frame().approach)
+        lin = 400.0 + 1600.0 * a
+        rot = 40.0 + 110.0 * a
+        return (*map(float, lin), *map(float, rot))  # type: ignore[return-value]
