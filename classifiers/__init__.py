@@ -10,6 +10,7 @@ See ``docs/classifiers.md``. This package imports nothing else of petricell.
 """
 
 from classifiers.base import GuardClassifier
+from classifiers.binding import GuardModel, check_binding
 from classifiers.errors import (
     ClassifierError,
     ClassifierInputError,
@@ -28,10 +29,12 @@ __all__ = [
     "ClassifierInputError",
     "DatasetError",
     "GuardClassifier",
+    "GuardModel",
     "InputSpec",
     "ModelFormatError",
     "UnknownClassifierError",
     "available",
+    "check_binding",
     "default_features",
     "get",
     "load",

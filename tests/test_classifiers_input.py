@@ -111,3 +111,15 @@ def test_guard_protocol_attributes(models) -> None:
     assert model.input_spec.to_json()["sensors"]["fixture"] == list(classifiers.WRENCH_CHANNELS)
     with pytest.raises(Exception, match="not fitted"):
         _ = classifiers.make("dnn").labels
+
+
+def test_check_binding_against_the_cell(models) -> None:
+    model, _ = models["centering_dnn"]
+    assert isinstance(model, classifiers.GuardModel)
+    classifiers.check_binding(model, sensors=["wrist", "fixture"], labels=["+x", "insert"], name="center")
+    with pytest.raises(classifiers.ClassifierError, match="reads sensor 'fixture', which the cell does not have"):
+        classifiers.check_binding(model, sensors=["wrist"], name="center")
+    with pytest.raises(classifiers.ClassifierError, match=r"reads wrist\.mx, which sensor 'wrist' does not give"):
+        classifiers.check_binding(model, sensors={"wrist": ["fx", "fy", "fz"], "fixture": classifiers.WRENCH_CHANNELS})
+    with pytest.raises(classifiers.ClassifierError, match="compares classifier 'center' with 'x\\+', which is not one of its labels"):
+        classifiers.check_binding(model, sensors=["wrist", "fixture"], labels=["x+"], name="center")

@@ -1,0 +1,120 @@
+"""Single-row inference latency of every classifier: petricell's predict_one vs the library it
+was trained with, on the same rows.
+
+Peers: torch (the DNNs' own network, forward on a 1-row tensor), scikit-learn
+(``predict`` on a 1-row array: forest, tree, k-NN, MLP). The threshold model has no library
+peer; it is compared with its own scikit-learn-validated ``predict`` path.
+
+Data: 2056 synthetic dual F/T samples (the size of seed 002's data set, ``classifiers.synthetic``),
+8 error positions (5 actions for the centering DNN); 70% to train. The DNNs train for a few
+epochs only: latency does not depend on the weights' values.
+
+    .venv/bin/python bench/classifier_latency.py [--calls 5000]
+
+Prints JSON: per model, p50/p99/mean in microseconds for ours and the peer, the p99 ratio
+peer/ours, the goal for ours (p99) and whether it was met.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import torch
+from sklearn.neighbors import KNeighborsClassifier
+
+import classifiers
+from classifiers.dnn import CENTERING_ACTIONS
+from classifiers.synthetic import error_position_wrenches
+
+GOAL_P99_US = {
+    "threshold": 10,
+    "dnn": 50,
+    "centering_dnn": 50,
+    "random_forest": 250,
+    "decision_tree": 250,
+    "knn": None,
+    "mlp": None,
+}
+
+
+def timings(fn: Callable[[np.ndarray], object], rows: np.ndarray, calls: int) -> dict[str, float]:
+    for i in range(min(500, calls)):
+        fn(rows[i % len(rows)])
+    out = np.empty(calls)
+    clock = time.perf_counter_ns
+    for i in range(calls):
+        row = rows[i % len(rows)]
+        t = clock()
+        fn(row)
+        out[i] = clock() - t
+    us = out / 1000.0
+    return {"p50_us": round(float(np.percentile(us, 50)), 2), "p99_us": round(float(np.percentile(us, 99)), 2), "mean_us": round(float(us.mean()), 2)}
+
+
+def peer_for(name: str, model, X_train: np.ndarray, y_train: np.ndarray) -> tuple[str, Callable]:
+    if name in ("dnn", "centering_dnn"):
+        net = model.network_.eval()
+        mean, scale = model.mean_, model.scale_
+
+        def torch_one(x: np.ndarray) -> object:
+            with torch.no_grad():
+                z = torch.from_numpy(((x - mean) / scale).astype(np.float32))[None, :]
+                return int(torch.softmax(net(z), dim=1).argmax())
+
+        return f"torch {torch.__version__} forward, 1-row tensor", torch_one
+    if name in ("random_forest", "decision_tree"):
+        sk = model.estimator_
+        return f"sklearn {type(sk).__name__}.predict, 1 row", lambda x: sk.predict(x[None, :])
+    if name == "mlp":
+        sk = model.estimator_
+        return "sklearn MLPClassifier.predict, 1 row (standardised input)", lambda x: sk.predict(model._apply_scaling(x)[None, :])
+    if name == "knn":
+        sk = KNeighborsClassifier(n_neighbors=5).fit(model._apply_scaling(X_train), y_train)
+        return "sklearn KNeighborsClassifier.predict, 1 row", lambda x: sk.predict(model._apply_scaling(x)[None, :])
+    return "petricell ThresholdClassifier.predict (sklearn-validated batch path), 1 row", lambda x: model.predict(x[None, :])
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--calls", type=int, default=5000)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    results = {}
+    for name in GOAL_P99_US:
+        labels = CENTERING_ACTIONS if name == "centering_dnn" else tuple(range(8))
+        X, y, features = error_position_wrenches(2056 // len(labels), labels=labels, seed=0)
+        n_train = int(0.7 * len(X))
+        params = {"epochs": 5} if "dnn" in name else {}
+        model = classifiers.make(name, features=features, **params).fit(X[:n_train], y[:n_train])
+        rows = X[n_train:]
+        peer_name, peer = peer_for(name, model, X[:n_train], y[:n_train])
+        ours = timings(model.predict_one, rows, args.calls)
+        theirs = timings(peer, rows, args.calls)
+        goal = GOAL_P99_US[name]
+        results[name] = {
+            "ours": {"what": "predict_one (numpy)", **ours},
+            "peer": {"what": peer_name, **theirs},
+            "ratio_p99_peer_over_ours": round(theirs["p99_us"] / ours["p99_us"], 2),
+            "ratio_p50_peer_over_ours": round(theirs["p50_us"] / ours["p50_us"], 2),
+            "goal_p99_us": goal,
+            "meets_goal": None if goal is None else ours["p99_us"] < goal,
+        }
+        if name == "random_forest":
+            results[name]["trees"] = int(model.tree_arrays_["roots"].size)
+            results[name]["max_depth"] = int(model.tree_arrays_["depth"][0])
+    print(json.dumps({"benchmark": "classifier_latency", "calls": args.calls, "python": platform.python_version(), "features": 12, "results": results}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
