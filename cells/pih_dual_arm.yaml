@@ -1,22 +1,23 @@
 # Peg-in-hole, two arms (seed 002's dual-arm setup): one Panda holds the peg, the other holds
 # the part with the hole; each has a wrist F/T sensor. Insertion along world +y; the error
-# plane is x-z, as in seed 002. Units: metres, kilograms, degrees.
+# plane is x-z, as in seed 002. Units: metres, kilograms, degrees. World frame: z up, origin
+# at the centre of the hole's opening in the home pose. TCP as in docs/protocol.md.
 hardware:
   arms:
     - name: peg_arm
-      base_position: [0.0, -0.55, 0.0]
+      base_position: [0.0, -0.57, -0.62]
       base_yaw_deg: 90
       holds: peg
-      home:
-        position: [0.0, 0.03, 0.45]
+      home:                      # peg tip 30 mm before the hole
+        position: [0.0, -0.075, 0.0]
         z_axis: [0, 1, 0]
         x_axis: [1, 0, 0]
     - name: hole_arm
-      base_position: [0.0, 0.55, 0.0]
+      base_position: [0.0, 0.53, -0.62]
       base_yaw_deg: -90
       holds: hole_part
-      home:
-        position: [0.0, 0.10, 0.45]
+      home:                      # the part's back face 10 mm beyond the TCP, opening at y = 0
+        position: [0.0, 0.04, 0.0]
         z_axis: [0, -1, 0]
         x_axis: [1, 0, 0]
   ft_sensors:
@@ -27,8 +28,8 @@ hardware:
     width: 320
     height: 240
     fov_deg: 45
-    eye: [0.35, -0.05, 0.62]
-    target: [0.0, 0.06, 0.45]
+    eye: [0.35, -0.10, 0.20]
+    target: [0.0, 0.0, 0.0]
     up: [0, 0, 1]
   sim:
     timestep: 0.001
@@ -44,4 +45,7 @@ hardware:
     max_speed: 0.1
     max_angular_speed_deg: 45
     errors:
-      target_offset: [0.0, 0.0]
+      hole_offset_m: [0.0, 0.0]  # in the hole plane: [world x, world z]
+      grasp_offset_m: [0.0, 0.0, 0.0]
+      grasp_angle_offset_deg: [0.0, 0.0, 0.0]
+      bad_part: none

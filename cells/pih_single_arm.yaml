@@ -1,14 +1,16 @@
 # Peg-in-hole, one arm: a Franka Panda holds a square peg above a Cranfield-like plate with a
 # square hole; F/T sensors at the wrist and under the plate (the "double F/T sensor" of seed 002).
-# Units: metres, kilograms, degrees. World frame: z up, the arm's base at the origin.
+# Units: metres, kilograms, degrees. World frame (docs/protocol.md): z up, origin at the centre
+# of the plate's top surface. TCP: between the fingertips, z out of the gripper, x along the
+# finger motion axis; the peg tip is 45 mm beyond the TCP (60 mm peg held 15 mm from its top).
 hardware:
   arms:
     - name: arm
-      base_position: [0.0, 0.0, 0.0]
+      base_position: [-0.5, 0.0, -0.03]   # on the table the plate stands on
       base_yaw_deg: 0
       holds: peg
-      home:                      # TCP = the nominal peg tip
-        position: [0.5, 0.0, 0.07]
+      home:                      # peg tip 40 mm above the plate
+        position: [0.0, 0.0, 0.085]
         z_axis: [0, 0, -1]        # tool axis pointing down: insertion along world -z
         x_axis: [1, 0, 0]
   ft_sensors:
@@ -19,8 +21,8 @@ hardware:
     width: 320
     height: 240
     fov_deg: 45
-    eye: [0.80, 0.25, 0.32]
-    target: [0.5, 0.0, 0.04]
+    eye: [0.30, 0.25, 0.29]
+    target: [0.0, 0.0, 0.01]
     up: [0, 0, 1]
   sim:
     timestep: 0.001              # 1 kHz physics and impedance control
@@ -29,14 +31,15 @@ hardware:
     friction: 0.3                # steel on steel, lubricated-ish
     peg: {shape: square, size: 0.030, length: 0.060, mass: 0.10, grasp_from_top: 0.015}
     hole: {clearance: 0.0004, chamfer: 0.0015, depth: 0.020}
-    hole_part: {mount: fixture, size: [0.16, 0.16], thickness: 0.030, mass: 2.0, position: [0.5, 0.0, 0.0]}
+    hole_part: {mount: fixture, size: [0.16, 0.16], thickness: 0.030, mass: 2.0, position: [0.0, 0.0, -0.03]}
     noise: {force_std: 0.4, torque_std: 0.0067}   # seed 002's sensor: about +-1.2 N, +-0.02 Nm
     sensor_batch: 10             # 1 kHz samples, 10 per message
     state_rate_hz: 100
     max_speed: 0.1               # ramp limits of the pose set-point
     max_angular_speed_deg: 45
-    errors:
-      target_offset: [0.0, 0.0]
-      grasp_offset: [0.0, 0.0]
-      grasp_angle_deg: 0.0
-      bad_part: none
+    errors:                      # seed 000/001/002 experiments; all zero: nominal
+      hole_offset_m: [0.0, 0.0]  # world x, y (or error_position: 0..7 at error_radius_m)
+      grasp_offset_m: [0.0, 0.0, 0.0]          # TCP frame
+      grasp_angle_offset_deg: [0.0, 0.0, 0.0]  # rotation vector, TCP frame
+      bad_part: none             # none | oversize | bent
+      randomize: {}              # e.g. {friction: [0.2, 0.4], clearance_m: [0.0002, 0.0005]}

@@ -29,7 +29,11 @@ ARM_JOINTS = (0, 1, 2, 3, 4, 5, 6)
 FINGER_JOINTS = (9, 10)
 ALL_JOINTS = ARM_JOINTS + FINGER_JOINTS
 HAND_JOINT = 8  # fixed joint flange -> hand: the wrist F/T sensor
-GRASP_LINK = 11  # panda_grasptarget: between the fingertips
+GRASP_LINK = 11  # panda_grasptarget: between the fingertips, 0.105 m from the flange
+# The protocol's TCP frame has x along the finger motion axis, which is the hand's y axis:
+# TCP = grasp link turned +90 degrees about z. Orientations here are all TCP orientations.
+TCP_ROT: Quat = (0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4))
+TCP_IN_FLANGE = (0.0, 0.0, 0.105, 0.0, 0.0, math.sin(math.pi / 8), math.cos(math.pi / 8))  # hand -45 deg, then +90
 TORQUE_LIMITS_L = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
 FINGER_OPEN = 0.04
 FINGER_FORCE = 20.0
@@ -44,6 +48,15 @@ MAX_ACCEL = 1.0  # m/s^2 of the velocity set-point
 MAX_ANG_ACCEL = 4.0  # rad/s^2
 GUARD_WINDOW = 10  # samples averaged by a force guard (10 ms)
 MAX_WRENCH_FF = (60.0, 60.0, 60.0, 5.0, 5.0, 5.0)
+
+
+# IK start postures tried in order: hand down, hand forward (horizontal), hand forward low
+HOME_SEEDS = (
+    (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785),
+    (0.0, -0.6, 0.0, -2.6, 0.0, 3.5, 0.785),
+    (0.0, -0.3, 0.0, -2.0, 0.0, 3.2, 0.785),
+    (0.0, 0.0, 0.0, -2.2, 0.0, 3.5, 0.785),
+)
 
 
 def critical_damping(stiffness: tuple[float, ...]) -> tuple[float, ...]:
@@ -94,6 +107,10 @@ class PandaArm:
             useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=client,
         )
         self.tcp_local = (0.0, 0.0, tcp_offset)
+        # pybullet's calculateJacobian is expressed in the base frame: rotate it to the world
+        cy, sy = math.cos(base_yaw), math.sin(base_yaw)
+        rot = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+        self._jac_rot = None if abs(base_yaw) < 1e-12 else np.kron(np.eye(2), rot)
         self.frame_offset: Vec = (0.0, 0.0, 0.0)
         self.q_home = np.zeros(7)
         self.zeros9 = [0.0] * 9
@@ -122,41 +139,60 @@ class PandaArm:
         self.fingers = (0.0, 0.0)
         self.pos: Vec = (0.0, 0.0, 0.0)
         self.orn: Quat = (0.0, 0.0, 0.0, 1.0)
+        self.link_pos: Vec = (0.0, 0.0, 0.0)
+        self.link_orn: Quat = (0.0, 0.0, 0.0, 1.0)
         self.vel = (0.0,) * 6
 
     # ----------------------------------------------------------------- set-up
+    def _solve_ik(self, pos: Vec, orn: Quat, rest: list[float], lower: list[float], upper: list[float]) -> float:
+        """Damped least-squares IK from the posture ``rest``; returns the remaining error.
+
+        Our own solver: pybullet's IK, like its Jacobian, assumes an unrotated base.
+        """
+        c, body = self.c, self.body
+        for j, q in zip(ALL_JOINTS, rest, strict=True):
+            pb.resetJointState(body, j, q, physicsClientId=c)
+        lo, hi = np.array(lower[:7]) + 1e-3, np.array(upper[:7]) - 1e-3
+        lam = 1e-2
+        for _ in range(400):
+            self.read()
+            eo = rotation_error(orn, self.orn)
+            e = np.array([pos[0] - self.pos[0], pos[1] - self.pos[1], pos[2] - self.pos[2], *eo])
+            if np.abs(e).max() < 1e-8:
+                break
+            if np.abs(e).max() < 1e-3:
+                lam = 1e-6
+            jt, jr = pb.calculateJacobian(body, GRASP_LINK, self.tcp_local, self.q9, self.zeros9, self.zeros9, physicsClientId=c)
+            J = self._world_jacobian(jt, jr)
+            dq = J.T @ np.linalg.solve(J @ J.T + lam * np.eye(6), e)
+            dq *= min(1.0, 0.2 / max(1e-12, float(np.abs(dq).max())))
+            qn = np.clip(self.q + dq, lo, hi)
+            for j, q in zip(ARM_JOINTS, qn, strict=True):
+                pb.resetJointState(body, j, float(q), physicsClientId=c)
+        self.read()
+        return math.dist(self.pos, pos) + qangle(self.orn, orn) * 0.1
+
+    def _world_jacobian(self, jt: tuple, jr: tuple) -> np.ndarray:
+        J = np.array(jt + jr)[:, :7]
+        return J if self._jac_rot is None else self._jac_rot @ J
+
     def home(self, pos: Vec, orn: Quat, fingers: float) -> None:
         """Put the arm at the TCP pose ``pos, orn`` (physical) by IK, with the motors off."""
         c, body = self.c, self.body
         lower = [pb.getJointInfo(body, j, physicsClientId=c)[8] for j in ALL_JOINTS]
         upper = [pb.getJointInfo(body, j, physicsClientId=c)[9] for j in ALL_JOINTS]
-        rest = [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785, fingers, fingers]
-        for j, q in zip(ALL_JOINTS, rest, strict=True):
+        best: tuple[float, list[float]] | None = None
+        for rest7 in HOME_SEEDS:
+            err = self._solve_ik(pos, orn, [*rest7, fingers, fingers], lower, upper)
+            if best is None or err < best[0]:
+                best = (err, list(self.q9[:7]))
+            if err < 1e-5:
+                break
+        assert best is not None
+        for j, q in zip(ARM_JOINTS, best[1], strict=True):
             pb.resetJointState(body, j, q, physicsClientId=c)
-        for _ in range(20):
-            # the IK target is the grasp link; the TCP sits tcp_local further along its z
-            link_pos = tuple(p - d for p, d in zip(pos, qrotate(orn, self.tcp_local), strict=True))
-            sol = pb.calculateInverseKinematics(
-                body, GRASP_LINK, link_pos, orn, lowerLimits=lower, upperLimits=upper,
-                jointRanges=[u - lo for u, lo in zip(upper, lower, strict=True)], restPoses=rest,
-                maxNumIterations=200, residualThreshold=1e-7, physicsClientId=c,
-            )
-            for j, q in zip(ARM_JOINTS, sol[:7], strict=True):
-                pb.resetJointState(body, j, q, physicsClientId=c)
         for j in FINGER_JOINTS:
             pb.resetJointState(body, j, fingers, physicsClientId=c)
-        # pybullet's IK stops around a millimetre; a few damped Newton steps finish the job
-        for _ in range(100):
-            self.read()
-            eo = rotation_error(orn, self.orn)
-            e = np.array([pos[0] - self.pos[0], pos[1] - self.pos[1], pos[2] - self.pos[2], *eo])
-            if np.abs(e).max() < 1e-7:
-                break
-            jt, jr = pb.calculateJacobian(body, GRASP_LINK, self.tcp_local, self.q9, self.zeros9, self.zeros9, physicsClientId=c)
-            J = np.array(jt + jr)[:, :7]
-            dq = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(6), e)
-            for j, q in zip(ARM_JOINTS, self.q + dq, strict=True):
-                pb.resetJointState(body, j, float(q), physicsClientId=c)
         pb.setJointMotorControlArray(body, ARM_JOINTS, pb.VELOCITY_CONTROL, forces=[0.0] * 7, physicsClientId=c)
         self.finger_target = fingers
         self._drive_fingers()
@@ -251,9 +287,9 @@ class PandaArm:
         ls = pb.getLinkState(body, GRASP_LINK, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c)
         lpos, orn, v, w = ls[4], ls[5], ls[6], ls[7]
         r = qrotate(orn, self.tcp_local)
-        self.link_pos = lpos
+        self.link_pos, self.link_orn = lpos, orn
         self.pos = (lpos[0] + r[0], lpos[1] + r[1], lpos[2] + r[2])
-        self.orn = orn
+        self.orn = qmul(orn, TCP_ROT)
         # v_tcp = v_link + w x r
         self.vel = (v[0] + w[1] * r[2] - w[2] * r[1], v[1] + w[2] * r[0] - w[0] * r[2],
                     v[2] + w[0] * r[1] - w[1] * r[0], w[0], w[1], w[2])
@@ -326,7 +362,7 @@ class PandaArm:
         ]
         if self.payload_mass > 0.0:
             # hold the payload's weight, as the real arm does with its load configured
-            com = qrotate(o, self.payload_com)
+            com = qrotate(self.link_orn, self.payload_com)
             lp = self.link_pos
             rx, ry = lp[0] + com[0] - x[0], lp[1] + com[1] - x[1]
             fz = self.payload_mass * self.gravity
@@ -335,7 +371,7 @@ class PandaArm:
             F[4] -= rx * fz
         q9, dq9 = self.q9, self.dq9
         jt, jr = pb.calculateJacobian(body, GRASP_LINK, self.tcp_local, q9, self.zeros9, self.zeros9, physicsClientId=c)
-        J = np.array(jt + jr)[:, :7]
+        J = self._world_jacobian(jt, jr)
         if self._steps % NULLSPACE_EVERY == 0:
             # refreshed at 100 Hz: the projector and the posture torque change slowly
             self._null = np.eye(7) - J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), J)

@@ -16,7 +16,6 @@ from sim.yamlload import LineDict, SimConfigError, load_yaml
 
 PEG_SHAPES = ("square", "round")
 BAD_PARTS = ("none", "oversize", "bent")
-GRASP_AXES = ("x", "y", "z")
 
 
 @dataclass(frozen=True)
@@ -104,30 +103,32 @@ class NoiseConfig:
 
 @dataclass(frozen=True)
 class Randomize:
-    """Per-cycle randomisation ranges, drawn from the cycle's seed."""
+    """Per-cycle randomisation ranges, drawn from the cycle's seed (uniform unless stated)."""
 
+    hole_offset_m: tuple[float, float] | None = None  # each of x, y uniform in [lo, hi]
     friction: tuple[float, float] | None = None
-    clearance: tuple[float, float] | None = None
-    sensor_bias_force_std: float = 0.0
-    sensor_bias_torque_std: float = 0.0
+    clearance_m: tuple[float, float] | None = None
+    sensor_bias_force_std: float = 0.0  # N, Gaussian per axis
+    sensor_bias_torque_std: float = 0.0  # Nm, Gaussian per axis
 
 
 @dataclass(frozen=True)
 class ErrorConfig:
     """Injected errors of the seeds' experiments (all zero: a nominal cycle).
 
-    ``target_offset`` is in the hole plane (u, v); ``error_position`` (0..7), when set,
-    replaces it with seed 002's ``error_radius`` at ``error_position * 45`` degrees.
+    ``hole_offset_m`` is the hole's position error in its plane: world [x, y] when the hole
+    faces up (the fixture cell); ``error_position`` (0..7), when set, replaces it with seed
+    002's ``error_radius_m`` at ``error_position * 45`` degrees. Grasp errors are in the TCP
+    frame: an offset (m) and a rotation vector (rad).
     """
 
-    target_offset: tuple[float, float] = (0.0, 0.0)
+    hole_offset_m: tuple[float, float] = (0.0, 0.0)
     error_position: int | None = None
-    error_radius: float = 0.004
-    grasp_offset: tuple[float, float] = (0.0, 0.0)
-    grasp_angle: float = 0.0
-    grasp_angle_axis: str = "x"
+    error_radius_m: float = 0.004
+    grasp_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    grasp_angle_offset_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
     bad_part: str = "none"
-    bad_part_amount: float = 0.0
+    bad_part_amount_m: float = 0.0
     randomize: Randomize = field(default_factory=Randomize)
 
 
@@ -273,11 +274,12 @@ def _unit(node: _Node, key: str) -> tuple[float, float, float]:
 
 
 def parse_errors(node: _Node) -> ErrorConfig:
-    """Read an ``errors:`` mapping (from the cell file or a runtime injection request)."""
+    """Read an ``errors:`` mapping of a cell file."""
     rnd = node.child("randomize", {})
     randomize = Randomize(
-        friction=rnd.range_("friction", 0.0, 2.0),
-        clearance=rnd.range_("clearance", 0.0, 0.002),
+        hole_offset_m=rnd.range_("hole_offset_m", -0.05, 0.05),
+        friction=rnd.range_("friction", 0.0, 5.0),
+        clearance_m=rnd.range_("clearance_m", 0.0, 0.002),
         sensor_bias_force_std=rnd.number("sensor_bias_force_std", 0.0, 0.0, 50.0),
         sensor_bias_torque_std=rnd.number("sensor_bias_torque_std", 0.0, 0.0, 5.0),
     )
@@ -285,15 +287,15 @@ def parse_errors(node: _Node) -> ErrorConfig:
     pos = node.raw("error_position", None)
     if pos is not None:
         pos = node.integer("error_position", lo=0, hi=7)
+    angle = node.vector("grasp_angle_offset_deg", 3, (0.0, 0.0, 0.0), lo=-28.0, hi=28.0)
     out = ErrorConfig(
-        target_offset=node.vector("target_offset", 2, (0.0, 0.0), lo=-0.05, hi=0.05),  # type: ignore[arg-type]
+        hole_offset_m=node.vector("hole_offset_m", 2, (0.0, 0.0), lo=-0.05, hi=0.05),  # type: ignore[arg-type]
         error_position=pos,
-        error_radius=node.number("error_radius", 0.004, 0.0, 0.05),
-        grasp_offset=node.vector("grasp_offset", 2, (0.0, 0.0), lo=-0.02, hi=0.02),  # type: ignore[arg-type]
-        grasp_angle=math.radians(node.number("grasp_angle_deg", 0.0, -30.0, 30.0)),
-        grasp_angle_axis=node.choice("grasp_angle_axis", GRASP_AXES, "x"),
+        error_radius_m=node.number("error_radius_m", 0.004, 0.0, 0.035),
+        grasp_offset_m=node.vector("grasp_offset_m", 3, (0.0, 0.0, 0.0), lo=-0.02, hi=0.02),  # type: ignore[arg-type]
+        grasp_angle_offset_rad=tuple(math.radians(a) for a in angle),  # type: ignore[arg-type]
         bad_part=node.choice("bad_part", BAD_PARTS, "none"),
-        bad_part_amount=node.number("bad_part_amount", 0.0, 0.0, 0.02),
+        bad_part_amount_m=node.number("bad_part_amount_m", 0.0, 0.0, 0.02),
         randomize=randomize,
     )
     node.done()

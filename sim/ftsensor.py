@@ -21,11 +21,14 @@ class FTSensor:
     """One sensor; samples are collected per step and turned into wrenches per batch."""
 
     def __init__(self, client: int, name: str, body: int, joint: int, batch: int,
-                 force_std: float, torque_std: float, rng: np.random.Generator) -> None:
+                 force_std: float, torque_std: float, rng: np.random.Generator,
+                 axes: np.ndarray | None = None) -> None:
         self.c, self.name, self.body, self.joint = client, name, body, joint
         pb.enableJointForceTorqueSensor(body, joint, 1, physicsClientId=client)
         # moments come about the child's centre of mass; move them to the joint origin
         self.com = np.array(pb.getDynamicsInfo(body, joint, physicsClientId=client)[3])
+        # rows: the sensor frame's axes in the child link frame (identity: the link's own axes)
+        self.axes_t = (np.eye(3) if axes is None else np.asarray(axes, dtype=float)).T
         self.batch = batch
         self.raw = np.zeros((batch, 6))
         self.n = 0
@@ -43,7 +46,7 @@ class FTSensor:
         """Environment wrench on the child at the joint origin, from raw reaction rows."""
         f = raw[..., :3]
         m = raw[..., 3:] + np.cross(self.com, f)
-        return -np.concatenate([f, m], axis=-1)
+        return -np.concatenate([f @ self.axes_t, m @ self.axes_t], axis=-1)
 
     def sample(self) -> tuple[float, ...]:
         """Record this step's raw reading; returns it (reaction wrench, pybullet's frame)."""

@@ -1,9 +1,16 @@
-"""Injected errors of one cycle, made concrete from the cell's error spec and the cycle's seed."""
+"""Injected errors of one cycle, made concrete from the cell's error spec and the cycle's seed.
+
+The values are drawn in a fixed order from ``numpy.random.default_rng(seed)``: hole offset
+(if randomised), friction, clearance, then each sensor's bias; the same generator then feeds
+the sensor noise. Overrides (a runtime ``sim.inject``) replace drawn values after drawing,
+so they never shift the random stream.
+"""
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -15,54 +22,77 @@ class CycleErrors:
     """The errors actually present in a cycle (what ground truth reports)."""
 
     seed: int
-    target_offset: tuple[float, float]  # in the hole plane (u, v), m
-    error_position: int | None
-    grasp_offset: tuple[float, float]  # in the hand's x/y, m
-    grasp_angle: float  # rad, about grasp_angle_axis of the hand
-    grasp_angle_axis: str
-    bad_part: str
-    bad_part_amount: float
+    hole_offset_m: tuple[float, float]  # in the hole plane (world x, y for the fixture cell)
+    grasp_offset_m: tuple[float, float, float]  # TCP frame
+    grasp_angle_offset_rad: tuple[float, float, float]  # rotation vector, TCP frame
+    bad_part: str  # none | oversize | bent
+    bad_part_amount_m: float
     friction: float
-    clearance: float
+    clearance_m: float
     sensor_bias: dict[str, tuple[float, ...]]
 
-    def to_dict(self) -> dict:
-        """Plain values for the bus (angles in degrees, as in the cell file)."""
-        d = asdict(self)
-        d["grasp_angle_deg"] = math.degrees(d.pop("grasp_angle"))
-        d["target_offset"] = list(self.target_offset)
-        d["grasp_offset"] = list(self.grasp_offset)
-        d["sensor_bias"] = {k: list(v) for k, v in self.sensor_bias.items()}
-        return d
+    def injection_fields(self) -> dict[str, Any]:
+        """The fields of the protocol's ``sim.injection`` message."""
+        return {
+            "seed": self.seed,
+            "hole_offset_m": tuple(self.hole_offset_m),
+            "grasp_offset_m": tuple(self.grasp_offset_m),
+            "grasp_angle_offset_rad": tuple(self.grasp_angle_offset_rad),
+            "bad_part": self.bad_part != "none",
+            "friction": self.friction,
+            "clearance_m": self.clearance_m,
+            "sensor_bias": {k: tuple(v) for k, v in self.sensor_bias.items()},
+        }
 
 
-def resolve(cell: CellConfig, errors: ErrorConfig, seed: int) -> tuple[CycleErrors, np.random.Generator]:
-    """Draw the cycle's random values; the returned generator then feeds the sensor noise."""
+def resolve(cell: CellConfig, errors: ErrorConfig, seed: int, overrides: dict[str, Any] | None = None) -> CycleErrors:
+    """Draw the cycle's random values from ``seed``, then apply ``overrides`` (protocol names)."""
     rng = np.random.default_rng(seed)
     r = errors.randomize
-    friction = float(rng.uniform(*r.friction)) if r.friction else cell.sim.friction
-    clearance = float(rng.uniform(*r.clearance)) if r.clearance else cell.sim.hole.clearance
-    bias = {}
-    for s in cell.sensors:
-        b = np.zeros(6)
-        if r.sensor_bias_force_std > 0 or r.sensor_bias_torque_std > 0:
-            b = rng.standard_normal(6) * np.array([r.sensor_bias_force_std] * 3 + [r.sensor_bias_torque_std] * 3)
-        bias[s.name] = tuple(float(x) for x in b)
-    offset = errors.target_offset
+    offset = errors.hole_offset_m
     if errors.error_position is not None:
         th = math.radians(45.0 * errors.error_position)
-        offset = (errors.error_radius * math.cos(th), errors.error_radius * math.sin(th))
+        offset = (errors.error_radius_m * math.cos(th), errors.error_radius_m * math.sin(th))
+    if r.hole_offset_m:
+        offset = (float(rng.uniform(*r.hole_offset_m)), float(rng.uniform(*r.hole_offset_m)))
+    friction = float(rng.uniform(*r.friction)) if r.friction else cell.sim.friction
+    clearance = float(rng.uniform(*r.clearance_m)) if r.clearance_m else cell.sim.hole.clearance
+    bias = {}
+    scale = np.array([r.sensor_bias_force_std] * 3 + [r.sensor_bias_torque_std] * 3)
+    for s in cell.sensors:
+        b = rng.standard_normal(6) * scale if scale.any() else np.zeros(6)
+        bias[s.name] = tuple(float(x) for x in b)
     out = CycleErrors(
         seed=seed,
-        target_offset=(float(offset[0]), float(offset[1])),
-        error_position=errors.error_position,
-        grasp_offset=tuple(errors.grasp_offset),  # type: ignore[arg-type]
-        grasp_angle=errors.grasp_angle,
-        grasp_angle_axis=errors.grasp_angle_axis,
+        hole_offset_m=(float(offset[0]), float(offset[1])),
+        grasp_offset_m=tuple(float(x) for x in errors.grasp_offset_m),  # type: ignore[arg-type]
+        grasp_angle_offset_rad=tuple(float(x) for x in errors.grasp_angle_offset_rad),  # type: ignore[arg-type]
         bad_part=errors.bad_part,
-        bad_part_amount=errors.bad_part_amount,
+        bad_part_amount_m=errors.bad_part_amount_m,
         friction=friction,
-        clearance=clearance,
+        clearance_m=clearance,
         sensor_bias=bias,
     )
-    return out, rng
+    if overrides:
+        ov = dict(overrides)
+        if "bad_part" in ov:
+            want = ov.pop("bad_part")
+            kind = errors.bad_part if errors.bad_part != "none" else "oversize"
+            ov["bad_part"] = kind if want else "none"
+        if "sensor_bias" in ov:
+            unknown = sorted(set(ov["sensor_bias"]) - set(bias))
+            if unknown:
+                raise ValueError(f"sensor_bias.{unknown[0]}: no such sensor (have {', '.join(sorted(bias))})")
+            ov["sensor_bias"] = {**bias, **{k: tuple(v) for k, v in ov["sensor_bias"].items()}}
+        for k in ("hole_offset_m", "grasp_offset_m", "grasp_angle_offset_rad"):
+            if k in ov:
+                ov[k] = tuple(float(x) for x in ov[k])
+        if "clearance_m" in ov and ov["clearance_m"] > 0.002:
+            raise ValueError(f"clearance_m: at most 0.002 m in this sim, got {ov['clearance_m']}")
+        out = replace(out, **ov)
+    return out
+
+
+def noise_rng(seed: int) -> np.random.Generator:
+    """The generator of a cycle's sensor noise (independent of what the errors drew)."""
+    return np.random.default_rng([seed, 1])

@@ -18,21 +18,19 @@ from pathlib import Path
 import numpy as np
 import pybullet as pb
 
-from sim.arm import FINGER_OPEN, GRASP_LINK, HAND_JOINT, PandaArm
+from sim.arm import FINGER_OPEN, GRASP_LINK, HAND_JOINT, TCP_ROT, PandaArm
 from sim.camera import Camera, Snapshot
 from sim.config import CellConfig, ErrorConfig
 from sim.ftsensor import FTSensor
-from sim.injection import CycleErrors, resolve
+from sim.injection import CycleErrors, noise_rng, resolve
 from sim.parts import HoleGeometry, PegGeometry, build_hole_part, build_peg
 from sim.rotations import Quat, Vec, qconj, qmul, qrotate, quat_from_axes
 
 SETTLE_STEPS = 300  # physics steps at reset before taring and t = 0
 FULL_DEPTH_TOL = 0.001  # m short of the hole's depth still counts as full insertion
-PRIMITIVE_SPEED = 0.002  # m/s along the hole axis that separates insertion from extraction
-GRIPPER_WINDOW = 0.3  # s after a gripper command during which the primitive is pick_up/place
 GRASP_REACH = 0.015  # m: closing the gripper grasps a part whose grasp point is this close
-CONTACT_STATES = ("no_contact", "surface_contact", "chamfer_crossing", "insertion", "full_insertion")
-PRIMITIVES = ("pick_up", "place", "free_air", "insertion", "extraction")
+# the wrist sensor's axes are the TCP's: x_tcp = y_hand, y_tcp = -x_hand (rows in hand coordinates)
+WRIST_AXES = ((0.0, 1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 0.0, 1.0))
 FLIP_X: Quat = (1.0, 0.0, 0.0, 0.0)  # rotation by pi about x: the peg points out of the hand
 
 
@@ -49,9 +47,12 @@ def invert(p: Vec, q: Quat) -> tuple[Vec, Quat]:
     return (-r[0], -r[1], -r[2]), qi
 
 
-def _axis_quat(axis: str, angle: float) -> Quat:
-    s, c = math.sin(angle / 2), math.cos(angle / 2)
-    return {"x": (s, 0.0, 0.0, c), "y": (0.0, s, 0.0, c), "z": (0.0, 0.0, s, c)}[axis]
+def _rotvec_quat(r: Vec) -> Quat:
+    ang = math.sqrt(r[0] ** 2 + r[1] ** 2 + r[2] ** 2)
+    if ang < 1e-12:
+        return (0.0, 0.0, 0.0, 1.0)
+    k = math.sin(ang / 2) / ang
+    return (r[0] * k, r[1] * k, r[2] * k, math.cos(ang / 2))
 
 
 @dataclass
@@ -95,13 +96,21 @@ class CellWorld:
         """Simulated seconds since the last reset."""
         return self.steps * self.dt
 
-    def reset(self, seed: int | None = None, errors: ErrorConfig | None = None) -> CycleErrors:
-        """Rebuild the cell for a new cycle (same process); returns the cycle's errors."""
+    def reset(self, seed: int | None = None, errors: ErrorConfig | CycleErrors | None = None) -> CycleErrors:
+        """Rebuild the cell for a new cycle (same process); returns the cycle's errors.
+
+        ``errors``: a new error spec (drawn from ``seed``), or already resolved errors.
+        """
         cell, c = self.cell, self.c
-        if errors is not None:
-            self.errors_spec = errors
         self.seed = cell.sim.seed if seed is None else int(seed)
-        self.errors, self.rng = resolve(cell, self.errors_spec, self.seed)
+        if isinstance(errors, CycleErrors):
+            self.errors = errors
+            self.seed = errors.seed
+        else:
+            if errors is not None:
+                self.errors_spec = errors
+            self.errors = resolve(cell, self.errors_spec, self.seed)
+        self.rng = noise_rng(self.seed)
         e = self.errors
         pb.resetSimulation(physicsClientId=c)
         if self.gui:
@@ -113,22 +122,20 @@ class CellWorld:
         pb.setGravity(0, 0, -cell.sim.gravity, physicsClientId=c)
         self.steps = 0
         self.ft_out = []
-        self._gripper_events: dict[str, tuple[float, str]] = {}
-        self._last_primitive = "free_air"
+        self.primitive = "unknown"  # of the latest motion command that carried one
         cycle_dir = self._tmp / f"cycle{self.seed}"
         shutil.rmtree(cycle_dir, ignore_errors=True)
         peg_cfg = cell.sim.peg
-        self.peg_geo: PegGeometry = build_peg(cycle_dir, peg_cfg, e.bad_part, e.bad_part_amount)
+        self.peg_geo: PegGeometry = build_peg(cycle_dir, peg_cfg, e.bad_part, e.bad_part_amount_m)
         part_cfg = cell.sim.hole_part
         fixture = part_cfg.mount == "fixture"
         self.hole_geo: HoleGeometry = build_hole_part(
-            cycle_dir, part_cfg, cell.sim.hole, peg_cfg.shape, peg_cfg.size, e.clearance, fixture
+            cycle_dir, part_cfg, cell.sim.hole, peg_cfg.shape, peg_cfg.size, e.clearance_m, fixture
         )
         # arms
         self.arms: dict[str, PandaArm] = {}
         for a in cell.arms:
-            tcp = peg_cfg.length - peg_cfg.grasp_from_top if a.holds == "peg" else 0.0
-            arm = PandaArm(c, a.name, a.base_position, a.base_yaw, tcp, self.dt, cell.sim.max_speed, cell.sim.max_angular_speed)
+            arm = PandaArm(c, a.name, a.base_position, a.base_yaw, 0.0, self.dt, cell.sim.max_speed, cell.sim.max_angular_speed)
             arm.gravity = cell.sim.gravity
             self.arms[a.name] = arm
         self.peg_arm = next(self.arms[a.name] for a in cell.arms if a.holds == "peg")
@@ -144,9 +151,11 @@ class CellWorld:
             bp = part_cfg.position
             hole_pos, hole_orn = (bp[0], bp[1], bp[2] + part_cfg.thickness), (0.0, 0.0, 0.0, 1.0)
         self.nominal_hole = (hole_pos, hole_orn)
+        # the error plane: world x, y for the plate; the holding TCP's x, y for a held part
         u = qrotate(hole_orn, (1.0, 0.0, 0.0))
         v = qrotate(hole_orn, (0.0, 1.0, 0.0))
-        du, dv = e.target_offset
+        self.error_plane = (u, v)
+        du, dv = e.hole_offset_m
         self.peg_arm.frame_offset = tuple(du * u[i] + dv * v[i] for i in range(3))  # type: ignore[assignment]
         p, q = homes[self.peg_arm.name]
         self.peg_arm.home(self.peg_arm.to_physical(p), q, peg_cfg.size / 2)
@@ -166,18 +175,20 @@ class CellWorld:
         # the peg, with the grasp error between the hand and the peg
         self.peg_body = pb.loadURDF(str(self.peg_geo.urdf), (0, 0, 1), physicsClientId=c)
         pb.changeDynamics(self.peg_body, -1, lateralFriction=1.0, physicsClientId=c)  # bullet multiplies frictions
-        gx, gy = e.grasp_offset
-        rel_q = qmul(_axis_quat(e.grasp_angle_axis, e.grasp_angle), FLIP_X)
+        # grasp errors are given in the TCP frame; the constraint lives in the grasp link frame
+        g_link = qrotate(TCP_ROT, e.grasp_offset_m)
+        r_link = qrotate(TCP_ROT, e.grasp_angle_offset_rad)
+        rel_q = qmul(_rotvec_quat(r_link), FLIP_X)
         peg_grasp_local = (0.0, 0.0, peg_cfg.length / 2 - peg_cfg.grasp_from_top)  # COM at mid-length
-        self.peg_held: Held | None = self._attach(self.peg_arm, self.peg_body, (gx, gy, 0.0), rel_q, peg_grasp_local, peg_cfg.mass, peg_cfg.size)
+        self.peg_held: Held | None = self._attach(self.peg_arm, self.peg_body, g_link, rel_q, peg_grasp_local, peg_cfg.mass, peg_cfg.size)
         # sensors
         self.sensors: dict[str, FTSensor] = {}
         for s in cell.sensors:
             if s.arm is None:
-                body, joint = self.part_body, 0
+                body, joint, axes = self.part_body, 0, None
             else:
-                body, joint = self.arms[s.arm].body, HAND_JOINT
-            self.sensors[s.name] = FTSensor(c, s.name, body, joint, cell.sim.sensor_batch, cell.sim.noise.force_std, cell.sim.noise.torque_std, self.rng)
+                body, joint, axes = self.arms[s.arm].body, HAND_JOINT, WRIST_AXES
+            self.sensors[s.name] = FTSensor(c, s.name, body, joint, cell.sim.sensor_batch, cell.sim.noise.force_std, cell.sim.noise.torque_std, self.rng, axes)
         self.camera = Camera(c, cell.camera, self.gui)
         self.part_names = {self.peg_body: "peg", self.part_body: "plate"}
         for arm in self.arms.values():
@@ -244,7 +255,6 @@ class CellWorld:
     def gripper(self, arm_name: str, close: bool) -> str:
         """Open (releasing what the arm holds) or close (grasping a part within reach)."""
         arm = self.arms[arm_name]
-        self._gripper_events[arm_name] = (self.time, "pick_up" if close else "place")
         held_attr = "peg_held" if arm is self.peg_arm else "part_held"
         held: Held | None = getattr(self, held_attr)
         if not close:
@@ -303,65 +313,42 @@ class CellWorld:
         return self.camera.snapshot(self.part_names)
 
     def truth(self) -> dict:
-        """Ground truth for evaluation: errors, depth, contact state, task primitive."""
+        """Ground truth for evaluation: errors, depth, contact state, peg and hole poses.
+
+        ``contact`` uses seed 004's states: ``none`` (peg and part apart), ``chamfer`` (touching
+        the part but not yet below the chamfer: the chamfer itself, the rim, or the surface
+        around the hole when the peg is off target), ``insertion`` (the tip below the chamfer),
+        ``full_insertion`` (within 1 mm of the hole's bottom).
+        """
         c = self.c
         hp, hq = self.hole_frame()
-        tp, tq = self.peg_tip()
+        tp, _ = self.peg_tip()
         hi = qconj(hq)
         d = qrotate(hi, (tp[0] - hp[0], tp[1] - hp[1], tp[2] - hp[2]))
         depth = -d[2]
-        peg_axis = qrotate(hi, qrotate(tq, (0.0, 0.0, 1.0)))
-        tilt = math.degrees(math.acos(max(-1.0, min(1.0, peg_axis[2]))))
         contacts = pb.getContactPoints(self.peg_body, self.part_body, physicsClientId=c)
-        normal = sum(cp[9] for cp in contacts)
         g = self.hole_geo
         lateral = max(abs(d[0]), abs(d[1])) if self.cell.sim.peg.shape == "square" else math.hypot(d[0], d[1])
-        peg_half = self.peg_geo.size / 2
-        in_mouth = lateral < g.half_opening + g.chamfer - peg_half
         if depth >= g.depth - FULL_DEPTH_TOL:
             state = "full_insertion"
         elif depth > g.chamfer and lateral < g.half_opening:
             state = "insertion"
-        elif contacts and in_mouth and depth > -0.0005:
-            state = "chamfer_crossing"
         elif contacts:
-            state = "surface_contact"
+            state = "chamfer"
         else:
-            state = "no_contact"
-        # task primitive (seed 003), from the gripper and the motion along the hole axis
-        v_lin, _ = pb.getBaseVelocity(self.peg_body, physicsClientId=c)
-        v_in = -qrotate(hi, v_lin)[2]
-        prim = "free_air"
-        recent = [ev for ev in self._gripper_events.values() if self.time - ev[0] <= GRIPPER_WINDOW]
-        if recent:
-            prim = max(recent)[1]
-        elif contacts or (depth > 0 and lateral < g.half_opening + g.chamfer):
-            if v_in > PRIMITIVE_SPEED:
-                prim = "insertion"
-            elif v_in < -PRIMITIVE_SPEED:
-                prim = "extraction"
-            else:
-                prim = self._last_primitive if self._last_primitive in ("insertion", "extraction") else "insertion"
-        self._last_primitive = prim
-        arm = self.peg_arm
-        ls = pb.getLinkState(arm.body, GRASP_LINK, computeForwardKinematics=1, physicsClientId=c)
-        bp, bq = pb.getBasePositionAndOrientation(self.peg_body, physicsClientId=c)
-        ip, iq = invert(ls[4], ls[5])
-        gp, gq = compose(ip, iq, *compose(bp, bq, (0.0, 0.0, self.peg_geo.length / 2 - self.cell.sim.peg.grasp_from_top), (0, 0, 0, 1)))
+            state = "none"
+        pp, pq = pb.getBasePositionAndOrientation(self.peg_body, physicsClientId=c)
+        peg_pose = compose(pp, pq, (0.0, 0.0, -self.peg_geo.length / 2), (0, 0, 0, 1))
         return {
             "t": self.time,
-            "seed": self.seed,
-            "errors": self.errors.to_dict(),
-            "peg_tip_in_hole": list(d),
-            "lateral_offset": [d[0], d[1]],
-            "insertion_depth": depth,
+            "insertion_depth_m": min(1.0, max(0.0, depth)) if lateral < g.half_opening + g.chamfer else 0.0,
             "inserted": state == "full_insertion",
-            "peg_tilt_deg": tilt,
-            "contact_state": state,
-            "contact_normal_force": normal,
-            "primitive": prim,
-            "holding": {name: self.holding(name) for name in self.arms},
-            "grasp_in_hand": {"position": list(gp), "orientation": list(gq)},
-            "hole_pose": {"position": list(hp), "orientation": list(hq)},
+            "contact": state,
+            "primitive": self.primitive,
+            "peg_pose": (*peg_pose[0], *peg_pose[1]),
+            "hole_pose": (*hp, *hq),
+            # beyond the protocol's message, for tests and tools in this process
+            "tip_in_hole": d,
+            "contact_normal_force": sum(cp[9] for cp in contacts),
             "true_wrench": {n: s.clean_now().tolist() for n, s in self.sensors.items()},
         }
