@@ -9,9 +9,10 @@ and re-examining the affected transitions. A second variant also evaluates a bin
 the same ring as a pytransitions state machine (``Machine`` with conditions), the library
 our users write hand-made sequences in.
 
-    .venv/bin/python bench/petri_firing.py [--firings 300000] [--ring 8]
+    .venv/bin/python bench/petri_firing.py [--firings 300000] [--ring 8] [--repeat 3]
 
-Prints one JSON object.
+Each figure is the best of ``--repeat`` runs (the machine is shared; the best run is the one
+least disturbed). Prints one JSON object.
 """
 
 from __future__ import annotations
@@ -88,17 +89,20 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--firings", type=int, default=300_000)
     ap.add_argument("--ring", type=int, default=8)
+    ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    guard_only = measure_petri(args.ring, args.firings, binding=False, observe=False)
-    with_binding = measure_petri(args.ring, args.firings, binding=True, observe=False)
-    observed = measure_petri(args.ring, args.firings // 3, binding=False, observe=True)
-    peer = measure_transitions(args.ring, args.firings // 3)
+    best = lambda f: max(f() for _ in range(max(args.repeat, 1)))  # noqa: E731
+    guard_only = best(lambda: measure_petri(args.ring, args.firings, binding=False, observe=False))
+    with_binding = best(lambda: measure_petri(args.ring, args.firings, binding=True, observe=False))
+    observed = best(lambda: measure_petri(args.ring, args.firings // 3, binding=False, observe=True))
+    peer = best(lambda: measure_transitions(args.ring, args.firings // 3))
     print(
         json.dumps(
             {
                 "benchmark": "petri_firing",
                 "ring": args.ring,
                 "firings": args.firings,
+                "repeat": args.repeat,
                 "petri_firings_per_s": round(guard_only),
                 "petri_with_binding_per_s": round(with_binding),
                 "petri_with_observer_per_s": round(observed),

@@ -94,6 +94,8 @@ class CompiledNet:
     capacity: list[int | None]
     #: event type -> ranks of transitions with that ``on``
     by_event: dict[str, tuple[int, ...]] = field(default_factory=dict)
+    #: per place: True if an arriving token starts something or ends the net
+    special: list[bool] = field(default_factory=list)
 
     @property
     def id(self) -> str:
@@ -198,6 +200,10 @@ class _Compiler:
             capacity=[p.capacity for p in net.places.values()],
             by_event={k: tuple(v) for k, v in by_event.items()},
         )
+        compiled.special = [
+            p.action is not None or p.subnet is not None or p.final is not None
+            for p in net.places.values()
+        ]
         self.done[id(net)] = compiled
         compiled.subnets = [
             self.compile(scope[p.subnet], scope) if p.subnet else None for p in net.places.values()

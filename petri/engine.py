@@ -158,7 +158,9 @@ def _structurally_enabled(m: list[list[Token]], ct: CTransition) -> bool:
     for p, w in ct.inhib:
         if len(m[p]) >= w:
             return False
-    return all(len(m[p]) + d <= cap for p, cap, d in ct.caps)
+    if ct.caps:  # most places have no capacity: skip building a generator
+        return all(len(m[p]) + d <= cap for p, cap, d in ct.caps)
+    return True
 
 
 class Engine:
@@ -553,9 +555,16 @@ class Engine:
                 if tok.activity is not None:  # type: ignore[union-attr]
                     self._cancel_activity(tok)  # type: ignore[arg-type]
         finals = cnet.finals
+        special = cnet.special
         reached: tuple[str, Token] | None = None
         for p, w in ct.post:
             lst = m[p]
+            if not special[p]:
+                if w == 1:
+                    lst.append(Token(data))
+                else:
+                    lst.extend([Token(data) for _ in range(w)])
+                continue
             for _ in range(w):
                 tok = Token(data)
                 lst.append(tok)

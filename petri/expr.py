@@ -159,6 +159,11 @@ class EvalContext:
 
 def get_field(obj: Any, name: str) -> Any:
     """``obj.name`` in expressions: a key of a mapping, else a public attribute."""
+    if type(obj) is dict:  # token and event data: the common case, checked first
+        try:
+            return obj[name]
+        except KeyError:
+            raise EvalError(f"no field '{name}'") from None
     if isinstance(obj, Mapping):
         try:
             return obj[name]
