@@ -28,6 +28,11 @@ _MASK64 = (1 << 64) - 1
 #: target work (gathered values) per chunk: bounds memory and keeps numpy calls long
 _CHUNK_WORK = 1 << 21
 DEADLOCKS_KEPT = 20
+#: the unboundedness check starts past this many states, and looks this far up the BFS tree
+#: (a pumping loop longer than that is found only by --max-states; the check is sound, and
+#: complete only up to that depth)
+_COVER_AFTER = 1_000
+_COVER_DEPTH = 256
 
 
 class _Collision(Exception):
@@ -43,20 +48,25 @@ def _ragged(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
     return np.arange(total, dtype=np.int64) + np.repeat(starts - ex, counts)
 
 
+def _uint_for(bits: int) -> type:
+    return np.uint8 if bits <= 8 else np.uint16 if bits <= 16 else np.uint32 if bits <= 32 else np.uint64
+
+
 class _Store:
-    """All explored markings by id: bit-packed while every count is 0 or 1, else byte rows.
+    """All explored markings by id, as bit planes: plane j holds bit j of every count, packed.
 
-    The row dtype widens (uint8, uint16, uint32, int64) the first time a count needs it.
+    A 1-safe net needs one plane (a bit per place); a plane is added the first time a count
+    needs it, so memory is about ``places * log2(max count) / 8`` bytes per marking.
     """
-
-    _DTYPES = (np.uint8, np.uint16, np.uint32, np.int64)
 
     def __init__(self, num_places: int) -> None:
         self.P = num_places
-        self.bits = True
-        self.dtype: type = np.uint8
         self.n = 0
-        self.data = np.zeros((1024, (num_places + 7) // 8), dtype=np.uint8)
+        self.data = np.zeros((1024, 1, (num_places + 7) // 8), dtype=np.uint8)
+
+    @property
+    def planes(self) -> int:
+        return self.data.shape[1]
 
     def rows(self, a: int, b: int) -> np.ndarray:
         """Markings ``a..b-1`` as a (b - a) x P array."""
@@ -67,37 +77,37 @@ class _Store:
         return self._unpack(self.data[ids])
 
     def _unpack(self, d: np.ndarray) -> np.ndarray:
-        if self.bits:
-            return np.unpackbits(d, axis=1, count=self.P, bitorder="little")
-        return d
+        k = d.shape[1]
+        out = np.unpackbits(d[:, 0], axis=1, count=self.P, bitorder="little")
+        if k == 1:
+            return out
+        dtype = _uint_for(k)
+        out = out.astype(dtype)
+        for j in range(1, k):
+            plane = np.unpackbits(d[:, j], axis=1, count=self.P, bitorder="little").astype(dtype)
+            out |= plane << dtype(j)
+        return out
 
     def append(self, rows: np.ndarray) -> None:
         """Store new markings (any integer dtype, counts >= 0)."""
-        top = int(rows.max(initial=0))
-        if (self.bits and top > 1) or (not self.bits and top > np.iinfo(self.dtype).max):
-            self._convert(False, self._fit(top))
+        need = max(1, int(rows.max(initial=0)).bit_length())
         m = len(rows)
-        if self.n + m > len(self.data):
-            grown = np.zeros((max(2 * len(self.data), self.n + m), self.data.shape[1]), self.data.dtype)
-            grown[: self.n] = self.data[: self.n]
+        if need > self.planes or self.n + m > len(self.data):
+            size = max(2 * len(self.data), self.n + m) if self.n + m > len(self.data) else len(self.data)
+            grown = np.zeros((size, max(need, self.planes), self.data.shape[2]), dtype=np.uint8)
+            grown[: self.n, : self.planes] = self.data[: self.n]
             self.data = grown
-        if self.bits:
-            self.data[self.n : self.n + m] = np.packbits(rows.astype(np.uint8), axis=1, bitorder="little")
+        k = self.planes
+        if k == 1:
+            self.data[self.n : self.n + m, 0] = np.packbits(rows.astype(np.uint8), axis=1, bitorder="little")
         else:
-            self.data[self.n : self.n + m] = rows
+            dtype = _uint_for(k)
+            u = rows.astype(dtype)
+            one = dtype(1)
+            for j in range(k):
+                bit = ((u >> dtype(j)) & one).astype(np.uint8)
+                self.data[self.n : self.n + m, j] = np.packbits(bit, axis=1, bitorder="little")
         self.n += m
-
-    def _fit(self, top: int) -> type:
-        for dt in self._DTYPES:
-            if top <= np.iinfo(dt).max:
-                return dt
-        raise OverflowError("a place exceeds 2**63 tokens")
-
-    def _convert(self, bits: bool, dtype: type) -> None:
-        old = self.rows(0, self.n)
-        self.bits, self.dtype = bits, dtype
-        self.data = np.zeros((max(len(self.data), 1024), self.P), dtype=dtype)
-        self.data[: self.n] = old
 
 
 @dataclass
@@ -127,12 +137,17 @@ class _Explorer:
         self.m0 = np.zeros(self.P, dtype=np.int64)
         self.m0[: c.num_places] = c.m0
         self.final_cols = np.flatnonzero(c.final)
+        self.pinned = np.zeros(self.P, dtype=bool)
+        self.pinned[self.final_cols] = True
+        for hi in c.hi:
+            self.pinned[list(hi)] = True
         self.seed_index = seed
         self._build_enabling()
         self._build_deltas()
 
     # -- static structures --------------------------------------------------------------
     def _build_enabling(self) -> None:
+        """Enabling intervals per transition and the pivot index (see the module docstring)."""
         c = self.c
         consumers = np.zeros(self.P, dtype=np.int64)
         for t in range(self.T):
@@ -319,7 +334,8 @@ class _Explorer:
                 seen_id = np.insert(seen_id, ins, ids)
                 if parent is not None:
                     parent[n : n + m] = s + src_new
-                    witness = self._covers(store, parent, new_rows, ids)
+                    # small bounded nets finish before the check would pay off
+                    witness = self._covers(store, parent, new_rows, ids) if n > _COVER_AFTER else []
                     if witness:
                         return self._result(
                             n + m, num_edges, False, max_in_place, max_total, num_dead, dead_rows,
@@ -369,15 +385,25 @@ class _Explorer:
         )
 
     def _covers(self, store: _Store, parent: np.ndarray, rows: np.ndarray, ids: np.ndarray) -> list[int]:
-        """Places that grow, if a new marking strictly covers one of its BFS ancestors."""
+        """Places that grow, if a new marking strictly covers one of its BFS ancestors.
+
+        The firings from the ancestor to the new marking can then repeat forever, each time
+        adding the same tokens (enabling is monotone in the marking), which proves the net
+        unbounded. Places with an upper bound in some enabling condition (inhibitor targets,
+        capacities) and final places break monotonicity, so they must not have grown.
+        """
         anc = parent[ids]
         live = anc >= 0
-        while live.any():
+        for _ in range(_COVER_DEPTH):
+            if not live.any():
+                break
             r = rows[live]
             a = anc[live]
             ar = store.take(a)
             ge = (r >= ar).all(axis=1)
             gt = (r > ar).any(axis=1)
+            if self.pinned.any():
+                ge &= (r[:, self.pinned] == ar[:, self.pinned]).all(axis=1)
             hit = np.flatnonzero(ge & gt)
             if len(hit):
                 i = hit[0]

@@ -255,21 +255,37 @@ def load_pnml(path: str | os.PathLike[str]) -> Net:
     return loads_pnml(data, source)
 
 
+_NOT_XML = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
+
+
+def _xml_safe(text: str) -> str:
+    if _NOT_XML.search(text):
+        raise ValueError(f"{text!r} holds characters XML 1.0 cannot represent")
+    return text
+
+
+def _attr(text: str) -> str:
+    return quoteattr(_xml_safe(text))
+
+
 def _label(tag: str, text: str, indent: str) -> str:
-    return f"{indent}<{tag}><text>{escape(text)}</text></{tag}>\n"
+    return f"{indent}<{tag}><text>{escape(_xml_safe(text), {chr(13): '&#13;'})}</text></{tag}>\n"
 
 
 def dump_pnml(net: Net) -> str:
-    """The net as PNML text (grammar ptnet), with petricell extensions as toolspecific."""
+    """The net as PNML text (grammar ptnet), with petricell extensions as toolspecific.
+
+    Raises ValueError for ids or names with characters XML cannot hold (control characters).
+    """
     out = [
         '<?xml version="1.0" encoding="utf-8"?>\n',
         f'<pnml xmlns="{PNML_NS}">\n',
-        f"  <net id={quoteattr(net.id)} type={quoteattr(PTNET_TYPE)}>\n",
-        f"    <page id={quoteattr(_page_id(net))}>\n",
+        f"  <net id={_attr(net.id)} type={_attr(PTNET_TYPE)}>\n",
+        f"    <page id={_attr(_page_id(net))}>\n",
     ]
     ind = "      "
     for p in net.places.values():
-        out.append(f"{ind}<place id={quoteattr(p.id)}>\n")
+        out.append(f"{ind}<place id={_attr(p.id)}>\n")
         if p.name is not None:
             out.append(_label("name", p.name, ind + "  "))
         if p.initial:
@@ -283,7 +299,7 @@ def dump_pnml(net: Net) -> str:
             out.append(_toolspecific("place", ext, ind + "  "))
         out.append(f"{ind}</place>\n")
     for t in net.transitions.values():
-        out.append(f"{ind}<transition id={quoteattr(t.id)}>\n")
+        out.append(f"{ind}<transition id={_attr(t.id)}>\n")
         if t.name is not None:
             out.append(_label("name", t.name, ind + "  "))
         out.append(f"{ind}</transition>\n")
@@ -299,7 +315,7 @@ def dump_pnml(net: Net) -> str:
                 n += 1
                 aid = f"a{n}"
             used.add(aid)
-            out.append(f"{ind}<arc id={quoteattr(aid)} source={quoteattr(src)} target={quoteattr(dst)}>\n")
+            out.append(f"{ind}<arc id={_attr(aid)} source={_attr(src)} target={_attr(dst)}>\n")
             if arc.weight != 1:
                 out.append(_label("inscription", str(arc.weight), ind + "  "))
             if arc.kind is not ArcKind.NORMAL:
@@ -317,9 +333,9 @@ def _page_id(net: Net) -> str:
 
 
 def _toolspecific(tag: str, attrs: dict[str, str], indent: str) -> str:
-    body = " ".join(f"{k}={quoteattr(v)}" for k, v in attrs.items())
+    body = " ".join(f"{k}={_attr(v)}" for k, v in attrs.items())
     return (
-        f"{indent}<toolspecific tool={quoteattr(TOOL)} version={quoteattr(TOOL_VERSION)}>"
+        f"{indent}<toolspecific tool={_attr(TOOL)} version={_attr(TOOL_VERSION)}>"
         f"<{tag} {body}/></toolspecific>\n"
     )
 
