@@ -186,6 +186,8 @@ class Engine:
         self.env = env if env is not None else Environment()
         self.clock: Clock = clock if clock is not None else VirtualClock()
         self._observers: list[Observer] = list(observers)
+        self._wants: frozenset[str] = frozenset()
+        self._update_wants()
         self._ctx = EvalContext(self.env.functions, self.env.variables)
         self._cond = threading.Condition()
         self._inbox: deque[Event] = deque()
@@ -208,10 +210,21 @@ class Engine:
     def add_observer(self, observer: Observer) -> None:
         """Attach an observer (it sees what happens from now on)."""
         self._observers.append(observer)
+        self._update_wants()
 
     def remove_observer(self, observer: Observer) -> None:
         """Detach an observer."""
         self._observers.remove(observer)
+        self._update_wants()
+
+    def _update_wants(self) -> None:
+        # the per-firing records are built only if some observer overrides their callback
+        self._wants = frozenset(
+            name
+            for name in ("on_fire", "on_marking")
+            for obs in self._observers
+            if getattr(type(obs), name, None) is not getattr(Observer, name)
+        )
 
     @property
     def finished(self) -> bool:
@@ -543,7 +556,8 @@ class Engine:
                     params = {}
                 params[p] = values
         # commit
-        observed = self._observers or self._record
+        wants = self._wants
+        observed = self._record or "on_fire" in wants
         for p, chosen in taken:
             lst = m[p]
             if target_tok is not None and p == target_p:
@@ -585,9 +599,10 @@ class Engine:
                 consumed={ids[p]: [dict(t.data) for t in chosen] for p, chosen in taken},  # type: ignore[union-attr]
                 produced={ids[p]: [dict(data)] * w for p, w in ct.post},
             )
-            if self._observers:
+            if "on_fire" in wants:
                 self._notify("on_fire", result)
-                self._notify("on_marking", inst.path, self.marking(inst.path))
+        if "on_marking" in wants:
+            self._notify("on_marking", inst.path, self.marking(inst.path))
         if reached is not None:
             self._end(inst, reached[0], reached[1])
         return result

@@ -16,6 +16,7 @@ from petri import (
     Engine,
     Environment,
     NetError,
+    Observer,
     Recorder,
     VirtualClock,
     WallClock,
@@ -61,6 +62,26 @@ transitions:
     assert e.run_until_idle() == 4
     assert rec.fired == ["t1", "t1", "t1", "t2"]
     assert e.marking() == {"r": 1}
+    assert rec.markings[0] == ("n", {"p": 2, "q": 1})
+    assert rec.markings[-1] == ("n", {"r": 1})
+
+
+def test_observers_only_pay_for_what_they_override() -> None:
+    class FiringsOnly(Observer):
+        def __init__(self) -> None:
+            self.seen: list[str] = []
+
+        def on_fire(self, firing: Any) -> None:
+            self.seen.append(firing.transition)
+
+    obs = FiringsOnly()
+    e = Engine(loads_yaml("net: n\nplaces: {p: {tokens: 2}, q: {}}\ntransitions: {t: {in: [p], out: [q]}}"))
+    e.add_observer(obs)
+    e.run_until_idle()
+    assert obs.seen == ["t", "t"]
+    e.remove_observer(obs)
+    e.post("nothing")
+    e.run_until_idle()
 
 
 def test_inhibitor_read_and_capacity() -> None:
