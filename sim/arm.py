@@ -111,6 +111,7 @@ class PandaArm:
         cy, sy = math.cos(base_yaw), math.sin(base_yaw)
         rot = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
         self._jac_rot = None if abs(base_yaw) < 1e-12 else np.kron(np.eye(2), rot)
+        self._base_rot = None if abs(base_yaw) < 1e-12 else tuple(tuple(row) for row in rot.tolist())
         self.frame_offset: Vec = (0.0, 0.0, 0.0)
         self.q_home = np.zeros(7)
         self.zeros9 = [0.0] * 9
@@ -371,20 +372,31 @@ class PandaArm:
             F[4] -= rx * fz
         q9, dq9 = self.q9, self.dq9
         jt, jr = pb.calculateJacobian(body, GRASP_LINK, self.tcp_local, q9, self.zeros9, self.zeros9, physicsClientId=c)
-        J = self._world_jacobian(jt, jr)
         if self._steps % NULLSPACE_EVERY == 0:
             # refreshed at 100 Hz: the projector and the posture torque change slowly
+            # (J in the base frame is fine: N is invariant under rotating J's rows)
+            J = np.array(jt + jr)[:, :7]
             self._null = np.eye(7) - J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), J)
             q, dq = np.array(q9[:7]), np.array(dq9[:7])
             tau0 = NULLSPACE_STIFFNESS * (self.q_home - q) - NULLSPACE_DAMPING * dq
             self._null_tau = (self._null @ tau0).tolist()
         self._steps += 1
+        # J_world^T F_world = J_base^T F_base: rotate the 6-vector, not the 6x7 matrix
+        r = self._base_rot
+        if r is not None:
+            (a, b, _), (d, e, _), _ = r
+            f0, f1, f3, f4 = F[0], F[1], F[3], F[4]
+            F[0], F[1] = a * f0 + d * f1, b * f0 + e * f1
+            F[3], F[4] = a * f3 + d * f4, b * f3 + e * f4
+        f0, f1, f2, f3, f4, f5 = F
+        t0, t1, t2 = jt
+        r0, r1, r2 = jr
         bias = pb.calculateInverseDynamics(body, q9, dq9, self.zeros9, physicsClientId=c)
-        jtf = (J.T @ F).tolist()
         nt, lim = self._null_tau, TORQUE_LIMITS_L
         tau = [0.0] * 7
         for i in range(7):
-            u = jtf[i] + bias[i] + nt[i] - JOINT_DAMPING * dq9[i]
+            u = (t0[i] * f0 + t1[i] * f1 + t2[i] * f2 + r0[i] * f3 + r1[i] * f4 + r2[i] * f5
+                 + bias[i] + nt[i] - JOINT_DAMPING * dq9[i])
             tau[i] = lim[i] if u > lim[i] else (-lim[i] if u < -lim[i] else u)
         self.tau = tau
         pb.setJointMotorControlArray(body, ARM_JOINTS, pb.TORQUE_CONTROL, forces=tau, physicsClientId=c)

@@ -70,7 +70,8 @@ def _mesh(path: Path, vertices: list[tuple[float, float, float]], color: str) ->
     lines = [f"v {x:.7f} {y:.7f} {z:.7f}" for x, y, z in vertices]
     lines += ["f " + " ".join(str(i) for i in f) for f in faces]
     path.write_text("\n".join(lines) + "\n", encoding="ascii")
-    geo = f'<geometry><mesh filename="{path}"/></geometry>'
+    # relative to the URDF: pybullet's URDF reader fails on files past about 19 kB
+    geo = f'<geometry><mesh filename="{path.name}"/></geometry>'
     return f"<collision>{geo}</collision><visual>{geo}{color}</visual>"
 
 

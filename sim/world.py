@@ -173,7 +173,8 @@ class CellWorld:
             self.part_held = self._attach(self.hole_arm, self.part_body, (0.0, 0.0, 0.0), (0, 0, 0, 1), grasp_local, part_cfg.mass, FINGER_OPEN * 2)
         pb.changeDynamics(self.part_body, self.part_link, lateralFriction=e.friction, physicsClientId=c)
         # the peg, with the grasp error between the hand and the peg
-        self.peg_body = pb.loadURDF(str(self.peg_geo.urdf), (0, 0, 1), physicsClientId=c)
+        # an implicit cylinder: by default pybullet makes a 1 mm-inflated hull of a round peg
+        self.peg_body = pb.loadURDF(str(self.peg_geo.urdf), (0, 0, 1), flags=pb.URDF_USE_IMPLICIT_CYLINDER, physicsClientId=c)
         pb.changeDynamics(self.peg_body, -1, lateralFriction=1.0, physicsClientId=c)  # bullet multiplies frictions
         # grasp errors are given in the TCP frame; the constraint lives in the grasp link frame
         g_link = qrotate(TCP_ROT, e.grasp_offset_m)
