@@ -226,14 +226,22 @@ def parse(source: str) -> Expr:
         raise ExprError(f"an expression must be a string, not {type(source).__name__}")
     if not source.strip():
         raise ExprError("empty expression")
-    text, renamed = _free_keyword_fields(source.strip())
+    stripped = source.strip()
+    lead = len(source) - len(source.lstrip())
+    # an expression over several lines (a YAML block scalar) is parsed as if parenthesised,
+    # so that its line breaks are free; positions are mapped back below
+    wrap = "\n" in stripped
+    text, renamed = _free_keyword_fields(f"({stripped}\n)" if wrap else stripped)
     try:
         tree = ast.parse(text, mode="eval")
     except SyntaxError as exc:
-        lead = len(source) - len(source.lstrip())
-        col = max((exc.offset or 1) - 1, 0) + (lead if (exc.lineno or 1) == 1 else 0)
-        raise ExprError(f"syntax error in expression: {exc.msg}", exc.lineno or 1, col) from None
-    compiler = _Compiler(len(source) - len(source.lstrip()), renamed)
+        line, col = exc.lineno or 1, max((exc.offset or 1) - 1, 0)
+        if wrap and line > stripped.count("\n") + 1:  # at the added ')': the end of the text
+            line, col = stripped.count("\n") + 1, len(stripped.rsplit("\n", 1)[-1])
+        elif wrap and line == 1:
+            col = max(col - 1, 0)
+        raise ExprError(f"syntax error in expression: {exc.msg}", line, col + (lead if line == 1 else 0)) from None
+    compiler = _Compiler(lead, renamed, shift=1 if wrap else 0)
     fn = compiler.compile(tree.body)
     return Expr(
         source,
@@ -278,8 +286,11 @@ def constant(value: Any) -> Expr:
 
 
 class _Compiler:
-    def __init__(self, lead: int, renamed: dict[tuple[int, int], str] | None = None) -> None:
+    def __init__(
+        self, lead: int, renamed: dict[tuple[int, int], str] | None = None, shift: int = 0
+    ) -> None:
         self.renamed = renamed or {}
+        self.shift = shift  # columns added before the text on line 1 (the wrapping '(')
         self.uses: list[NameUse] = []
         self.context: set[str] = set()
         self.lead = lead  # leading blanks stripped before parsing
@@ -287,7 +298,7 @@ class _Compiler:
     def _pos(self, node: ast.AST) -> tuple[int, int]:
         line = getattr(node, "lineno", 1)
         col = getattr(node, "col_offset", 0)
-        return line, col + (self.lead if line == 1 else 0)
+        return line, col + (self.lead - self.shift if line == 1 else 0)
 
     def fail(self, node: ast.AST, message: str) -> ExprError:
         return ExprError(message, *self._pos(node))

@@ -73,7 +73,8 @@ def expr_pos(base: SourcePos | None, line: int, col: int) -> SourcePos | None:
         return None
     if line <= 1:
         return SourcePos(base.file, base.line, base.col + col)
-    return SourcePos(base.file, base.line + line - 1, col + 1)
+    # later lines exist only in block scalars, whose lines share the first one's indentation
+    return SourcePos(base.file, base.line + line - 1, base.col + col)
 
 
 class _Checker:

@@ -88,6 +88,7 @@ def read_yaml(
     if base_dir is None:
         base_dir = Path(source).parent if source and not source.startswith("<") else Path.cwd()
     reader = _Reader(source, Path(base_dir), _stack)
+    reader.lines = text.splitlines()
     loader = LocatingLoader(text)
     try:
         node = loader.get_single_node()
@@ -113,6 +114,7 @@ class _Reader:
         self.stack = stack
         self.problems: list[NetError] = []
         self.loader: LocatingLoader | None = None
+        self.lines: list[str] = []
 
     # -- helpers -------------------------------------------------------------------------
 
@@ -124,6 +126,12 @@ class _Reader:
         pos = self.pos(node)
         if isinstance(node, yaml.ScalarNode) and node.style in ("'", '"'):
             return SourcePos(pos.file, pos.line, pos.col + 1)
+        if isinstance(node, yaml.ScalarNode) and node.style in ("|", ">"):
+            # block scalar: the text starts on the first non-blank line after the indicator
+            for row in range(node.start_mark.line + 1, len(self.lines)):
+                line = self.lines[row]
+                if line.strip():
+                    return SourcePos(pos.file, row + 1, len(line) - len(line.lstrip()) + 1)
         return pos
 
     def problem(self, node: yaml.Node | None, message: str) -> None:

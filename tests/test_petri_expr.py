@@ -140,3 +140,11 @@ def test_never_uses_eval() -> None:
     text = Path(module.__file__).read_text(encoding="utf-8")
     assert "eval(" not in text.replace('mode="eval"', "").replace("def _eval(", "")
     assert "exec(" not in text
+
+
+def test_expressions_may_span_lines() -> None:
+    assert ev("token.x > 1\n  and token.try < 2\n", token={"x": 2, "try": 1})
+    with pytest.raises(ExprError) as err:
+        parse("token.x > 1\nand")
+    assert (err.value.line, err.value.col) == (2, 3)
+    assert parse("1 +\n  nope()").uses[0].line == 2

@@ -197,3 +197,20 @@ subnets:
     ]
     # a timeout leaving the place handles whatever else happens
     assert check(tmp_path, text.replace("  ok:", "  late: {in: [a], out: [b], after: 9}\n  ok:")) == []
+
+
+def test_positions_inside_block_scalar_expressions(tmp_path: Path) -> None:
+    text = """net: n
+places: {a: {tokens: 1}, b: {}}
+transitions:
+  t:
+    in: [a]
+    out: [b]
+    guard: |
+      token.x > 1
+        and nope(2)
+"""
+    assert check(tmp_path, text) == [
+        "n.yaml:9:13: transition 't': guard: unknown function 'nope'"
+        " (declare it in uses.functions or register it with the host)"
+    ]
