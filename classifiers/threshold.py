@@ -94,6 +94,16 @@ class ThresholdClassifier(GuardClassifier):
         # A zero-spread feature makes a point box and its distance is measured unscaled.
         self._inv_sigma = np.where(positive, 1.0 / np.where(positive, self.sigma_, 1.0), 1.0)
         self._k2 = np.where(positive, float(self.k) ** 2, 0.0)
+        # Full-width copies for the single-row path: unused columns get mu 0 and 1/sigma 0, so
+        # they add 0 to every distance and pass every box test, and no column gather is needed.
+        width = self.n_features_in_
+        k = len(self.classes_)
+        self._mu_full = np.zeros((k, width))
+        self._inv_full = np.zeros((k, width))
+        self._k2_full = np.ones((k, width))
+        self._mu_full[:, self.columns_] = self.mu_
+        self._inv_full[:, self.columns_] = self._inv_sigma
+        self._k2_full[:, self.columns_] = self._k2
 
     # Box test: ((x - mu) / sigma)^2 <= k^2 on every column, the same expression in both paths
     # so that predict_one and predict agree to the last bit.
@@ -110,9 +120,9 @@ class ThresholdClassifier(GuardClassifier):
         return e / e.sum(axis=1, keepdims=True)
 
     def _best_one(self, row: np.ndarray) -> tuple[int, float]:
-        z = (row.take(self.columns_) - self.mu_) * self._inv_sigma
+        z = (row - self._mu_full) * self._inv_full
         z2 = z * z
-        inside = (z2 <= self._k2).all(axis=1).tolist()
+        inside = (z2 <= self._k2_full).all(axis=1).tolist()
         d = z2.sum(axis=1).tolist()
         candidates = [c for c, ok in enumerate(inside) if ok]
         if len(candidates) == 1:

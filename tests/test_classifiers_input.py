@@ -49,6 +49,7 @@ def test_predict_rejects_bad_batches(models, name: str, bad, message: str) -> No
         (lambda x: np.where(np.arange(12) == 5, np.nan, x), "NaN or infinity"),
         (lambda x: np.where(np.arange(12) == 5, -np.inf, x), "NaN or infinity"),
         (lambda x: ["a"] * 12, "not a numeric vector"),
+        (lambda x: np.full(12, 1e308), "too large"),
     ],
 )
 def test_predict_one_rejects_bad_samples(models, name: str, bad, message: str) -> None:
