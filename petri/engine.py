@@ -281,10 +281,13 @@ class Engine:
         finally:
             self._record = False
 
-    def run(self, until: float | None = None, timeout: float | None = None) -> str | None:
+    def run(
+        self, until: float | None = None, timeout: float | None = None, max_firings: int | None = None
+    ) -> str | None:
         """Run until the root net reaches an outcome (returned), :meth:`stop` is called,
-        the clock reaches ``until`` (absolute) or ``timeout`` (relative) elapses, or, with a
-        virtual clock, nothing more can happen without an external event (returns None).
+        the clock reaches ``until`` (absolute) or ``timeout`` (relative) elapses, ``max_firings``
+        firings happened (a guard against nets that fire for ever), or, with a virtual clock,
+        nothing more can happen without an external event (returns None).
 
         With a virtual clock, idle time jumps to the next timer; with a wall clock, the
         engine waits for timers and for events posted from other threads.
@@ -294,9 +297,14 @@ class Engine:
         if until is not None and timeout is not None:
             deadline = min(until, self.clock.now() + timeout)
         clock = self.clock
+        budget = max_firings
         try:
             while True:
-                self.run_until_idle()
+                fired = self.run_until_idle(budget)
+                if budget is not None:
+                    budget -= fired
+                    if budget <= 0:
+                        break
                 with self._cond:
                     if self.outcome is not None or self._stop:
                         break

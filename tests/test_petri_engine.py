@@ -662,3 +662,9 @@ def test_never_fires_a_disabled_transition(net: Net) -> None:
         for a in t.outputs:
             expected[a.place] = expected.get(a.place, 0) + a.weight
         assert e.marking() == {p: n for p, n in expected.items() if n}
+
+
+def test_run_can_be_bounded_for_nets_that_fire_forever() -> None:
+    e, _ = engine("net: n\nplaces: {a: {tokens: 1}, b: {}}\ntransitions:\n  f: {in: [a], out: [b]}\n  g: {in: [b], out: [a]}\n")
+    assert e.run(max_firings=1000) is None
+    assert e.firings == 1000
