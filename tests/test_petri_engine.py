@@ -639,7 +639,7 @@ def oracle_enabled(net: Net, marking: dict[str, int], t: Transition) -> bool:
     return True
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(pt_nets())
 def test_never_fires_a_disabled_transition(net: Net) -> None:
     e = Engine(net)
@@ -668,3 +668,52 @@ def test_run_can_be_bounded_for_nets_that_fire_forever() -> None:
     e, _ = engine("net: n\nplaces: {a: {tokens: 1}, b: {}}\ntransitions:\n  f: {in: [a], out: [b]}\n  g: {in: [b], out: [a]}\n")
     assert e.run(max_firings=1000) is None
     assert e.firings == 1000
+
+
+@st.composite
+def event_nets(draw: st.DrawFn) -> tuple[Net, list[tuple[str, float]]]:
+    """Random nets mixing immediate, event-driven and timed transitions, and a script of
+    events ("" = let time pass) to drive them."""
+    net = draw(pt_nets())
+    for t in net.transitions.values():
+        kind = draw(st.sampled_from(["immediate", "event", "timed"]))
+        if kind == "event":
+            t.on = draw(st.sampled_from(["e1", "e2"]))
+        elif kind == "timed":
+            t.after = draw(st.sampled_from([0.0, 0.5, 2.0]))
+    net.uses = {"events": ["e1", "e2"]}
+    script = draw(st.lists(st.tuples(st.sampled_from(["", "e1", "e2"]), st.sampled_from([0.1, 1.0, 3.0])), max_size=8))
+    return net, script
+
+
+class EnablingChecker(Observer):
+    """Checks every firing against the marking just before it (an independent oracle)."""
+
+    def __init__(self, net: Net, initial: dict[str, int]) -> None:
+        self.net = net
+        self.marking = dict(initial)
+        self.checked = 0
+
+    def on_fire(self, firing: Any) -> None:
+        t = self.net.transitions[firing.transition]
+        assert oracle_enabled(self.net, self.marking, t), (firing.transition, self.marking)
+        assert firing.event == t.on  # event transitions fire only on their event, others on none
+        self.checked += 1
+
+    def on_marking(self, path: str, marking: dict[str, int]) -> None:
+        self.marking = dict(marking)
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(event_nets())
+def test_never_fires_a_disabled_transition_with_events_and_timers(case: tuple[Net, list[tuple[str, float]]]) -> None:
+    net, script = case
+    e = Engine(net)
+    e.start()
+    checker = EnablingChecker(net, e.marking())
+    e.add_observer(checker)
+    for event, dt in script:
+        if event:
+            e.post(event)
+        e.run(timeout=dt, max_firings=200)
+    assert checker.checked == e.firings

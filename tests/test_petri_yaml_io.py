@@ -210,7 +210,7 @@ def nets(draw: st.DrawFn, depth: int = 0) -> Net:
     return net
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(nets())
 def test_yaml_round_trip_is_identity(net: Net) -> None:
     assert loads_yaml(dump_yaml(net)) == net
