@@ -506,6 +506,8 @@ class Engine:
         for p, w in ct.pre:
             lst = m[p]
             if p == target_p:
+                if not any(t is target_tok for t in lst):
+                    return None  # the event's token left meanwhile: the event is stale here
                 chosen = [target_tok, *[t for t in lst if t is not target_tok][: w - 1]]
             else:
                 chosen = lst[:w]

@@ -717,3 +717,32 @@ def test_never_fires_a_disabled_transition_with_events_and_timers(case: tuple[Ne
             e.post(event)
         e.run(timeout=dt, max_firings=200)
     assert checker.checked == e.firings
+
+
+def test_targeted_event_whose_token_left_meanwhile_is_stale() -> None:
+    env = Environment().event("skill.done")
+    env.action("move")
+    e, rec = engine(
+        """
+net: n
+places:
+  src: {tokens: 2}
+  busy: {action: move}
+  first: {}
+  second: {}
+transitions:
+  enter: {in: [src], out: [busy]}
+  take: {in: [busy], out: [first], on: skill.done, priority: 1}
+  also: {in: [busy], out: [second], on: skill.done}
+""",
+        env,
+    )
+    e.run_until_idle()
+    run_a, run_b = rec.started
+    run_a.finish("skill.done")
+    e.run_until_idle()
+    # `take` consumed a's token; `also` was receptive too but must not take b's token,
+    # whose action is still running
+    assert rec.fired == ["enter", "enter", "take"]
+    assert run_b.active and e.marking() == {"busy": 1, "first": 1}
+    assert rec.cancelled == []
