@@ -346,6 +346,27 @@ class Engine:
         inst = self._instance(path)
         return [dict(t.data) for t in inst.marking[inst.cnet.place_index[place]]]
 
+    def snapshot(self) -> dict[str, Any]:
+        """The whole state as plain data (for a monitor joining late, or an event log):
+        time, outcome, and per running instance its tokens' data by place and its enabled
+        transitions."""
+        return {
+            "time": self.clock.now(),
+            "outcome": self.outcome,
+            "instances": {
+                inst.path: {
+                    "net": inst.cnet.id,
+                    "tokens": {
+                        pid: [dict(t.data) for t in toks]
+                        for pid, toks in zip(inst.cnet.place_ids, inst.marking, strict=True)
+                        if toks
+                    },
+                    "enabled": [ct.id for ct in inst.cnet.transitions if inst.enabled[ct.index]],
+                }
+                for inst in self._instances
+            },
+        }
+
     def enabled(self, path: str | None = None) -> list[str]:
         """Ids of the transitions of instance ``path`` whose arcs allow firing (guards,
         events and timeouts aside), in firing preference order."""

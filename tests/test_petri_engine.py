@@ -411,6 +411,14 @@ def test_subnet_outcome_becomes_the_parents_event() -> None:
     assert e.instances() == ["main", "main/recovering"]
     assert e.marking("main/recovering") == {"a": 1}
     assert e.tokens("a", "main/recovering") == [{"try": 0}]  # the entering token's data
+    assert e.snapshot() == {
+        "time": 0.0,
+        "outcome": None,
+        "instances": {
+            "main": {"net": "main", "tokens": {"recovering": [{"try": 0}]}, "enabled": ["recovered", "abort"]},
+            "main/recovering": {"net": "recovery", "tokens": {"a": [{"try": 0}]}, "enabled": ["step"]},
+        },
+    }
     e.post("go")  # external events reach subnets too
     assert e.run() == "success"
     assert rec.outcomes == [("main/recovering", "recovered"), ("main", "success")]
