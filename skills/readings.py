@@ -59,6 +59,11 @@ class Readings:
         cap = max(16, int(history_s * rate_hz))
         self._hist = {name: SensorHistory(cap) for name in self.sensors}
 
+    def clear(self) -> None:
+        """Forget every sample (the driver clock restarted)."""
+        cap = next(iter(self._hist.values())).capacity if self._hist else 16
+        self._hist = {name: SensorHistory(cap) for name in self.sensors}
+
     def add(self, sensor: str, t: np.ndarray, wrench: np.ndarray) -> None:
         """Append a batch of samples of ``sensor``."""
         self._hist[sensor].extend(t, wrench)

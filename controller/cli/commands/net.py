@@ -17,6 +17,9 @@ from typing import Any
 from controller.cli.errors import CliError
 
 ORDER = 30
+#: default --max-states: far above the MCC conformance nets (300,000 states), and a stop
+#: for nets whose unboundedness the cover check cannot see (inhibitor arcs, long loops)
+DEFAULT_MAX_STATES = 2_000_000
 
 
 def load_net(path: str) -> Any:
@@ -62,9 +65,9 @@ def _register_analyze(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--max-states",
         type=_positive_int,
-        default=None,
+        default=DEFAULT_MAX_STATES,
         metavar="N",
-        help="stop after N states (default: no limit; unbounded nets are detected anyway)",
+        help=f"stop after N states (default: {DEFAULT_MAX_STATES:,}); unbounded nets are usually detected sooner",
     )
     p.set_defaults(func=analyze)
 

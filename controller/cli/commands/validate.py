@@ -1,10 +1,12 @@
-"""``cell validate FILE...``: check net files, printing every problem as FILE:LINE:COL."""
+"""``cell validate FILE...``: check net and cell files, printing every problem as FILE:LINE:COL."""
 
 from __future__ import annotations
 
 import argparse
 
 import petri
+from controller.cellfile import is_cell_file
+from controller.validate import check_cell
 
 ORDER = 20
 
@@ -13,14 +15,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``validate`` subcommand."""
     parser = subparsers.add_parser(
         "validate",
-        help="check net files (YAML or PNML) against the schema and the semantics",
+        help="check cell files and net files (YAML or PNML) against the schema and the semantics",
         description=(
             "Check net files: format (unknown or duplicate keys, types), references (places in "
-            "arcs, subnets, cycles), expressions, event types and host names. Prints every "
-            "problem as FILE:LINE:COL: message; exits 2 if any is found, 0 otherwise."
+            "arcs, subnets, cycles), expressions, event types and host names. A cell file (with "
+            "a top-level 'cell:' key) is checked whole: skills and their parameters, arms and "
+            "sensors, classifiers and the labels guards compare them with, and its nets against "
+            "the controller's environment. Prints every problem as FILE:LINE:COL: message; "
+            "exits 2 if any is found, 0 otherwise."
         ),
     )
-    parser.add_argument("files", nargs="+", metavar="FILE", help=".yaml/.yml, .pnml or .pnml.gz net files")
+    parser.add_argument("files", nargs="+", metavar="FILE", help="cell files, or .yaml/.yml, .pnml, .pnml.gz net files")
     parser.add_argument("-q", "--quiet", action="store_true", help="print problems only, not 'ok' lines")
     parser.set_defaults(func=handler)
 
@@ -29,7 +34,7 @@ def handler(args: argparse.Namespace) -> int:
     """Validate each file; 2 if any problem was found."""
     found = 0
     for path in args.files:
-        problems = petri.validate(path)
+        problems = check_cell(path) if is_cell_file(path) else petri.validate(path)
         for problem in problems:
             print(problem)
         found += len(problems)

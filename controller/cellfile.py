@@ -1,0 +1,235 @@
+"""The cell file: one YAML document that describes a whole cell (see ``docs/cells.md``).
+
+``load_cell(path)`` reads and checks its *shape* (pydantic models, every key known, every
+value typed), reporting ``FILE:LINE:COL: key: message``. The *meaning* (do the skills exist,
+do the nets validate, can each guard's classifier give the labels it compares with) is
+checked by :mod:`controller.validate`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from controller.yamlpos import Located, YamlError, load_located
+
+NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}$"
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class ArmSpec(BaseModel):
+    """An arm of the cell; the driver (or the sim) reads the rest of the block."""
+
+    model_config = ConfigDict(extra="allow")
+    name: str = Field(pattern=NAME_PATTERN)
+
+
+class SensorSpec(BaseModel):
+    """A 6-axis F/T sensor: ``mount`` is an arm name or ``fixture``."""
+
+    model_config = ConfigDict(extra="allow")
+    name: str = Field(pattern=NAME_PATTERN)
+    mount: str = Field(pattern=NAME_PATTERN)
+
+
+class CameraSpec(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    name: str = Field(pattern=NAME_PATTERN)
+
+
+class HardwareSpec(BaseModel):
+    """What the cell has. With a ``sim:`` block the controller starts the simulator itself;
+    without one it expects a driver named ``driver`` on the bus."""
+
+    model_config = ConfigDict(extra="forbid")
+    arms: list[ArmSpec] = Field(min_length=1)
+    ft_sensors: list[SensorSpec] = Field(default_factory=list)
+    camera: CameraSpec | None = None
+    sim: dict[str, Any] | None = None
+    driver: str = Field(default="sim", pattern=NAME_PATTERN)
+
+    @property
+    def simulated(self) -> bool:
+        return self.sim is not None
+
+
+class SkillSpec(Strict):
+    """A named skill instance: which skill, on which arm, with which parameters."""
+
+    type: str
+    arm: str | None = None
+    params: dict[str, Any] = Field(default_factory=dict)
+
+
+class ClassifierSpec(Strict):
+    """A named classifier instance: a plugin, a trained model directory, its inputs."""
+
+    plugin: str
+    model: str | None = Field(default=None, description="model directory, relative to the cell file")
+    params: dict[str, Any] = Field(default_factory=dict)
+    #: classifier sensor name -> cell sensor name (e.g. the model's ``fixture`` is this cell's
+    #: ``hole_wrist``); unmapped names are taken as they are
+    inputs: dict[str, str] = Field(default_factory=dict)
+    #: guards read the mean of the sensors over this window (the raw sample is noisy)
+    window_s: float = Field(default=0.1, gt=0.0, le=4.0)
+
+
+class NetsSpec(Strict):
+    main: str = Field(description="the main net file, relative to the cell file")
+
+
+class SensorLimits(Strict):
+    force_n: float | None = Field(default=None, gt=0.0)
+    torque_nm: float | None = Field(default=None, gt=0.0)
+    stale_s: float | None = Field(default=None, gt=0.0)
+
+
+class SafetySpec(Strict):
+    """Limits checked on every sensor sample, independent of the net."""
+
+    force_limit_n: float = Field(default=150.0, gt=0.0)
+    torque_limit_nm: float = Field(default=15.0, gt=0.0)
+    stale_sensor_s: float = Field(default=0.05, gt=0.0, description="wall time without a sample")
+    sensors: dict[str, SensorLimits] = Field(default_factory=dict)
+
+
+class ErrorSpec(Strict):
+    """The injected hole offset of each simulated cycle."""
+
+    pattern: Literal["none", "ring", "fixed"] = "ring"
+    radius_m: float = Field(default=0.004, ge=0.0, le=0.05)
+    directions: int = Field(default=8, ge=1, le=360)
+    jitter_m: float = Field(default=0.0, ge=0.0, le=0.01, description="uniform radius jitter")
+    offset_m: tuple[float, float] = (0.0, 0.0)
+
+
+class RunSpec(Strict):
+    cycles: int = Field(default=1, ge=1, le=1_000_000)
+    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+    cycle_timeout_s: float = Field(default=120.0, gt=0.0, description="driver time per cycle")
+    errors: ErrorSpec = Field(default_factory=ErrorSpec)
+    runs_dir: str = "runs"
+
+
+class CellSpec(Strict):
+    """A whole cell."""
+
+    cell: str = Field(pattern=NAME_PATTERN)
+    bus: dict[str, Any] = Field(default_factory=dict)
+    hardware: HardwareSpec
+    skills: dict[str, SkillSpec] = Field(default_factory=dict)
+    classifiers: dict[str, ClassifierSpec] = Field(default_factory=dict)
+    #: transition id -> classifier instance its guard and bindings call instead of the one
+    #: the net names (what the ``swap`` command changes at runtime)
+    bindings: dict[str, str] = Field(default_factory=dict)
+    nets: NetsSpec
+    safety: SafetySpec = Field(default_factory=SafetySpec)
+    run: RunSpec = Field(default_factory=RunSpec)
+
+    @field_validator("skills", "classifiers")
+    @classmethod
+    def _names(cls, value: dict[str, Any]) -> dict[str, Any]:
+        import re
+
+        for name in value:
+            if not re.match(NAME_PATTERN, name):
+                raise ValueError(f"{name!r} is not a valid name (letters, digits, _ . -)")
+        return value
+
+    def sensor_names(self) -> list[str]:
+        return [s.name for s in self.hardware.ft_sensors]
+
+    def arm_names(self) -> list[str]:
+        return [a.name for a in self.hardware.arms]
+
+    def wrist_sensor(self, arm: str) -> str | None:
+        return next((s.name for s in self.hardware.ft_sensors if s.mount == arm), None)
+
+
+class CellError(ValueError):
+    """Problems with a cell file, each ``FILE:LINE:COL: message``."""
+
+    def __init__(self, problems: list[str]) -> None:
+        super().__init__(problems[0] if len(problems) == 1 else f"{len(problems)} problems:\n" + "\n".join(problems))
+        self.problems = problems
+
+
+class Cell:
+    """A loaded cell file: its spec, where it lives, and the positions of its keys."""
+
+    def __init__(self, path: Path, spec: CellSpec, located: Located) -> None:
+        self.path = path
+        self.spec = spec
+        self.located = located
+
+    @property
+    def base_dir(self) -> Path:
+        return self.path.parent
+
+    def resolve(self, relative: str) -> Path:
+        """A path written in the cell file, relative to the file."""
+        return (self.base_dir / relative).resolve()
+
+    def where(self, *path: str | int, key: bool = False) -> str:
+        """``FILE:LINE:COL`` of a key path in the cell file."""
+        return self.located.where(tuple(path), key=key)
+
+
+def _pydantic_problems(exc: ValidationError, located: Located) -> list[str]:
+    problems = []
+    for err in exc.errors():
+        loc = tuple(p for p in err.get("loc", ()) if not (isinstance(p, str) and p.startswith("function-")))
+        # pydantic puts the union member's type name into loc; drop non-data parts
+        data_path = _data_path(loc, located)
+        key = ".".join(str(p) for p in data_path) or "(top level)"
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+        elif err["type"] == "missing":
+            msg = "required key is missing"
+        problems.append(f"{located.where(data_path, key=err['type'] == 'extra_forbidden')}: {key}: {msg}")
+    return problems
+
+
+def _data_path(loc: tuple[Any, ...], located: Located) -> tuple[Any, ...]:
+    path: list[Any] = []
+    for part in loc:
+        if (*path, part) in located.positions or (*path, part) in located.key_positions:
+            path.append(part)
+        elif isinstance(part, str) and part.isidentifier() and "[" not in part:
+            # a missing key (kept, so the message names it); pydantic's union member names
+            # such as ``tuple[float, float]`` are dropped
+            path.append(part)
+    return tuple(path)
+
+
+def load_cell(path: str | Path) -> Cell:
+    """Read and shape-check a cell file; raise :class:`CellError` with every problem."""
+    path = Path(path)
+    try:
+        located = load_located(path)
+    except OSError as exc:
+        raise CellError([f"{path}: cannot read: {exc.strerror or exc}"]) from None
+    except YamlError as exc:
+        raise CellError([str(exc)]) from None
+    if not isinstance(located.data, dict):
+        raise CellError([f"{path}:1:1: a cell file is a mapping with keys cell, hardware, nets, ..."])
+    try:
+        spec = CellSpec.model_validate(located.data)
+    except ValidationError as exc:
+        raise CellError(_pydantic_problems(exc, located)) from None
+    return Cell(path.resolve(), spec, located)
+
+
+def is_cell_file(path: str | Path) -> bool:
+    """Whether a YAML file is a cell file (has a top-level ``cell:`` key) rather than a net."""
+    try:
+        located = load_located(path)
+    except (OSError, YamlError):
+        return False
+    return isinstance(located.data, dict) and "cell" in located.data and "net" not in located.data

@@ -1,0 +1,180 @@
+"""``cell run CELL.yaml``: run assembly cycles, against the simulator or real hardware."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+from bus.errors import BusConfigError
+from bus.session import open_session
+from controller.cellfile import CellError, load_cell
+from controller.cli.errors import CliError
+from controller.controller import Controller, CycleResult
+from controller.simproc import SimProcess, SimProcessError
+from controller.validate import check_loaded
+
+ORDER = 10
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``run`` subcommand."""
+    p = subparsers.add_parser(
+        "run",
+        help="run assembly cycles of a cell (starts the simulator when the cell is simulated)",
+        description=(
+            "Run N assembly cycles. A cell with a hardware.sim block gets its simulator started "
+            "as a process, reset with a fresh injected error before each cycle. Progress goes "
+            "to stderr; the JSON summary to stdout; every event to runs/<run-id>/events.jsonl."
+        ),
+    )
+    p.add_argument("cell", type=Path, metavar="CELL.yaml")
+    p.add_argument("--cycles", type=_positive, help="number of cycles (default: run.cycles)")
+    p.add_argument("--seed", type=_non_negative, help="seed of the injected errors (default: run.seed)")
+    p.add_argument("--endpoint", help="the cell's Zenoh endpoint, e.g. tcp/127.0.0.1:7447 (default: bus.endpoint)")
+    p.add_argument("--runs", type=Path, help="directory for run logs (default: run.runs_dir)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=handler)
+
+
+def _positive(text: str) -> int:
+    value = _non_negative(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
+    return value
+
+
+def _non_negative(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must not be negative, got {text}")
+    return value
+
+
+def _one_line(problems: list[str]) -> str:
+    more = f" (and {len(problems) - 1} more problems: see cell validate)" if len(problems) > 1 else ""
+    return problems[0] + more
+
+
+def summarise(results: list[CycleResult], wall_s: float, run_dir: Path) -> dict[str, Any]:
+    """The run's JSON summary."""
+    n = len(results)
+    failures: Counter[str] = Counter()
+    for r in results:
+        if not r.success:
+            failures[_error_label(r)] += 1
+    return {
+        "cycles": n,
+        "success_ratio": round(sum(r.success for r in results) / n, 4) if n else 0.0,
+        "mean_steps": round(sum(r.steps for r in results) / n, 3) if n else 0.0,
+        "mean_cycle_s": round(sum(r.sim_s for r in results) / n, 3) if n else 0.0,
+        "wall_s": round(wall_s, 2),
+        "failures": dict(sorted(failures.items())),
+        "outcomes": dict(Counter(r.outcome for r in results)),
+        "run_dir": str(run_dir),
+    }
+
+
+def _error_label(r: CycleResult) -> str:
+    inj = r.injection
+    if "error_class" in inj:
+        return f"class {inj['error_class']}"
+    off = inj.get("hole_offset_m")
+    if off:
+        return "offset " + ",".join(f"{1000 * v:+.1f}" for v in off) + " mm"
+    return r.outcome
+
+
+def handler(args: argparse.Namespace) -> int:
+    """Run the cycles and print the summary; exit 0 even when cycles fail (the summary says)."""
+    try:
+        cell = load_cell(args.cell)
+    except CellError as exc:
+        raise CliError(_one_line(exc.problems)) from None
+    models, problems = check_loaded(cell)
+    if problems:
+        raise CliError(_one_line(problems))
+    spec = cell.spec
+    bus = dict(spec.bus)
+    if args.endpoint:
+        bus.pop("listen", None)
+        bus.pop("connect", None)
+        bus["endpoint"] = args.endpoint
+    try:
+        session = open_session(bus)
+    except BusConfigError as exc:
+        raise CliError(f"{cell.where('bus')}: {exc}") from None
+    runs_root = args.runs or cell.resolve(spec.run.runs_dir)
+    t0 = time.monotonic()
+    sim: SimProcess | None = None
+    progress = _Progress(args.cycles or spec.run.cycles, enabled=not args.no_progress)
+    try:
+        with Controller(cell, session, models, runs_root=runs_root, progress=progress.update) as ctl:
+            if spec.hardware.simulated:
+                sim = SimProcess(cell.path, endpoint=bus.get("endpoint"), log_path=ctl.log.run_dir / "sim.log")
+                sim.start()
+                try:
+                    sim.wait_alive(ctl._driver, ctl._driver_key)
+                except SimProcessError as exc:
+                    raise CliError(f"{cell.path}: {exc}") from None
+            else:
+                if not ctl._driver.wait(ctl._driver_key, alive=True, timeout=10.0):
+                    raise CliError(f"no driver {spec.hardware.driver!r} on the bus (is it running?)")
+            with progress:
+                results = ctl.run(args.cycles, args.seed)
+            summary = summarise(results, time.monotonic() - t0, ctl.log.run_dir)
+            ctl.log.keep_json("summary.json", summary)
+    finally:
+        if sim is not None:
+            sim.stop()
+        session.close()
+    json.dump(summary, sys.stdout, indent=2)
+    print()
+    return 0
+
+
+class _Progress:
+    """A rich progress bar on stderr with the live success ratio."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total = total
+        self.enabled = enabled and sys.stderr.isatty()
+        self._bar: Any = None
+        self._task: Any = None
+
+    def __enter__(self) -> _Progress:
+        if self.enabled:
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeRemainingColumn,
+            )
+
+            self._bar = Progress(TextColumn("cycles"), BarColumn(), MofNCompleteColumn(),
+                                 TextColumn("success {task.fields[ratio]}"), TimeRemainingColumn(),
+                                 transient=False)
+            self._bar.start()
+            self._task = self._bar.add_task("run", total=self.total, ratio="-")
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        if self._bar is not None:
+            self._bar.stop()
+
+    def update(self, result: CycleResult, results: list[CycleResult]) -> None:
+        ratio = sum(r.success for r in results) / len(results)
+        if self._bar is not None:
+            self._bar.update(self._task, completed=len(results), ratio=f"{ratio:.0%}")
+        else:
+            print(f"cycle {result.cycle + 1}/{self.total}: {result.outcome}"
+                  f"{' (inserted)' if result.success else ''}, {result.steps} steps, "
+                  f"success {ratio:.0%}", file=sys.stderr, flush=True)

@@ -1,0 +1,251 @@
+"""Classifiers as guards: the ``classify`` function nets call, bound per transition.
+
+A net names a classifier instance in its guards and bindings (``classify('orient')``). Before
+the net is compiled, each call is tagged with its transition (``classify('orient@t1')``) so
+that the classifier a transition uses can be swapped on its own, atomically between two
+firings (the ``swap`` command, or ``bindings:`` in the cell file). Inputs come from the
+sensors (the mean over the classifier's window, taken once per snapshot) or from an argument:
+a feature vector, or ``{sensor: wrench}`` such as a skill's ``event.wrench``.
+
+Every classifier is called at most once per snapshot for the same input; a classifier that
+cannot classify (bad input, unknown sensor) makes the guard fail safe: the call raises, the
+engine treats the guard as false and reports a fault, and a ``classifier.error`` is logged.
+"""
+
+from __future__ import annotations
+
+import ast
+import copy
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from classifiers import ClassifierError, GuardModel, check_binding
+from petri.model import Net
+from skills.readings import Readings
+
+FUNCTION = "classify"
+SEP = "@"
+
+
+@dataclass(frozen=True)
+class ClassifyCall:
+    """One ``classify('name', ...)`` in a transition, with the labels it is compared with."""
+
+    transition: str
+    classifier: str
+    labels: tuple[Any, ...]
+    where: str  # "guard" or "set.<field>"
+
+
+def _calls(source: str) -> Iterable[tuple[ast.Call, ast.Constant]]:
+    tree = ast.parse(source, mode="eval")
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == FUNCTION
+                and node.args and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str)):
+            yield node, node.args[0]
+
+
+def _compared_labels(source: str, call: ast.Call) -> tuple[Any, ...]:
+    """Constants a call's result is compared with (``==``, ``!=``, ``in [...]``)."""
+    tree = ast.parse(source, mode="eval")
+    target = ast.dump(call)
+    found: list[Any] = []
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.Compare):
+            continue
+        sides = [node.left, *node.comparators]
+        dumps = [ast.dump(s) for s in sides]
+        if target not in dumps:
+            continue
+        for side, op in zip(sides[1:], node.ops, strict=True):
+            if isinstance(op, ast.In | ast.NotIn) and isinstance(side, ast.List | ast.Tuple | ast.Set):
+                found += [e.value for e in side.elts if isinstance(e, ast.Constant)]
+        for side in sides:
+            if isinstance(side, ast.Constant):
+                found.append(side.value)
+    return tuple(found)
+
+
+def scan(net: Net) -> list[ClassifyCall]:
+    """Every ``classify`` call in ``net`` and its subnets, with compared labels."""
+    out: list[ClassifyCall] = []
+    for n in _all_nets(net):
+        for t in n.transitions.values():
+            sources = ([("guard", t.guard)] if t.guard else []) + [(f"set.{k}", v) for k, v in t.bindings.items()]
+            for where, src in sources:
+                try:
+                    calls = list(_calls(src))
+                except SyntaxError:
+                    continue  # petri's validation reports it
+                out += [ClassifyCall(t.id, c.value, _compared_labels(src, call), where) for call, c in calls]
+    return out
+
+
+def _all_nets(net: Net) -> list[Net]:
+    seen: dict[int, Net] = {}
+    stack = [net]
+    while stack:
+        n = stack.pop()
+        if id(n) in seen:
+            continue
+        seen[id(n)] = n
+        stack += list(n.subnets.values())
+    return list(seen.values())
+
+
+def _tag(source: str, transition: str) -> str:
+    """``source`` with each ``classify('x'`` turned into ``classify('x@transition'``."""
+    lines = source.splitlines(keepends=True)
+    offsets = [0]
+    for line in lines:
+        offsets.append(offsets[-1] + len(line))
+    edits = []
+    for _call, const in _calls(source):
+        start = offsets[const.lineno - 1] + const.col_offset
+        end = offsets[const.end_lineno - 1] + const.end_col_offset  # type: ignore[operator]
+        edits.append((start, end, repr(f"{const.value}{SEP}{transition}")))
+    for start, end, text in sorted(edits, reverse=True):
+        source = source[:start] + text + source[end:]
+    return source
+
+
+def tagged(net: Net) -> Net:
+    """A copy of ``net`` whose classify calls carry their transition (see module doc)."""
+    net = copy.deepcopy(net)
+    for n in _all_nets(net):
+        for t in n.transitions.values():
+            if t.guard:
+                t.guard = _tag(t.guard, t.id)
+            t.bindings = {k: _tag(v, t.id) for k, v in t.bindings.items()}
+    return net
+
+
+class GuardBank:
+    """The cell's classifier instances and which transition uses which.
+
+    ``inputs`` maps, per classifier, its sensor names to the cell's; ``windows`` the seconds
+    of sensor history a call averages. ``on_decision(transition, classifier, label, conf)``
+    and ``on_error(transition, classifier, message)`` report every call.
+    """
+
+    def __init__(
+        self,
+        models: Mapping[str, GuardModel],
+        readings: Readings,
+        *,
+        inputs: Mapping[str, Mapping[str, str]] | None = None,
+        windows: Mapping[str, float] | None = None,
+        bindings: Mapping[str, str] | None = None,
+        on_decision: Callable[[str, str, Any, float], None] | None = None,
+        on_error: Callable[[str, str, str], None] | None = None,
+    ) -> None:
+        self.models = dict(models)
+        self.readings = readings
+        self.inputs = {k: dict(v) for k, v in (inputs or {}).items()}
+        self.windows = dict(windows or {})
+        self.bindings: dict[str, str] = dict(bindings or {})
+        self._on_decision = on_decision
+        self._on_error = on_error
+        self._memo: dict[tuple[str, Any], tuple[Any, float]] = {}
+        self.calls: dict[str, list[ClassifyCall]] = {}
+
+    # -- load-time checks --------------------------------------------------------------------
+
+    def check(self, calls: Iterable[ClassifyCall], sensors: Iterable[str]) -> list[str]:
+        """Problems with ``calls`` against the models: unknown names, unknown labels, missing
+        sensors. Also remembers the calls, which :meth:`swap` checks against."""
+        problems = []
+        sensors = list(sensors)
+        by_transition: dict[str, list[ClassifyCall]] = {}
+        for c in calls:
+            by_transition.setdefault(c.transition, []).append(c)
+        self.calls = by_transition
+        for tid, cs in by_transition.items():
+            for c in cs:
+                name = self.bindings.get(tid, c.classifier)
+                problem = self._check_one(name, c, sensors)
+                if problem:
+                    problems.append(f"transition {tid}: {problem}")
+        return problems
+
+    def _check_one(self, name: str, call: ClassifyCall, sensors: list[str]) -> str | None:
+        model = self.models.get(name)
+        if model is None:
+            return f"{call.where} calls classifier {name!r}, which the cell does not define"
+        mapping = self.inputs.get(name, {})
+        cell_sensors = {model_sensor: mapping.get(model_sensor, model_sensor) for model_sensor in model.input_spec.sensors}
+        missing = [f"{m} (cell sensor {c})" for m, c in cell_sensors.items() if c not in sensors]
+        if missing:
+            return f"classifier {name!r} reads {', '.join(missing)}, which the cell does not have"
+        try:
+            check_binding(model, sensors=list(cell_sensors), labels=call.labels, name=name)
+        except ClassifierError as exc:
+            return str(exc)
+        return None
+
+    def swap(self, transition: str, classifier: str, sensors: Iterable[str]) -> None:
+        """Bind ``classifier`` to ``transition``'s calls; raise ``ValueError`` (changing
+        nothing) if the transition calls no classifier or ``classifier`` cannot serve it."""
+        calls = self.calls.get(transition)
+        if not calls:
+            raise ValueError(f"transition {transition!r} calls no classifier")
+        sensors = list(sensors)
+        for c in calls:
+            problem = self._check_one(classifier, c, sensors)
+            if problem:
+                raise ValueError(problem)
+        self.bindings[transition] = classifier
+
+    def bound(self, transition: str, default: str) -> str:
+        return self.bindings.get(transition, default)
+
+    # -- run time ---------------------------------------------------------------------------
+
+    def new_snapshot(self) -> None:
+        """Forget cached answers: the sensors moved on."""
+        if self._memo:
+            self._memo.clear()
+
+    def classify(self, tagged_name: str, data: Any = None) -> Any:
+        """The ``classify`` function of the nets (see module doc); returns the label."""
+        default, _, transition = tagged_name.partition(SEP)
+        name = self.bindings.get(transition, default)
+        model = self.models.get(name)
+        if model is None:
+            self._error(transition, name, f"no classifier {name!r}")
+            raise KeyError(f"no classifier {name!r}")
+        try:
+            x, key = self._input(name, model, data)
+            hit = self._memo.get((name, key))
+            if hit is None:
+                hit = model.predict_one(x)
+                self._memo[(name, key)] = hit
+        except (ClassifierError, ValueError, KeyError, TypeError) as exc:
+            self._error(transition, name, str(exc))
+            raise
+        label, confidence = hit
+        if self._on_decision is not None:
+            self._on_decision(transition, name, label, confidence)
+        return label
+
+    def _input(self, name: str, model: GuardModel, data: Any) -> tuple[np.ndarray, Any]:
+        spec = model.input_spec
+        mapping = self.inputs.get(name, {})
+        if data is None:
+            window = self.windows.get(name, 0.1)
+            readings = {s: self.readings.mean(mapping.get(s, s), window) for s in spec.sensors}
+            x = spec.assemble(readings)
+            return x, ("sensors",)
+        if isinstance(data, Mapping):
+            readings = {s: data[mapping.get(s, s)] for s in spec.sensors if mapping.get(s, s) in data}
+            x = spec.assemble(readings)
+        else:
+            x = np.asarray(data, dtype=np.float64)
+        return x, tuple(np.round(x, 12).tolist())
+
+    def _error(self, transition: str, name: str, message: str) -> None:
+        if self._on_error is not None:
+            self._on_error(transition, name, message)

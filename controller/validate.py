@@ -1,0 +1,151 @@
+"""``cell validate CELL.yaml``: everything that can be checked before a cell touches a robot.
+
+Shape (every key known and typed) comes from :mod:`controller.cellfile`; here: skills exist
+and accept their parameters, arms and sensors exist, the nets validate against the
+controller's environment, every place's action is a skill instance whose merged parameters
+are valid, every classifier loads, and every guard's classifier exists, reads sensors the cell
+has, and can give the labels the guard compares with. Each problem is ``FILE:LINE:COL: ...``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import classifiers
+import petri
+import skills
+from controller.cellfile import Cell, CellError, load_cell
+from controller.environment import build_environment
+from controller.guards import GuardBank, scan
+from skills import Readings
+
+
+def load_models(cell: Cell) -> tuple[dict[str, Any], list[str]]:
+    """Load every classifier of the cell: ``({name: model}, problems)``."""
+    models: dict[str, Any] = {}
+    problems: list[str] = []
+    for name, c in cell.spec.classifiers.items():
+        where = cell.where("classifiers", name, "plugin")
+        try:
+            classifiers.get(c.plugin)
+        except classifiers.ClassifierError as exc:
+            problems.append(f"{where}: classifiers.{name}.plugin: {exc}")
+            continue
+        if c.model is None:
+            problems.append(f"{cell.where('classifiers', name)}: classifiers.{name}: needs a trained "
+                            "model directory (model: ...)")
+            continue
+        path = cell.resolve(c.model)
+        try:
+            model = classifiers.load(path)
+        except (classifiers.ClassifierError, OSError, ValueError) as exc:
+            problems.append(f"{cell.where('classifiers', name, 'model')}: classifiers.{name}.model: {exc}")
+            continue
+        if getattr(model, "kind", c.plugin) != c.plugin:
+            problems.append(f"{cell.where('classifiers', name, 'model')}: classifiers.{name}: the model "
+                            f"in {c.model} is a {model.kind!r}, not a {c.plugin!r}")
+            continue
+        models[name] = model
+    return models, problems
+
+
+def check_cell(path: str | Path) -> list[str]:
+    """Every problem of the cell file at ``path`` (empty: valid)."""
+    try:
+        cell = load_cell(path)
+    except CellError as exc:
+        return exc.problems
+    return check_loaded(cell)[1]
+
+
+def check_loaded(cell: Cell) -> tuple[dict[str, Any], list[str]]:
+    """Semantic checks of a loaded cell; returns the loaded models too."""
+    spec = cell.spec
+    problems: list[str] = []
+    arms = set(spec.arm_names())
+    sensors = spec.sensor_names()
+    for s in spec.hardware.ft_sensors:
+        if s.mount not in arms and s.mount != "fixture":
+            problems.append(f"{cell.where('hardware', 'ft_sensors')}: sensor {s.name}: mount {s.mount!r} "
+                            f"is neither an arm ({', '.join(sorted(arms))}) nor 'fixture'")
+    for name, sk in spec.skills.items():
+        if sk.arm is not None and sk.arm not in arms:
+            problems.append(f"{cell.where('skills', name, 'arm')}: skills.{name}.arm: no arm {sk.arm!r} "
+                            f"(arms: {', '.join(sorted(arms))})")
+        try:
+            skills.check_params(sk.type, sk.params)
+        except skills.SkillError as exc:
+            key = ("skills", name, "type") if "unknown skill" in str(exc) else ("skills", name, "params", *exc.key)
+            problems.append(f"{cell.where(*key)}: skills.{name}: {exc}")
+
+    models, model_problems = load_models(cell)
+    problems += model_problems
+
+    net_path = cell.resolve(spec.nets.main)
+    env = build_environment(spec)
+    net_problems = petri.validate(net_path, env)
+    problems += [str(p) for p in net_problems]
+    if net_problems:
+        return models, problems
+    net = petri.load(net_path)
+    problems += _check_actions(cell, net)
+    bank = GuardBank(models, Readings(sensors), inputs={n: c.inputs for n, c in spec.classifiers.items()},
+                     bindings=spec.bindings)
+    calls = scan(net)
+    known_t = {t for n in _nets(net) for t in n.transitions}
+    for tid, classifier in spec.bindings.items():
+        if tid not in known_t:
+            problems.append(f"{cell.where('bindings', tid, key=True)}: bindings.{tid}: the nets have no "
+                            "transition of that name")
+        elif classifier not in spec.classifiers:
+            problems.append(f"{cell.where('bindings', tid)}: bindings.{tid}: no classifier {classifier!r}")
+    loaded = [c for c in calls if bank.bound(c.transition, c.classifier) in models]
+    missing = [c for c in calls if bank.bound(c.transition, c.classifier) not in spec.classifiers]
+    for c in missing:
+        problems.append(f"{net_path}: transition {c.transition}: {c.where} calls classifier "
+                        f"{c.classifier!r}, which the cell file does not define")
+    problems += [f"{cell.where('classifiers')}: {p}" for p in bank.check(loaded, sensors)]
+    return models, problems
+
+
+def _nets(net: petri.Net) -> list[petri.Net]:
+    out, stack, seen = [], [net], set()
+    while stack:
+        n = stack.pop()
+        if id(n) in seen:
+            continue
+        seen.add(id(n))
+        out.append(n)
+        stack += list(n.subnets.values())
+    return out
+
+
+def _check_actions(cell: Cell, net: petri.Net) -> list[str]:
+    """Every place's action is a skill instance, and the merged literal parameters are valid."""
+    problems = []
+    for n in _nets(net):
+        for place in n.places.values():
+            action = place.action
+            if action is None:
+                continue
+            inst = cell.spec.skills.get(action.name)
+            if inst is None:
+                continue  # petri's validation already reports an unknown action
+            literal = {k: v for k, v in action.params.items() if not (isinstance(v, str) and v.startswith("="))}
+            exprs = {k for k in action.params if k not in literal}
+            params = {**inst.params, **literal}
+            try:
+                params_model = skills.skill_class(inst.type).Params
+                if exprs:
+                    # values computed from tokens are checked when the place runs; here the
+                    # keys they set must at least exist
+                    unknown = sorted(exprs - set(params_model.model_fields))
+                    if unknown:
+                        raise skills.SkillError(f"{inst.type}: {unknown[0]}: unknown parameter")
+                    continue
+                skills.check_params(inst.type, params)
+            except skills.SkillError as exc:
+                where = action.pos or place.pos
+                problems.append(f"{where}: place {place.id}: action {action.name}: {exc}")
+    return problems
