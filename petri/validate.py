@@ -244,20 +244,29 @@ class _Checker:
                         t.key_pos.get("on", t.pos),
                         net,
                     )
+            has_event = t.on is not None
             if t.guard is not None:
-                self.expr(t.guard, t.key_pos.get("guard", t.pos), f"{where}: guard", known, net)
+                self.expr(t.guard, t.key_pos.get("guard", t.pos), f"{where}: guard", known, net, has_event)
             for field_name, source in t.bindings.items():
                 base = t.key_pos.get(f"set.{field_name}", t.key_pos.get("set", t.pos))
-                self.expr(source, base, f"{where}: set.{field_name}", known, net)
+                self.expr(source, base, f"{where}: set.{field_name}", known, net, has_event)
 
     def expr(
-        self, source: str, base: SourcePos | None, where: str, known: dict[str, set[str]], net: Net
+        self,
+        source: str,
+        base: SourcePos | None,
+        where: str,
+        known: dict[str, set[str]],
+        net: Net,
+        has_event: bool = True,
     ) -> None:
         try:
             expr = parse(source)
         except ExprError as exc:
             self.add(f"{where}: {exc.message}", expr_pos(base, exc.line, exc.col), net)
             return
+        if not has_event and "event" in expr.context:
+            self.add(f"{where} reads 'event', but the transition waits for none (no 'on')", base, net)
         for use in expr.uses:
             self.name_use(use, base, where, known, net)
 

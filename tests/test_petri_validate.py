@@ -214,3 +214,10 @@ transitions:
         "n.yaml:9:13: transition 't': guard: unknown function 'nope'"
         " (declare it in uses.functions or register it with the host)"
     ]
+
+
+def test_event_in_a_transition_without_on_is_reported(tmp_path: Path) -> None:
+    text = "net: n\nplaces: {a: {tokens: 1}, b: {}}\ntransitions: {t: {in: [a], out: [b], guard: event.x > 1}}\n"
+    assert check(tmp_path, text) == [
+        "n.yaml:3:45: transition 't': guard reads 'event', but the transition waits for none (no 'on')"
+    ]
