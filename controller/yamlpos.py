@@ -71,8 +71,14 @@ def loads_located(text: str, file: str = "<string>") -> Located:
     return out
 
 
+_PLAIN = {"tag:yaml.org,2002:map", "tag:yaml.org,2002:seq"}
+
+
 def _build(node: yaml.Node, path: Path_, out: Located, loader: yaml.SafeLoader) -> Any:
     out.positions[path] = (node.start_mark.line + 1, node.start_mark.column + 1)
+    if isinstance(node, yaml.MappingNode | yaml.SequenceNode) and node.tag not in _PLAIN:
+        raise YamlError(out.file, node.start_mark.line + 1, node.start_mark.column + 1,
+                        f"tag {node.tag!r} is not allowed (plain YAML only)")
     if isinstance(node, yaml.MappingNode):
         result: dict[str, Any] = {}
         for key_node, value_node in node.value:
