@@ -74,7 +74,7 @@ def test_swap_accepted_and_refused(models) -> None:
 
 
 def test_classify_reads_sensors_once_per_snapshot(models) -> None:
-    X, y, _ = error_position_wrenches(5, seed=3)
+    X, _, _ = error_position_wrenches(5, seed=3)
     readings = Readings(["wrist", "fixture"])
     readings.add("wrist", np.array([0.01]), X[:1, :6])
     readings.add("fixture", np.array([0.01]), X[:1, 6:])
