@@ -9,7 +9,7 @@ Data: 2056 synthetic dual F/T samples (the size of seed 002's data set, ``classi
 8 error positions (5 actions for the centering DNN); 70% to train. The DNNs train for a few
 epochs only: latency does not depend on the weights' values.
 
-    .venv/bin/python bench/classifier_latency.py [--calls 5000] [--repeats 3]
+    .venv/bin/python bench/classifier_latency.py [--calls 5000] [--repeats 3] [--models threshold,dnn]
 
 Prints JSON: per model, p50/p99/mean in microseconds for ours and the peer, the p99 ratio
 peer/ours, the goal for ours (p99) and whether it was met.
@@ -88,10 +88,15 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=5000, help="timed calls per repeat")
     parser.add_argument("--repeats", type=int, default=3, help="repeats per side (default 3)")
+    parser.add_argument("--models", default=",".join(GOAL_P99_US), help="comma-separated subset (default: all)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     results = {}
-    for name in GOAL_P99_US:
+    chosen = [m for m in args.models.split(",") if m]
+    unknown = sorted(set(chosen) - set(GOAL_P99_US))
+    if unknown:
+        parser.error(f"unknown models {unknown}")
+    for name in chosen:
         labels = CENTERING_ACTIONS if name == "centering_dnn" else tuple(range(8))
         X, y, features = error_position_wrenches(2056 // len(labels), labels=labels, seed=0)
         n_train = int(0.7 * len(X))
