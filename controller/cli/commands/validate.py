@@ -34,10 +34,21 @@ def handler(args: argparse.Namespace) -> int:
     """Validate each file; 2 if any problem was found."""
     found = 0
     for path in args.files:
-        problems = check_cell(path) if is_cell_file(path) else petri.validate(path)
+        problems = check_cell(path) if _is_cell(path) else petri.validate(path)
         for problem in problems:
             print(problem)
         found += len(problems)
         if not problems and not args.quiet:
             print(f"{path}: ok")
     return 2 if found else 0
+
+
+def _is_cell(path: str) -> bool:
+    """Whether ``path`` is a cell file; anything unreadable as YAML text is left to
+    :func:`petri.validate`, which reports it as ``FILE: message`` (PNML, gzip, bad UTF-8)."""
+    if not path.lower().endswith((".yaml", ".yml")):
+        return False
+    try:
+        return is_cell_file(path)
+    except ValueError:  # UnicodeDecodeError: not text
+        return False
