@@ -1,0 +1,40 @@
+"""Quality of service per traffic class (see ``docs/protocol.md``, "QoS").
+
+Commands and their replies must arrive and must not wait behind sensor data: reliable,
+``BLOCK`` congestion control, ``REAL_TIME`` priority, ``express`` (no batching). Sensor streams
+prefer the freshest sample to a late one: ``DROP``, ``DATA_HIGH``. Latest-state and event keys
+(controller side) are reliable and ``BLOCK`` at ``DATA`` priority.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import zenoh
+
+COMMAND: dict[str, Any] = {
+    "congestion_control": zenoh.CongestionControl.BLOCK,
+    "priority": zenoh.Priority.REAL_TIME,
+    "express": True,
+}
+HEARTBEAT: dict[str, Any] = {
+    "congestion_control": zenoh.CongestionControl.BLOCK,
+    "priority": zenoh.Priority.REAL_TIME,
+    "express": True,
+}
+STREAM: dict[str, Any] = {
+    "congestion_control": zenoh.CongestionControl.DROP,
+    "priority": zenoh.Priority.DATA_HIGH,
+    "express": True,
+}
+STATE: dict[str, Any] = {
+    "congestion_control": zenoh.CongestionControl.BLOCK,
+    "priority": zenoh.Priority.DATA,
+    "express": False,
+}
+CLOCK: dict[str, Any] = {
+    # Same priority as the streams so a clock tick never overtakes the samples it covers.
+    "congestion_control": zenoh.CongestionControl.BLOCK,
+    "priority": zenoh.Priority.DATA_HIGH,
+    "express": True,
+}

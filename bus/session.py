@@ -1,0 +1,151 @@
+"""Open a Zenoh session from the cell YAML's ``bus:`` block.
+
+``bus:`` keys (all optional)::
+
+    bus:
+      mode: peer                      # peer | client | router
+      endpoint: tcp/127.0.0.1:7447    # the cell's rendezvous endpoint (loopback by default)
+      listen: [tcp/127.0.0.1:7447]    # explicit listen endpoints (override ``endpoint``)
+      connect: []                     # explicit connect endpoints (override ``endpoint``)
+      multicast_scouting: false       # off by default: no discovery beyond the endpoints
+      zenoh:                          # any other Zenoh config key, passed through as is
+        transport/auth/usrpwd/user: alice
+        transport/link/tls: {root_ca_certificate: /etc/ca.pem}
+
+Without ``listen``/``connect``, the driver side (``listen_by_default=True``) listens on
+``endpoint`` and every other process connects to it. A peer without an explicit ``listen``
+also listens on an ephemeral loopback port (``tcp/127.0.0.1:0``): peers do not route for each
+other, so this is how the controller and a monitor, both connected to the driver, reach each
+other (Zenoh gossip tells them the port). Timestamping is always enabled (the latest-state
+keys need it).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Mapping
+from typing import Any
+
+import zenoh
+
+from bus.errors import BusConfigError
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+EPHEMERAL_ENDPOINT = "tcp/127.0.0.1:0"
+MODES = ("peer", "client", "router")
+KNOWN_KEYS = ("mode", "endpoint", "listen", "connect", "multicast_scouting", "zenoh")
+_ENDPOINT = re.compile(r"[a-z][a-z0-9\-]*/\S+")
+# Keys our own options set: passing them through ``zenoh:`` would silently fight them.
+_OWNED = ("mode", "listen/endpoints", "connect/endpoints", "scouting/multicast/enabled")
+
+
+def _one_line(exc: BaseException) -> str:
+    """Zenoh errors end with ' at /root/.cargo/...rs:NN.': keep the human part."""
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    text = re.sub(r" at /\S+\.rs:\d+\.?", "", text)
+    return "unknown Zenoh config key" if text == 'Str("unknown key")' else text
+
+
+def _endpoints(value: Any, where: str) -> list[str]:
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list):
+        raise BusConfigError(f"{where}: must be a list of endpoints like {DEFAULT_ENDPOINT!r}")
+    for i, ep in enumerate(value):
+        if not isinstance(ep, str) or not _ENDPOINT.fullmatch(ep):
+            raise BusConfigError(
+                f"{where}[{i}]: {ep!r} is not an endpoint like {DEFAULT_ENDPOINT!r}"
+            )
+    return list(value)
+
+
+def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
+    # Insert leaves one by one: inserting a whole object would drop Zenoh's defaults beside it.
+    if isinstance(value, Mapping) and (value or not prefix):
+        for k, v in value.items():
+            if not isinstance(k, str) or not k:
+                raise BusConfigError(f"bus.zenoh.{prefix}: keys must be non-empty strings")
+            _flatten(f"{prefix}/{k}" if prefix else k, v, out)
+    else:
+        out[prefix] = value
+
+
+def session_config(
+    bus: Mapping[str, Any] | None = None, *, listen_by_default: bool = False
+) -> zenoh.Config:
+    """Build a :class:`zenoh.Config` from a ``bus:`` block; raise :class:`BusConfigError`."""
+    bus = {} if bus is None else bus
+    if not isinstance(bus, Mapping):
+        raise BusConfigError(f"bus: must be a mapping, got {type(bus).__name__}")
+    unknown = sorted(str(k) for k in bus if k not in KNOWN_KEYS)
+    if unknown:
+        raise BusConfigError(
+            f"bus.{unknown[0]}: unknown key (known: {', '.join(KNOWN_KEYS)}; "
+            "other Zenoh settings go under bus.zenoh)"
+        )
+    mode = bus.get("mode", "peer")
+    if mode not in MODES:
+        raise BusConfigError(f"bus.mode: must be one of {', '.join(MODES)}, got {mode!r}")
+    endpoint = bus.get("endpoint", DEFAULT_ENDPOINT)
+    _endpoints([endpoint], "bus.endpoint")
+    listen = _endpoints(bus["listen"], "bus.listen") if "listen" in bus else None
+    connect = _endpoints(bus["connect"], "bus.connect") if "connect" in bus else None
+    if listen is None and connect is None:
+        listen, connect = ([endpoint], []) if listen_by_default else (None, [endpoint])
+    if listen is None:
+        # Peers do not route for each other: two processes that only connect to the driver
+        # would never hear each other (controller -> monitor). Listening on an ephemeral
+        # loopback port lets Zenoh's gossip scouting mesh them.
+        listen = [EPHEMERAL_ENDPOINT] if mode == "peer" else []
+    scouting = bus.get("multicast_scouting", False)
+    if not isinstance(scouting, bool):
+        raise BusConfigError(f"bus.multicast_scouting: must be true or false, got {scouting!r}")
+    extra: dict[str, Any] = {}
+    raw = bus.get("zenoh", {})
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, Mapping):
+        raise BusConfigError(f"bus.zenoh: must be a mapping, got {type(raw).__name__}")
+    _flatten("", raw, extra)
+    cfg = zenoh.Config()
+    settings: list[tuple[str, Any, str]] = [
+        ("mode", mode, "bus.mode"),
+        ("listen/endpoints", listen or [], "bus.listen"),
+        ("connect/endpoints", connect or [], "bus.connect"),
+        ("scouting/multicast/enabled", scouting, "bus.multicast_scouting"),
+        ("timestamping/enabled", True, "timestamping"),
+    ]
+    for key, value in extra.items():
+        if key.strip("/") in _OWNED:
+            raise BusConfigError(f"bus.zenoh.{key}: set it with the bus option instead")
+        settings.append((key.strip("/"), value, f"bus.zenoh.{key}"))
+    for key, value, where in settings:
+        try:
+            cfg.insert_json5(key, json.dumps(value))
+        except (zenoh.ZError, TypeError, ValueError) as exc:
+            raise BusConfigError(f"{where}: {_one_line(exc)}") from None
+    return cfg
+
+
+def open_session(
+    bus: Mapping[str, Any] | None = None, *, listen_by_default: bool = False
+) -> zenoh.Session:
+    """Open a Zenoh session for a ``bus:`` block; one-line :class:`BusConfigError` on failure.
+
+    The caller owns the session: close it (``with open_session(...) as s:`` works); a process
+    that exits with sessions still open can hang at interpreter shutdown.
+    """
+    cfg = session_config(bus, listen_by_default=listen_by_default)
+    try:
+        return zenoh.open(cfg)
+    except zenoh.ZError as exc:
+        raise BusConfigError(f"bus: cannot open the Zenoh session: {_one_line(exc)}") from None
+
+
+def loopback(port: int, *, listen: bool) -> dict[str, Any]:
+    """A ``bus:`` block for one loopback port: listen on it, or connect to it."""
+    ep = f"tcp/127.0.0.1:{int(port)}"
+    if listen:
+        return {"listen": [ep], "connect": []}
+    return {"listen": [EPHEMERAL_ENDPOINT], "connect": [ep]}

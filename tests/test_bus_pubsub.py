@@ -1,0 +1,130 @@
+"""bus.pubsub: typed streams over Zenoh; malformed samples never reach the callback;
+late joiners get the latest state at once."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Iterator
+
+import pytest
+import zenoh
+
+from bus.errors import MessageError
+from bus.keys import CellKeys
+from bus.messages import ArmState, ControllerState, Event, WrenchBatch
+from bus.pubsub import EVENTS_HISTORY, Publisher, StatePublisher, subscribe, subscribe_state
+from bus.testing import loopback_pair, sample_messages
+
+KEYS = CellKeys("pubsub")
+
+
+@pytest.fixture
+def pair() -> Iterator[tuple[zenoh.Session, zenoh.Session]]:
+    with loopback_pair() as (a, b, _port):
+        yield a, b
+
+
+def _until(
+    cond: Callable[[], bool], timeout: float = 2.0, every: Callable[[], None] | None = None
+) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if every is not None:
+            every()
+        if cond():
+            return True
+        time.sleep(0.01)
+    return cond()
+
+
+def test_stream_round_trip_with_wildcard(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
+    a, b = pair
+    batch = next(m for m in sample_messages() if isinstance(m, WrenchBatch))
+    got: list[tuple[str, object]] = []
+    lock = threading.Lock()
+
+    def on_msg(key: str, msg: object) -> None:
+        with lock:
+            got.append((key, msg))
+
+    sub = subscribe(b, KEYS.all_ft, WrenchBatch, on_msg)
+    pubs = [Publisher(a, KEYS.ft(s), WrenchBatch) for s in ("left_wrist", "fixture")]
+    assert _until(lambda: len(got) >= 2, every=lambda: [p.put(batch) for p in pubs])
+    keys = {k for k, _ in got}
+    assert keys == {KEYS.ft("left_wrist"), KEYS.ft("fixture")}
+    assert all(m == batch for _, m in got)
+    with pytest.raises(TypeError, match="expected WrenchBatch, got ArmState"):
+        pubs[0].put(next(m for m in sample_messages() if isinstance(m, ArmState)))
+    for p in pubs:
+        p.close()
+    sub.close()
+
+
+def test_malformed_samples_go_to_on_error(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
+    a, b = pair
+    good: list[object] = []
+    bad: list[tuple[str, MessageError]] = []
+    key = KEYS.arm_state("left")
+    sub = subscribe(
+        b, key, ArmState, lambda k, m: good.append(m), on_error=lambda k, e: bad.append((k, e))
+    )
+    state = next(m for m in sample_messages() if isinstance(m, ArmState))
+    truncated = state.encode()[:-8]
+    assert _until(lambda: bool(bad), every=lambda: a.put(key, truncated))
+    assert good == [] and sub.received == 0 and sub.rejected >= 1
+    k, err = bad[0]
+    assert k == key and str(err).startswith(f"{key}: payload: arm.state (7 joints) body must be")
+    assert _until(lambda: bool(good), every=lambda: a.put(key, state.encode()))
+    assert good[0] == state
+    sub.close()
+
+
+def test_late_joiner_gets_the_current_state(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
+    a, b = pair
+    pub = StatePublisher(a, KEYS.ctl_state, ControllerState)
+    for seq, life in enumerate(("idle", "starting", "running"), start=1):
+        pub.put(ControllerState(t=0.1 * seq, seq=seq, lifecycle=life, net="peg"))
+    got: list[ControllerState] = []
+    t0 = time.monotonic()
+    sub = subscribe_state(b, KEYS.ctl_state, ControllerState, lambda k, m: got.append(m))
+    assert _until(lambda: bool(got))
+    assert time.monotonic() - t0 < 1.0
+    assert [m.lifecycle for m in got] == ["running"]  # only the latest, at once
+    pub.put(ControllerState(t=0.5, seq=4, lifecycle="paused", net="peg"))
+    assert _until(lambda: len(got) == 2)
+    assert got[-1].lifecycle == "paused" and pub.latest == got[-1]
+    sub.close()
+    pub.close()
+
+
+def test_late_joiner_gets_recent_event_history(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
+    a, b = pair
+    assert EVENTS_HISTORY >= 10
+    pub = StatePublisher(a, KEYS.ctl_events, Event, history=EVENTS_HISTORY)
+    for seq in range(1, 6):
+        pub.put(Event(t=seq * 0.01, seq=seq, kind="firing", name=f"t{seq}"))
+    got: list[Event] = []
+    sub = subscribe_state(
+        b, KEYS.ctl_events, Event, lambda k, m: got.append(m), history=EVENTS_HISTORY
+    )
+    assert _until(lambda: len(got) == 5)
+    assert [e.seq for e in got] == [1, 2, 3, 4, 5]
+    sub.close()
+    pub.close()
+
+
+def test_state_subscriber_first_then_publisher_appears(
+    pair: tuple[zenoh.Session, zenoh.Session],
+) -> None:
+    a, b = pair
+    got: list[ControllerState] = []
+    sub = subscribe_state(
+        b, "petricell/v1/*/ctl/state", ControllerState, lambda k, m: got.append(m)
+    )
+    pub = StatePublisher(a, KEYS.ctl_state, ControllerState)
+    pub.put(ControllerState(t=0.0, seq=1, lifecycle="idle"))
+    assert _until(lambda: bool(got))
+    assert got[0].lifecycle == "idle"
+    sub.close()
+    pub.close()

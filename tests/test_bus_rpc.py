@@ -1,0 +1,207 @@
+"""bus.rpc: the command server validates before acting; the client gets acks or errors."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterator
+
+import pytest
+import zenoh
+
+from bus.errors import BusTimeout, CommandError, CommandRejected
+from bus.keys import CellKeys
+from bus.messages import (
+    ARM_COMMANDS,
+    Ack,
+    ErrorReply,
+    Gripper,
+    GuardedMove,
+    ImpedanceTarget,
+    Injection,
+    InjectRequest,
+    ResetDone,
+    ResetRequest,
+    Stop,
+)
+from bus.rpc import CommandClient, CommandServer
+from bus.testing import loopback_pair, sample_messages
+
+KEYS = CellKeys("rpc")
+ARM = KEYS.arm_cmd("left")
+
+
+@pytest.fixture
+def pair() -> Iterator[tuple[zenoh.Session, zenoh.Session]]:
+    with loopback_pair() as (a, b, _port):
+        yield a, b
+
+
+def _wait_for_queryable(client: CommandClient) -> None:
+    deadline = time.monotonic() + 2
+    while time.monotonic() < deadline:
+        try:
+            client.call(Stop(id=0), timeout=0.2)
+            return
+        except BusTimeout:
+            time.sleep(0.02)
+    raise AssertionError("queryable never became reachable")
+
+
+def test_ack_for_every_arm_command(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
+    a, b = pair
+    seen: list[object] = []
+    with CommandServer(a, ARM, ARM_COMMANDS, seen.append, clock=lambda: 12.5) as _srv:
+        client = CommandClient(b, ARM)
+        _wait_for_queryable(client)
+        seen.clear()
+        for cmd in [m for m in sample_messages() if isinstance(m, ARM_COMMANDS)]:
+            ack = client.call(cmd)
+            assert isinstance(ack, Ack) and ack.id == cmd.id and ack.t == 12.5
+        assert [type(c) for c in seen] == [ImpedanceTarget, GuardedMove, GuardedMove, Stop, Gripper]
+        client.close()
+
+
+def test_fresh_ids_are_assigned(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
+    a, b = pair
+    ids: list[int] = []
+    with CommandServer(a, ARM, ARM_COMMANDS, lambda c: ids.append(c.id)):
+        client = CommandClient(b, ARM)
+        _wait_for_queryable(client)
+        first, second = client.call(Stop(id=0)), client.call(Stop(id=0))
+        assert first.id != second.id and first.id > 0 and ids[-2:] == [first.id, second.id]
+        client.close()
+
+
+@pytest.mark.parametrize(
+    ("payload", "reason"),
+    [
+        (None, "payload: missing"),
+        (b"not json", "payload: invalid JSON"),
+        (b'{"msg":"arm.stop","v":1,"id":"seven"}', "id: must be an integer, got str"),
+        (
+            b'{"msg":"arm.impedance","v":1,"id":4,"pose":[0,0,0,0,0,0,1],"stiffness":[1,1,1,1,1,1],'
+            b'"damping":[1,1,1,1,1,1],"ramp_s":-1}',
+            "ramp_s: must be >= 0.0",
+        ),
+        (
+            b'{"msg":"ctl.command","v":1,"id":1,"command":"pause"}',
+            "msg: unknown message type 'ctl.command'",
+        ),
+    ],
+)
+def test_malformed_command_gets_an_error_and_the_handler_never_runs(
+    pair: tuple[zenoh.Session, zenoh.Session], payload: bytes | None, reason: str
+) -> None:
+    a, b = pair
+    calls: list[object] = []
+    with CommandServer(a, ARM, ARM_COMMANDS, calls.append) as srv:
+        _wait_for_queryable(CommandClient(b, ARM))
+        calls.clear()
+        replies = list(b.get(ARM, payload=payload, timeout=1.0))
+        assert len(replies) == 1 and replies[0].err is not None
+        err = ErrorReply.decode(replies[0].err.payload)
+        assert err.code == "malformed" and reason in err.reason
+        assert calls == [] and srv.refused == 1
+    if payload and b'"id":4' in payload:
+        assert err.id == 4
+
+
+def test_rejection_and_internal_errors_reach_the_client(
+    pair: tuple[zenoh.Session, zenoh.Session],
+) -> None:
+    a, b = pair
+
+    def handler(cmd: object) -> None:
+        if isinstance(cmd, Gripper):
+            raise CommandRejected("gripper: width 0.3 m above this gripper's 0.08 m")
+        if isinstance(cmd, GuardedMove):
+            raise RuntimeError("boom")
+
+    with CommandServer(a, ARM, ARM_COMMANDS, handler):
+        client = CommandClient(b, ARM)
+        _wait_for_queryable(client)
+        with pytest.raises(CommandError) as exc:
+            client.call(Gripper(id=0, action="open", width_m=0.3))
+        assert exc.value.code == "rejected" and "above this gripper" in exc.value.reason
+        assert str(exc.value).startswith(f"{ARM}: rejected: gripper:")
+        with pytest.raises(CommandError, match="internal: RuntimeError: boom") as exc:
+            client.call(GuardedMove(id=0, twist=(0.0,) * 6, guard="min", f_limit=1.0))
+        client.close()
+
+
+def test_typed_replies(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
+    a, b = pair
+    inj = next(m for m in sample_messages() if isinstance(m, Injection))
+
+    def handle(cmd: object) -> object:
+        if isinstance(cmd, InjectRequest):
+            return inj
+        if isinstance(cmd, ResetRequest):
+            return ResetDone(id=cmd.id, t=0.0, cycle=1, injection=inj)
+        return Ack(id=0, t=0.0)  # wrong type on purpose for the next check
+
+    with CommandServer(a, KEYS.sim_reset, (ResetRequest, InjectRequest), handle):
+        client = CommandClient(b, KEYS.sim_reset)
+        deadline = time.monotonic() + 2
+        while True:
+            try:
+                done = client.call(ResetRequest(id=0, seed=3), timeout=0.2)
+                break
+            except BusTimeout:
+                assert time.monotonic() < deadline
+        assert isinstance(done, ResetDone) and done.injection == inj
+        assert client.call(InjectRequest(id=0, seed=3)) == inj
+        client.close()
+
+
+def test_no_server_is_a_timeout_not_a_hang(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
+    _a, b = pair
+    client = CommandClient(b, KEYS.arm_cmd("nobody"), timeout=0.3)
+    t0 = time.monotonic()
+    with pytest.raises(BusTimeout, match=r"no reply within 0\.3 s"):
+        client.call(Stop(id=0))
+    assert time.monotonic() - t0 < 1.0
+    client.close()
+
+
+def test_slow_server_times_out(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
+    a, b = pair
+    release = threading.Event()
+    with CommandServer(a, ARM, ARM_COMMANDS, lambda c: release.wait(2) and None):
+        client = CommandClient(b, ARM, timeout=0.3)
+        release.set()
+        _wait_for_queryable(client)
+        release.clear()
+        with pytest.raises(BusTimeout):
+            client.call(Stop(id=0))
+        release.set()
+        client.close()
+
+
+def test_send_is_non_blocking_and_reports_once(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
+    a, b = pair
+    with CommandServer(a, ARM, ARM_COMMANDS, lambda c: None):
+        client = CommandClient(b, ARM, timeout=0.5)
+        _wait_for_queryable(client)
+        results: list[object] = []
+        done = threading.Event()
+
+        def on_reply(r: object) -> None:
+            results.append(r)
+            done.set()
+
+        cid = client.send(Stop(id=0), on_reply=on_reply)
+        assert done.wait(2)
+        time.sleep(0.05)
+        assert len(results) == 1 and isinstance(results[0], Ack) and results[0].id == cid
+        client.close()
+    lost = CommandClient(b, KEYS.arm_cmd("nobody"), timeout=0.2)
+    results.clear()
+    done.clear()
+    t0 = time.monotonic()
+    lost.send(Stop(id=0), on_reply=on_reply)
+    assert time.monotonic() - t0 < 0.1
+    assert done.wait(2)
+    assert len(results) == 1 and isinstance(results[0], BusTimeout)
+    lost.close()
