@@ -230,6 +230,6 @@ def is_cell_file(path: str | Path) -> bool:
     """Whether a YAML file is a cell file (has a top-level ``cell:`` key) rather than a net."""
     try:
         located = load_located(path)
-    except (OSError, YamlError):
+    except (OSError, ValueError):  # YamlError, and UnicodeDecodeError of a binary file
         return False
     return isinstance(located.data, dict) and "cell" in located.data and "net" not in located.data

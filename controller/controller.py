@@ -75,6 +75,8 @@ class CycleResult:
     reason: str = ""
     injection: dict[str, Any] = field(default_factory=dict)
     truth: dict[str, Any] = field(default_factory=dict)
+    #: every skill that finished, in order: ``{place, name, kind, event, data}``
+    skills: list[dict[str, Any]] = field(default_factory=list)
 
 
 class _Observer(petri.Observer):
@@ -107,6 +109,7 @@ class Controller:
         *,
         runs_root: Path | None = None,
         progress: Callable[[CycleResult, list[CycleResult]], None] | None = None,
+        net: Path | None = None,
     ) -> None:
         spec = cell.spec
         self.cell = cell
@@ -125,7 +128,7 @@ class Controller:
         self.t = 0.0  # driver time of the newest tick
 
         # nets: classify calls tagged per transition, compiled once against our environment
-        self.net = petri.load(cell.resolve(spec.nets.main))
+        self.net = petri.load(net if net is not None else cell.resolve(spec.nets.main))
         self.guards = GuardBank(
             models, self.readings,
             inputs={n: c.inputs for n, c in spec.classifiers.items()},
@@ -190,6 +193,7 @@ class Controller:
         self._cycle_end: tuple[str, str] | None = None
         self._stop_run = False
         self._cycle_started_wall = time.monotonic()
+        self._finished_skills = []
         self._publish_state()
         self.heartbeat.start()
         self.safety.start()
@@ -259,17 +263,19 @@ class Controller:
                         self.lifecycle.trigger("finished", "run over")
         return results
 
-    def run_cycle(self, index: int, seed: int) -> CycleResult:
-        """One cycle: reset the sim with a fresh error, run the net to an outcome."""
+    def run_cycle(self, index: int, seed: int, offset: tuple[float, float] | None = None) -> CycleResult:
+        """One cycle: reset the sim with a fresh error (``offset``, or drawn from the cell's
+        ``run.errors``), run the net to an outcome."""
         wall0 = time.monotonic()
         injection: dict[str, Any] = {}
         if self.simulated:
-            injection = self._reset_sim(index, seed)
+            injection = self._reset_sim(index, seed, offset)
         self._tare()
         with self._lock:
             self.cycle = index
             self.readings.clear()
             self.truth = None
+            self._finished_skills: list[dict[str, Any]] = []
             self._cycle_over.clear()
             self._cycle_end = None
             if self.lifecycle.state is State.FAULTED or self.lifecycle.state is State.RUNNING:
@@ -297,17 +303,19 @@ class Controller:
             truth = _truth_dict(self.truth)
             success = bool(truth.get("inserted")) if self.simulated and truth else outcome == "success"
             result = CycleResult(index, outcome, success, steps, self.t - self._cycle_t0,
-                                 time.monotonic() - wall0, reason, injection, truth)
+                                 time.monotonic() - wall0, reason, injection, truth,
+                                 list(self._finished_skills))
             self.log.write("cycle.end", t=self.t, cycle=index, outcome=outcome, success=success,
                            steps=steps, reason=reason, truth=truth)
             self.log.sync()
         return result
 
-    def _reset_sim(self, index: int, seed: int) -> dict[str, Any]:
+    def _reset_sim(self, index: int, seed: int, offset: tuple[float, float] | None) -> dict[str, Any]:
         err = self.spec.run.errors
         rng = np.random.default_rng(seed)
-        offset: tuple[float, float]
-        if err.pattern == "none":
+        if offset is not None:
+            pass
+        elif err.pattern == "none":
             offset = (0.0, 0.0)
         elif err.pattern == "fixed":
             offset = tuple(err.offset_m)  # type: ignore[assignment]
@@ -325,7 +333,7 @@ class Controller:
             self.t = float(done.t)
             self.heartbeat.restart(self.t)
         inj = _truth_dict(done.injection)
-        if err.pattern == "ring":
+        if err.pattern == "ring" and offset is None:
             inj["error_class"] = index % err.directions
         return inj
 
@@ -564,6 +572,9 @@ class Controller:
     def _on_skill(self, what: str, place: str, skill: Any, data: dict[str, Any]) -> None:
         small = {k: v for k, v in data.items() if k not in ("wrench",)}
         self._emit("skill", skill.name, {"what": what, "place": place, "kind": skill.kind, **small})
+        if what in ("done", "failed"):
+            self._finished_skills.append({"place": place, "name": skill.name, "kind": skill.kind,
+                                          "event": what, "data": _json_safe(data)})
         if what == "started":
             self._publish_skills()
 

@@ -28,6 +28,7 @@ class SimProcess:
         self,
         cell_path: Path,
         *,
+        cell_id: str | None = None,
         endpoint: str | None = None,
         realtime: bool = False,
         gui: bool = False,
@@ -35,8 +36,10 @@ class SimProcess:
     ) -> None:
         self.cell_path = Path(cell_path)
         self.args = [sys.executable, "-m", "sim", str(self.cell_path)]
+        if cell_id:
+            self.args += ["--cell-id", cell_id]
         if endpoint:
-            self.args += ["--endpoint", endpoint]
+            self.args += ["--listen", endpoint]
         if realtime:
             self.args.append("--realtime")
         if gui:

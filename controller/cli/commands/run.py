@@ -118,7 +118,8 @@ def handler(args: argparse.Namespace) -> int:
     try:
         with Controller(cell, session, models, runs_root=runs_root, progress=progress.update) as ctl:
             if spec.hardware.simulated:
-                sim = SimProcess(cell.path, endpoint=bus.get("endpoint"), log_path=ctl.log.run_dir / "sim.log")
+                sim = SimProcess(cell.path, cell_id=spec.cell, endpoint=bus.get("endpoint"),
+                                 log_path=ctl.log.run_dir / "sim.log")
                 sim.start()
                 try:
                     sim.wait_alive(ctl._driver, ctl._driver_key)

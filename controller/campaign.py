@@ -1,0 +1,126 @@
+"""Data campaigns: run a cell through an acquisition protocol and store labelled samples.
+
+Seed 002's protocol (section 4.2): the peg approaches with one of 8 position errors (4 mm,
+45 degree steps), stops at first contact, waits for the force to settle, and both sensors'
+F/T are recorded with the class. The ``centering`` task records the contact states of the
+insertion step instead: small offsets along +x, -x, +y, -y (the move that centres the peg)
+and none (``insert``).
+
+Each sample is one controller cycle with a known injected error. Its id is a function of the
+campaign seed and its index, so a killed campaign resumes where it stopped: ids already in
+the dataset are skipped, and each sample is appended atomically (no loss, no duplicate).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from classifiers.dataset import DatasetWriter, create_dataset
+from classifiers.errors import DatasetError
+from classifiers.spec import wrench_features
+
+TASKS = ("orientation", "centering")
+CENTERING_LABELS = ("+x", "-x", "+y", "-y", "insert")
+NET = "nets/collect_contact.yaml"
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One planned sample: its id, the cycle seed, the injected offset and the label."""
+
+    sample_id: int
+    index: int
+    seed: int
+    offset: tuple[float, float]
+    label: int | str
+
+
+def plan(task: str, n: int, seed: int, *, radius_m: float = 0.004, jitter_m: float = 0.0008,
+         angle_jitter_deg: float = 4.0, centering_m: float = 0.001) -> list[Sample]:
+    """The samples of a campaign, in order; deterministic in ``seed``.
+
+    ``orientation``: class ``i`` = hole offset at ``i * 45`` deg, radius ``radius_m`` +/-
+    ``jitter_m``, angle +/- ``angle_jitter_deg`` (so the classes are not trivially separable).
+    ``centering``: offset ``centering_m`` (+/- 30 %) along the label's axis, none for ``insert``.
+    """
+    if task not in TASKS:
+        raise ValueError(f"unknown campaign task {task!r} (known: {', '.join(TASKS)})")
+    rng = np.random.default_rng([seed, TASKS.index(task)])
+    out = []
+    for i in range(n):
+        if task == "orientation":
+            label: int | str = i % 8
+            angle = math.radians(45.0 * label + rng.uniform(-angle_jitter_deg, angle_jitter_deg))
+            r = radius_m + rng.uniform(-jitter_m, jitter_m)
+            offset = (r * math.cos(angle), r * math.sin(angle))
+        else:
+            label = CENTERING_LABELS[i % len(CENTERING_LABELS)]
+            r = centering_m * rng.uniform(0.7, 1.3)
+            axis = {"+x": (1, 0), "-x": (-1, 0), "+y": (0, 1), "-y": (0, -1), "insert": (0, 0)}[label]
+            side = rng.uniform(-0.2, 0.2) * centering_m  # a little off the axis too
+            offset = (r * axis[0] + side * axis[1], r * axis[1] + side * axis[0])
+            if label == "insert":
+                offset = (0.0, 0.0)
+        out.append(Sample(seed * 1_000_000 + i, i, seed * 1_000_003 + i, (float(offset[0]), float(offset[1])), label))
+    return out
+
+
+def open_dataset(out: Path, task: str, sensors: list[str], seed: int, protocol: dict[str, Any]) -> DatasetWriter:
+    """Open ``out`` to resume it, or create it for this campaign."""
+    labels: list[Any] = list(range(8)) if task == "orientation" else list(CENTERING_LABELS)
+    if (out / "manifest.json").exists():
+        writer = DatasetWriter.open(out)
+        ds = writer.load()
+        if list(ds.features) != list(wrench_features(*sensors)):
+            raise DatasetError(f"{out}: exists with features {list(ds.features)[:3]}..., not this cell's sensors")
+        if ds.labels != labels:
+            raise DatasetError(f"{out}: exists with labels {ds.labels}, not a {task} dataset")
+        return writer
+    return create_dataset(out, features=wrench_features(*sensors), labels=labels, task=task,
+                          protocol=protocol, seeds=[seed], sim_version="petricell-sim/1",
+                          extra_columns={"seed": "int64", "cycle": "int64"})
+
+
+def sample_row(skills: list[dict[str, Any]], sensors: list[str]) -> np.ndarray | None:
+    """The settled wrenches of a cycle (the last ``wait_stable`` result), in feature order."""
+    for rec in reversed(skills):
+        if rec["kind"] == "wait_stable" and rec["event"] == "done":
+            wrench = rec["data"]["wrench"]
+            return np.array([v for s in sensors for v in wrench[s]], dtype=float)
+    return None
+
+
+def pending(samples: list[Sample], writer: DatasetWriter) -> Iterator[Sample]:
+    """The samples not stored yet."""
+    have = writer.sample_ids()
+    return (s for s in samples if s.sample_id not in have)
+
+
+def run(
+    run_cycle: Callable[[int, int, tuple[float, float]], Any],
+    samples: list[Sample],
+    writer: DatasetWriter,
+    sensors: list[str],
+    on_sample: Callable[[Sample, bool], None] | None = None,
+) -> tuple[int, int]:
+    """Collect every pending sample; returns ``(stored, missed)``."""
+    stored = missed = 0
+    for s in pending(samples, writer):
+        result = run_cycle(s.index, s.seed, s.offset)
+        row = sample_row(result.skills, sensors) if result.outcome == "success" else None
+        if row is None or not np.isfinite(row).all():
+            missed += 1
+            if on_sample:
+                on_sample(s, False)
+            continue
+        writer.append(row[None, :], [s.label], [s.sample_id], seeds=[s.seed], seed=[s.seed], cycle=[s.index])
+        stored += 1
+        if on_sample:
+            on_sample(s, True)
+    return stored, missed

@@ -1,0 +1,150 @@
+"""``cell collect CELL.yaml --campaign seed002 --out DIR``: record a labelled F/T dataset."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import petri
+from bus.errors import BusConfigError
+from bus.session import open_session
+from classifiers.errors import DatasetError
+from controller import campaign
+from controller.cellfile import CellError, load_cell
+from controller.cli.commands.run import _non_negative, _one_line, _positive
+from controller.cli.errors import CliError
+from controller.controller import Controller
+from controller.environment import build_environment
+from controller.simproc import SimProcess, SimProcessError
+
+ORDER = 30
+CAMPAIGNS = ("seed002",)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``collect`` subcommand."""
+    p = subparsers.add_parser(
+        "collect",
+        help="run a data campaign on a simulated cell and store a labelled dataset",
+        description=(
+            "Run seed 002's acquisition protocol: approach with a known position error, stop at "
+            "first contact, let the force settle, record every F/T sensor with the class. "
+            "Resumable: run the same command again after an interruption and it continues "
+            "where it stopped, with no sample lost or duplicated."
+        ),
+    )
+    p.add_argument("cell", type=Path, metavar="CELL.yaml")
+    p.add_argument("--campaign", required=True, choices=CAMPAIGNS)
+    p.add_argument("--task", choices=campaign.TASKS, default="orientation",
+                   help="orientation: the 8 error positions (default); centering: Table 1's contact states")
+    p.add_argument("--out", type=Path, required=True, help="dataset directory (created, or resumed)")
+    p.add_argument("--samples", type=_positive, default=2000, help="samples to collect (default 2000)")
+    p.add_argument("--seed", type=_non_negative, default=0, help="campaign seed (default 0)")
+    p.add_argument("--endpoint", help="the cell's Zenoh endpoint (default: bus.endpoint)")
+    p.add_argument("--runs", type=Path, help="directory for run logs (default: run.runs_dir)")
+    p.set_defaults(func=handler)
+
+
+def handler(args: argparse.Namespace) -> int:
+    try:
+        cell = load_cell(args.cell)
+    except CellError as exc:
+        raise CliError(_one_line(exc.problems)) from None
+    spec = cell.spec
+    if not spec.hardware.simulated:
+        raise CliError(f"{cell.where('hardware')}: a campaign needs a simulated cell (hardware.sim)")
+    net_path = cell.base_dir / campaign.NET
+    problems = [str(p) for p in petri.validate(net_path, build_environment(spec))]
+    if problems:
+        raise CliError(_one_line(problems))
+    sensors = spec.sensor_names()
+    samples = campaign.plan(args.task, args.samples, args.seed, radius_m=spec.run.errors.radius_m or 0.004)
+    protocol = {"campaign": args.campaign, "task": args.task, "samples": args.samples, "seed": args.seed,
+                "net": campaign.NET, "cell": spec.cell}
+    try:
+        writer = campaign.open_dataset(args.out, args.task, sensors, args.seed, protocol)
+    except DatasetError as exc:
+        raise CliError(str(exc)) from None
+    todo = sum(1 for _ in campaign.pending(samples, writer))
+    bus = dict(spec.bus)
+    if args.endpoint:
+        bus.pop("listen", None)
+        bus.pop("connect", None)
+        bus["endpoint"] = args.endpoint
+    try:
+        session = open_session(bus)
+    except BusConfigError as exc:
+        raise CliError(f"{cell.where('bus')}: {exc}") from None
+    t0 = time.monotonic()
+    sim = None
+    counts: dict[str, Any] = {}
+    try:
+        with Controller(cell, session, {}, runs_root=args.runs or cell.resolve(spec.run.runs_dir),
+                        net=net_path) as ctl:
+            sim = SimProcess(cell.path, cell_id=spec.cell, endpoint=bus.get("endpoint"),
+                             log_path=ctl.log.run_dir / "sim.log").start()
+            try:
+                sim.wait_alive(ctl._driver, ctl._driver_key)
+            except SimProcessError as exc:
+                raise CliError(f"{cell.path}: {exc}") from None
+            ctl.lifecycle.trigger("start", f"campaign {args.campaign}/{args.task}")
+            bar = _Bar(todo, len(samples) - todo)
+            with bar:
+                stored, missed = campaign.run(ctl.run_cycle, samples, writer, sensors, bar.update)
+            ds = writer.load()
+            counts = {"dataset": str(args.out), "samples": len(ds), "stored_now": stored, "missed": missed,
+                      "counts": ds.manifest["counts"], "wall_s": round(time.monotonic() - t0, 1),
+                      "run_dir": str(ctl.log.run_dir)}
+    finally:
+        if sim is not None:
+            sim.stop()
+        session.close()
+    json.dump(counts, sys.stdout, indent=2)
+    print()
+    return 0
+
+
+class _Bar:
+    """Progress with ETA on stderr (a rich bar on a terminal, lines otherwise)."""
+
+    def __init__(self, total: int, done_before: int) -> None:
+        self.total = total
+        self.done = 0
+        self.before = done_before
+        self.t0 = time.monotonic()
+        self._rich: Any = None
+
+    def __enter__(self) -> _Bar:
+        if sys.stderr.isatty():
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeRemainingColumn,
+            )
+
+            self._rich = Progress(TextColumn("samples"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
+            self._rich.start()
+            self._task = self._rich.add_task("collect", total=self.total)
+        elif self.before:
+            print(f"resuming: {self.before} samples already stored", file=sys.stderr)
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        if self._rich is not None:
+            self._rich.stop()
+
+    def update(self, sample: campaign.Sample, stored: bool) -> None:
+        self.done += 1
+        if self._rich is not None:
+            self._rich.update(self._task, completed=self.done)
+            return
+        rate = self.done / max(time.monotonic() - self.t0, 1e-9)
+        eta = (self.total - self.done) / rate if rate else 0.0
+        print(f"sample {self.done}/{self.total} (label {sample.label}): {'stored' if stored else 'missed'}, "
+              f"ETA {eta:.0f} s", file=sys.stderr, flush=True)
