@@ -111,7 +111,8 @@ def save(model: GuardClassifier, directory: str | os.PathLike[str]) -> Path:
         _write_synced(staging / WEIGHTS_FILE, blob)
         _write_synced(staging / MODEL_FILE, (json.dumps(meta, indent=2) + "\n").encode())
         if target.exists():
-            old = target.with_name(f".{target.name}.{os.getpid()}.old")
+            # Rename the old model onto a fresh empty directory (allowed for directories).
+            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
             os.replace(target, old)
             os.replace(staging, target)
             shutil.rmtree(old, ignore_errors=True)
