@@ -6,10 +6,15 @@ global (backend, open figures) changes in the calling process.
 
 from __future__ import annotations
 
-import os
+import io
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 from typing import Any
+
+
+def _png(fig: Any) -> bytes:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
+    return buffer.getvalue()
 
 
 def _figure(width: float, height: float) -> Any:
@@ -21,10 +26,8 @@ def _figure(width: float, height: float) -> Any:
     return fig
 
 
-def plot_confusion(
-    matrix: Sequence[Sequence[int]], labels: Sequence[Any], path: str | os.PathLike[str], title: str = ""
-) -> Path:
-    """Write the confusion matrix (rows: true, columns: predicted) as a PNG; returns the path."""
+def plot_confusion(matrix: Sequence[Sequence[int]], labels: Sequence[Any], title: str = "") -> bytes:
+    """The confusion matrix (rows: true, columns: predicted) as PNG bytes."""
     n = len(labels)
     fig = _figure(1.6 + 0.55 * n, 1.2 + 0.5 * n)
     ax = fig.add_subplot()
@@ -40,13 +43,11 @@ def plot_confusion(
             ax.text(j, i, str(v), ha="center", va="center", color="white" if v > top / 2 else "black", fontsize=8)
     ax.set_title(title or "confusion matrix")
     fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, format="png")
-    return out
+    return _png(fig)
 
 
-def plot_training_curve(history: Mapping[str, Sequence[float]], path: str | os.PathLike[str], title: str = "") -> Path:
-    """Write accuracy (and loss) per epoch, training vs held-out, as a PNG (cf. seed 002 Fig. 8-9)."""
+def plot_training_curve(history: Mapping[str, Sequence[float]], title: str = "") -> bytes:
+    """Accuracy and loss per epoch, training vs held-out, as PNG bytes (cf. seed 002 Fig. 8-9)."""
     fig = _figure(9, 3.6)
     for k, metric in enumerate(("accuracy", "loss")):
         ax = fig.add_subplot(1, 2, k + 1)
@@ -60,6 +61,4 @@ def plot_training_curve(history: Mapping[str, Sequence[float]], path: str | os.P
         ax.legend()
     fig.suptitle(title or "training curve")
     fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, format="png")
-    return out
+    return _png(fig)

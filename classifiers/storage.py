@@ -83,12 +83,20 @@ def describe(model: GuardClassifier) -> dict[str, Any]:
     }
 
 
-def save(model: GuardClassifier, directory: str | os.PathLike[str]) -> Path:
+def save(
+    model: GuardClassifier, directory: str | os.PathLike[str], extra_files: Mapping[str, bytes] | None = None
+) -> Path:
     """Write ``model`` to ``directory`` (created, or replaced if it holds a model); returns it.
 
     The new directory is built beside the target and renamed into place, so a reader never
-    sees a half-written model and a crash leaves the previous one intact.
+    sees a half-written model and a crash leaves the previous one intact. ``extra_files``
+    (plain names -> content, e.g. reports and plots) go into the same directory, atomically
+    with the model.
     """
+    extra_files = dict(extra_files or {})
+    for name in extra_files:
+        if Path(name).name != name or name in (MODEL_FILE, WEIGHTS_FILE, "", ".", ".."):
+            raise ClassifierError(f"extra file name {name!r} is not a plain file name other than the model's")
     target = Path(directory)
     if target.exists() and (not target.is_dir() or (any(target.iterdir()) and not (target / MODEL_FILE).exists())):
         raise ClassifierError(f"{target}: exists and is not a model directory; not replacing it")
@@ -110,6 +118,8 @@ def save(model: GuardClassifier, directory: str | os.PathLike[str]) -> Path:
     try:
         _write_synced(staging / WEIGHTS_FILE, blob)
         _write_synced(staging / MODEL_FILE, (json.dumps(meta, indent=2) + "\n").encode())
+        for name, content in extra_files.items():
+            _write_synced(staging / name, content)
         if target.exists():
             # Rename the old model onto a fresh empty directory (allowed for directories).
             old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))

@@ -89,7 +89,7 @@ def train(
     except (ValueError, TypeError) as exc:
         raise ClassifierError(f"{model_name}: training failed: {exc}") from None
     fit_seconds = time.perf_counter() - started
-    target = storage.save(model, out)
+    target = Path(out)
     report: dict[str, Any] = {
         "model": {"type": model.kind, "path": str(target), "params": storage.describe(model)["params"]},
         "dataset": _dataset_summary(dataset),
@@ -99,18 +99,20 @@ def train(
         "train": evaluate(model, X_tr, y_tr),
         "test": None if X_te is None else evaluate(model, X_te, y_te),
     }
+    files: dict[str, bytes] = {}
     history = getattr(model, "history_", None)
     if history:
         report["history"] = history
-        plot_training_curve(history, target / "training_curve.png", title=f"{model.kind} on {dataset.manifest['name']}")
+        files["training_curve.png"] = plot_training_curve(history, title=f"{model.kind} on {dataset.manifest['name']}")
     shown = report["test"] or report["train"]
-    plot_confusion(
+    files["confusion.png"] = plot_confusion(
         shown["confusion"]["matrix"],
         shown["confusion"]["labels"],
-        target / "confusion.png",
         title=f"{model.kind}: {'test' if report['test'] else 'training'} set, accuracy {shown['accuracy']:.3f}",
     )
-    _write_json(target / "train_report.json", report)
+    files["train_report.json"] = _json_bytes(report)
+    # Model, report and plots land together or not at all.
+    storage.save(model, target, extra_files=files)
     return report
 
 
@@ -132,13 +134,13 @@ def evaluate_dataset(model: GuardClassifier, dataset: Dataset, out: str | os.Pat
         target = Path(out)
         target.mkdir(parents=True, exist_ok=True)
         ev = report["evaluation"]
-        plot_confusion(
+        png = plot_confusion(
             ev["confusion"]["matrix"],
             ev["confusion"]["labels"],
-            target / "confusion.png",
             title=f"{model.kind} on {dataset.manifest['name']}: exact match {ev['exact_match_ratio']:.3f}",
         )
-        _write_json(target / "eval_report.json", report)
+        _write_atomic(target / "confusion.png", png)
+        _write_atomic(target / "eval_report.json", _json_bytes(report))
     return report
 
 
@@ -147,7 +149,11 @@ def _dataset_summary(dataset: Dataset) -> dict[str, Any]:
     return {"path": str(dataset.path), "name": m["name"], "task": m["task"], "n_samples": m["n_samples"], "counts": m["counts"]}
 
 
-def _write_json(path: Path, data: Any) -> None:
+def _json_bytes(data: Any) -> bytes:
+    return (json.dumps(data, indent=2) + "\n").encode("utf-8")
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    tmp.write_bytes(data)
     os.replace(tmp, path)

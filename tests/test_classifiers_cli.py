@@ -116,3 +116,13 @@ def test_corrupted_model_dir_as_a_process(dataset: Path, tmp_path: Path) -> None
     )
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "sha256" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_train_refuses_to_replace_a_non_model_directory(dataset: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "notes"
+    out.mkdir()
+    (out / "todo.txt").write_text("keep me")
+    code, _, err = run(capsys, "train", "--model", "knn", "--data", str(dataset), "--out", str(out))
+    assert code == 2 and "not a model directory" in err
+    assert [p.name for p in out.iterdir()] == ["todo.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes", "positions"]  # no staging left
