@@ -45,7 +45,8 @@ class Watchdog:
 
     def expired(self, now: float) -> bool:
         """True if the arm must hold: nothing fed it within ``timeout_s`` before ``now``."""
-        return self._last is None or now - self._last > self.timeout_s
+        # 1 ns slack: 1.1 - 1.0 is 0.10000000000000009 in float64, which is not a timeout.
+        return self._last is None or now - self._last > self.timeout_s + 1e-9
 
     def reset(self) -> None:
         """Forget the last feed (e.g. after a sim reset, whose clock restarts)."""

@@ -55,6 +55,8 @@ class Float(Spec):
         self.lo, self.hi, self.gt = lo, hi, gt
 
     def check(self, value: Any, path: str) -> float:
+        if type(value) is float and math.isfinite(value) and self._inside(value):
+            return value  # the hot path: a plain finite float within bounds
         if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
             raise _fail(path, f"must be a number, got {type(value).__name__}")
         x = float(value)
@@ -67,6 +69,22 @@ class Float(Spec):
         if self.gt is not None and x <= self.gt:
             raise _fail(path, f"must be > {self.gt}, got {x}")
         return x
+
+    def all_valid(self, values: tuple[Any, ...]) -> bool:
+        """Fast check of a tuple of plain floats: all finite and within bounds (C loops)."""
+        if not values:
+            return True
+        if set(map(type, values)) != {float} or not all(map(math.isfinite, values)):
+            return False
+        lo, hi = min(values), max(values)
+        return self._inside(lo) and self._inside(hi)
+
+    def _inside(self, x: float) -> bool:
+        return (
+            (self.lo is None or x >= self.lo)
+            and (self.hi is None or x <= self.hi)
+            and (self.gt is None or x > self.gt)
+        )
 
 
 class Int(Spec):
@@ -144,6 +162,8 @@ class Vec(Spec):
             raise _fail(path, f"must be a list of {self.n} numbers, got {type(value).__name__}")
         if len(value) != self.n:
             raise _fail(path, f"must have {self.n} elements, got {len(value)}")
+        if type(value) is tuple and self.item.all_valid(value):
+            return value  # the hot path: already a tuple of valid floats
         return tuple(self.item.check(v, f"{path}[{i}]") for i, v in enumerate(value))
 
     def to_json(self, value: Any) -> list[float]:
@@ -162,9 +182,10 @@ class Pose(Vec):
 
     def check(self, value: Any, path: str) -> tuple[float, ...]:
         pose = super().check(value, path)
-        if max(abs(c) for c in pose[:3]) > POSITION_LIMIT_M:
+        x, y, z, qx, qy, qz, qw = pose
+        if max(abs(x), abs(y), abs(z)) > POSITION_LIMIT_M:
             raise _fail(path, f"position beyond {POSITION_LIMIT_M} m: {pose[:3]}")
-        norm = math.sqrt(sum(c * c for c in pose[3:]))
+        norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
         if abs(norm - 1.0) > QUAT_TOLERANCE:
             raise _fail(path, f"quaternion [qx, qy, qz, qw] must be unit, |q| = {norm:.6g}")
         return pose
@@ -197,7 +218,10 @@ class List(Spec):
             raise _fail(path, f"must be a list, got {type(value).__name__}")
         if not self.min_len <= len(value) <= self.max_len:
             raise _fail(path, f"must have {self.min_len}..{self.max_len} items, got {len(value)}")
-        return tuple(self.item.check(v, f"{path}[{i}]") for i, v in enumerate(value))
+        item = self.item
+        if type(value) is tuple and type(item) is Float and item.all_valid(value):
+            return value  # the hot path: joint vectors straight from struct.unpack
+        return tuple(item.check(v, f"{path}[{i}]") for i, v in enumerate(value))
 
     def to_json(self, value: Any) -> list[Any]:
         return [self.item.to_json(v) for v in value]
@@ -285,10 +309,13 @@ class Array(Spec):
         self.shape, self.max_rows = shape, max_rows
 
     def check(self, value: Any, path: str) -> np.ndarray:
-        try:
-            arr = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise _fail(path, "must be an array of numbers") from None
+        if isinstance(value, np.ndarray) and value.dtype == np.float64:
+            arr = value
+        else:
+            try:
+                arr = np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise _fail(path, "must be an array of numbers") from None
         if arr.ndim != len(self.shape) or any(
             want is not None and got != want
             for got, want in zip(arr.shape, self.shape, strict=True)
@@ -299,8 +326,9 @@ class Array(Spec):
             raise _fail(path, f"more than {self.max_rows} rows")
         if not np.isfinite(arr).all():
             raise _fail(path, "must be finite (NaN or inf found)")
-        arr = np.ascontiguousarray(arr)
-        arr.setflags(write=False)
+        if arr.flags.writeable or not arr.flags.c_contiguous:
+            arr = np.array(arr, dtype=np.float64, order="C")  # a private, read-only copy
+            arr.setflags(write=False)
         return arr
 
     def to_json(self, value: Any) -> Any:
@@ -320,10 +348,16 @@ class Record:
     """
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
-            spec: Spec | None = f.metadata.get("spec")
-            if spec is not None:
-                object.__setattr__(self, f.name, spec.check(getattr(self, f.name), f.name))
+        specs = type(self).__dict__.get("_specs")
+        if specs is None:
+            specs = tuple(
+                (f.name, f.metadata["spec"])
+                for f in dataclasses.fields(self)  # type: ignore[arg-type]
+                if "spec" in f.metadata
+            )
+            type.__setattr__(type(self), "_specs", specs)
+        for name, spec in specs:
+            object.__setattr__(self, name, spec.check(getattr(self, name), name))
         self.validate()
 
     def validate(self) -> None:

@@ -290,7 +290,7 @@ class WrenchBatch(BinaryMessage):
             raise MessageError("t: a batch needs at least one sample")
         if self.wrench.shape[0] != n:
             raise MessageError(f"wrench: {self.wrench.shape[0]} rows for {n} timestamps")
-        if n > 1 and bool((np.diff(self.t) < 0).any()):
+        if n > 1 and bool((self.t[1:] < self.t[:-1]).any()):
             raise MessageError("t: sample times must be non-decreasing")
 
     def __eq__(self, other: object) -> bool:

@@ -1,0 +1,97 @@
+"""bus.lockstep: the 100 ms watchdog, the sim's lock-step gate, the controller heartbeat."""
+
+from __future__ import annotations
+
+import itertools
+import threading
+import time
+
+from bus.keys import CellKeys
+from bus.lockstep import HeartbeatSender, LockstepGate, Watchdog
+from bus.messages import Heartbeat
+from bus.pubsub import subscribe
+from bus.testing import loopback_pair
+
+KEYS = CellKeys("lockstep")
+
+
+def test_watchdog_holds_after_100_ms_without_feed() -> None:
+    wd = Watchdog()
+    assert wd.expired(0.0)  # nothing fed yet: hold
+    wd.feed(1.0)
+    assert not wd.expired(1.1)
+    assert wd.expired(1.1001)
+    wd.feed(0.5)  # an older time never moves it back
+    assert wd.expired(1.11)
+    wd.reset()
+    assert wd.expired(0.0)
+
+
+def test_gate_free_running_without_controller_or_in_realtime() -> None:
+    gate = LockstepGate(0.02)
+    assert gate.limit() is None and gate.wait_for(100.0, timeout=0)
+    rt = LockstepGate(0.02, realtime=True)
+    rt.controller_present(True, 0.0)
+    assert not rt.active and rt.limit() is None and rt.wait_for(100.0, timeout=0)
+
+
+def test_gate_limits_to_ack_plus_lookahead() -> None:
+    gate = LockstepGate(0.02)
+    gate.controller_present(True, now=1.0)
+    assert gate.active and gate.limit() == 1.02
+    assert gate.wait_for(1.02, timeout=0)
+    assert not gate.wait_for(1.021, timeout=0.01)
+    gate.on_heartbeat(Heartbeat(seq=1, t_ack=1.01, wall=0.0))
+    assert abs(gate.limit() - 1.03) < 1e-12
+    gate.on_heartbeat(Heartbeat(seq=2, t_ack=0.5, wall=0.0))  # never backwards
+    assert abs(gate.limit() - 1.03) < 1e-12
+    gate.restart(0.0)
+    assert gate.limit() == 0.02
+    gate.controller_present(False, now=0.0)
+    assert gate.limit() is None
+
+
+def test_gate_wakes_the_sim_on_heartbeat_and_on_controller_loss() -> None:
+    gate = LockstepGate(0.02)
+    gate.controller_present(True, now=0.0)
+    woke: list[bool] = []
+    t = threading.Thread(target=lambda: woke.append(gate.wait_for(0.05, timeout=2)))
+    t.start()
+    time.sleep(0.05)
+    assert not woke
+    gate.on_heartbeat(Heartbeat(seq=1, t_ack=0.03, wall=0.0))
+    t.join(2)
+    assert woke == [True]
+    t = threading.Thread(target=lambda: woke.append(gate.wait_for(1.0, timeout=2)))
+    t.start()
+    time.sleep(0.02)
+    gate.controller_present(False, now=0.05)
+    t.join(2)
+    assert woke == [True, True]
+
+
+def test_heartbeat_sender_over_zenoh() -> None:
+    with loopback_pair() as (a, b, _port):
+        got: list[Heartbeat] = []
+        sub = subscribe(a, KEYS.ctl_heartbeat, Heartbeat, lambda k, m: got.append(m))
+        with HeartbeatSender(b, KEYS, period_s=0.01, resend_s=0.05) as hb:
+            deadline = time.monotonic() + 2
+            while not got and time.monotonic() < deadline:
+                hb.beat()
+                time.sleep(0.02)
+            assert got
+            got.clear()
+            for i in range(1, 21):  # 20 ms of sim time processed in 1 ms steps -> 2 beats
+                hb.processed(i * 0.001)
+            deadline = time.monotonic() + 2
+            while len(got) < 2 and time.monotonic() < deadline:
+                time.sleep(0.01)
+            acks = [round(h.t_ack, 9) for h in got]
+            assert acks[:2] == [0.01, 0.02], acks  # one beat per 10 ms of processed time
+            assert all(x.seq < y.seq for x, y in itertools.pairwise(got))
+            # no progress: the wall-clock resend keeps the watchdog fed with the same t_ack
+            hb.start()
+            got.clear()
+            time.sleep(0.2)
+            assert len(got) >= 2 and {h.t_ack for h in got} == {hb.t_ack}
+        sub.close()
