@@ -223,3 +223,64 @@ def subscribe_state(
         history=zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=history),
     )
     return Subscription(sub, dispatch)
+
+
+class _Router:
+    """One callback for many exact keys: samples are handled in arrival order on one thread."""
+
+    def __init__(self, routes: dict[str, _Dispatch]) -> None:
+        self.routes = routes
+
+    def __call__(self, sample: zenoh.Sample) -> None:
+        dispatch = self.routes.get(str(sample.key_expr))
+        if dispatch is not None:
+            dispatch(sample)
+
+
+class RoutedSubscription(Subscription):
+    """A :func:`subscribe_ordered` subscription; counts sum over its routes."""
+
+    def __init__(self, sub: Any, router: _Router) -> None:
+        self._sub = sub
+        self._router = router
+
+    @property
+    def received(self) -> int:
+        return sum(d.received for d in self._router.routes.values())
+
+    @property
+    def rejected(self) -> int:
+        return sum(d.rejected for d in self._router.routes.values())
+
+
+def subscribe_ordered(
+    session: zenoh.Session,
+    key_expr: str,
+    routes: dict[str, tuple[type[Message] | tuple[type[Message], ...], OnMessage]],
+    *,
+    on_error: OnError | None = None,
+    remote_only: bool = True,
+) -> RoutedSubscription:
+    """Subscribe to several exact keys with ONE Zenoh subscriber on ``key_expr``.
+
+    Zenoh runs each subscriber's callback on its own thread, so two subscribers may see
+    samples of different keys out of wire order. Lock-step needs the wire order (the sim
+    publishes the samples of a batch before the ``sim.clock`` tick covering them): route the
+    F/T, arm state and clock keys through one ordered subscription. ``routes`` maps each
+    exact key to ``(message type(s), on_msg)``; samples on other keys matching ``key_expr``
+    are ignored. ``remote_only`` skips this session's own publications.
+    """
+    for key in routes:
+        if not zenoh.KeyExpr(key_expr).includes(zenoh.KeyExpr(key)):
+            raise ValueError(f"route {key} is not inside {key_expr}")
+    router = _Router(
+        {
+            key: _Dispatch(_types(types), handler, on_error)
+            for key, (types, handler) in routes.items()
+        }
+    )
+    origin = zenoh.Locality.REMOTE if remote_only else zenoh.Locality.ANY
+    sub = session.declare_subscriber(
+        key_expr, zenoh.handlers.Callback(router), allowed_origin=origin
+    )
+    return RoutedSubscription(sub, router)

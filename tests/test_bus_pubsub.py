@@ -128,3 +128,48 @@ def test_state_subscriber_first_then_publisher_appears(
     assert got[0].lifecycle == "idle"
     sub.close()
     pub.close()
+
+
+def test_ordered_subscription_keeps_wire_order_across_keys(
+    pair: tuple[zenoh.Session, zenoh.Session],
+) -> None:
+    from bus.messages import SimClock
+    from bus.pubsub import subscribe_ordered
+
+    a, b = pair
+    seen: list[tuple[str, int]] = []
+    done = threading.Event()
+
+    def on_batch(key: str, m: WrenchBatch) -> None:
+        seen.append(("ft", m.seq))
+
+    def on_clock(key: str, m: SimClock) -> None:
+        seen.append(("clock", m.step))
+        if m.step == 199:
+            done.set()
+
+    routes = {KEYS.ft("fixture"): (WrenchBatch, on_batch), KEYS.sim_clock: (SimClock, on_clock)}
+    sub = subscribe_ordered(b, KEYS.prefix + "/**", routes)
+    ft = Publisher(a, KEYS.ft("fixture"), WrenchBatch)
+    from bus import qos
+
+    clock = Publisher(a, KEYS.sim_clock, SimClock, qos_profile=qos.CLOCK)
+    other = Publisher(a, KEYS.ft("unrouted"), WrenchBatch)
+    probe = WrenchBatch(seq=99999, t=[0.0], wrench=[[0.0] * 6])
+    assert _until(lambda: bool(seen), every=lambda: ft.put(probe))
+    for i in range(200):
+        other.put(WrenchBatch(seq=i, t=[i * 0.001], wrench=[[0.0] * 6]))
+        ft.put(WrenchBatch(seq=i, t=[i * 0.001], wrench=[[0.0] * 6]))
+        clock.put(
+            SimClock(t=i * 0.001, step=i, dt=0.001, lookahead_s=0.02, realtime=False, lockstep=True)
+        )
+    assert done.wait(3)
+    expected = [x for i in range(200) for x in (("ft", i), ("clock", i))]
+    probes = sum(1 for x in seen if x == ("ft", 99999))
+    assert [x for x in seen if x != ("ft", 99999)] == expected
+    assert sub.received == 400 + probes and sub.rejected == 0
+    with pytest.raises(ValueError, match="is not inside"):
+        subscribe_ordered(b, KEYS.prefix + "/sim/**", routes)
+    for p in (ft, clock, other):
+        p.close()
+    sub.close()
