@@ -3,6 +3,9 @@
 # Units: metres, kilograms, degrees. World frame (docs/protocol.md): z up, origin at the centre
 # of the plate's top surface. TCP: between the fingertips, z out of the gripper, x along the
 # finger motion axis; the peg tip is 45 mm beyond the TCP (60 mm peg held 15 mm from its top).
+cell: pih_single_arm
+bus:                              # Zenoh: peer mode on loopback, no router (docs/protocol.md §1)
+  endpoint: tcp/127.0.0.1:7447
 hardware:
   arms:
     - name: arm
@@ -34,7 +37,7 @@ hardware:
     hole_part: {mount: fixture, size: [0.16, 0.16], thickness: 0.030, mass: 2.0, position: [0.0, 0.0, -0.03]}
     noise: {force_std: 0.4, torque_std: 0.0067}   # seed 002's sensor: about +-1.2 N, +-0.02 Nm
     sensor_batch: 10             # 1 kHz samples, 10 per message
-    state_rate_hz: 100
+    state_rate_hz: 250            # arm.state
     max_speed: 0.1               # ramp limits of the pose set-point
     max_angular_speed_deg: 45
     errors:                      # seed 000/001/002 experiments; all zero: nominal
@@ -43,3 +46,27 @@ hardware:
       grasp_angle_offset_deg: [0.0, 0.0, 0.0]  # rotation vector, TCP frame
       bad_part: none             # none | oversize | bent
       randomize: {}              # e.g. {friction: [0.2, 0.4], clearance_m: [0.0002, 0.0005]}
+
+# -- the controller's part (docs/cells.md) ------------------------------------------------------
+skills:                           # named skill instances the nets' places run
+  approach: {type: move_max, params: {speed_mps: 0.02, f_max: 8.0, hold_n: 10.0, max_distance_m: 0.08, timeout_s: 15}}
+  settle: {type: wait_stable, params: {min_s: 0.3, max_s: 1.5, window_s: 0.2}}
+  tilt: {type: orient, params: {tilt_deg: 2.0}}
+  lateral: {type: lateral_search, params: {speed_mps: 0.004, max_distance_m: 0.007, press_n: 6.0, f_lateral: 12.0, drop_m: 0.0012}}
+  align: {type: orient, params: {tilt_deg: 0.0}}
+  insert: {type: insert, params: {depth_m: 0.017, speed_mps: 0.008, f_max: 25.0}}
+  center_step: {type: center, params: {step_m: 0.0005}}
+classifiers:                      # named classifier instances the guards call
+  orientation: {plugin: threshold, model: ../models/pih_single_arm/threshold_orientation}
+  centering: {plugin: threshold, model: ../models/pih_single_arm/threshold_centering}
+nets:
+  main: nets/pih_insert.yaml      # its recovery subnet: nets/pih_recovery.yaml
+safety:
+  force_limit_n: 120.0
+  torque_limit_nm: 12.0
+  stale_sensor_s: 2.0             # wall time; a loaded machine can stall the lock-stepped sim
+run:
+  cycles: 20
+  seed: 0
+  cycle_timeout_s: 60.0
+  errors: {pattern: ring, radius_m: 0.004, directions: 8, jitter_m: 0.0005}

@@ -139,10 +139,6 @@ class Controller:
         problems = self.guards.check(scan(self.net), self.sensors)
         if problems:
             raise ValueError(f"{cell.path}: {problems[0]}")
-        self.env = self._environment()
-        self.cnet = petri.compile_net(tagged(self.net), self.env)
-        self.engine: petri.Engine | None = None
-        self._fault_receptive = 0
 
         # the bus
         self.links: dict[str, ArmLink] = {}
@@ -157,6 +153,10 @@ class Controller:
             {n: SkillInstance(n, s.type, s.arm or default_arm, s.params) for n, s in spec.skills.items()},
             self.ctx, on_skill=self._on_skill,
         )
+        self.env = self._environment()
+        self.cnet = petri.compile_net(tagged(self.net), self.env)
+        self.engine: petri.Engine | None = None
+        self._fault_receptive = 0
         limits = {
             s: Limits(
                 force_n=(spec.safety.sensors.get(s) and spec.safety.sensors[s].force_n) or spec.safety.force_limit_n,
@@ -178,6 +178,7 @@ class Controller:
             subscribe(session, self.keys.arm_state(a), ArmState, self._arm_handler(a)) for a in self.links
         ]
         self.truth: GroundTruth | None = None
+        self._lockstep = False
         if self.simulated:
             self._subs.append(subscribe(session, self.keys.sim_clock, SimClock, self._on_sim_clock))
             self._subs.append(subscribe(session, self.keys.sim_truth, GroundTruth, self._on_truth))
@@ -242,7 +243,7 @@ class Controller:
         cycles = cycles or self.spec.run.cycles
         seed = self.spec.run.seed if seed is None else seed
         results: list[CycleResult] = []
-        self.lifecycle.trigger("start", f"{cycles} cycles, seed {seed}")
+        self.lifecycle.apply("start", f"{cycles} cycles, seed {seed}")
         try:
             for i in range(cycles):
                 if self._stop_run:
@@ -258,9 +259,9 @@ class Controller:
                 self.host.cancel_all()
                 if self.lifecycle.state is not State.FAULTED or not self._stop_run:
                     if self.lifecycle.allows("stop"):
-                        self.lifecycle.trigger("stop", "run over")
+                        self.lifecycle.apply("stop", "run over")
                     if self.lifecycle.allows("finished"):
-                        self.lifecycle.trigger("finished", "run over")
+                        self.lifecycle.apply("finished", "run over")
         return results
 
     def run_cycle(self, index: int, seed: int, offset: tuple[float, float] | None = None) -> CycleResult:
@@ -279,11 +280,11 @@ class Controller:
             self._cycle_over.clear()
             self._cycle_end = None
             if self.lifecycle.state is State.FAULTED or self.lifecycle.state is State.RUNNING:
-                self.lifecycle.trigger("restart", f"cycle {index}")
+                self.lifecycle.apply("restart", f"cycle {index}")
             clock = petri.VirtualClock(self.t)
             self.engine = petri.Engine(self.cnet, self.env, clock, observers=[_Observer(self)])
             self._cycle_t0 = self.t
-            self.lifecycle.trigger("started", f"cycle {index}")
+            self.lifecycle.apply("started", f"cycle {index}")
             self.log.write("cycle", t=self.t, cycle=index, seed=seed, injection=injection)
             self.safety.rearm()
             self.safety.watch(True)
@@ -324,6 +325,13 @@ class Controller:
             angle = 2 * np.pi * cls / err.directions
             r = err.radius_m + (rng.uniform(-err.jitter_m, err.jitter_m) if err.jitter_m else 0.0)
             offset = (float(r * np.cos(angle)), float(r * np.sin(angle)))
+        with self._lock:
+            # Acknowledge from 0 before asking for the reset: a heartbeat still carrying the
+            # old epoch's time would let the reset sim run (and apply commands) that far ahead.
+            self.engine = None
+            self.t = 0.0
+            self.heartbeat.restart(0.0)
+            self.heartbeat.beat()
         try:
             self._inject_client.call(InjectRequest(id=0, seed=int(seed), hole_offset_m=offset))
             done: ResetDone = self._reset_client.call(ResetRequest(id=0, seed=int(seed)))
@@ -331,7 +339,7 @@ class Controller:
             raise RuntimeError(f"sim reset failed: {exc}") from None
         with self._lock:
             self.t = float(done.t)
-            self.heartbeat.restart(self.t)
+            self.heartbeat.processed(self.t)
         inj = _truth_dict(done.injection)
         if err.pattern == "ring" and offset is None:
             inj["error_class"] = index % err.directions
@@ -346,9 +354,17 @@ class Controller:
 
     # -- inputs (Zenoh threads) ----------------------------------------------------------------
 
+    def _fresh(self, t: float) -> bool:
+        """Whether driver time ``t`` belongs to the current epoch. A lock-stepped sim never runs
+        more than its lookahead past our acknowledgement, so a sample far beyond it is one
+        from before a reset that Zenoh delivered after the reset's reply."""
+        return not self._lockstep or t <= self.heartbeat.t_ack + 0.25
+
     def _wrench_handler(self, sensor: str) -> Callable[[str, WrenchBatch], None]:
         def on_batch(_key: str, msg: WrenchBatch) -> None:
             w = msg.wrench
+            if self.simulated and not self._fresh(float(msg.t[-1])):
+                return
             # safety first, before the lock: a stop must not wait for a firing in progress
             ok = self.safety.check(sensor, w)
             with self._lock:
@@ -365,12 +381,17 @@ class Controller:
         return on_state
 
     def _on_sim_clock(self, _key: str, msg: SimClock) -> None:
+        self._lockstep = msg.lockstep
+        t = float(msg.t)
+        if not self._fresh(t):
+            return
         with self._lock:
-            self._tick(float(msg.t))
-        self.heartbeat.processed(float(msg.t))
+            self._tick(t)
+        self.heartbeat.processed(t)
 
     def _on_truth(self, _key: str, msg: GroundTruth) -> None:
-        self.truth = msg
+        if self._fresh(float(msg.t)):
+            self.truth = msg
 
     def _tick(self, t: float) -> None:
         """Everything up to driver time ``t`` has arrived: update skills, run the net."""
@@ -416,7 +437,7 @@ class Controller:
         with self._lock:
             self._emit("error", "safety", {"reason": reason, **detail})
             if self.lifecycle.state in (State.RUNNING, State.PAUSED, State.STARTING):
-                self.lifecycle.trigger("fault", reason)
+                self.lifecycle.apply("fault", reason)
             engine = self.engine
             if engine is None or self._cycle_over.is_set():
                 return
@@ -426,7 +447,7 @@ class Controller:
             engine.run_until_idle()
             if self._fault_receptive:
                 self.host.resume()
-                self.lifecycle.trigger("recover", f"net handled: {reason}")
+                self.lifecycle.apply("recover", f"net handled: {reason}")
                 self.safety.rearm()
             else:
                 self._end_cycle("fault", reason)
@@ -454,14 +475,14 @@ class Controller:
         if not self.lifecycle.allows("pause"):
             raise ValueError(f"not running (lifecycle {self.lifecycle.state})")
         self.host.pause()
-        self.lifecycle.trigger("pause", cmd.reason or "operator")
+        self.lifecycle.apply("pause", cmd.reason or "operator")
         self._publish_skills()
         return {"lifecycle": str(self.lifecycle.state)}
 
     def _cmd_resume(self, cmd: ControllerCommand) -> dict[str, Any]:
         if not self.lifecycle.allows("resume"):
             raise ValueError(f"not paused (lifecycle {self.lifecycle.state})")
-        self.lifecycle.trigger("resume", cmd.reason or "operator")
+        self.lifecycle.apply("resume", cmd.reason or "operator")
         self.host.resume()
         if self.engine is not None:
             self.engine.post("operator.resume")
@@ -499,7 +520,7 @@ class Controller:
             link.stop()
         self._stop_run = True
         self.host.cancel_all()
-        self.lifecycle.trigger("fault", f"estop: {cmd.reason or 'operator'}")
+        self.lifecycle.apply("fault", f"estop: {cmd.reason or 'operator'}")
         self._end_cycle("estop", cmd.reason or "operator e-stop")
         return {"estop": True}
 

@@ -50,7 +50,7 @@ class LifecycleError(Exception):
 class Lifecycle:
     """The controller's lifecycle. Triggers are methods: ``start()``, ``pause()``, ...
 
-    ``on_change(old, new, reason)`` is called after every state change, so the run log can
+    ``apply("pause", reason)`` fires a trigger by name. ``on_change(old, new, reason)`` is called after every state change, so the run log can
     fsync and the bus can publish it.
     """
 
@@ -81,7 +81,7 @@ class Lifecycle:
         if self._on_change is not None and self._previous != self.state:
             self._on_change(self._previous, self.state, reason)
 
-    def trigger(self, name: str, reason: str = "") -> None:
+    def apply(self, name: str, reason: str = "") -> None:
         """Fire the lifecycle trigger ``name``; raise :class:`LifecycleError` if not allowed."""
         if name not in self.TRIGGERS:
             raise LifecycleError(f"unknown lifecycle trigger {name!r}")

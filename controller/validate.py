@@ -76,6 +76,8 @@ def check_loaded(cell: Cell) -> tuple[dict[str, Any], list[str]]:
         try:
             skills.check_params(sk.type, sk.params)
         except skills.SkillError as exc:
+            if exc.incomplete:
+                continue  # the places that run it supply the rest (checked below)
             key = ("skills", name, "type") if "unknown skill" in str(exc) else ("skills", name, "params", *exc.key)
             problems.append(f"{cell.where(*key)}: skills.{name}: {exc}")
 

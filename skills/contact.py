@@ -44,6 +44,10 @@ class GuardedParams(FrameParams):
 
 class MoveMaxParams(GuardedParams):
     f_max: float = Field(default=10.0, gt=0.0, description="stop when |f| >= f_max (N)")
+    hold_n: float | None = Field(
+        default=None, ge=0.0, le=200.0,
+        description="after contact, keep pressing along the move with this force (N), as a stiff "
+                    "robot stopped at f_max does; None: hold the set-point where the guard hit")
 
 
 class MoveMinParams(GuardedParams):
@@ -114,6 +118,34 @@ class MoveMax(_Guarded):
 
     def limit(self) -> float:
         return self.params.f_max
+
+    def on_update(self, ctx: SkillContext) -> Outcome | None:
+        if getattr(self, "_pressing", None) is not None:
+            return self._press_done(ctx)
+        outcome = super().on_update(ctx)
+        p = self.params
+        if outcome is None or p.hold_n is None or not outcome.data.get("contact"):
+            return outcome
+        # An impedance-controlled arm rebounds after the impact; press on with hold_n so the
+        # settled contact force is the one a stiff robot stopped at f_max would keep.
+        link = ctx.arm(self.arm_name)
+        d = p.frame().approach if p.direction is None else geometry.direction(p.direction)
+        k = p.stiffness or STIFFNESS
+        along = float(np.dot(np.abs(d), k[:3]))
+        target = link.pose.copy()
+        target[:3] += d * (p.hold_n / max(along, 1.0))
+        self._pressing = link.impedance(target, k, p.damping or DAMPING, ramp_s=0.05, primitive=p.primitive)
+        self._contact = outcome
+        return None
+
+    def _press_done(self, ctx: SkillContext) -> Outcome | None:
+        status = ctx.arm(self.arm_name).settled(self._pressing)
+        if status is None:
+            return None
+        if status != "holding":
+            return Outcome.failed(f"arm {status} while pressing after contact", **wrenches(ctx))
+        return Outcome.done(**{**self._contact.data, **wrenches(ctx),
+                               "force": _force(ctx, self.params.sensor, self.arm_name)})
 
 
 @register

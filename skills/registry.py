@@ -23,9 +23,15 @@ _ENTRY_POINTS_LOADED = False
 class SkillError(ValueError):
     """A skill that does not exist, or parameters it refuses; ``key`` names the parameter."""
 
-    def __init__(self, message: str, key: tuple[str | int, ...] = ()) -> None:
+    def __init__(self, message: str, key: tuple[str | int, ...] = (), kind: str = "") -> None:
         super().__init__(message)
         self.key = key
+        self.kind = kind  #: pydantic's error type (``missing``, ``extra_forbidden``, ...)
+
+    @property
+    def incomplete(self) -> bool:
+        """Only a required value is missing (a net may still supply it)."""
+        return self.kind == "missing" or (self.kind == "value_error" and not self.key)
 
 
 def register(cls: type[Skill]) -> type[Skill]:
@@ -71,7 +77,7 @@ def check_params(kind: str, params: dict[str, Any]) -> Any:
         err = exc.errors()[0]
         loc = tuple(err.get("loc", ()))
         where = ".".join(str(p) for p in loc) or "params"
-        raise SkillError(f"{kind}: {where}: {err['msg']}", loc) from None
+        raise SkillError(f"{kind}: {where}: {err['msg']}", loc, err.get("type", "")) from None
 
 
 def build(kind: str, name: str, arm: str, params: dict[str, Any]) -> Skill:

@@ -91,7 +91,7 @@ def handler(args: argparse.Namespace) -> int:
                 sim.wait_alive(ctl._driver, ctl._driver_key)
             except SimProcessError as exc:
                 raise CliError(f"{cell.path}: {exc}") from None
-            ctl.lifecycle.trigger("start", f"campaign {args.campaign}/{args.task}")
+            ctl.lifecycle.apply("start", f"campaign {args.campaign}/{args.task}")
             bar = _Bar(todo, len(samples) - todo)
             with bar:
                 stored, missed = campaign.run(ctl.run_cycle, samples, writer, sensors, bar.update)
