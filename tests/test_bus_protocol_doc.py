@@ -99,3 +99,22 @@ def test_every_key_is_documented(doc: str) -> None:
         for short, long in names.items():
             rel = re.sub(rf"(?<=/){short}(?=/|$)", long, rel)
         assert f"`{rel}`" in doc, rel
+
+
+def test_json_examples_decode(doc: str) -> None:
+    from bus.codec import decode_any
+
+    blocks = re.findall(r"```json\n(.*?)\n```", doc, flags=re.S)
+    assert len(blocks) >= 10
+    for block in blocks:
+        msg = decode_any(block.encode())
+        assert f"`{msg.TYPE}`" in doc
+
+
+def test_heartbeat_hex_example(doc: str) -> None:
+    from bus.messages import Heartbeat
+
+    hexdump = re.search(r"```text\n([0-9a-f ]+)\n```", doc)
+    assert hexdump is not None
+    hb = Heartbeat.decode(bytes.fromhex(hexdump.group(1)))
+    assert (hb.seq, hb.t_ack, hb.wall) == (3, 0.03, 1700000000.0)
