@@ -205,3 +205,45 @@ def test_send_is_non_blocking_and_reports_once(pair: tuple[zenoh.Session, zenoh.
     assert done.wait(2)
     assert len(results) == 1 and isinstance(results[0], BusTimeout)
     lost.close()
+
+
+def test_full_size_camera_snapshot_through_a_query(
+    pair: tuple[zenoh.Session, zenoh.Session],
+) -> None:
+    import numpy as np
+
+    from bus.messages import CameraRequest, CameraSnapshot, Intrinsics, Part
+
+    a, b = pair
+    h, w = 480, 640
+    rng = np.random.default_rng(1)
+    masks = np.zeros((h, w), dtype=np.uint16)
+    masks[100:200, 300:400] = 1
+    masks[300:, :] = 2
+
+    def snap(req: CameraRequest) -> CameraSnapshot:
+        return CameraSnapshot(
+            t=1.0,
+            intrinsics=Intrinsics(width=w, height=h, fx=500.0, fy=500.0, cx=320.0, cy=240.0),
+            pose=(0.0, 0.0, 1.2, 1.0, 0.0, 0.0, 0.0),
+            parts=(Part(id=1, name="peg"), Part(id=2, name="plate")),
+            rgb=rng.integers(0, 255, (h, w, 3), dtype=np.uint8),
+            masks=masks,
+            depth=np.full((h, w), 1.1, dtype=np.float32) if req.depth else None,
+        )
+
+    key = KEYS.camera("top")
+    with CommandServer(a, key, (CameraRequest,), snap):
+        client = CommandClient(b, key, timeout=5.0)
+        deadline = time.monotonic() + 2
+        while True:
+            try:
+                got = client.call(CameraRequest(id=0, depth=True), timeout=5.0)
+                break
+            except BusTimeout:
+                assert time.monotonic() < deadline
+        assert isinstance(got, CameraSnapshot)
+        assert got.rgb.shape == (h, w, 3) and got.depth is not None and got.depth.shape == (h, w)
+        assert int(got.part_mask("peg").sum()) == 100 * 100
+        assert np.array_equal(got.masks, masks)
+        client.close()

@@ -413,7 +413,7 @@ class CameraSnapshot(BinaryMessage):
         ids = [p.id for p in self.parts]
         if len(set(ids)) != len(ids):
             raise MessageError("parts: duplicate part id")
-        present = np.unique(self.masks)
+        present = np.flatnonzero(np.bincount(self.masks.ravel(), minlength=1))  # O(h w)
         unknown = sorted(set(present.tolist()) - {0, *ids})
         if unknown:
             raise MessageError(f"masks: pixel value {unknown[0]} is not a listed part id")
