@@ -228,10 +228,11 @@ class List(Spec):
 
 
 class Map(Spec):
-    """An object whose keys are valid names and whose values follow one spec."""
+    """An object whose keys follow ``key`` (default: valid names) and values one spec."""
 
-    def __init__(self, value: Spec, max_len: int = 1024) -> None:
+    def __init__(self, value: Spec, max_len: int = 1024, key: Spec | None = None) -> None:
         self.value, self.max_len = value, max_len
+        self.key = key if key is not None else Str(64, name=True)
 
     def check(self, value: Any, path: str) -> dict[str, Any]:
         if not isinstance(value, Mapping):
@@ -240,7 +241,7 @@ class Map(Spec):
             raise _fail(path, f"more than {self.max_len} entries")
         out: dict[str, Any] = {}
         for k, v in value.items():
-            Str(64, name=True).check(k, f"{path}.<key>")
+            self.key.check(k, f"{path}.<key>")
             out[k] = self.value.check(v, f"{path}.{k}")
         return out
 

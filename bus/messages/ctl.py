@@ -41,20 +41,23 @@ class ControllerState(JsonMessage):
 @register
 @dataclass(frozen=True)
 class Marking(JsonMessage):
-    """The marking: for every place holding tokens, its tokens (each a JSON value)."""
+    """The marking: for every place holding tokens, its tokens (each a JSON value).
+
+    Place ids are any non-empty string of at most 256 characters (PNML ids are not key names).
+    """
 
     TYPE: ClassVar[str] = "ctl.marking"
     t: float = fld(Float())
     seq: int = fld(ID)
-    places: dict[str, tuple[Any, ...]] = fld(Map(List(Json(), MAX_TOKENS), 100_000))
+    places: dict[str, tuple[Any, ...]] = fld(Map(List(Json(), MAX_TOKENS), 100_000, key=Str(256)))
 
 
 @dataclass(frozen=True)
 class SkillInfo(Record):
     """One running skill: the place that started it, on which arm, since when."""
 
-    place: str = fld(NAME)
-    skill: str = fld(NAME)
+    place: str = fld(Str(256))
+    skill: str = fld(Str(256))
     started_t: float = fld(Float())
     arm: str | None = fld(Opt(NAME), default=None)
     params: dict[str, Any] = fld(Json(object_only=True), default_factory=dict)
