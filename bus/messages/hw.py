@@ -76,8 +76,8 @@ class Command(JsonMessage):
 class ImpedanceTarget(Command):
     """Cartesian impedance control: move the TCP target to ``pose``, ramped over ``ramp_s``.
 
-    ``stiffness``: [kx, ky, kz] N/m then [krx, kry, krz] Nm/rad, about TCP-target axes
-    expressed in the world frame; ``damping``: N s/m and N m s/rad. ``ramp_s``: the driver
+    ``stiffness``: [kx, ky, kz] N/m then [krx, kry, krz] Nm/rad, along and about the world
+    axes; ``damping``: N s/m and N m s/rad. ``ramp_s``: the driver
     interpolates the target from its current target (linear position, slerp orientation).
     """
 
