@@ -38,3 +38,10 @@ CLOCK: dict[str, Any] = {
     "priority": zenoh.Priority.DATA_HIGH,
     "express": True,
 }
+STREAM_LOCKSTEP: dict[str, Any] = {
+    # A sim in lock-step loses nothing by waiting (sim time, not real time, pays for it) and
+    # a dropped sample would make two runs of the same seed differ: block instead of drop.
+    "congestion_control": zenoh.CongestionControl.BLOCK,
+    "priority": zenoh.Priority.DATA_HIGH,
+    "express": True,
+}

@@ -164,10 +164,14 @@ def test_ordered_subscription_keeps_wire_order_across_keys(
             SimClock(t=i * 0.001, step=i, dt=0.001, lookahead_s=0.02, realtime=False, lockstep=True)
         )
     assert done.wait(3)
-    expected = [x for i in range(200) for x in (("ft", i), ("clock", i))]
     probes = sum(1 for x in seen if x == ("ft", 99999))
-    assert [x for x in seen if x != ("ft", 99999)] == expected
-    assert sub.received == 400 + probes and sub.rejected == 0
+    got = [x for x in seen if x != ("ft", 99999)]
+    # F/T uses DROP (a starved machine may lose some), the clock BLOCK (never lost); what
+    # arrives must be in wire order: each batch before the clock tick published after it.
+    assert [x for x in got if x[0] == "clock"] == [("clock", i) for i in range(200)]
+    rank = {x: n for n, x in enumerate(x for i in range(200) for x in (("ft", i), ("clock", i)))}
+    assert [rank[x] for x in got] == sorted(rank[x] for x in got)
+    assert sub.received == len(got) + probes and sub.rejected == 0
     with pytest.raises(ValueError, match="is not inside"):
         subscribe_ordered(b, KEYS.prefix + "/sim/**", routes)
     for p in (ft, clock, other):
