@@ -2,6 +2,9 @@
 # the part with the hole; each has a wrist F/T sensor. Insertion along world +y; the error
 # plane is x-z, as in seed 002. Units: metres, kilograms, degrees. World frame: z up, origin
 # at the centre of the hole's opening in the home pose. TCP as in docs/protocol.md.
+cell: pih_dual_arm
+bus:                              # Zenoh: peer mode on loopback, no router (docs/protocol.md §1)
+  endpoint: tcp/127.0.0.1:7448
 hardware:
   arms:
     - name: peg_arm
@@ -41,7 +44,7 @@ hardware:
     hole_part: {mount: hole_arm, size: [0.07, 0.07], thickness: 0.030, mass: 0.3, standoff: 0.01}
     noise: {force_std: 0.4, torque_std: 0.0067}
     sensor_batch: 10
-    state_rate_hz: 100
+    state_rate_hz: 250            # arm.state
     max_speed: 0.1
     max_angular_speed_deg: 45
     errors:
@@ -49,3 +52,29 @@ hardware:
       grasp_offset_m: [0.0, 0.0, 0.0]
       grasp_angle_offset_deg: [0.0, 0.0, 0.0]
       bad_part: none
+
+# -- the controller's part (docs/cells.md) ------------------------------------------------------
+# The peg arm moves along world +y into the part the hole arm holds; the error plane is x-z
+# (seed 002's frame), so every contact skill gets approach: +y and plane_x: +x.
+skills:
+  approach: {type: move_max, arm: peg_arm, params: {approach: "+y", speed_mps: 0.02, f_max: 8.0, hold_n: 10.0, max_distance_m: 0.08, timeout_s: 15}}
+  settle: {type: wait_stable, params: {min_s: 0.3, max_s: 1.5, window_s: 0.2}}
+  tilt: {type: orient, arm: peg_arm, params: {approach: "+y", tilt_deg: 2.0}}
+  lateral: {type: lateral_search, arm: peg_arm, params: {approach: "+y", speed_mps: 0.004, max_distance_m: 0.007, press_n: 6.0, f_lateral: 12.0, drop_m: 0.0012}}
+  align: {type: orient, arm: peg_arm, params: {approach: "+y", tilt_deg: 0.0}}
+  insert: {type: insert, arm: peg_arm, params: {approach: "+y", depth_m: 0.017, speed_mps: 0.008, f_max: 25.0}}
+  center_step: {type: center, arm: peg_arm, params: {approach: "+y", step_m: 0.0005}}
+classifiers:
+  orientation: {plugin: threshold, model: ../models/pih_dual_arm/threshold_orientation}
+  centering: {plugin: threshold, model: ../models/pih_dual_arm/threshold_centering}
+nets:
+  main: nets/pih_insert.yaml
+safety:
+  force_limit_n: 120.0
+  torque_limit_nm: 12.0
+  stale_sensor_s: 2.0             # wall time; a loaded machine can stall the lock-stepped sim
+run:
+  cycles: 20
+  seed: 0
+  cycle_timeout_s: 60.0
+  errors: {pattern: ring, radius_m: 0.004, directions: 8, jitter_m: 0.0005}

@@ -17,8 +17,7 @@ respects the speed limits, velocity commands are reached with bounded accelerati
 from __future__ import annotations
 
 import math
-from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pybullet as pb
@@ -46,7 +45,6 @@ MAX_STIFFNESS = (5000.0, 5000.0, 5000.0, 300.0, 300.0, 300.0)
 EFFECTIVE_MASS = (2.0, 2.0, 2.0, 0.03, 0.03, 0.03)  # for the default, critical damping
 MAX_ACCEL = 1.0  # m/s^2 of the velocity set-point
 MAX_ANG_ACCEL = 4.0  # rad/s^2
-GUARD_WINDOW = 10  # samples averaged by a force guard (10 ms)
 MAX_WRENCH_FF = (60.0, 60.0, 60.0, 5.0, 5.0, 5.0)
 
 
@@ -66,21 +64,28 @@ def critical_damping(stiffness: tuple[float, ...]) -> tuple[float, ...]:
 
 @dataclass
 class Guard:
-    """Stop a velocity move when the force norm (eq. 6 of seed 002) crosses a limit."""
+    """Stop a velocity move when the force norm (eq. 6 of seed 002) crosses a limit.
+
+    ``fmax`` is seed 002's move_max (stop when ``f >= fmax``), ``fmin`` its move_min (stop
+    when ``f <= fmin``); checked on every 1 kHz sample as published (tared, noisy).
+    """
 
     sensor: str
     fmax: float | None = None
     fmin: float | None = None
-    window: deque = field(default_factory=lambda: deque(maxlen=GUARD_WINDOW))
+
+    def holds(self, f: float) -> bool:
+        """Whether the stop condition holds for force magnitude ``f``."""
+        return (self.fmax is not None and f >= self.fmax) or (self.fmin is not None and f <= self.fmin)
 
 
 @dataclass
 class Motion:
-    """What the arm is doing, as reported on the bus."""
+    """What the arm is doing; ``status`` uses the protocol's names (bus.messages.MOTION_STATUS)."""
 
     kind: str = "hold"  # hold | pose | velocity
     command_id: int = 0
-    status: str = "idle"  # idle | moving | done | guard_fmax | guard_fmin | timeout | stopped | watchdog
+    status: str = "holding"  # holding ramping guarded guard_hit guard_expired stopped watchdog
     started: float = 0.0
 
 
@@ -133,6 +138,8 @@ class PandaArm:
         self._vel_cmd = (0.0,) * 6
         self._vel_cur = [0.0] * 6
         self._vel_deadline = math.inf
+        self._vel_start: Vec = (0.0, 0.0, 0.0)
+        self._vel_max_dist: float | None = None
         self.guard: Guard | None = None
         # cached per-step state
         self.q9 = [0.0] * 9
@@ -177,13 +184,16 @@ class PandaArm:
         J = np.array(jt + jr)[:, :7]
         return J if self._jac_rot is None else self._jac_rot @ J
 
-    def home(self, pos: Vec, orn: Quat, fingers: float) -> None:
-        """Put the arm at the TCP pose ``pos, orn`` (physical) by IK, with the motors off."""
+    def home(self, pos: Vec, orn: Quat, fingers: float, first_seed: tuple[float, ...] | None = None) -> None:
+        """Put the arm at the TCP pose ``pos, orn`` (physical) by IK, with the motors off.
+
+        ``first_seed``: a posture to try first (the previous cycle's solution makes resets fast).
+        """
         c, body = self.c, self.body
         lower = [pb.getJointInfo(body, j, physicsClientId=c)[8] for j in ALL_JOINTS]
         upper = [pb.getJointInfo(body, j, physicsClientId=c)[9] for j in ALL_JOINTS]
         best: tuple[float, list[float]] | None = None
-        for rest7 in HOME_SEEDS:
+        for rest7 in ((first_seed,) if first_seed is not None else ()) + HOME_SEEDS:
             err = self._solve_ik(pos, orn, [*rest7, fingers, fingers], lower, upper)
             if best is None or err < best[0]:
                 best = (err, list(self.q9[:7]))
@@ -250,27 +260,41 @@ class PandaArm:
         self._ramp = (self.sp_pos, self.sp_orn, goal, orn, t, T)
         self._vel_cmd, self._vel_cur = (0.0,) * 6, [0.0] * 6
         self.guard = None
-        self.motion = Motion("pose", command_id, "moving", t)
+        self.motion = Motion("pose", command_id, "ramping", t)
 
     def move_velocity(self, vel: tuple[float, ...], t: float, command_id: int, timeout: float,
-                      guard: Guard | None) -> None:
-        """Move the set-point at a Cartesian twist until ``guard`` trips or ``timeout`` passes."""
-        self._ramp = None
-        self._vel_cmd = tuple(vel)
-        self._vel_deadline = t + timeout
-        self.guard = guard
-        self.motion = Motion("velocity", command_id, "moving", t)
-
-    def stop(self, status: str = "stopped", command_id: int | None = None) -> None:
-        """Freeze the set-point where it is now (contact forces it holds stay)."""
+                      guard: Guard | None, max_distance: float | None = None,
+                      force_now: float | None = None) -> None:
+        """Move the set-point at a Cartesian twist until ``guard`` trips, ``timeout`` passes or
+        the TCP travelled ``max_distance``. If the guard already holds (``force_now``), stay."""
         self._ramp = None
         self._vel_cmd, self._vel_cur = (0.0,) * 6, [0.0] * 6
         self.guard = None
-        if self.motion.status == "moving" or command_id is not None:
-            self.motion.status = status
+        if guard is not None and force_now is not None and guard.holds(force_now):
+            self.motion = Motion("hold", command_id, "guard_hit", t)
+            return
+        self._vel_cmd = tuple(vel)
+        self._vel_deadline = t + timeout
+        self._vel_start = self.pos
+        self._vel_max_dist = max_distance
+        self.guard = guard
+        self.motion = Motion("velocity", command_id, "guarded", t)
+
+    def stop(self, status: str = "stopped", command_id: int | None = None) -> None:
+        """Freeze the set-point where it is now (the contact force it holds stays)."""
+        self._ramp = None
+        self._vel_cmd, self._vel_cur = (0.0,) * 6, [0.0] * 6
+        self.guard = None
+        self.motion.status = status
         if command_id is not None:
             self.motion.command_id = command_id
         self.motion.kind = "hold"
+
+    def hold_here(self, status: str, command_id: int | None = None) -> None:
+        """Stop and make the measured pose the target (``arm.stop``, the watchdog)."""
+        self.stop(status, command_id)
+        self.read()
+        self.sp_pos, self.sp_orn = self.pos, self.orn
 
     def set_fingers(self, width: float) -> None:
         """Drive both fingers to a total opening of ``width`` (m)."""
@@ -314,24 +338,19 @@ class PandaArm:
             self.sp_orn = slerp(q0, qg, s)
             if tau >= 1.0:
                 self._ramp = None
-                self.motion.status = "done"
+                self.motion.status = "holding"
                 self.motion.kind = "hold"
             return
         if self.motion.kind != "velocity":
             return
         g = self.guard
-        if g is not None and guard_force is not None:
-            g.window.append(guard_force)
-            if len(g.window) == g.window.maxlen:
-                f = sum(g.window) / len(g.window)
-                if g.fmax is not None and f >= g.fmax:
-                    self.stop("guard_fmax")
-                    return
-                if g.fmin is not None and f <= g.fmin:
-                    self.stop("guard_fmin")
-                    return
-        if t >= self._vel_deadline:
-            self.stop("timeout")
+        if g is not None and guard_force is not None and g.holds(guard_force):
+            self.stop("guard_hit")
+            return
+        if t >= self._vel_deadline or (
+            self._vel_max_dist is not None and math.dist(self.pos, self._vel_start) >= self._vel_max_dist
+        ):
+            self.stop("guard_expired")
             return
         cur, cmd, dt = self._vel_cur, self._vel_cmd, self.dt
         for i in range(6):

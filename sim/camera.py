@@ -9,11 +9,12 @@ import numpy as np
 import pybullet as pb
 
 from sim.config import CameraConfig
+from sim.rotations import quat_from_axes
 
 
 @dataclass
 class Snapshot:
-    """One image: ``rgb`` (h, w, 3) uint8, ``labels`` (h, w) uint8 instance ids, ``names`` id -> part.
+    """One image: ``rgb`` (h, w, 3) uint8, ``labels`` (h, w) uint16 instance ids, ``names`` id -> part.
 
     Label 0 is the background; every other label is one part instance. The intrinsics are
     those of an ideal pinhole camera, OpenCV convention (x right, y down, z forward).
@@ -22,6 +23,7 @@ class Snapshot:
     rgb: np.ndarray
     labels: np.ndarray
     names: dict[int, str]
+    depth: np.ndarray  # (h, w) float32, metres along the optical axis
     fx: float
     fy: float
     cx: float
@@ -50,15 +52,29 @@ class Camera:
     def snapshot(self, parts: dict[int, str]) -> Snapshot:
         """Render now; ``parts`` maps pybullet body ids to part names (others are background)."""
         cfg = self.cfg
-        _, _, rgba, _, seg = pb.getCameraImage(
+        _, _, rgba, zbuf, seg = pb.getCameraImage(
             cfg.width, cfg.height, self.view, self.proj, renderer=self.renderer,
             physicsClientId=self.c,
         )
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(cfg.height, cfg.width, 4)[:, :, :3].copy()
         body = np.asarray(seg, dtype=np.int64).reshape(cfg.height, cfg.width)  # body id, -1: none
-        labels = np.zeros(seg.shape, dtype=np.uint8)
+        z = np.asarray(zbuf, dtype=np.float64).reshape(cfg.height, cfg.width)
+        # OpenGL depth buffer -> metric depth along the optical axis
+        n, f = cfg.near, cfg.far
+        depth = (f * n / (f - (f - n) * z)).astype(np.float32)
+        labels = np.zeros(body.shape, dtype=np.uint16)
         names: dict[int, str] = {}
         for i, (bid, name) in enumerate(sorted(parts.items()), start=1):
             labels[body == bid] = i
             names[i] = name
-        return Snapshot(rgb, labels, names, self.fx, self.fy, self.cx, self.cy, tuple(self.view))
+        return Snapshot(rgb, labels, names, depth, self.fx, self.fy, self.cx, self.cy, tuple(self.view))
+
+    def optical_pose(self) -> tuple[float, ...]:
+        """The optical frame in the world (z forward, x right, y down) as [x, y, z, qx, qy, qz, qw]."""
+        cfg = self.cfg
+        eye, tgt, up = (np.asarray(v, dtype=float) for v in (cfg.eye, cfg.target, cfg.up))
+        z = tgt - eye
+        z /= np.linalg.norm(z)
+        x = np.cross(z, up)
+        x /= np.linalg.norm(x)
+        return (*eye.tolist(), *quat_from_axes(tuple(z), tuple(x)))

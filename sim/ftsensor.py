@@ -93,6 +93,10 @@ class FTSensor:
         r = np.asarray(pb.getJointState(self.body, self.joint, physicsClientId=self.c)[2])
         return self._reading(r) - self.tare_value
 
+    def retare(self, published_mean: np.ndarray) -> None:
+        """Zero the sensor so that readings averaging ``published_mean`` now read zero."""
+        self.tare_value = self.tare_value + np.asarray(published_mean, dtype=float)
+
     def tare(self) -> None:
         """Zero the sensor at its present reading, as a real sensor's tare does (bias included)."""
         r = np.asarray(pb.getJointState(self.body, self.joint, physicsClientId=self.c)[2])

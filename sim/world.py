@@ -80,6 +80,7 @@ class CellWorld:
         self.errors_spec: ErrorConfig = cell.sim.errors
         self.steps = 0
         self.ft_out: list[tuple[str, float, np.ndarray]] = []
+        self._home_q: dict[tuple, tuple[float, ...]] = {}  # IK solutions, reused by resets
         self.reset(cell.sim.seed)
 
     # ------------------------------------------------------------------ lifecycle
@@ -145,7 +146,7 @@ class CellWorld:
         homes = {a.name: (a.home.position, quat_from_axes(a.home.z_axis, a.home.x_axis)) for a in cell.arms}
         if self.hole_arm is not None:
             p, q = homes[self.hole_arm.name]
-            self.hole_arm.home(p, q, FINGER_OPEN)
+            self._home(self.hole_arm, p, q, FINGER_OPEN)
             hole_pos, hole_orn = compose(p, q, (0.0, 0.0, part_cfg.standoff + part_cfg.thickness), (0, 0, 0, 1))
         else:
             bp = part_cfg.position
@@ -158,7 +159,7 @@ class CellWorld:
         du, dv = e.hole_offset_m
         self.peg_arm.frame_offset = tuple(du * u[i] + dv * v[i] for i in range(3))  # type: ignore[assignment]
         p, q = homes[self.peg_arm.name]
-        self.peg_arm.home(self.peg_arm.to_physical(p), q, peg_cfg.size / 2)
+        self._home(self.peg_arm, self.peg_arm.to_physical(p), q, peg_cfg.size / 2)
         # the hole part
         com = self.hole_geo.com
         if fixture:
@@ -202,13 +203,17 @@ class CellWorld:
             s.bias = np.array(e.sensor_bias[s.name])
             s.n = 0
         for arm in self.arms.values():
-            arm.stop("idle")
-            arm.motion.status = "idle"
+            arm.stop("holding")
         self.steps = 0
         self.ft_out = []
         if self.gui:
             pb.configureDebugVisualizer(pb.COV_ENABLE_RENDERING, 1, physicsClientId=c)
         return self.errors
+
+    def _home(self, arm: PandaArm, pos: Vec, orn: Quat, fingers: float) -> None:
+        key = (arm.name, tuple(round(x, 6) for x in (*pos, *orn)))
+        arm.home(pos, orn, fingers, self._home_q.get(key))
+        self._home_q[key] = tuple(arm.q9[:7])
 
     def _attach(self, arm: PandaArm, body: int, rel_p: Vec, rel_q: Quat, grasp_local: Vec, mass: float, width: float) -> Held:
         """Place ``body`` so its grasp point sits at ``rel_p, rel_q`` in the grasp link, and fix it."""
@@ -287,6 +292,15 @@ class CellWorld:
                 return "grasped"
         arm.set_fingers(0.0)
         return "closed empty"
+
+    def gripper_status(self, arm_name: str) -> str:
+        """The protocol's gripper status: open, moving, holding or closed."""
+        arm = self.arms[arm_name]
+        if self.holding(arm_name):
+            return "holding"
+        if abs(arm.fingers[0] - arm.finger_target) > 0.001 or abs(arm.fingers[1] - arm.finger_target) > 0.001:
+            return "moving"
+        return "closed" if arm.finger_target < 0.001 else "open"
 
     def holding(self, arm_name: str) -> bool:
         """Whether the arm holds its part."""

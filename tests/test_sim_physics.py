@@ -47,7 +47,7 @@ def _descend(w: CellWorld, speed: float, fmax: float, seconds: float, sensor: st
     d = _down(w)
     name = sensor or next(s.name for s in w.cell.sensors if s.arm == arm.name)
     arm.move_velocity((d[0] * speed, d[1] * speed, d[2] * speed, 0.0, 0.0, 0.0), w.time, 1, seconds, Guard(name, fmax=fmax))
-    while arm.motion.status == "moving":
+    while arm.motion.status == "guarded":
         w.step()
     return arm.motion.status
 
@@ -65,7 +65,7 @@ def _mean_wrench(w: CellWorld, seconds: float) -> dict[str, np.ndarray]:
 def test_press_10n_reads_10n_on_both_sensors(world_factory) -> None:
     # 35 mm off target: the whole peg face rests on the flat plate beside the hole
     w = world_factory(_cell(hole_offset_m=(0.035, 0.0)))
-    assert _descend(w, 0.02, 2.0, 4.0) == "guard_fmax"
+    assert _descend(w, 0.02, 2.0, 4.0) == "guard_hit"
     arm = w.peg_arm
     p, q = arm.reported_pose()
     k = 1000.0
@@ -89,7 +89,7 @@ def test_zero_offset_inserts_to_full_depth(world_factory) -> None:
 
 def test_4mm_offset_stops_on_the_plate_above_10n(world_factory) -> None:
     w = world_factory(_cell(hole_offset_m=(0.004, 0.0)))
-    assert _descend(w, 0.02, 10.0, 4.0) == "guard_fmax"
+    assert _descend(w, 0.02, 10.0, 4.0) == "guard_hit"
     truth = w.truth()
     assert not truth["inserted"] and truth["insertion_depth_m"] < 0.001
     assert truth["contact"] == "chamfer"
@@ -119,7 +119,7 @@ def test_grasp_errors_show_in_ground_truth(world_factory) -> None:
 
 def test_oversize_peg_does_not_go_in(world_factory) -> None:
     w = world_factory(_cell(bad_part="oversize"))
-    assert _descend(w, 0.02, 10.0, 4.0) == "guard_fmax"
+    assert _descend(w, 0.02, 10.0, 4.0) == "guard_hit"
     assert not w.truth()["inserted"]
     assert w.errors.injection_fields()["bad_part"] is True
 
@@ -134,7 +134,7 @@ def test_round_peg_variant_inserts(world_factory) -> None:
 
 def test_dual_arm_inserts_and_both_wrists_feel_the_bottom(world_factory) -> None:
     w = world_factory(_cell("pih_dual_arm"))
-    assert _descend(w, 0.02, 10.0, 4.0) == "guard_fmax"
+    assert _descend(w, 0.02, 10.0, 4.0) == "guard_hit"
     truth = w.truth()
     assert truth["inserted"]
     mean = _mean_wrench(w, 0.1)

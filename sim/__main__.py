@@ -1,0 +1,118 @@
+"""``python -m sim CELL.yaml [--gui] [--realtime]``: run a simulated cell on the Zenoh bus.
+
+Bad arguments or a bad cell file end with one line ``sim: error: ...`` and exit status 2.
+SIGTERM and SIGINT end the run cleanly (exit 0); so does the death of the parent process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import ctypes
+import logging
+import os
+import signal
+import sys
+from pathlib import Path
+
+from sim.lookahead import parse_lookahead
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        print(f"sim: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m sim``."""
+    p = _Parser(prog="python -m sim", description="Run the pybullet assembly cell as a bus driver.")
+    p.add_argument("cell", type=Path, help="cell YAML file (its hardware: block)")
+    p.add_argument("--gui", action="store_true", help="open the pybullet window")
+    p.add_argument("--realtime", action="store_true", help="pace to wall time (no lock-step)")
+    p.add_argument("--listen", metavar="ENDPOINT", help="Zenoh endpoint to listen on (overrides the cell's bus: block)")
+    p.add_argument("--cell-id", help="cell id of the keys (default: the file's cell_id, else its stem)")
+    p.add_argument("--lookahead", type=parse_lookahead, default=None, metavar="S", help="lock-step lookahead in s (default 0.02)")
+    p.add_argument("--log-level", default="warning", choices=("debug", "info", "warning", "error"))
+    return p
+
+
+def _die_with_parent() -> None:
+    """Ask Linux to send SIGTERM when the parent dies (the loop also polls the parent pid)."""
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+def _import_pybullet_quietly() -> None:
+    """pybullet prints its build banner at import; our errors must stay one line."""
+    saved = [os.dup(1), os.dup(2)]
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
+        import pybullet  # noqa: F401
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in (*saved, devnull):
+            os.close(fd)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the sim; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=getattr(logging, args.log_level.upper()), format="sim: %(levelname)s %(name)s: %(message)s")
+    parent = os.getppid()
+    _die_with_parent()
+    _import_pybullet_quietly()
+    # heavy imports after argument parsing, so `--help` and usage errors stay instant
+    from bus.errors import BusError
+    from bus.keys import validate_name
+    from bus.session import open_session
+    from sim.config import parse_cell
+    from sim.node import SimNode
+    from sim.world import CellWorld
+    from sim.yamlload import SimConfigError, load_yaml
+
+    world = None
+    session = None
+    node = None
+    try:
+        data = load_yaml(args.cell)
+        cell = parse_cell(data, str(args.cell), args.cell)
+        cell_id = args.cell_id or data.get("cell_id") or args.cell.stem
+        validate_name(cell_id, "cell_id")
+        bus = {"listen": [args.listen], "connect": []} if args.listen else data.get("bus")
+        world = CellWorld(cell, gui=args.gui)
+        session = open_session(bus, listen_by_default=True)
+        node = SimNode(world, session, cell_id, realtime=args.realtime,
+                       **({} if args.lookahead is None else {"lookahead_s": args.lookahead}))
+
+        def stop(_sig: int, _frame: object) -> None:
+            node.stopping.set()
+            node._wake.set()
+
+        signal.signal(signal.SIGTERM, stop)
+        signal.signal(signal.SIGINT, stop)
+        log = logging.getLogger("sim")
+        log.info("cell %s serving on petricell/v1/%s", cell.name, cell_id)
+        node.run(parent_pid=parent)
+        return 0
+    except (SimConfigError, BusError, ValueError) as exc:
+        print(f"sim: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.close()
+        if session is not None:
+            with contextlib.suppress(Exception):
+                session.close()
+        if world is not None:
+            world.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

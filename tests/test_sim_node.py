@@ -1,0 +1,256 @@
+"""The sim as a bus driver: a real ``python -m sim`` process, real Zenoh on loopback."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bus.errors import CommandError
+from bus.keys import CellKeys
+from bus.liveliness import LivelinessWatcher, declare_token
+from bus.lockstep import HeartbeatSender
+from bus.messages import (
+    ArmState,
+    CameraRequest,
+    GroundTruth,
+    GuardedMove,
+    Heartbeat,
+    ImpedanceTarget,
+    InfoRequest,
+    InjectRequest,
+    ResetRequest,
+    SimClock,
+    Stop,
+    WrenchBatch,
+)
+from bus.pubsub import Publisher, subscribe
+from bus.rpc import CommandClient
+from bus.session import loopback, open_session
+from bus.testing import free_port
+
+ROOT = Path(__file__).resolve().parent.parent
+CELL_ID = "simtest"
+KEYS = CellKeys(CELL_ID)
+
+
+class Sim:
+    """A running sim process and a client session connected to it."""
+
+    def __init__(self, cell: str, *extra: str) -> None:
+        self.port = free_port()
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "sim", str(ROOT / "cells" / cell), "--listen", f"tcp/127.0.0.1:{self.port}",
+             "--cell-id", CELL_ID, *extra],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        )
+        self.session = open_session(loopback(self.port, listen=False))
+        self.watch = LivelinessWatcher(self.session, KEYS.alive_driver("sim"))
+        if not self.watch.wait(KEYS.alive_driver("sim"), timeout=60):
+            self.close()
+            raise RuntimeError("the sim did not come up")
+        self.latest: dict[str, object] = {}
+        self.lock = threading.Lock()
+        self.subs = [
+            subscribe(self.session, KEYS.sim_clock, SimClock, self._keep),
+            subscribe(self.session, KEYS.all_arm_states, ArmState, self._keep),
+            subscribe(self.session, KEYS.sim_truth, GroundTruth, self._keep),
+        ]
+
+    def _keep(self, key: str, msg: object) -> None:
+        with self.lock:
+            self.latest[key] = msg
+
+    def get(self, key: str, timeout: float = 10.0) -> object:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self.lock:
+                if key in self.latest:
+                    return self.latest[key]
+            time.sleep(0.01)
+        raise TimeoutError(key)
+
+    def client(self, key: str, timeout: float = 5.0) -> CommandClient:
+        return CommandClient(self.session, key, timeout=timeout)
+
+    def reset(self, seed: int) -> object:
+        return self.client(KEYS.sim_reset, 30).call(ResetRequest(id=0, seed=seed))
+
+    def close(self) -> None:
+        for s in getattr(self, "subs", []):
+            s.close()
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        self.session.close()
+
+
+@pytest.fixture(scope="module")
+def sim() -> Iterator[Sim]:
+    s = Sim("pih_single_arm.yaml")
+    try:
+        yield s
+    finally:
+        s.close()
+
+
+def _wait_for(pred, timeout: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(0.005)
+    return False
+
+
+def test_streams_and_info(sim: Sim) -> None:
+    info = sim.client(KEYS.hw_info("sim")).call(InfoRequest(id=0))
+    assert info.kind == "sim" and [a.name for a in info.arms] == ["arm"]
+    assert {s.name: s.frame for s in info.sensors} == {"wrist": "tcp", "fixture": "world"}
+    batches: list[WrenchBatch] = []
+    sub = subscribe(sim.session, KEYS.ft("fixture"), WrenchBatch, lambda _k, m: batches.append(m))
+    try:
+        assert _wait_for(lambda: len(batches) >= 5)
+    finally:
+        sub.close()
+    b = batches[-1]
+    assert len(b.t) == 10 and np.allclose(np.diff(b.t), 0.001)
+    # free air, tared: only noise (seed 002's sensor, ~0.4 N per axis)
+    assert np.abs(np.vstack([x.wrench for x in batches])[:, :3]).max() < 3.0
+    state = sim.get(KEYS.arm_state("arm"))
+    assert state.status in ("holding", "watchdog") and state.pose[2] == pytest.approx(0.085, abs=1e-3)
+    assert len(state.q) == 7
+
+
+def test_malformed_and_rejected_commands_change_nothing(sim: Sim) -> None:
+    sim.reset(1)
+    arm = sim.client(KEYS.arm_cmd("arm"))
+    before = sim.get(KEYS.arm_state("arm")).cmd_id
+    raw = sim.session.get(KEYS.arm_cmd("arm"), payload=b'{"msg": "arm.stop", "v": 1}', timeout=5)
+    reply = next(iter(raw))
+    assert reply.err is not None and b"id" in reply.err.payload.to_bytes()
+    with pytest.raises(CommandError) as err:
+        arm.call(ImpedanceTarget(id=0, pose=(0.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0), stiffness=(1000.0,) * 6, damping=(10.0,) * 6))
+    assert err.value.code == "rejected" and "reach" in err.value.reason
+    with pytest.raises(CommandError) as err:
+        arm.call(GuardedMove(id=0, twist=(0.0, 0.0, -0.5, 0.0, 0.0, 0.0), guard="max", f_limit=10.0))
+    assert err.value.code == "rejected" and "twist" in err.value.reason
+    with pytest.raises(CommandError) as err:
+        arm.call(GuardedMove(id=0, twist=(0.0, 0.0, -0.01, 0.0, 0.0, 0.0), guard="max", f_limit=10.0, sensor="nope"))
+    assert "sensor" in err.value.reason
+    time.sleep(0.1)
+    assert sim.get(KEYS.arm_state("arm")).cmd_id == before
+
+
+def test_lockstep_never_runs_past_the_acknowledged_time(sim: Sim) -> None:
+    sim.reset(2)
+    token = declare_token(sim.session, KEYS.alive_controller)
+    try:
+        time.sleep(0.3)
+        t1 = sim.get(KEYS.sim_clock).t
+        time.sleep(0.3)
+        t2 = sim.get(KEYS.sim_clock).t
+        assert t2 == t1  # no heartbeat: frozen at t_ack + lookahead
+        assert sim.get(KEYS.sim_clock).lockstep
+        hb = Publisher(sim.session, KEYS.ctl_heartbeat, Heartbeat)
+        hb.put(Heartbeat(seq=1, t_ack=t2 + 0.1, wall=time.time()))
+        assert _wait_for(lambda: sim.get(KEYS.sim_clock).t >= t2 + 0.1)
+        time.sleep(0.2)
+        t3 = sim.get(KEYS.sim_clock).t
+        assert t3 <= t2 + 0.1 + 0.02 + 1e-9
+        hb.close()
+    finally:
+        token.undeclare()
+    assert _wait_for(lambda: sim.get(KEYS.sim_clock).t > t3 + 0.5)  # free again
+
+
+def test_guarded_move_in_lockstep_then_watchdog_holds_when_the_controller_goes(sim: Sim) -> None:
+    sim.reset(3)
+    token = declare_token(sim.session, KEYS.alive_controller)
+    beats = HeartbeatSender(sim.session, KEYS).start()
+    follow = subscribe(sim.session, KEYS.sim_clock, SimClock, lambda _k, m: beats.processed(m.t))
+    try:
+        arm = sim.client(KEYS.arm_cmd("arm"))
+        arm.call(GuardedMove(id=0, twist=(0.0, 0.0, -0.01, 0.0, 0.0, 0.0), guard="max", f_limit=10.0, timeout_s=20.0, primitive="insertion"))
+        assert _wait_for(lambda: sim.get(KEYS.arm_state("arm")).status == "guarded")
+        z0 = sim.get(KEYS.arm_state("arm")).pose[2]
+        assert _wait_for(lambda: sim.get(KEYS.arm_state("arm")).pose[2] < z0 - 0.005, 20)
+        assert sim.get(KEYS.arm_state("arm")).status == "guarded"  # heartbeats keep it going
+        assert sim.get(KEYS.sim_truth).primitive == "insertion"
+    finally:
+        follow.close()
+        beats.close()
+        token.undeclare()
+    # no controller, no heartbeat: 100 ms of sim time later the arm holds
+    assert _wait_for(lambda: sim.get(KEYS.arm_state("arm")).status == "watchdog")
+    z1 = sim.get(KEYS.arm_state("arm")).pose[2]
+    time.sleep(0.3)
+    assert sim.get(KEYS.arm_state("arm")).pose[2] == pytest.approx(z1, abs=2e-4)
+
+
+def test_injection_shows_in_truth_and_moves_the_peg_in_the_image(sim: Sim) -> None:
+    cam = sim.client(KEYS.camera("camera"), timeout=20)
+    sim.reset(4)
+    nominal = cam.call(CameraRequest(id=0))
+    names = {p.name for p in nominal.parts}
+    assert {"peg", "plate"} <= names
+    peg0, plate0 = nominal.part_mask("peg"), nominal.part_mask("plate")
+    assert peg0.sum() > 100 and plate0.sum() > 100
+    inj = sim.client(KEYS.sim_inject).call(InjectRequest(id=0, seed=11, hole_offset_m=(0.01, 0.0)))
+    assert inj.hole_offset_m == (0.01, 0.0) and inj.seed == 11
+    done = sim.reset(11)
+    assert done.injection == inj
+    assert _wait_for(lambda: sim.get(KEYS.sim_truth).cycle == done.cycle)
+    truth = sim.get(KEYS.sim_truth)
+    assert truth.injection.hole_offset_m == (0.01, 0.0)
+    assert truth.peg_pose[0] == pytest.approx(0.01, abs=1e-3)  # the world frame is the plate's
+    state = sim.get(KEYS.arm_state("arm"))
+    assert state.pose[0] == pytest.approx(0.0, abs=1e-3)  # the arm believes it is on target
+    moved = cam.call(CameraRequest(id=0, depth=True)).part_mask("peg")
+    c0 = np.argwhere(peg0).mean(axis=0)
+    c1 = np.argwhere(moved).mean(axis=0)
+    assert np.linalg.norm(c1 - c0) > 2.0  # pixels
+    # the same seed and overrides give the same injection
+    again = sim.client(KEYS.sim_inject).call(InjectRequest(id=0, seed=11, hole_offset_m=(0.01, 0.0)))
+    assert again == inj
+
+
+def test_stop_holds_the_measured_pose(sim: Sim) -> None:
+    sim.reset(5)
+    arm = sim.client(KEYS.arm_cmd("arm"))
+    ack = arm.call(Stop(id=0))
+    assert _wait_for(lambda: sim.get(KEYS.arm_state("arm")).cmd_id == ack.id)
+    st = sim.get(KEYS.arm_state("arm"))
+    assert st.status in ("stopped", "watchdog")
+    assert np.allclose(st.target[:3], st.pose[:3], atol=1e-3)
+
+
+def test_sigterm_exits_cleanly() -> None:
+    s = Sim("pih_dual_arm.yaml")
+    try:
+        info = s.client(KEYS.hw_info("sim")).call(InfoRequest(id=0))
+        assert [a.name for a in info.arms] == ["peg_arm", "hole_arm"]
+        assert s.get(KEYS.arm_state("hole_arm")).status in ("holding", "watchdog")
+        s.proc.terminate()
+        assert s.proc.wait(15) == 0
+    finally:
+        s.close()
+
+
+def test_bad_cell_file_is_one_line_error(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("hardware:\n  arms: 3\n", encoding="utf-8")
+    r = subprocess.run([sys.executable, "-m", "sim", str(bad)], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("sim: error:") and "bad.yaml:2" in lines[0] and "hardware.arms" in lines[0]
