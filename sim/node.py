@@ -126,9 +126,11 @@ class SimNode:
     # ------------------------------------------------------------------ bus set-up
     def _declare(self) -> None:
         s, k, c = self.session, self.keys, self.cell
-        self.ft_pubs = {x.name: Publisher(s, k.ft(x.name), WrenchBatch) for x in c.sensors}
-        self.state_pubs = {a.name: Publisher(s, k.arm_state(a.name), ArmState) for a in c.arms}
-        self.truth_pub = Publisher(s, k.sim_truth, GroundTruth)
+        # not real time: block rather than drop, so two runs of one seed see the same samples
+        sq = qos.STREAM if self.realtime else qos.STREAM_LOCKSTEP
+        self.ft_pubs = {x.name: Publisher(s, k.ft(x.name), WrenchBatch, qos_profile=sq) for x in c.sensors}
+        self.state_pubs = {a.name: Publisher(s, k.arm_state(a.name), ArmState, qos_profile=sq) for a in c.arms}
+        self.truth_pub = Publisher(s, k.sim_truth, GroundTruth, qos_profile=sq)
         self.clock_pub = Publisher(s, k.sim_clock, SimClock, qos_profile=qos.CLOCK)
         now = lambda: self.world.time  # noqa: E731 - the Ack clock is the sim clock
         self.servers = [

@@ -1,0 +1,90 @@
+"""``cell sim CELL.yaml [--gui] [--realtime]``: run the simulated cell as its own process.
+
+The simulator is started as ``python -m sim`` (never imported: the controller and the sim only
+share the bus). SIGINT and SIGTERM are passed on to it and its exit status is returned; the
+sim itself exits when this process dies.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import subprocess
+import sys
+from pathlib import Path
+from types import FrameType
+
+from controller.cli.errors import CliError
+
+ORDER = 50
+FORWARDED = (signal.SIGINT, signal.SIGTERM)
+
+
+def _lookahead(text: str) -> str:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value) or not 0.0 < value <= 10.0:
+        raise argparse.ArgumentTypeError(f"must be in (0, 10] s, got {text}")
+    return text
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``cell sim``."""
+    p = subparsers.add_parser(
+        "sim",
+        help="run the pybullet cell of a cell file (a bus driver)",
+        description="Run the simulated cell described by CELL.yaml's hardware: block on the Zenoh bus "
+        "(see docs/sim.md). Without --realtime it runs as fast as it can, in lock-step with a "
+        "connected controller.",
+    )
+    p.add_argument("cell", type=Path, metavar="CELL.yaml", help="the cell file")
+    p.add_argument("--gui", action="store_true", help="open the pybullet window")
+    p.add_argument("--realtime", action="store_true", help="pace the simulation to wall time")
+    p.add_argument("--listen", metavar="ENDPOINT", help="Zenoh endpoint to listen on (default: the cell's bus: block)")
+    p.add_argument("--cell-id", metavar="ID", help="cell id in the bus keys (default: the file's cell_id or its stem)")
+    p.add_argument("--lookahead", type=_lookahead, metavar="S", help="lock-step lookahead in seconds (default 0.02)")
+    p.set_defaults(func=handle)
+
+
+def command_line(args: argparse.Namespace) -> list[str]:
+    """The ``python -m sim`` command line for ``args``."""
+    cmd = [sys.executable, "-m", "sim", str(args.cell)]
+    if args.gui:
+        cmd.append("--gui")
+    if args.realtime:
+        cmd.append("--realtime")
+    for flag, value in (("--listen", args.listen), ("--cell-id", args.cell_id), ("--lookahead", args.lookahead)):
+        if value is not None:
+            cmd += [flag, value]
+    cmd += ["--log-level", getattr(args, "log_level", "warning")]
+    return cmd
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Start the sim, pass signals on, return its exit status."""
+    if not args.cell.is_file():
+        raise CliError(f"{args.cell}: no such cell file")
+    try:
+        proc = subprocess.Popen(command_line(args))
+    except OSError as exc:
+        raise CliError(f"cannot start the simulator: {exc.strerror or exc}") from None
+
+    def forward(sig: int, _frame: FrameType | None) -> None:
+        if proc.poll() is None:
+            proc.send_signal(sig)
+
+    previous = {sig: signal.signal(sig, forward) for sig in FORWARDED}
+    try:
+        while True:
+            try:
+                code = proc.wait()
+                break
+            except KeyboardInterrupt:  # pragma: no cover - the handler above takes SIGINT
+                forward(signal.SIGINT, None)
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+    return code if code >= 0 else 128 - code
