@@ -1,0 +1,103 @@
+"""bus.probe: the conformance probe passes a driver that follows the protocol and names
+what is wrong with one that does not."""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numpy as np
+import zenoh
+
+from bus.keys import CellKeys
+from bus.liveliness import declare_token
+from bus.messages import ARM_COMMANDS, ArmState, DriverInfo, InfoRequest, WrenchBatch
+from bus.probe import main, run
+from bus.pubsub import Publisher
+from bus.rpc import CommandServer
+from bus.testing import loopback_pair, sample_messages
+
+KEYS = CellKeys("probe")
+
+
+def _info() -> DriverInfo:
+    info = next(m for m in sample_messages() if isinstance(m, DriverInfo))
+    arm = info.arms[0]
+    sensors = tuple(s for s in info.sensors if s.name == "left_wrist")
+    return DriverInfo(**{**info.__dict__, "sensors": sensors, "arms": (arm,), "cameras": ()})
+
+
+@contextmanager
+def driver(session: zenoh.Session, *, garbage: bool = False, lax: bool = False) -> Iterator[None]:
+    """A small driver built from bus parts, publishing at the advertised rates."""
+    info = _info()
+    state = next(m for m in sample_messages() if isinstance(m, ArmState))
+    stop = threading.Event()
+    servers = [CommandServer(session, KEYS.hw_info("sim"), (InfoRequest,), lambda c: info)]
+    if lax:  # replies ok to anything: what the probe must catch
+        raw = session.declare_queryable(KEYS.arm_cmd("left"), lambda q: q.reply(q.key_expr, b"{}"))
+    else:
+        servers.append(CommandServer(session, KEYS.arm_cmd("left"), ARM_COMMANDS, lambda c: None))
+    states = Publisher(session, KEYS.arm_state("left"), ArmState)
+    ft = Publisher(session, KEYS.ft("left_wrist"), WrenchBatch)
+
+    def loop() -> None:
+        i = 0
+        while not stop.wait(0.004):  # 250 Hz states, a 10-sample batch every 10 ms
+            t = i * 0.004
+            states.put(ArmState(**{**state.__dict__, "t": t, "seq": i}))
+            if i % 3 == 0:
+                if garbage:
+                    ft.put_bytes(b"PC\x01\x01junk")
+                else:
+                    ts = t + np.arange(10) * 0.001
+                    ft.put(WrenchBatch(seq=i // 3, t=ts, wrench=np.zeros((10, 6))))
+            i += 1
+
+    thread = threading.Thread(target=loop, daemon=True)
+    thread.start()
+    token = declare_token(session, KEYS.alive_driver("sim"))
+    try:
+        yield
+    finally:
+        token.undeclare()
+        stop.set()
+        thread.join()
+        for s in servers:
+            s.close()
+        if lax:
+            raw.undeclare()
+        states.close()
+        ft.close()
+
+
+def test_conforming_driver_passes() -> None:
+    with loopback_pair() as (a, b, _port), driver(a):
+        report, _problems = run(b, "probe", seconds=1.0, wait=2.0)
+    assert report["drivers"] == ["sim"]
+    state = report["keys"][KEYS.arm_state("left")]
+    assert state["messages"] > 50 and state["decode_errors"] == []
+    # rates are only checked against half the advertised figure: a loaded machine is slower
+    assert [p for p in report["problems"] if "/s, advertised" not in p] == []
+
+
+def test_problems_are_named() -> None:
+    with loopback_pair() as (a, b, _port), driver(a, garbage=True, lax=True):
+        report, problems = run(b, "probe", seconds=1.0, wait=2.0)
+    text = "\n".join(report["problems"])
+    assert problems >= 2
+    assert f"{KEYS.ft('left_wrist')}: payload: ft.wrench body must be 8 bytes" in text or (
+        f"{KEYS.ft('left_wrist')}: ft.wrench: truncated payload" in text
+    )
+    assert f"{KEYS.arm_cmd('left')}: accepted a malformed command" in text
+
+
+def test_cli_without_driver_is_one_line(capsys: object) -> None:
+    with loopback_pair() as (_a, _b, port):
+        code = main(["--connect", f"tcp/127.0.0.1:{port}", "--cell", "nobody", "--wait", "0.2"])
+    err = capsys.readouterr().err  # type: ignore[attr-defined]
+    assert code == 2
+    assert err.strip() == (
+        "bus.probe: error: petricell/v1/nobody/alive/driver/*: no driver token within 0.2 s"
+    )
