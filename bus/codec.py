@@ -187,7 +187,7 @@ def check_header(raw: bytes, cls: type[BinaryMessage]) -> None:
 def unpack(fmt: struct.Struct, body: memoryview, offset: int, what: str) -> tuple[Any, ...]:
     """``struct.unpack_from`` with a one-line length error naming ``what``."""
     if len(body) < offset + fmt.size:
-        raise MessageError(f"{what}: truncated payload ({len(body)} body bytes)")
+        raise MessageError(f"payload: {what} truncated ({len(body)} body bytes)")
     return fmt.unpack_from(body, offset)
 
 

@@ -87,9 +87,7 @@ def test_problems_are_named() -> None:
         report, problems = run(b, "probe", seconds=1.0, wait=2.0)
     text = "\n".join(report["problems"])
     assert problems >= 2
-    assert f"{KEYS.ft('left_wrist')}: payload: ft.wrench body must be 8 bytes" in text or (
-        f"{KEYS.ft('left_wrist')}: ft.wrench: truncated payload" in text
-    )
+    assert f"{KEYS.ft('left_wrist')}: payload: ft.wrench truncated (4 body bytes)" in text
     assert f"{KEYS.arm_cmd('left')}: accepted a malformed command" in text
 
 
