@@ -80,7 +80,9 @@ class LockstepGate:
         """The controller token appeared/disappeared at sim time ``now``."""
         with self._cond:
             if present and not self._present:
-                self._t_ack = now  # until its first heartbeat the controller gets `lookahead`
+                # Until its first heartbeat the controller gets `lookahead`; a heartbeat that
+                # overtook the token (they travel on different keys) is kept.
+                self._t_ack = max(self._t_ack, now)
             self._present = present
             self._cond.notify_all()
 

@@ -95,3 +95,10 @@ def test_heartbeat_sender_over_zenoh() -> None:
             time.sleep(0.2)
             assert len(got) >= 2 and {h.t_ack for h in got} == {hb.t_ack}
         sub.close()
+
+
+def test_heartbeat_that_overtakes_the_token_is_kept() -> None:
+    gate = LockstepGate(0.02)
+    gate.on_heartbeat(Heartbeat(seq=1, t_ack=0.5, wall=0.0))
+    gate.controller_present(True, now=0.4)
+    assert abs(gate.limit() - 0.52) < 1e-12
