@@ -68,6 +68,7 @@ class LockstepGate:
         self.realtime = realtime
         self._present = False
         self._t_ack = 0.0
+        self._reached = 0.0  # the furthest sim time allowed since the last restart
         self._cond = threading.Condition()
 
     @property
@@ -86,17 +87,26 @@ class LockstepGate:
             self._present = present
             self._cond.notify_all()
 
-    def on_heartbeat(self, hb: Heartbeat) -> None:
-        """Record an acknowledgement (never moves backwards)."""
+    def on_heartbeat(self, hb: Heartbeat) -> bool:
+        """Record an acknowledgement (never moves backwards); False if it is stale.
+
+        A heartbeat acknowledging a time the sim has not reached since its last
+        :meth:`restart` was sent before a reset (the controller's resend thread can race the
+        reset reply): it is ignored, and the caller should not feed its watchdog with it.
+        """
         with self._cond:
+            if not self.realtime and hb.t_ack > self._reached + 1e-9:
+                return False
             if hb.t_ack > self._t_ack:
                 self._t_ack = hb.t_ack
                 self._cond.notify_all()
+            return True
 
     def restart(self, now: float = 0.0) -> None:
         """The sim clock restarted (reset): acknowledged time restarts with it."""
         with self._cond:
             self._t_ack = now
+            self._reached = now
             self._cond.notify_all()
 
     def limit(self) -> float | None:
@@ -119,6 +129,7 @@ class LockstepGate:
                 if left is not None and left <= 0:
                     return False
                 self._cond.wait(left)
+            self._reached = max(self._reached, t_next)
             return True
 
 

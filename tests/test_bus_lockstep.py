@@ -37,11 +37,12 @@ def test_gate_free_running_without_controller_or_in_realtime() -> None:
 
 def test_gate_limits_to_ack_plus_lookahead() -> None:
     gate = LockstepGate(0.02)
+    gate.restart(1.0)  # the sim is at 1.0 s
     gate.controller_present(True, now=1.0)
     assert gate.active and gate.limit() == 1.02
     assert gate.wait_for(1.02, timeout=0)
     assert not gate.wait_for(1.021, timeout=0.01)
-    gate.on_heartbeat(Heartbeat(seq=1, t_ack=1.01, wall=0.0))
+    assert gate.on_heartbeat(Heartbeat(seq=1, t_ack=1.01, wall=0.0))
     assert abs(gate.limit() - 1.03) < 1e-12
     gate.on_heartbeat(Heartbeat(seq=2, t_ack=0.5, wall=0.0))  # never backwards
     assert abs(gate.limit() - 1.03) < 1e-12
@@ -54,12 +55,17 @@ def test_gate_limits_to_ack_plus_lookahead() -> None:
 def test_gate_wakes_the_sim_on_heartbeat_and_on_controller_loss() -> None:
     gate = LockstepGate(0.02)
     gate.controller_present(True, now=0.0)
+    assert gate.wait_for(0.02, timeout=0)
     woke: list[bool] = []
     t = threading.Thread(target=lambda: woke.append(gate.wait_for(0.05, timeout=2)))
     t.start()
     time.sleep(0.05)
     assert not woke
-    gate.on_heartbeat(Heartbeat(seq=1, t_ack=0.03, wall=0.0))
+    gate.on_heartbeat(Heartbeat(seq=1, t_ack=0.02, wall=0.0))
+    time.sleep(0.02)
+    assert not woke  # 0.05 > 0.02 + 0.02 still
+    assert gate.wait_for(0.04, timeout=0)
+    gate.on_heartbeat(Heartbeat(seq=2, t_ack=0.04, wall=0.0))
     t.join(2)
     assert woke == [True]
     t = threading.Thread(target=lambda: woke.append(gate.wait_for(1.0, timeout=2)))
@@ -99,6 +105,19 @@ def test_heartbeat_sender_over_zenoh() -> None:
 
 def test_heartbeat_that_overtakes_the_token_is_kept() -> None:
     gate = LockstepGate(0.02)
-    gate.on_heartbeat(Heartbeat(seq=1, t_ack=0.5, wall=0.0))
+    gate.restart(0.5)  # free-running sim reached 0.5 s
+    assert gate.on_heartbeat(Heartbeat(seq=1, t_ack=0.5, wall=0.0))
     gate.controller_present(True, now=0.4)
     assert abs(gate.limit() - 0.52) < 1e-12
+
+
+def test_stale_heartbeat_from_before_a_reset_is_ignored() -> None:
+    gate = LockstepGate(0.02)
+    gate.controller_present(True, now=0.0)
+    for i in range(1, 251):  # a cycle of 5 s in 20 ms steps, acknowledged as it goes
+        assert gate.wait_for(i * 0.02, timeout=0)
+        assert gate.on_heartbeat(Heartbeat(seq=i, t_ack=i * 0.02, wall=0.0))
+    gate.restart(0.0)  # sim.reset: sim time starts again at 0
+    assert not gate.on_heartbeat(Heartbeat(seq=251, t_ack=5.0, wall=0.0))  # in flight
+    assert gate.limit() == 0.02
+    assert not gate.wait_for(0.03, timeout=0)
