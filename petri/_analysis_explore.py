@@ -137,10 +137,11 @@ class _Explorer:
         self.m0 = np.zeros(self.P, dtype=np.int64)
         self.m0[: c.num_places] = c.m0
         self.final_cols = np.flatnonzero(c.final)
-        self.pinned = np.zeros(self.P, dtype=bool)
+        self.pinned = np.zeros(self.P, dtype=bool)  # places a pumping loop must not grow
         self.pinned[self.final_cols] = True
-        for hi in c.hi:
-            self.pinned[list(hi)] = True
+        self.hi_mask = np.zeros((max(self.T, 1), self.P), dtype=bool)
+        for t, hi in enumerate(c.hi):
+            self.hi_mask[t, list(hi)] = True
         self.seed_index = seed
         self._build_enabling()
         self._build_deltas()
@@ -227,6 +228,12 @@ class _Explorer:
         return ci, ct
 
     # -- main loop --------------------------------------------------------------------------
+    def _multipliers(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Random odd 64-bit multipliers of the two marking hashes."""
+        r1 = rng.integers(0, 1 << 63, size=self.P, dtype=np.uint64) * _U64(2) + _U64(1)
+        r2 = rng.integers(0, 1 << 63, size=self.P, dtype=np.uint64) * _U64(2) + _U64(1)
+        return r1, r2
+
     def _hash_deltas(self, mult: np.ndarray) -> np.ndarray:
         """Per transition: how its firing changes the linear hash ``m . mult`` (mod 2**64)."""
         out = np.zeros(self.T, dtype=np.uint64)
@@ -251,8 +258,7 @@ class _Explorer:
         rng = np.random.default_rng(0x5EED + self.seed_index)
         # Two independent linear hashes of the marking: h(m') = h(m) + h(delta_t), one
         # addition per edge whatever the number of places. h1 orders the index, h2 checks it.
-        r1 = rng.integers(0, 1 << 63, size=self.P, dtype=np.uint64) * _U64(2) + _U64(1)
-        r2 = rng.integers(0, 1 << 63, size=self.P, dtype=np.uint64) * _U64(2) + _U64(1)
+        r1, r2 = self._multipliers(rng)
         hd1, hd2 = self._hash_deltas(r1), self._hash_deltas(r2)
         m0u = self.m0.astype(np.uint64)
         cap = 1024
@@ -263,6 +269,7 @@ class _Explorer:
         store = _Store(self.P)
         store.append(self.m0[None, :])
         parent = np.full(cap, -1, dtype=np.int64) if check_cover else None
+        via = np.zeros(cap, dtype=np.int64)  # the transition that discovered each state
         n = 1
         seen_k = h1[:1].copy()
         seen_id = np.zeros(1, dtype=np.int64)
@@ -276,6 +283,7 @@ class _Explorer:
         dsts: list[np.ndarray] = []
         finals: list[np.ndarray] = []
         complete = True
+        pending: list[np.ndarray] = []  # new states not yet checked for covering an ancestor
         work_per_state = 8.0 * max(1, len(self.cond_p) // max(self.T, 1) + 1)
         s = 0
         while s < n:
@@ -323,6 +331,7 @@ class _Explorer:
                     h2 = np.resize(h2, cap)
                     if parent is not None:
                         parent = np.concatenate([parent, np.full(cap - len(parent), -1, np.int64)])
+                        via = np.resize(via, cap)
                 src_new = ci[miss[first]]
                 new_rows = self._apply(rows[src_new], ct[miss[first]])
                 store.append(new_rows)
@@ -334,8 +343,15 @@ class _Explorer:
                 seen_id = np.insert(seen_id, ins, ids)
                 if parent is not None:
                     parent[n : n + m] = s + src_new
-                    # small bounded nets finish before the check would pay off
-                    witness = self._covers(store, parent, new_rows, ids) if n > _COVER_AFTER else []
+                    via[n : n + m] = ct[miss[first]]
+                    pending.append(ids)
+                    # small bounded nets finish before the check would pay off; after that,
+                    # batches growing with n keep the number of checks logarithmic
+                    witness = []
+                    if n + m > _COVER_AFTER and sum(map(len, pending)) >= max(256, n // 4):
+                        batch = np.concatenate(pending)
+                        pending = []
+                        witness = self._covers(store, parent, via, store.take(batch), batch)
                     if witness:
                         return self._result(
                             n + m, num_edges, False, max_in_place, max_total, num_dead, dead_rows,
@@ -384,32 +400,32 @@ class _Explorer:
             unbounded_places=witness,
         )
 
-    def _covers(self, store: _Store, parent: np.ndarray, rows: np.ndarray, ids: np.ndarray) -> list[int]:
+    def _covers(self, store: _Store, parent: np.ndarray, via: np.ndarray, rows: np.ndarray, ids: np.ndarray) -> list[int]:
         """Places that grow, if a new marking strictly covers one of its BFS ancestors.
 
         The firings from the ancestor to the new marking can then repeat forever, each time
-        adding the same tokens (enabling is monotone in the marking), which proves the net
-        unbounded. Places with an upper bound in some enabling condition (inhibitor targets,
-        capacities) and final places break monotonicity, so they must not have grown.
+        adding the same tokens, which proves the net unbounded: enabling is monotone in the
+        marking except for upper bounds (inhibitor arcs, capacities) and final places, so
+        the places those firings bound from above, and final places, must not have grown.
         """
         anc = parent[ids]
+        cur = ids
+        pin = np.broadcast_to(self.pinned, rows.shape).copy()
         live = anc >= 0
         for _ in range(_COVER_DEPTH):
             if not live.any():
                 break
-            r = rows[live]
-            a = anc[live]
-            ar = store.take(a)
-            ge = (r >= ar).all(axis=1)
-            gt = (r > ar).any(axis=1)
-            if self.pinned.any():
-                ge &= (r[:, self.pinned] == ar[:, self.pinned]).all(axis=1)
-            hit = np.flatnonzero(ge & gt)
+            rows, anc, cur, pin = rows[live], anc[live], cur[live], pin[live]
+            pin |= self.hi_mask[via[cur]]
+            ar = store.take(anc)
+            ok = (rows >= ar).all(axis=1) & (rows > ar).any(axis=1)
+            ok &= ~((rows != ar) & pin).any(axis=1)
+            hit = np.flatnonzero(ok)
             if len(hit):
                 i = hit[0]
-                return [int(p) for p in np.flatnonzero(r[i] > ar[i]) if p < self.c.num_places]
-            rows = r
-            anc = parent[a]
+                return [int(p) for p in np.flatnonzero(rows[i] > ar[i]) if p < self.c.num_places]
+            cur = anc
+            anc = parent[anc]
             live = anc >= 0
         return []
 
