@@ -306,3 +306,26 @@ def test_corrupted_binary_frames_fail_cleanly(cut: int, flip: int, pos: int) -> 
         except MessageError:
             continue
         assert type(decoded).TYPE  # decoded into some valid message
+
+
+JSON_SAMPLES = [m for m in SAMPLES if m.encode()[:1] == b"{"]
+
+
+@pytest.mark.parametrize("msg", JSON_SAMPLES, ids=_id)
+def test_every_field_is_checked(msg: object) -> None:
+    import dataclasses
+
+    cls = type(msg)
+    good = json.loads(msg.encode())  # type: ignore[attr-defined]
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+        required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        if required:
+            missing = {k: v for k, v in good.items() if k != f.name}
+            with pytest.raises(MessageError, match=rf"^{f.name}: missing required field"):
+                decode_any(json.dumps(missing).encode())
+        wrong = {**good, f.name: {"not": ["the", "right", "type"]}}
+        if isinstance(good.get(f.name), dict):
+            wrong[f.name] = [1]  # objects (maps, free JSON data): a list is the wrong type
+        with pytest.raises(MessageError) as exc:
+            decode_any(json.dumps(wrong).encode())
+        assert str(exc.value).startswith(f.name), (cls.TYPE, f.name, str(exc.value))
