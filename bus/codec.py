@@ -104,7 +104,12 @@ class JsonMessage(Message):
     ENCODING = JSON_ENCODING
 
     def encode(self) -> bytes:
-        return dump_json({"msg": self.TYPE, "v": self.VERSION, **self.to_dict()})
+        data = dump_json({"msg": self.TYPE, "v": self.VERSION, **self.to_dict()})
+        if len(data) > JSON_MAX_BYTES:  # the receiver would refuse it: fail at the sender
+            raise MessageError(
+                f"payload: {self.TYPE} encodes to {len(data)} bytes, over {JSON_MAX_BYTES}"
+            )
+        return data
 
     @classmethod
     def decode(cls, data: Any) -> Self:

@@ -329,3 +329,11 @@ def test_every_field_is_checked(msg: object) -> None:
         with pytest.raises(MessageError) as exc:
             decode_any(json.dumps(wrong).encode())
         assert str(exc.value).startswith(f.name), (cls.TYPE, f.name, str(exc.value))
+
+
+def test_oversized_json_fails_at_the_sender() -> None:
+    big = Marking(t=0.0, seq=0, places={"p": tuple({"blob": "x" * 1000} for _ in range(1100))})
+    with pytest.raises(
+        MessageError, match=r"payload: ctl.marking encodes to \d+ bytes, over 1048576"
+    ):
+        big.encode()
