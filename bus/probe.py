@@ -206,9 +206,15 @@ def run(
     return report, len(problems)
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        print(f"bus.probe: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point."""
-    ap = argparse.ArgumentParser(prog="python -m bus.probe", description=__doc__.splitlines()[0])
+    ap = _Parser(prog="python -m bus.probe", description=__doc__.splitlines()[0])
     ap.add_argument("--connect", required=True, metavar="ENDPOINT", help="e.g. tcp/127.0.0.1:7447")
     ap.add_argument("--cell", required=True, help="cell id")
     ap.add_argument("--seconds", type=float, default=2.0, help="how long to listen (default 2)")

@@ -99,3 +99,25 @@ def test_cli_without_driver_is_one_line(capsys: object) -> None:
     assert err.strip() == (
         "bus.probe: error: petricell/v1/nobody/alive/driver/*: no driver token within 0.2 s"
     )
+
+
+def test_bad_arguments_are_one_line(capsys: object) -> None:
+    import pytest
+
+    for argv, error in [
+        (["--cell", "c"], "the following arguments are required: --connect"),
+        (
+            ["--connect", "tcp/127.0.0.1:1", "--cell", "c", "--seconds", "0"],
+            "--seconds and --wait must be > 0",
+        ),
+        (
+            ["--connect", "tcp/127.0.0.1:1", "--cell", "a/b"],
+            "cell_id: 'a/b' contains forbidden character(s) '/'",
+        ),
+        (["--connect", "nonsense", "--cell", "c"], "bus.connect[0]: 'nonsense' is not an endpoint"),
+    ]:
+        with pytest.raises(SystemExit) as exc:
+            raise SystemExit(main(argv))
+        assert exc.value.code == 2
+        err = capsys.readouterr().err  # type: ignore[attr-defined]
+        assert err.count("\n") == 1 and err.startswith("bus.probe: error: ") and error in err, err
