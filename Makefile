@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.petricell-installed
 
-.PHONY: setup demo test lint bench report clean
+.PHONY: setup demo test lint bench bench-setup report clean
 
 setup: $(STAMP)
 
@@ -26,7 +26,15 @@ test: setup
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
 
-bench: setup
+# The peers some benchmarks compare against (bench/requirements.txt); idempotent, and a
+# failed install only makes those benchmarks skip their peers.
+BENCH_STAMP := $(VENV)/.petricell-bench-installed
+bench-setup: setup
+	@test -f $(BENCH_STAMP) -a $(BENCH_STAMP) -nt bench/requirements.txt || \
+	  { $(BIN)/python -m pip install --quiet -r bench/requirements.txt && touch $(BENCH_STAMP); } || \
+	  echo "bench-setup: could not install bench/requirements.txt; benchmarks will skip those peers"
+
+bench: setup bench-setup
 	@for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 clean:
