@@ -244,6 +244,29 @@ def decode_any(data: Any, allowed: tuple[type[Message], ...] | None = None) -> M
     return cls.from_dict({k: v for k, v in obj.items() if k not in ("msg", "v")})
 
 
+def spoken() -> dict[str, int]:
+    """Every message type this side speaks and its schema version (for ``hw.info.messages``)."""
+    types = [*JSON_TYPES.values(), *BINARY_TYPES.values()]
+    return {cls.TYPE: cls.VERSION for cls in sorted(types, key=lambda c: c.TYPE)}
+
+
+def incompatible(messages: Mapping[str, int], needed: tuple[str, ...] | None = None) -> list[str]:
+    """One line per message of ``needed`` (default: all of ``messages``) that the other side
+    speaks at another schema version than this side, or not at all."""
+    ours = spoken()
+    problems = []
+    for name in needed if needed is not None else tuple(messages):
+        if name not in ours:
+            problems.append(f"{name}: unknown to this side")
+        elif name not in messages:
+            problems.append(f"{name}: not spoken by the other side")
+        elif messages[name] != ours[name]:
+            problems.append(
+                f"{name}: the other side speaks v{messages[name]}, this side v{ours[name]}"
+            )
+    return problems
+
+
 def _names(classes: tuple[type[Message], ...]) -> str:
     return ", ".join(c.TYPE for c in classes)
 

@@ -23,7 +23,7 @@ from typing import Any
 
 import zenoh
 
-from bus.codec import Message, decode_any
+from bus.codec import Message, decode_any, incompatible
 from bus.errors import BusError, CommandError, MessageError
 from bus.keys import CellKeys, parse_alive_key
 from bus.liveliness import LivelinessWatcher
@@ -130,6 +130,27 @@ class Probe:
         return out
 
 
+DRIVER_MESSAGES = (
+    "ack", "error", "heartbeat", "hw.info", "hw.info_request",
+    "arm.impedance", "arm.guarded_move", "arm.stop", "arm.gripper", "arm.state",
+    "ft.wrench", "ft.tare",
+)  # fmt: skip
+CAMERA_MESSAGES = ("camera.request", "camera.snapshot")
+SIM_MESSAGES = (
+    "sim.clock", "sim.truth", "sim.inject", "sim.injection", "sim.reset", "sim.reset_done",
+)  # fmt: skip
+
+
+def needed_messages(info: DriverInfo) -> tuple[str, ...]:
+    """The message types a driver with this description must speak."""
+    needed = DRIVER_MESSAGES
+    if info.cameras:
+        needed += CAMERA_MESSAGES
+    if info.kind == "sim":
+        needed += SIM_MESSAGES
+    return needed
+
+
 def check_malformed_refused(session: zenoh.Session, key: str) -> str | None:
     """Send an invalid command to ``key``; a problem description, or None if refused right."""
     payload = b'{"msg":"arm.stop","v":1,"id":"not-a-number"}'
@@ -176,6 +197,10 @@ def run(
         probe.expect(info)
         if info.protocol != 1:
             problems.append(f"{keys.hw_info(info.driver)}: protocol {info.protocol}, expected 1")
+        problems += [
+            f"{keys.hw_info(info.driver)}: messages: {p}"
+            for p in incompatible(info.messages, needed_messages(info))
+        ]
     probe.start()
     time.sleep(seconds)
     probe.stop()

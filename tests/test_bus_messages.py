@@ -337,3 +337,16 @@ def test_oversized_json_fails_at_the_sender() -> None:
         MessageError, match=r"payload: ctl.marking encodes to \d+ bytes, over 1048576"
     ):
         big.encode()
+
+
+def test_spoken_and_incompatible() -> None:
+    from bus.messages import incompatible, spoken
+
+    ours = spoken()
+    assert ours["arm.impedance"] == 1 and ours["ft.wrench"] == 1 and len(ours) == len(SAMPLES) - 2
+    assert incompatible(ours) == []
+    assert incompatible({"arm.stop": 2, "arm.fly": 1}) == [
+        "arm.stop: the other side speaks v2, this side v1",
+        "arm.fly: unknown to this side",
+    ]
+    assert incompatible({}, needed=("arm.state",)) == ["arm.state: not spoken by the other side"]

@@ -25,13 +25,19 @@ def _info() -> DriverInfo:
     info = next(m for m in sample_messages() if isinstance(m, DriverInfo))
     arm = info.arms[0]
     sensors = tuple(s for s in info.sensors if s.name == "left_wrist")
-    return DriverInfo(**{**info.__dict__, "sensors": sensors, "arms": (arm,), "cameras": ()})
+    from bus.messages import spoken
+
+    return DriverInfo(
+        **{**info.__dict__, "sensors": sensors, "arms": (arm,), "cameras": (), "messages": spoken()}
+    )
 
 
 @contextmanager
 def driver(session: zenoh.Session, *, garbage: bool = False, lax: bool = False) -> Iterator[None]:
     """A small driver built from bus parts, publishing at the advertised rates."""
     info = _info()
+    if lax:
+        info = DriverInfo(**{**info.__dict__, "messages": {**info.messages, "arm.stop": 2}})
     state = next(m for m in sample_messages() if isinstance(m, ArmState))
     stop = threading.Event()
     servers = [CommandServer(session, KEYS.hw_info("sim"), (InfoRequest,), lambda c: info)]
@@ -89,6 +95,7 @@ def test_problems_are_named() -> None:
     assert problems >= 2
     assert f"{KEYS.ft('left_wrist')}: payload: ft.wrench truncated (4 body bytes)" in text
     assert f"{KEYS.arm_cmd('left')}: accepted a malformed command" in text
+    assert "messages: arm.stop: the other side speaks v2, this side v1" in text
 
 
 def test_cli_without_driver_is_one_line(capsys: object) -> None:

@@ -1,6 +1,6 @@
 """Every message type of the bus, re-exported (see ``docs/protocol.md``)."""
 
-from bus.codec import BinaryMessage, JsonMessage, Message, decode_any, replace
+from bus.codec import BinaryMessage, JsonMessage, Message, decode_any, incompatible, replace, spoken
 from bus.messages.common import ERROR_CODES, PRIMITIVES, Ack, ErrorReply, Heartbeat
 from bus.messages.ctl import (
     CONTROLLER_COMMANDS,
@@ -91,5 +91,7 @@ __all__ = [
     "Stop",
     "WrenchBatch",
     "decode_any",
+    "incompatible",
     "replace",
+    "spoken",
 ]
