@@ -163,7 +163,7 @@ class PandaArm:
         lo, hi = np.array(lower[:7]) + 1e-3, np.array(upper[:7]) - 1e-3
         lam = 1e-2
         for _ in range(400):
-            self.read()
+            self.read(fk=True)
             eo = rotation_error(orn, self.orn)
             e = np.array([pos[0] - self.pos[0], pos[1] - self.pos[1], pos[2] - self.pos[2], *eo])
             if np.abs(e).max() < 1e-8:
@@ -177,7 +177,7 @@ class PandaArm:
             qn = np.clip(self.q + dq, lo, hi)
             for j, q in zip(ARM_JOINTS, qn, strict=True):
                 pb.resetJointState(body, j, float(q), physicsClientId=c)
-        self.read()
+        self.read(fk=True)
         return math.dist(self.pos, pos) + qangle(self.orn, orn) * 0.1
 
     def _world_jacobian(self, jt: tuple, jr: tuple) -> np.ndarray:
@@ -207,7 +207,7 @@ class PandaArm:
         pb.setJointMotorControlArray(body, ARM_JOINTS, pb.VELOCITY_CONTROL, forces=[0.0] * 7, physicsClientId=c)
         self.finger_target = fingers
         self._drive_fingers()
-        self.read()
+        self.read(fk=True)
         err = math.dist(self.pos, pos)
         if err > 1e-3 or qangle(self.orn, orn) > 0.01:
             raise ValueError(f"arm {self.name}: home pose out of reach ({err * 1000:.1f} mm off)")
@@ -293,7 +293,7 @@ class PandaArm:
     def hold_here(self, status: str, command_id: int | None = None) -> None:
         """Stop and make the measured pose the target (``arm.stop``, the watchdog)."""
         self.stop(status, command_id)
-        self.read()
+        self.read(fk=True)
         self.sp_pos, self.sp_orn = self.pos, self.orn
 
     def set_fingers(self, width: float) -> None:
@@ -302,14 +302,14 @@ class PandaArm:
         self._drive_fingers()
 
     # ----------------------------------------------------------------- 1 kHz loop
-    def read(self) -> None:
-        """Refresh joint and TCP state from pybullet."""
+    def read(self, fk: bool = False) -> None:
+        """Refresh joint and TCP state from pybullet (``fk``: after resetJointState, not a step)."""
         c, body = self.c, self.body
         js = pb.getJointStates(body, ALL_JOINTS, physicsClientId=c)
         self.q9 = [s[0] for s in js]
         self.dq9 = [s[1] for s in js]
         self.fingers = (self.q9[7], self.q9[8])
-        ls = pb.getLinkState(body, GRASP_LINK, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c)
+        ls = pb.getLinkState(body, GRASP_LINK, computeLinkVelocity=1, computeForwardKinematics=int(fk), physicsClientId=c)
         lpos, orn, v, w = ls[4], ls[5], ls[6], ls[7]
         r = qrotate(orn, self.tcp_local)
         self.link_pos, self.link_orn = lpos, orn

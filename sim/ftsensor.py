@@ -28,7 +28,16 @@ class FTSensor:
         # moments come about the child's centre of mass; move them to the joint origin
         self.com = np.array(pb.getDynamicsInfo(body, joint, physicsClientId=client)[3])
         # rows: the sensor frame's axes in the child link frame (identity: the link's own axes)
-        self.axes_t = (np.eye(3) if axes is None else np.asarray(axes, dtype=float)).T
+        rot = np.eye(3) if axes is None else np.asarray(axes, dtype=float)
+        cx, cy, cz = self.com
+        skew = np.array([[0.0, -cz, cy], [cz, 0.0, -cx], [-cy, cx, 0.0]])  # skew @ f = com x f
+        # one 6x6 map from pybullet's reaction (parent on child, at the COM) to our reading:
+        # negate (environment on child), move the moment to the joint origin, rotate the axes
+        t = np.zeros((6, 6))
+        t[:3, :3] = rot
+        t[3:, :3] = rot @ skew
+        t[3:, 3:] = rot
+        self._map = -t.T
         self.batch = batch
         self.raw = np.zeros((batch, 6))
         self.n = 0
@@ -44,9 +53,7 @@ class FTSensor:
 
     def _reading(self, raw: np.ndarray) -> np.ndarray:
         """Environment wrench on the child at the joint origin, from raw reaction rows."""
-        f = raw[..., :3]
-        m = raw[..., 3:] + np.cross(self.com, f)
-        return -np.concatenate([f @ self.axes_t, m @ self.axes_t], axis=-1)
+        return raw @ self._map
 
     def sample(self) -> tuple[float, ...]:
         """Record this step's raw reading; returns it (reaction wrench, pybullet's frame)."""

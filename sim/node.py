@@ -120,7 +120,7 @@ class SimNode:
         self.pending_injection: CycleErrors | None = None
         self.total_steps = 0
         self._pub_seq: dict[str, int] = {}
-        self._states: list[tuple[str, bytes]] = []
+        self._inj_cache: tuple[CycleErrors, Injection] | None = None
         self._declare()
 
     # ------------------------------------------------------------------ bus set-up
@@ -390,7 +390,8 @@ class SimNode:
             self._actions = [a for a in self._actions if a.immediate]
 
     def _on_heartbeat(self, _key: str, hb: Heartbeat) -> None:
-        self.gate.on_heartbeat(hb)
+        if not self.gate.on_heartbeat(hb):
+            return  # stale: sent before a reset, acknowledging the old cycle's time
         if self.realtime:
             self.watchdog.feed(time.monotonic())
         elif self.gate.active:
@@ -468,9 +469,11 @@ class SimNode:
                                     realtime=self.realtime, lockstep=self.gate.active))
 
     def _truth(self) -> GroundTruth:
-        tr = self.world.truth()
+        tr = self.world.truth(detail=False)
+        if self._inj_cache is None or self._inj_cache[0] is not self.world.errors:
+            self._inj_cache = (self.world.errors, self._injection(self.world.errors))
         return GroundTruth(
-            t=tr["t"], cycle=self.cycle, injection=self._injection(self.world.errors),
+            t=tr["t"], cycle=self.cycle, injection=self._inj_cache[1],
             insertion_depth_m=tr["insertion_depth_m"], inserted=tr["inserted"], contact=tr["contact"],
             primitive=tr["primitive"], peg_pose=tr["peg_pose"], hole_pose=tr["hole_pose"],
         )

@@ -26,6 +26,7 @@ from sim.injection import CycleErrors, noise_rng, resolve
 from sim.parts import HoleGeometry, PegGeometry, build_hole_part, build_peg
 from sim.rotations import Quat, Vec, qconj, qmul, qrotate, quat_from_axes
 
+HAND_LINKS = (8, 9, 10, 11)  # hand, fingers, grasp target
 SETTLE_STEPS = 300  # physics steps at reset before taring and t = 0
 FULL_DEPTH_TOL = 0.001  # m short of the hole's depth still counts as full insertion
 GRASP_REACH = 0.015  # m: closing the gripper grasps a part whose grasp point is this close
@@ -157,7 +158,9 @@ class CellWorld:
         v = qrotate(hole_orn, (0.0, 1.0, 0.0))
         self.error_plane = (u, v)
         du, dv = e.hole_offset_m
-        self.peg_arm.frame_offset = tuple(du * u[i] + dv * v[i] for i in range(3))  # type: ignore[assignment]
+        # The hole sits hole_offset_m away from where the controller believes it is: a
+        # controller aiming at the nominal hole ends up -hole_offset_m from the real one.
+        self.peg_arm.frame_offset = tuple(-(du * u[i] + dv * v[i]) for i in range(3))  # type: ignore[assignment]
         p, q = homes[self.peg_arm.name]
         self._home(self.peg_arm, self.peg_arm.to_physical(p), q, peg_cfg.size / 2)
         # the hole part
@@ -173,6 +176,12 @@ class CellWorld:
             grasp_local = (-com[0], -com[1], -part_cfg.standoff - com[2])
             self.part_held = self._attach(self.hole_arm, self.part_body, (0.0, 0.0, 0.0), (0, 0, 0, 1), grasp_local, part_cfg.mass, FINGER_OPEN * 2)
         pb.changeDynamics(self.part_body, self.part_link, lateralFriction=e.friction, physicsClientId=c)
+        # The hand and fingers never reach the part (the peg sticks out 45 mm past the
+        # fingertips, the hole is 20 mm deep); skipping their mesh-vs-part tests saves ~20%
+        # of a contact step. The arm's links keep colliding with it.
+        for arm in self.arms.values():
+            for link in HAND_LINKS:
+                pb.setCollisionFilterPair(arm.body, self.part_body, link, self.part_link, 0, physicsClientId=c)
         # the peg, with the grasp error between the hand and the peg
         # an implicit cylinder: by default pybullet makes a 1 mm-inflated hull of a round peg
         self.peg_body = pb.loadURDF(str(self.peg_geo.urdf), (0, 0, 1), flags=pb.URDF_USE_IMPLICIT_CYLINDER, physicsClientId=c)
@@ -327,7 +336,7 @@ class CellWorld:
         """Camera image with instance masks (does not advance time)."""
         return self.camera.snapshot(self.part_names)
 
-    def truth(self) -> dict:
+    def truth(self, detail: bool = True) -> dict:
         """Ground truth for evaluation: errors, depth, contact state, peg and hole poses.
 
         ``contact`` uses seed 004's states: ``none`` (peg and part apart), ``chamfer`` (touching
@@ -354,7 +363,7 @@ class CellWorld:
             state = "none"
         pp, pq = pb.getBasePositionAndOrientation(self.peg_body, physicsClientId=c)
         peg_pose = compose(pp, pq, (0.0, 0.0, -self.peg_geo.length / 2), (0, 0, 0, 1))
-        return {
+        out = {
             "t": self.time,
             "insertion_depth_m": min(1.0, max(0.0, depth)) if lateral < g.half_opening + g.chamfer else 0.0,
             "inserted": state == "full_insertion",
@@ -362,8 +371,9 @@ class CellWorld:
             "primitive": self.primitive,
             "peg_pose": (*peg_pose[0], *peg_pose[1]),
             "hole_pose": (*hp, *hq),
-            # beyond the protocol's message, for tests and tools in this process
             "tip_in_hole": d,
-            "contact_normal_force": sum(cp[9] for cp in contacts),
-            "true_wrench": {n: s.clean_now().tolist() for n, s in self.sensors.items()},
         }
+        if detail:  # beyond the protocol's message, for tests and tools in this process
+            out["contact_normal_force"] = sum(cp[9] for cp in contacts)
+            out["true_wrench"] = {n: s.clean_now().tolist() for n, s in self.sensors.items()}
+        return out

@@ -163,11 +163,11 @@ def test_lockstep_never_runs_past_the_acknowledged_time(sim: Sim) -> None:
         assert t2 == t1  # no heartbeat: frozen at t_ack + lookahead
         assert sim.get(KEYS.sim_clock).lockstep
         hb = Publisher(sim.session, KEYS.ctl_heartbeat, Heartbeat)
-        hb.put(Heartbeat(seq=1, t_ack=t2 + 0.1, wall=time.time()))
-        assert _wait_for(lambda: sim.get(KEYS.sim_clock).t >= t2 + 0.1)
+        hb.put(Heartbeat(seq=1, t_ack=t2, wall=time.time()))  # acknowledge what was published
+        assert _wait_for(lambda: sim.get(KEYS.sim_clock).t > t2)
         time.sleep(0.2)
         t3 = sim.get(KEYS.sim_clock).t
-        assert t3 <= t2 + 0.1 + 0.02 + 1e-9
+        assert t3 <= t2 + 0.02 + 1e-9  # one lookahead further, then it waits again
         hb.close()
     finally:
         token.undeclare()
@@ -193,9 +193,12 @@ def test_guarded_move_in_lockstep_then_watchdog_holds_when_the_controller_goes(s
         token.undeclare()
     # no controller, no heartbeat: 100 ms of sim time later the arm holds
     assert _wait_for(lambda: sim.get(KEYS.arm_state("arm")).status == "watchdog")
+    t_hold = sim.get(KEYS.sim_clock).t
+    assert _wait_for(lambda: sim.get(KEYS.sim_clock).t > t_hold + 0.2)  # let it settle
     z1 = sim.get(KEYS.arm_state("arm")).pose[2]
-    time.sleep(0.3)
-    assert sim.get(KEYS.arm_state("arm")).pose[2] == pytest.approx(z1, abs=2e-4)
+    t1 = sim.get(KEYS.sim_clock).t
+    assert _wait_for(lambda: sim.get(KEYS.sim_clock).t > t1 + 1.0)
+    assert sim.get(KEYS.arm_state("arm")).pose[2] == pytest.approx(z1, abs=5e-5)  # held
 
 
 def test_injection_shows_in_truth_and_moves_the_peg_in_the_image(sim: Sim) -> None:
@@ -213,7 +216,9 @@ def test_injection_shows_in_truth_and_moves_the_peg_in_the_image(sim: Sim) -> No
     assert _wait_for(lambda: sim.get(KEYS.sim_truth).cycle == done.cycle)
     truth = sim.get(KEYS.sim_truth)
     assert truth.injection.hole_offset_m == (0.01, 0.0)
-    assert truth.peg_pose[0] == pytest.approx(0.01, abs=1e-3)  # the world frame is the plate's
+    # the world frame is the plate's: the hole is 10 mm further in +x than the arm believes,
+    # so the peg, held above the believed hole, is 10 mm short of the real one
+    assert truth.peg_pose[0] == pytest.approx(-0.01, abs=1e-3)
     state = sim.get(KEYS.arm_state("arm"))
     assert state.pose[0] == pytest.approx(0.0, abs=1e-3)  # the arm believes it is on target
     moved = cam.call(CameraRequest(id=0, depth=True)).part_mask("peg")

@@ -95,13 +95,14 @@ def test_4mm_offset_stops_on_the_plate_above_10n(world_factory) -> None:
     assert truth["contact"] == "chamfer"
     f = np.linalg.norm(w.sensors["fixture"].clean_now()[:3])
     assert f > 10.0 * 0.8  # the guard tripped on the noisy wrist reading at 10 N
-    assert truth["tip_in_hole"][0] == pytest.approx(0.004, abs=0.0015)
+    # the hole is 4 mm off in +x: the peg, aimed at the nominal hole, lands at -4 mm from it
+    assert truth["tip_in_hole"][0] == pytest.approx(-0.004, abs=0.0015)
 
 
 def test_error_position_of_seed_002_moves_the_peg_in_the_hole_plane(world_factory) -> None:
-    w = world_factory(_cell(error_position=2, error_radius_m=0.004))  # 90 degrees: +y
+    w = world_factory(_cell(error_position=2, error_radius_m=0.004))  # 90 degrees: hole at +y
     tip = w.truth()["tip_in_hole"]
-    assert tip[0] == pytest.approx(0.0, abs=1e-4) and tip[1] == pytest.approx(0.004, abs=1e-4)
+    assert tip[0] == pytest.approx(0.0, abs=1e-4) and tip[1] == pytest.approx(-0.004, abs=1e-4)
     assert w.errors.hole_offset_m == pytest.approx((0.0, 0.004), abs=1e-12)
 
 
