@@ -36,7 +36,7 @@ hardware:
     up: [0, 0, 1]
   sim:
     timestep: 0.001
-    solver_iterations: 20
+    solver_iterations: 10
     seed: 0
     friction: 0.3
     peg: {shape: square, size: 0.030, length: 0.060, mass: 0.10, grasp_from_top: 0.015}

@@ -45,7 +45,7 @@ from bus.messages import (
     SkillInfo,
     WrenchBatch,
 )
-from bus.pubsub import StatePublisher, subscribe
+from bus.pubsub import StatePublisher, subscribe_ordered
 from bus.rpc import CommandClient, CommandServer
 from classifiers import GuardModel
 from controller.cellfile import Cell
@@ -117,6 +117,8 @@ class Controller:
         self.session = session
         self.keys = bus_keys.CellKeys(spec.cell)
         self._lock = threading.RLock()
+        self._closing = False
+        self._finished_skills: list[dict[str, Any]] = []
         self._progress = progress
         self.sensors = spec.sensor_names()
         self.readings = Readings(self.sensors)
@@ -172,16 +174,17 @@ class Controller:
         self._pub_skills = StatePublisher(session, self.keys.ctl_skills, ActiveSkills)
         self._pub_events = StatePublisher(session, self.keys.ctl_events, Event, history=256)
         self.heartbeat = HeartbeatSender(session, self.keys)
-        self._subs = [
-            subscribe(session, self.keys.ft(s), WrenchBatch, self._wrench_handler(s)) for s in self.sensors
-        ] + [
-            subscribe(session, self.keys.arm_state(a), ArmState, self._arm_handler(a)) for a in self.links
-        ]
+        # One ordered subscription for the streams: the sim publishes a batch's samples before
+        # the clock tick that covers them, and separate subscribers would race on threads.
+        routes: dict[str, Any] = {self.keys.ft(s): (WrenchBatch, self._wrench_handler(s)) for s in self.sensors}
+        routes.update({self.keys.arm_state(a): (ArmState, self._arm_handler(a)) for a in self.links})
         self.truth: GroundTruth | None = None
         self._lockstep = False
         if self.simulated:
-            self._subs.append(subscribe(session, self.keys.sim_clock, SimClock, self._on_sim_clock))
-            self._subs.append(subscribe(session, self.keys.sim_truth, GroundTruth, self._on_truth))
+            routes[self.keys.sim_clock] = (SimClock, self._on_sim_clock)
+            routes[self.keys.sim_truth] = (GroundTruth, self._on_truth)
+        self._subs = [subscribe_ordered(session, self.keys.prefix + "/**", routes)]
+        if self.simulated:
             self._reset_client = CommandClient(session, self.keys.sim_reset, timeout=30.0)
             self._inject_client = CommandClient(session, self.keys.sim_inject, timeout=5.0)
         self._tare_clients = {s: CommandClient(session, self.keys.ft_cmd(s), timeout=5.0) for s in self.sensors}
@@ -194,7 +197,6 @@ class Controller:
         self._cycle_end: tuple[str, str] | None = None
         self._stop_run = False
         self._cycle_started_wall = time.monotonic()
-        self._finished_skills = []
         self._publish_state()
         self.heartbeat.start()
         self.safety.start()
@@ -211,8 +213,13 @@ class Controller:
         return lambda: SensorView(self.readings.mean(sensor, 0.02))
 
     def close(self) -> None:
-        """Stop every arm, undeclare everything, close the run log (not the session)."""
+        """Stop every arm, undeclare everything, close the run log (not the session).
+
+        Inputs go first, then (under the lock, so no callback is half-way through publishing)
+        the outputs: a Zenoh object must not be used by two threads while it is undeclared.
+        """
         with self._lock:
+            self._closing = True
             self.host.cancel_all()
         self.safety.close()
         self.heartbeat.close()
@@ -220,15 +227,16 @@ class Controller:
             sub.close()
         self._commands.close()
         self._driver.close()
-        self._token.undeclare()
-        for pub in (self._pub_state, self._pub_marking, self._pub_skills, self._pub_events):
-            pub.close()
-        for c in [*self._clients, *self._tare_clients.values()]:
-            c.close()
-        if self.simulated:
-            self._reset_client.close()
-            self._inject_client.close()
-        self.log.close()
+        with self._lock:
+            self._token.undeclare()
+            for pub in (self._pub_state, self._pub_marking, self._pub_skills, self._pub_events):
+                pub.close()
+            for c in [*self._clients, *self._tare_clients.values()]:
+                c.close()
+            if self.simulated:
+                self._reset_client.close()
+                self._inject_client.close()
+            self.log.close()
 
     def __enter__(self) -> Controller:
         return self
@@ -276,7 +284,7 @@ class Controller:
             self.cycle = index
             self.readings.clear()
             self.truth = None
-            self._finished_skills: list[dict[str, Any]] = []
+            self._finished_skills = []
             self._cycle_over.clear()
             self._cycle_end = None
             if self.lifecycle.state is State.FAULTED or self.lifecycle.state is State.RUNNING:
@@ -314,6 +322,7 @@ class Controller:
     def _reset_sim(self, index: int, seed: int, offset: tuple[float, float] | None) -> dict[str, Any]:
         err = self.spec.run.errors
         rng = np.random.default_rng(seed)
+        drawn = offset is None
         if offset is not None:
             pass
         elif err.pattern == "none":
@@ -341,7 +350,7 @@ class Controller:
             self.t = float(done.t)
             self.heartbeat.processed(self.t)
         inj = _truth_dict(done.injection)
-        if err.pattern == "ring" and offset is None:
+        if err.pattern == "ring" and drawn:
             inj["error_class"] = index % err.directions
         return inj
 
@@ -381,6 +390,8 @@ class Controller:
         return on_state
 
     def _on_sim_clock(self, _key: str, msg: SimClock) -> None:
+        if self._closing:
+            return
         self._lockstep = msg.lockstep
         t = float(msg.t)
         if not self._fresh(t):
@@ -532,6 +543,8 @@ class Controller:
 
     def _emit(self, kind: str, name: str, data: dict[str, Any]) -> None:
         """Log an event and publish it on ``ctl/events``."""
+        if self._closing:
+            return
         self.log.write(kind, t=self.t, name=name, cycle=self.cycle, **data)
         try:
             self._pub_events.put(Event(t=self.t, seq=self._next_seq("events"), kind=kind, name=name[:256],

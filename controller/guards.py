@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from classifiers import ClassifierError, GuardModel, check_binding
+from petri.expr import syntax_tree
 from petri.model import Net
 from skills.readings import Readings
 
@@ -41,7 +42,7 @@ class ClassifyCall:
 
 
 def _calls(source: str) -> Iterable[tuple[ast.Call, ast.Constant]]:
-    tree = ast.parse(source, mode="eval")
+    tree = syntax_tree(source)
     for node in ast.walk(tree):
         if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == FUNCTION
                 and node.args and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str)):
@@ -50,7 +51,7 @@ def _calls(source: str) -> Iterable[tuple[ast.Call, ast.Constant]]:
 
 def _compared_labels(source: str, call: ast.Call) -> tuple[Any, ...]:
     """Constants a call's result is compared with (``==``, ``!=``, ``in [...]``)."""
-    tree = ast.parse(source, mode="eval")
+    tree = syntax_tree(source)
     target = ast.dump(call)
     found: list[Any] = []
     for node in ast.walk(tree):
@@ -197,6 +198,18 @@ class GuardBank:
             problem = self._check_one(classifier, c, sensors)
             if problem:
                 raise ValueError(problem)
+            if not c.labels:
+                # the answer flows into token data: the net handles what the current classifier
+                # answers, so the new one may answer only those labels
+                current = self.models.get(self.bindings.get(transition, c.classifier))
+                new = self.models[classifier]
+                if current is not None:
+                    extra = [v for v in new.labels if v not in list(current.labels)]
+                    if extra:
+                        raise ValueError(
+                            f"classifier {classifier!r} can answer {extra[:3]}, which "
+                            f"{c.where} of {transition} never received from "
+                            f"{self.bindings.get(transition, c.classifier)!r} (labels {list(current.labels)[:8]})")
         self.bindings[transition] = classifier
 
     def bound(self, transition: str, default: str) -> str:

@@ -252,6 +252,14 @@ def parse(source: str) -> Expr:
     )
 
 
+def syntax_tree(source: str) -> ast.Expression:
+    """The Python syntax tree of an expression, for hosts that inspect expressions (e.g. to
+    find which classifiers a guard calls). Fields named like keywords (``token.try``) appear
+    under a placeholder name; offsets are those of ``source``. Raises ``SyntaxError``."""
+    text, _renamed = _free_keyword_fields(source)
+    return ast.parse(text, mode="eval")
+
+
 def _free_keyword_fields(text: str) -> tuple[str, dict[tuple[int, int], str]]:
     """Let fields be named like Python keywords (``token.try``, as seed 002's retry counter
     is): after a ``.``, a keyword is replaced by a same-length placeholder, whose position
