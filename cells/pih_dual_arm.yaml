@@ -36,7 +36,7 @@ hardware:
     up: [0, 0, 1]
   sim:
     timestep: 0.001
-    solver_iterations: 10
+    solver_iterations: 10        # enough for 0.5 N on a 10 N press (tests), 15-30% faster than 20
     seed: 0
     friction: 0.3
     peg: {shape: square, size: 0.030, length: 0.060, mass: 0.10, grasp_from_top: 0.015}
@@ -44,7 +44,7 @@ hardware:
     hole_part: {mount: hole_arm, size: [0.07, 0.07], thickness: 0.030, mass: 0.3, standoff: 0.01}
     noise: {force_std: 0.4, torque_std: 0.0067}
     sensor_batch: 10
-    state_rate_hz: 250            # arm.state
+    state_rate_hz: 100            # arm.state (protocol: >= 100 Hz)
     max_speed: 0.1
     max_angular_speed_deg: 45
     errors:

@@ -29,7 +29,7 @@ hardware:
     up: [0, 0, 1]
   sim:
     timestep: 0.001              # 1 kHz physics and impedance control
-    solver_iterations: 10
+    solver_iterations: 10        # enough for 0.5 N on a 10 N press (tests), 15-30% faster than 20
     seed: 0
     friction: 0.3                # steel on steel, lubricated-ish
     peg: {shape: square, size: 0.030, length: 0.060, mass: 0.10, grasp_from_top: 0.015}
@@ -37,7 +37,7 @@ hardware:
     hole_part: {mount: fixture, size: [0.16, 0.16], thickness: 0.030, mass: 2.0, position: [0.0, 0.0, -0.03]}
     noise: {force_std: 0.4, torque_std: 0.0067}   # seed 002's sensor: about +-1.2 N, +-0.02 Nm
     sensor_batch: 10             # 1 kHz samples, 10 per message
-    state_rate_hz: 250            # arm.state
+    state_rate_hz: 100            # arm.state (protocol: >= 100 Hz)
     max_speed: 0.1               # ramp limits of the pose set-point
     max_angular_speed_deg: 45
     errors:                      # seed 000/001/002 experiments; all zero: nominal
