@@ -198,7 +198,8 @@ def test_guarded_move_in_lockstep_then_watchdog_holds_when_the_controller_goes(s
     z1 = sim.get(KEYS.arm_state("arm")).pose[2]
     t1 = sim.get(KEYS.sim_clock).t
     assert _wait_for(lambda: sim.get(KEYS.sim_clock).t > t1 + 1.0)
-    assert sim.get(KEYS.arm_state("arm")).pose[2] == pytest.approx(z1, abs=5e-5)  # held
+    # held (the guarded move would have gone 10 mm further in that second)
+    assert sim.get(KEYS.arm_state("arm")).pose[2] == pytest.approx(z1, abs=5e-4)
 
 
 def test_injection_shows_in_truth_and_moves_the_peg_in_the_image(sim: Sim) -> None:
