@@ -52,6 +52,18 @@ def _uint_for(bits: int) -> type:
     return np.uint8 if bits <= 8 else np.uint16 if bits <= 16 else np.uint32 if bits <= 32 else np.uint64
 
 
+class _Index:
+    """Transitions grouped by an integer key (a pivot place, or a pair of places), CSR-style."""
+
+    def __init__(self, groups: dict[int, list[int]]) -> None:
+        keys = sorted(groups)
+        self.keys = np.array(keys, dtype=np.int64)
+        self.cols = self.keys  # for single-place indexes: the pivot columns
+        self.cnt = np.array([len(groups[k]) for k in keys], dtype=np.int64)
+        self.ptr = (np.cumsum(self.cnt) - self.cnt).astype(np.int64)
+        self.t = np.array([t for k in keys for t in groups[k]], dtype=np.int64)
+
+
 class _Store:
     """All explored markings by id, as bit planes: plane j holds bit j of every count, packed.
 
@@ -159,7 +171,9 @@ class _Explorer:
         cond_p: list[int] = []
         cond_lo: list[int] = []
         cond_hi: list[int] = []
-        pivots: dict[int, list[int]] = {}
+        pivots: dict[int, list[int]] = {}  # pivot place -> transitions (all with inputs)
+        pairs: dict[int, list[int]] = {}  # a * P + b -> transitions needing tokens on a and b
+        ones: dict[int, list[int]] = {}  # pivot place -> transitions needing tokens on it only
         free: list[int] = []
         for t in range(self.T):
             if not c.can_ever_fire(t):
@@ -173,9 +187,14 @@ class _Explorer:
             cond_ptr.append(len(cond_p))
             needs = [p for p, lo in c.lo[t].items() if lo > 0]
             if needs:
-                # the place fewest transitions wait on is the most selective pivot
-                pivot = min(needs, key=lambda p: (consumers[p], -c.lo[t][p], p))
-                pivots.setdefault(pivot, []).append(t)
+                # the places fewest transitions wait on are the most selective pivots
+                ranked = sorted(needs, key=lambda p: (consumers[p], -c.lo[t][p], p))
+                pivots.setdefault(ranked[0], []).append(t)
+                if len(ranked) >= 2:
+                    a, b = sorted(ranked[:2])
+                    pairs.setdefault(a * self.P + b, []).append(t)
+                else:
+                    ones.setdefault(ranked[0], []).append(t)
             else:
                 free.append(t)
         self.cond_ptr = np.array(cond_ptr, dtype=np.int64)
@@ -183,12 +202,15 @@ class _Explorer:
         self.cond_p = np.array(cond_p, dtype=np.int64)
         self.cond_lo = np.array(cond_lo, dtype=np.int64)
         self.cond_hi = np.array(cond_hi, dtype=np.int64)
-        cols = sorted(pivots)
-        self.piv_cols = np.array(cols, dtype=np.int64)
-        self.piv_cnt = np.array([len(pivots[p]) for p in cols], dtype=np.int64)
-        self.piv_ptr = np.r_[0, np.cumsum(self.piv_cnt)].astype(np.int64)[:-1] if cols else np.zeros(0, np.int64)
-        self.piv_t = np.array([t for p in cols for t in pivots[p]], dtype=np.int64)
+        self.piv = _Index(pivots)
+        self.one = _Index(ones)
+        self.pair = _Index(pairs)
+        places = sorted({k // self.P for k in pairs} | {k % self.P for k in pairs})
+        self.pair_cols = np.array(places, dtype=np.int64)
         self.free = np.array(free, dtype=np.int64)
+        self.use_pairs = False
+        self.single_rate = 0.0  # single-index candidates per state, at the last review
+        self.chunks = 0
 
     def _build_deltas(self) -> None:
         ptr, ps, vs = [0], [], []
@@ -204,15 +226,66 @@ class _Explorer:
         self.d_max = int(np.abs(self.d_v).max(initial=0))
 
     # -- enabling ---------------------------------------------------------------------------
-    def _enabled(self, rows: np.ndarray, active: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """(row, transition) pairs enabled in ``rows`` (rows not ``active`` are skipped)."""
-        sub = rows[:, self.piv_cols]
+    @staticmethod
+    def _from_index(index: _Index, rows: np.ndarray, active: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """Candidates from a single-place index: the transitions of every marked pivot."""
+        sub = rows[:, index.cols]
         if active is not None:
             sub = sub * active[:, None]
         ii, jj = np.nonzero(sub)
-        cnt = self.piv_cnt[jj]
-        ci = np.repeat(ii.astype(np.int64), cnt)
-        ct = self.piv_t[_ragged(self.piv_ptr[jj], cnt)]
+        cnt = index.cnt[jj]
+        return np.repeat(ii.astype(np.int64), cnt), index.t[_ragged(index.ptr[jj], cnt)]
+
+    def _from_pairs(
+        self, rows: np.ndarray, active: np.ndarray | None, limit: float
+    ) -> tuple[np.ndarray, np.ndarray, int] | None:
+        """Candidates from the pair index: transitions both of whose pivots are marked.
+
+        None when that means enumerating more than ``limit`` pairs of marked places.
+        """
+        sub = rows[:, self.pair_cols]
+        if active is not None:
+            sub = sub * active[:, None]
+        ii, jj = np.nonzero(sub)  # row-major: each row's marked places in increasing order
+        e = np.arange(len(ii), dtype=np.int64)
+        later = np.searchsorted(ii, ii, side="right") - e - 1
+        if later.sum() > limit:
+            return None
+        pa = np.repeat(e, later)
+        pb = _ragged(e + 1, later)
+        key = self.pair_cols[jj[pa]] * self.P + self.pair_cols[jj[pb]]
+        keys = self.pair.keys
+        pos = np.searchsorted(keys, key)
+        np.minimum(pos, len(keys) - 1, out=pos)
+        found = keys[pos] == key
+        pos = pos[found]
+        cnt = self.pair.cnt[pos]
+        ci = np.repeat(ii[pa[found]].astype(np.int64), cnt)
+        ct = self.pair.t[_ragged(self.pair.ptr[pos], cnt)]
+        c1, t1 = self._from_index(self.one, rows, active)
+        return np.concatenate([ci, c1]), np.concatenate([ct, t1]), len(pa) + len(ct) + len(t1)
+
+    def _candidates(self, rows: np.ndarray, active: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        # Which index generates fewer candidates depends on how many places a marking marks;
+        # compare both on chunks 1, 4, 16, 64, ... and keep the better one in between.
+        self.chunks += 1
+        review = len(self.pair.keys) > 0 and (self.chunks & (self.chunks - 1)) == 0 and self.chunks.bit_length() % 2 == 1
+        k = rows.shape[0]
+        if review:
+            ci, ct = self._from_index(self.piv, rows, active)
+            self.single_rate = len(ct) / k
+            got = self._from_pairs(rows, active, 0.7 * len(ct))
+            self.use_pairs = got is not None and got[2] < 0.7 * len(ct)
+            return (got[0], got[1]) if got is not None and self.use_pairs else (ci, ct)
+        if self.use_pairs:
+            got = self._from_pairs(rows, active, 2 * self.single_rate * k)
+            if got is not None:
+                return got[0], got[1]
+        return self._from_index(self.piv, rows, active)
+
+    def _enabled(self, rows: np.ndarray, active: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """(row, transition) pairs enabled in ``rows`` (rows not ``active`` are skipped)."""
+        ci, ct = self._candidates(rows, active)
         if len(self.free):
             live = np.arange(rows.shape[0]) if active is None else np.flatnonzero(active)
             ci = np.concatenate([ci, np.repeat(live, len(self.free))])
