@@ -162,6 +162,13 @@ def test_unbounded_workflow_net_is_not_sound() -> None:
     assert r.bounded is False and r.sound is False
 
 
+def test_package_api_loads_pnml_and_explores() -> None:
+    import petri
+
+    r = petri.reachability(petri.load(MODELS / "ResAllocation-PT-R003C002.pnml.gz"))
+    assert (r.num_states, r.num_edges) == (20, 34)
+
+
 def test_max_states_stops_the_search() -> None:
     net = load_pnml(MODELS / "Peterson-PT-2.pnml.gz")
     r = reachability(net, max_states=100)
