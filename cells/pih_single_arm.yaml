@@ -51,11 +51,11 @@ hardware:
 skills:                           # named skill instances the nets' places run
   approach: {type: move_max, params: {speed_mps: 0.02, f_max: 8.0, hold_n: 10.0, max_distance_m: 0.08, timeout_s: 15}}
   settle: {type: wait_stable, params: {min_s: 0.3, max_s: 1.5, window_s: 0.2}}
-  tilt: {type: orient, params: {tilt_deg: 2.0}}
-  lateral: {type: lateral_search, params: {speed_mps: 0.004, max_distance_m: 0.007, press_n: 6.0, f_lateral: 12.0, drop_m: 0.002}}
+  tilt: {type: orient, params: {tilt_deg: 0.0}}
+  lateral: {type: lateral_search, params: {speed_mps: 0.004, max_distance_m: 0.007, press_n: 6.0, f_lateral: 12.0, drop_m: 0.001}}
   align: {type: orient, params: {tilt_deg: 0.0}}
-  insert: {type: insert, params: {depth_m: 0.017, speed_mps: 0.008, f_max: 25.0}}
-  center_step: {type: center, params: {step_m: 0.0005}}
+  insert: {type: insert, params: {depth_m: 0.0185, speed_mps: 0.008, f_max: 25.0}}
+  center_step: {type: center, params: {step_m: 0.0005, lift_m: 0.001}}
 classifiers:                      # named classifier instances the guards call
   orientation: {plugin: threshold, model: ../models/pih_single_arm/threshold_orientation}
   centering: {plugin: threshold, model: ../models/pih_single_arm/threshold_centering}

@@ -60,6 +60,11 @@ from skills import ArmLink, Readings
 
 log = logging.getLogger(__name__)
 
+#: a stream sample this far (s) past the newest one seen is from an earlier clock epoch
+EPOCH_GAP_S = 0.25
+#: ... unless this many come in a row: then the driver clock really jumped
+RESYNC = 1000
+
 
 
 @dataclass
@@ -179,7 +184,8 @@ class Controller:
         routes: dict[str, Any] = {self.keys.ft(s): (WrenchBatch, self._wrench_handler(s)) for s in self.sensors}
         routes.update({self.keys.arm_state(a): (ArmState, self._arm_handler(a)) for a in self.links})
         self.truth: GroundTruth | None = None
-        self._lockstep = False
+        self._t_seen = 0.0  # newest driver time of the current epoch
+        self._rejected = 0
         if self.simulated:
             routes[self.keys.sim_clock] = (SimClock, self._on_sim_clock)
             routes[self.keys.sim_truth] = (GroundTruth, self._on_truth)
@@ -339,6 +345,7 @@ class Controller:
             # old epoch's time would let the reset sim run (and apply commands) that far ahead.
             self.engine = None
             self.t = 0.0
+            self._t_seen = 0.0
             self.heartbeat.restart(0.0)
             self.heartbeat.beat()
         try:
@@ -347,7 +354,8 @@ class Controller:
         except BusError as exc:
             raise RuntimeError(f"sim reset failed: {exc}") from None
         with self._lock:
-            self.t = float(done.t)
+            self.t = max(self.t, float(done.t))
+            self._t_seen = max(self._t_seen, self.t)
             self.heartbeat.processed(self.t)
         inj = _truth_dict(done.injection)
         if err.pattern == "ring" and drawn:
@@ -363,18 +371,31 @@ class Controller:
 
     # -- inputs (Zenoh threads) ----------------------------------------------------------------
 
-    def _fresh(self, t: float) -> bool:
-        """Whether driver time ``t`` belongs to the current epoch. A lock-stepped sim never runs
-        more than its lookahead past our acknowledgement, so a sample far beyond it is one
-        from before a reset that Zenoh delivered after the reset's reply."""
-        return not self._lockstep or t <= self.heartbeat.t_ack + 0.25
+    def _fresh(self, t: float, advance: bool = False) -> bool:
+        """Whether driver time ``t`` belongs to the current epoch of the driver clock.
+
+        The streams arrive in order, a batch period apart, so a time far past the newest one
+        seen is a sample from before a reset that Zenoh delivered after the reset's reply
+        (acknowledging it would let the sim run that far ahead, or deadlock its lock-step).
+        A driver clock that really jumped is followed after :data:`RESYNC` such samples.
+        """
+        if t <= self._t_seen + EPOCH_GAP_S:
+            if advance and t > self._t_seen:
+                self._t_seen = t
+            self._rejected = 0
+            return True
+        self._rejected += 1
+        if self._rejected > RESYNC:
+            self._t_seen, self._rejected = t, 0
+            return True
+        return False
 
     def _wrench_handler(self, sensor: str) -> Callable[[str, WrenchBatch], None]:
         def on_batch(_key: str, msg: WrenchBatch) -> None:
             w = msg.wrench
-            if self.simulated and not self._fresh(float(msg.t[-1])):
-                return
             # safety first, before the lock: a stop must not wait for a firing in progress
+            if not self._fresh(float(msg.t[-1])):
+                return
             ok = self.safety.check(sensor, w)
             with self._lock:
                 self.readings.add(sensor, msg.t, w)
@@ -392,13 +413,14 @@ class Controller:
     def _on_sim_clock(self, _key: str, msg: SimClock) -> None:
         if self._closing:
             return
-        self._lockstep = msg.lockstep
         t = float(msg.t)
-        if not self._fresh(t):
-            return
+        # checked, processed and acknowledged under the lock, so that a reset (which restarts
+        # the acknowledgement under the same lock) never sees an old epoch's time acknowledged
         with self._lock:
+            if not self._fresh(t, advance=True):
+                return
             self._tick(t)
-        self.heartbeat.processed(t)
+            self.heartbeat.processed(t)
 
     def _on_truth(self, _key: str, msg: GroundTruth) -> None:
         if self._fresh(float(msg.t)):

@@ -241,6 +241,7 @@ class _Streaming(Skill):
         self._frame = self.params.frame()
         self._start = link.pose.copy()
         self._s = 0.0
+        self._back: int | None = None
         self._last = ctx.now
         self._sent = -math.inf
         self._send(ctx)
@@ -263,6 +264,13 @@ class _Streaming(Skill):
     def on_update(self, ctx: SkillContext) -> Outcome | None:
         p = self.params
         link = ctx.arm(self.arm_name)
+        if self._back is not None:
+            status = link.settled(self._back)
+            if status == "holding":
+                return Outcome.done(**self._miss)
+            if status is not None:
+                return Outcome.failed(f"arm {status} while returning to the search start")
+            return None
         dt = max(0.0, ctx.now - self._last)
         self._last = ctx.now
         self._s = min(self._s + p.speed_mps * dt, self.path_length())
@@ -276,8 +284,16 @@ class _Streaming(Skill):
             return Outcome.done(found=True, dropped=drop >= p.drop_m, lateral=lateral >= p.f_lateral,
                                 drop_m=drop, searched_m=self._s, pose=link.pose.tolist(), **wrenches(ctx))
         if self._s >= self.path_length():
-            return Outcome.done(found=False, dropped=False, lateral=False, drop_m=drop,
-                                searched_m=self._s, pose=link.pose.tolist(), **wrenches(ctx))
+            miss = dict(found=False, dropped=False, lateral=False, drop_m=drop, searched_m=self._s,
+                        pose=link.pose.tolist(), **wrenches(ctx))
+            if not p.return_on_miss:
+                return Outcome.done(**miss)
+            # go back to where the search started, so a retry (S7) searches from there
+            k, d = self._gains()
+            self._back = link.impedance(self._start, k, d, ramp_s=max(self._s / p.speed_mps / 2, 0.05),
+                                        primitive="insertion")
+            self._miss = miss
+            return None
         if ctx.now - self._sent >= self.period_s:
             self._send(ctx)
         return None
@@ -296,6 +312,7 @@ class LateralParams(FrameParams):
     press_n: float = Field(default=5.0, ge=0.0, le=100.0)
     f_lateral: float = Field(default=8.0, gt=0.0)
     drop_m: float = Field(default=0.0015, gt=0.0)
+    return_on_miss: bool = Field(default=True, description="back to the start when nothing is found")
     stiffness: Gains | None = None
     damping: Gains | None = None
 
@@ -335,6 +352,7 @@ class SpiralParams(FrameParams):
     press_n: float = Field(default=5.0, ge=0.0, le=100.0)
     f_lateral: float = Field(default=12.0, gt=0.0)
     drop_m: float = Field(default=0.0015, gt=0.0)
+    return_on_miss: bool = Field(default=True, description="back to the start when nothing is found")
     stiffness: Gains | None = None
     damping: Gains | None = None
 
@@ -373,8 +391,8 @@ class CenterParams(FrameParams):
 
 @register
 class Center(Skill):
-    """One step of the centering rule: lift slightly and move one step in the chosen
-    direction; ``insert`` moves nothing (Table 1's pattern 5: continue inserting)."""
+    """One step of the centering rule: unload, lift slightly and move one step in the chosen
+    direction; ``insert`` only unloads (Table 1's pattern 5: continue inserting)."""
 
     kind = "center"
     Params = CenterParams
@@ -383,19 +401,19 @@ class Center(Skill):
         self._cmd = None
         self._since = ctx.now
         p = self.params
-        if p.move == "insert":
-            return
         link = ctx.arm(self.arm_name)
         frame = p.frame()
-        goal = link.target.copy()
-        goal[:3] += frame.axis(p.move) * p.step_m - frame.approach * p.lift_m
+        # from the measured pose, not the set-point: after a jam the set-point sits deep below
+        # the peg, and moving it would keep the jam's force
+        goal = link.pose.copy()
+        if p.move != "insert":
+            goal[:3] += frame.axis(p.move) * p.step_m
+        goal[:3] -= frame.approach * p.lift_m
         ramp = max((p.step_m + p.lift_m) / p.speed_mps, 0.01)
         self._cmd = link.impedance(goal, p.stiffness or p.compliant(), p.damping or DAMPING, ramp_s=ramp,
                                    primitive="insertion")
 
     def on_update(self, ctx: SkillContext) -> Outcome | None:
-        if self._cmd is None:
-            return Outcome.done(move=self.params.move, **wrenches(ctx))
         status = ctx.arm(self.arm_name).settled(self._cmd)
         if status == "holding":
             return Outcome.done(move=self.params.move, **wrenches(ctx))
