@@ -30,6 +30,9 @@ TOOL = "petricell"
 TOOL_VERSION = "1"
 
 _INT = re.compile(r"\s*[+]?\d+\s*")
+#: the model keeps one dict per token, so an initial marking is kept to a sane size
+MAX_INITIAL_TOKENS = 1_000_000
+MAX_WEIGHT = 2**31 - 1
 
 
 @dataclass
@@ -122,12 +125,16 @@ def _count(el: _Element | None, what: str) -> int:
         return 0
     if not _INT.fullmatch(raw):
         raise NetError(f"{what} must be a non-negative integer, got {raw.strip()!r}", el.pos)
+    if int(raw) > MAX_INITIAL_TOKENS:
+        raise NetError(f"{what} {int(raw)} is above the supported {MAX_INITIAL_TOKENS:,} tokens", el.pos)
     return int(raw)
 
 
 def _positive(el: _Element, raw: str, what: str) -> int:
     if not _INT.fullmatch(raw) or int(raw) < 1:
         raise NetError(f"{what} must be a positive integer, got {raw.strip()!r}", el.pos)
+    if int(raw) > MAX_WEIGHT:
+        raise NetError(f"{what} {int(raw)} is above the supported {MAX_WEIGHT}", el.pos)
     return int(raw)
 
 

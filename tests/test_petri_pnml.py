@@ -145,6 +145,13 @@ NET_HEAD = '<?xml version="1.0"?>\n<pnml>\n<net id="n" type="http://www.pnml.org
         ),
         ('<place id="p"/><place id="q"/>\n<arc id="a" source="p" target="q"/>\n', 5, "place and a transition"),
         ("<place/>\n", 4, "no id"),
+        ('<place id="p"><initialMarking><text>99999999999999999999</text></initialMarking></place>\n', 4, "above the supported"),
+        (
+            '<place id="p"/><transition id="t"/>\n<arc id="a" source="p" target="t">'
+            "<inscription><text>99999999999</text></inscription></arc>\n",
+            5,
+            "above the supported",
+        ),
         ('<referencePlace id="r" ref="p"/>\n', 4, "not supported"),
     ],
 )
