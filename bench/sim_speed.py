@@ -5,10 +5,11 @@ and the clock to a subscriber in another process (real Zenoh, loopback). Peer, i
 on the same contact: a naive Python impedance loop (numpy on every step, ``np.linalg.pinv``
 for the null-space projector, both sensors read every step, nothing published).
 
-    python bench/sim_speed.py [--seconds 3]
+    python bench/sim_speed.py [--seconds 2] [--rounds 3]
 
 prints ``{"single_arm": {"realtime_factor": ..., "naive_pinv_realtime_factor": ..., "ratio":
-...}, "dual_arm": {...}}``.
+...}, "dual_arm": {...}}``; ``physics_only_realtime_factor`` is our world without the bus (the
+same work as the naive loop), so ``physics_only_ratio`` compares like with like.
 """
 
 from __future__ import annotations
@@ -125,6 +126,23 @@ def _naive_control(arm: PandaArm, c: int) -> None:
     pb.setJointMotorControlArray(arm.body, ARM_JOINTS, pb.TORQUE_CONTROL, forces=tau.tolist(), physicsClientId=c)
 
 
+def measure_physics(name: str, seconds: float) -> dict:
+    """Our world stepping alone (impedance control, sensors sampled and batched, no bus)."""
+    world = CellWorld(_cell(name))
+    try:
+        _press(world)
+        steps = round(seconds / world.dt)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            world.step()
+            if len(world.ft_out) > 64:
+                world.ft_out.clear()
+        wall = time.perf_counter() - t0
+        return {"realtime_factor": steps * world.dt / wall}
+    finally:
+        world.close()
+
+
 def measure_naive(name: str, seconds: float) -> dict:
     world = CellWorld(_cell(name))
     try:
@@ -148,32 +166,43 @@ def measure_naive(name: str, seconds: float) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=3.0, help="simulated seconds measured per cell and loop")
+    ap.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per measurement")
+    ap.add_argument("--rounds", type=int, default=3, help="rounds (ours, physics only, naive) per cell; best kept")
     args = ap.parse_args()
     out: dict = {}
     for key, name in (("single_arm", "pih_single_arm"), ("dual_arm", "pih_dual_arm")):
-        port = free_port()
-        sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, str(port)], stdin=subprocess.PIPE,
-                               stdout=subprocess.PIPE, text=True)
-        try:
-            # the subscriber keeps retrying its connection until our listener is up
-            ours = measure_ours(name, args.seconds, port)
-            sub.stdin.close()
-            received = int(sub.stdout.read().split()[-1]) if sub.wait(20) == 0 else None
-        finally:
-            if sub.poll() is None:
-                sub.kill()
-        naive = measure_naive(name, args.seconds)
+        best: dict[str, float] = {"ours": 0.0, "physics": 0.0, "naive": 0.0}
+        received = None
+        contact = ""
+        for _ in range(args.rounds):
+            # other engineers share these 2 cores: interleave the three and keep each one's best
+            port = free_port()
+            sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, str(port)], stdin=subprocess.PIPE,
+                                   stdout=subprocess.PIPE, text=True)
+            try:
+                ours = measure_ours(name, args.seconds, port)  # the subscriber retries until we listen
+                sub.stdin.close()
+                received = int(sub.stdout.read().split()[-1]) if sub.wait(20) == 0 else None
+            finally:
+                if sub.poll() is None:
+                    sub.kill()
+            contact = ours["contact"]
+            best["ours"] = max(best["ours"], ours["realtime_factor"])
+            best["physics"] = max(best["physics"], measure_physics(name, args.seconds)["realtime_factor"])
+            best["naive"] = max(best["naive"], measure_naive(name, args.seconds)["realtime_factor"])
         out[key] = {
-            "realtime_factor": round(ours["realtime_factor"], 2),
-            "naive_pinv_realtime_factor": round(naive["realtime_factor"], 2),
-            "ratio": round(ours["realtime_factor"] / naive["realtime_factor"], 2),
-            "us_per_step": round(ours["us_per_step"], 1),
-            "contact": ours["contact"],
+            "realtime_factor": round(best["ours"], 2),
+            "physics_only_realtime_factor": round(best["physics"], 2),
+            "naive_pinv_realtime_factor": round(best["naive"], 2),
+            "ratio": round(best["ours"] / best["naive"], 2),
+            "physics_only_ratio": round(best["physics"] / best["naive"], 2),
+            "us_per_step": round(1e3 / best["ours"], 1),
+            "contact": contact,
             "messages_received_by_subscriber": received,
-            "simulated_s": args.seconds,
+            "simulated_s_per_run": args.seconds,
+            "rounds": args.rounds,
         }
-    out["load_average_1min"] = os.getloadavg()[0]
+    out["load_average_1min"] = round(os.getloadavg()[0], 2)
     print(json.dumps(out))
 
 

@@ -42,7 +42,7 @@ NULLSPACE_DAMPING = 0.5  # Nm s/rad
 JOINT_DAMPING = 0.05  # Nm s/rad, unprojected: viscous joint friction as on the real arm
 DEFAULT_STIFFNESS = (2000.0, 2000.0, 2000.0, 60.0, 60.0, 60.0)
 MAX_STIFFNESS = (5000.0, 5000.0, 5000.0, 300.0, 300.0, 300.0)
-EFFECTIVE_MASS = (2.0, 2.0, 2.0, 0.03, 0.03, 0.03)  # for the default, critical damping
+EFFECTIVE_MASS = (2.0, 2.0, 2.0, 0.03, 0.03, 0.03)  # floor of the apparent mass used for damping
 MAX_ACCEL = 1.0  # m/s^2 of the velocity set-point
 MAX_ANG_ACCEL = 4.0  # rad/s^2
 MAX_WRENCH_FF = (60.0, 60.0, 60.0, 5.0, 5.0, 5.0)
@@ -57,9 +57,9 @@ HOME_SEEDS = (
 )
 
 
-def critical_damping(stiffness: tuple[float, ...]) -> tuple[float, ...]:
-    """Damping for a damping ratio of about 1 with the Panda's apparent mass."""
-    return tuple(2.0 * math.sqrt(k * m) for k, m in zip(stiffness, EFFECTIVE_MASS, strict=True))
+def critical_damping(stiffness: tuple[float, ...], mass: tuple[float, ...] = EFFECTIVE_MASS) -> tuple[float, ...]:
+    """Damping for a damping ratio of 1 per axis with apparent masses ``mass``."""
+    return tuple(2.0 * math.sqrt(k * m) for k, m in zip(stiffness, mass, strict=True))
 
 
 @dataclass
@@ -128,6 +128,7 @@ class PandaArm:
         self.tau = [0.0] * 7
         self._null_tau = [0.0] * 7
         self.finger_target = FINGER_OPEN
+        self.eff_mass = EFFECTIVE_MASS
         self.set_gains(DEFAULT_STIFFNESS, None)
         self.wrench_ff = (0.0,) * 6
         self.motion = Motion()
@@ -213,6 +214,13 @@ class PandaArm:
             raise ValueError(f"arm {self.name}: home pose out of reach ({err * 1000:.1f} mm off)")
         self.q_home = self.q.copy()
         self.sp_pos, self.sp_orn = self.pos, self.orn
+        # the default damping is critical for the arm's apparent (operational-space) mass here
+        m = np.array(pb.calculateMassMatrix(body, self.q9, physicsClientId=c))[:7, :7]
+        jt, jr = pb.calculateJacobian(body, GRASP_LINK, self.tcp_local, self.q9, self.zeros9, self.zeros9, physicsClientId=c)
+        J = self._world_jacobian(jt, jr)
+        lam = np.linalg.inv(J @ np.linalg.solve(m, J.T))
+        self.eff_mass = tuple(max(float(x), lo) for x, lo in zip(np.diag(lam), EFFECTIVE_MASS, strict=True))
+        self.set_gains(self.Kl, None)
         self._ramp = None
         self.motion = Motion()
 
@@ -226,7 +234,7 @@ class PandaArm:
     def set_gains(self, stiffness: tuple[float, ...], damping: tuple[float, ...] | None) -> None:
         """Per-axis stiffness (N/m x3, Nm/rad x3) and damping (None: critical)."""
         self.Kl = tuple(float(k) for k in stiffness)
-        self.Dl = tuple(float(d) for d in (damping if damping is not None else critical_damping(tuple(stiffness))))
+        self.Dl = tuple(float(d) for d in (damping if damping is not None else critical_damping(tuple(stiffness), self.eff_mass)))
 
     @property
     def wrench_ff(self) -> tuple[float, ...]:

@@ -126,7 +126,10 @@ class SimNode:
     # ------------------------------------------------------------------ bus set-up
     def _declare(self) -> None:
         s, k, c = self.session, self.keys, self.cell
-        # not real time: block rather than drop, so two runs of one seed see the same samples
+        # Not real time: block rather than drop, so two runs of one seed see the same samples,
+        # and batch (not express): an express put costs ~30 us of this thread's time, a batched
+        # one ~1 us. The express sim.clock put that ends every step batch flushes the samples
+        # before it, in order, so lock-step loses nothing but the per-sample sends.
         sq = qos.STREAM if self.realtime else qos.STREAM_LOCKSTEP
         self.ft_pubs = {x.name: Publisher(s, k.ft(x.name), WrenchBatch, qos_profile=sq) for x in c.sensors}
         self.state_pubs = {a.name: Publisher(s, k.arm_state(a.name), ArmState, qos_profile=sq) for a in c.arms}

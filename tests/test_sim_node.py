@@ -176,9 +176,13 @@ def test_lockstep_never_runs_past_the_acknowledged_time(sim: Sim) -> None:
 
 def test_guarded_move_in_lockstep_then_watchdog_holds_when_the_controller_goes(sim: Sim) -> None:
     sim.reset(3)
-    token = declare_token(sim.session, KEYS.alive_controller)
     beats = HeartbeatSender(sim.session, KEYS).start()
     follow = subscribe(sim.session, KEYS.sim_clock, SimClock, lambda _k, m: beats.processed(m.t))
+    # a clock tick of the previous cycle can arrive after the reset reply; once they are all
+    # in, acknowledge from scratch (a controller does the same: drop the previous epoch)
+    time.sleep(0.3)
+    beats.restart(0.0)
+    token = declare_token(sim.session, KEYS.alive_controller)
     try:
         arm = sim.client(KEYS.arm_cmd("arm"))
         arm.call(GuardedMove(id=0, twist=(0.0, 0.0, -0.01, 0.0, 0.0, 0.0), guard="max", f_limit=10.0, timeout_s=20.0, primitive="insertion"))
