@@ -130,7 +130,7 @@ class SimNode:
         # and batch (not express): an express put costs ~30 us of this thread's time, a batched
         # one ~1 us. The express sim.clock put that ends every step batch flushes the samples
         # before it, in order, so lock-step loses nothing but the per-sample sends.
-        sq = qos.STREAM if self.realtime else qos.STREAM_LOCKSTEP
+        sq = qos.STREAM if self.realtime else {**qos.STREAM_LOCKSTEP, "express": False}
         self.ft_pubs = {x.name: Publisher(s, k.ft(x.name), WrenchBatch, qos_profile=sq) for x in c.sensors}
         self.state_pubs = {a.name: Publisher(s, k.arm_state(a.name), ArmState, qos_profile=sq) for a in c.arms}
         self.truth_pub = Publisher(s, k.sim_truth, GroundTruth, qos_profile=sq)
