@@ -129,9 +129,10 @@ def test_pause_holds_the_marking_and_resume_continues_the_skill(session, tmp_pat
             marking = ctl.marking_snapshot()
         t_pause = ctl.t
         assert wait_for(lambda: states and states[-1].status == "stopped")
+        assert wait_for(lambda: ctl.t > t_pause + 0.3)  # let the stop settle
         z_stopped = states[-1].pose[2]
-        assert wait_for(lambda: ctl.t > t_pause + 0.5)  # the sim keeps running, the arm holds
-        assert abs(states[-1].pose[2] - z_stopped) < 5e-4
+        assert wait_for(lambda: ctl.t > t_pause + 0.8)  # the sim keeps running, the arm holds
+        assert abs(states[-1].pose[2] - z_stopped) < 3e-4
         assert ctl.marking_snapshot() == marking
         with pytest.raises(CommandError, match="not running"):
             client.call(ControllerCommand(id=0, command="pause"))
