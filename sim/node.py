@@ -20,6 +20,7 @@ import math
 import os
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass, field
@@ -294,13 +295,17 @@ class SimNode:
         return handle
 
     def _recent_mean(self, name: str, n: int) -> np.ndarray:
-        hist = self._history[name]
-        k = min(n, self._hist_n[name])
-        if k == 0:
+        """Mean of the last ``n`` published samples of sensor ``name`` (zeros if none yet)."""
+        rows: list[np.ndarray] = []
+        have = 0
+        for batch in reversed(self._history[name]):
+            rows.append(batch)
+            have += len(batch)
+            if have >= n:
+                break
+        if not rows:
             return np.zeros(6)
-        i = self._hist_i[name]
-        idx = (np.arange(i - k, i)) % len(hist)
-        return hist[idx].mean(axis=0)
+        return np.vstack(rows[::-1])[-n:].mean(axis=0)
 
     def _on_camera(self, cmd: CameraRequest) -> CameraSnapshot:
         def apply() -> CameraSnapshot:
@@ -409,19 +414,9 @@ class SimNode:
 
     # ------------------------------------------------------------------ the loop
     def _reset_history(self) -> None:
-        n = max(1, round(5.0 / self.dt))  # ft.tare may average up to 5 s
-        self._history = {s: np.zeros((n, 6)) for s in self.world.sensors}
-        self._hist_i = dict.fromkeys(self.world.sensors, 0)
-        self._hist_n = dict.fromkeys(self.world.sensors, 0)
-
-    def _record(self, name: str, samples: np.ndarray) -> None:
-        hist = self._history[name]
-        n = len(samples)
-        i = self._hist_i[name]
-        idx = np.arange(i, i + n) % len(hist)
-        hist[idx] = samples
-        self._hist_i[name] = (i + n) % len(hist)
-        self._hist_n[name] = min(len(hist), self._hist_n[name] + n)
+        # ft.tare may average up to 5 s: keep that many batches (appending is O(1))
+        n = max(1, round(5.0 / (self.dt * self.batch))) + 1
+        self._history = {s: deque(maxlen=n) for s in self.world.sensors}
 
     def _next_seq(self, key: str) -> int:
         v = self._pub_seq.get(key, 0) + 1
@@ -460,7 +455,7 @@ class SimNode:
             if w.steps % self.truth_every == 0:
                 truth = self._truth()
         for name, t0, samples in w.ft_out:
-            self._record(name, samples)
+            self._history[name].append(samples)
             t = t0 + self.dt * np.arange(len(samples))
             self.ft_pubs[name].put(WrenchBatch(seq=self._next_seq("ft/" + name), t=t, wrench=samples))
         w.ft_out.clear()

@@ -19,6 +19,7 @@ from bus.lockstep import HeartbeatSender
 from bus.messages import (
     ArmState,
     CameraRequest,
+    FtTare,
     GroundTruth,
     GuardedMove,
     Heartbeat,
@@ -264,3 +265,20 @@ def test_bad_cell_file_is_one_line_error(tmp_path: Path) -> None:
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("sim: error:") and "bad.yaml:2" in lines[0] and "hardware.arms" in lines[0]
+
+
+def test_tare_zeroes_the_current_reading(sim: Sim) -> None:
+    inj = sim.client(KEYS.sim_inject).call(InjectRequest(id=0, seed=21, sensor_bias={"fixture": (3.0, 0.0, 0.0, 0.0, 0.0, 0.0)}))
+    assert inj.sensor_bias["fixture"] == (3.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    sim.reset(21)
+    batches: list[WrenchBatch] = []
+    sub = subscribe(sim.session, KEYS.ft("fixture"), WrenchBatch, lambda _k, m: batches.append(m))
+    try:
+        assert _wait_for(lambda: len(batches) >= 20)
+        assert np.vstack([b.wrench for b in batches[-10:]])[:, 0].mean() == pytest.approx(3.0, abs=0.3)
+        sim.client(KEYS.ft_cmd("fixture")).call(FtTare(id=0, duration_s=0.1))
+        n = len(batches)
+        assert _wait_for(lambda: len(batches) >= n + 20)
+        assert np.vstack([b.wrench for b in batches[-10:]])[:, 0].mean() == pytest.approx(0.0, abs=0.3)
+    finally:
+        sub.close()
