@@ -286,6 +286,11 @@ class Controller:
         if self.simulated:
             injection = self._reset_sim(index, seed, offset)
         self._tare()
+        if not self.simulated:
+            # a real driver's clock is its own: start the cycle at its newest sample
+            deadline = time.monotonic() + 2.0
+            while self._t_seen == 0.0 and time.monotonic() < deadline:
+                time.sleep(0.005)
         with self._lock:
             self.cycle = index
             self.readings.clear()
@@ -467,6 +472,11 @@ class Controller:
     def _on_trip(self, reason: str, detail: dict[str, Any]) -> None:
         for link in self.links.values():  # stop first: no lock, no logging before this
             link.stop()
+        # The rest (logging with fsync, the net's fault handling) runs on its own thread: the
+        # Zenoh callback that tripped must return at once so the stop leaves without delay.
+        threading.Thread(target=self._handle_trip, args=(reason, detail), name="fault", daemon=True).start()
+
+    def _handle_trip(self, reason: str, detail: dict[str, Any]) -> None:
         with self._lock:
             self._emit("error", "safety", {"reason": reason, **detail})
             if self.lifecycle.state in (State.RUNNING, State.PAUSED, State.STARTING):

@@ -1,0 +1,189 @@
+"""Loop latency: an F/T sample over the limit, published by a driver, to the stop command the
+controller sends back, cross-process over real Zenoh on loopback.
+
+This process plays the driver (as a real arm driver would: two F/T streams at 1 kHz, arm
+state at 100 Hz, the arm command and tare queryables, a liveliness token); ``cell run`` runs
+the controller in its own process. Every ~100 ms one wrist sample reads 200 N; the time from
+its publication to the arrival of the controller's ``arm.stop`` is one latency sample. The
+peer figure, measured in the same run, is Zenoh's own cross-process round trip (a ping to an
+echo process and back), the floor under any controller.
+
+    .venv/bin/python bench/loop_latency.py [--seconds 20] [--record]
+
+Prints JSON: ``p50_ms``, ``p99_ms``, ``controller_cpu_percent``, the Zenoh round trip, ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import textwrap
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bus.keys import CellKeys  # noqa: E402
+from bus.liveliness import declare_token  # noqa: E402
+from bus.messages import ARM_COMMANDS, ArmState, FtTare, Stop, WrenchBatch  # noqa: E402
+from bus.pubsub import Publisher  # noqa: E402
+from bus.rpc import CommandServer  # noqa: E402
+from bus.session import open_session  # noqa: E402
+from bus.testing import free_port  # noqa: E402
+
+CELL = """\
+cell: bench
+bus: {{endpoint: "{endpoint}"}}
+hardware:
+  driver: bench
+  arms: [{{name: arm}}]
+  ft_sensors: [{{name: wrist, mount: arm}}, {{name: fixture, mount: fixture}}]
+skills:
+  hold: {{type: wait_stable, params: {{min_s: 60, max_s: 60}}}}
+nets: {{main: net.yaml}}
+safety: {{force_limit_n: 100.0, torque_limit_nm: 50.0, stale_sensor_s: 1.0}}
+run: {{cycles: 100000, cycle_timeout_s: 3600, runs_dir: runs}}
+"""
+NET = """\
+net: hold
+uses: {events: [skill.done, skill.failed], actions: [hold]}
+places: {p: {tokens: 1, action: hold}, done: {final: success}}
+transitions: {t: {in: [p], out: [done], on: skill.done}}
+"""
+
+ECHO = textwrap.dedent("""
+    import sys, time, zenoh
+    sys.path.insert(0, %r)
+    from bus.session import open_session
+    s = open_session({"endpoint": sys.argv[1]})
+    pub = s.declare_publisher("bench/pong")
+    s.declare_subscriber("bench/ping", lambda sample: pub.put(sample.payload))
+    print("ready", flush=True)
+    time.sleep(float(sys.argv[2]))
+""") % str(ROOT)
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def zenoh_rtt(session, endpoint: str, n: int = 2000) -> list[float]:
+    proc = subprocess.Popen([sys.executable, "-c", ECHO, endpoint, "120"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+        got = threading.Event()
+        session.declare_subscriber("bench/pong", lambda _s: got.set())
+        pub = session.declare_publisher("bench/ping")
+        time.sleep(1.0)
+        out = []
+        for _ in range(n):
+            got.clear()
+            t0 = time.perf_counter()
+            pub.put(b"x" * 100)
+            if got.wait(1.0):
+                out.append((time.perf_counter() - t0) * 1e3)
+        return out
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=20.0)
+    args = ap.parse_args()
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    keys = CellKeys("bench")
+    tmp = Path(tempfile.mkdtemp(prefix="loop-latency-"))
+    (tmp / "cell.yaml").write_text(CELL.format(endpoint=endpoint))
+    (tmp / "net.yaml").write_text(NET)
+    session = open_session({"listen": [endpoint], "connect": []})
+    stops: list[float] = []
+    lock = threading.Lock()
+
+    def on_arm(cmd):
+        if isinstance(cmd, Stop):
+            with lock:
+                stops.append(time.perf_counter())
+        return None
+
+    servers = [CommandServer(session, keys.arm_cmd("arm"), ARM_COMMANDS, on_arm)]
+    servers += [CommandServer(session, keys.ft_cmd(s), (FtTare,), lambda _c: None) for s in ("wrist", "fixture")]
+    token = declare_token(session, keys.alive_driver("bench"))
+    ft = {s: Publisher(session, keys.ft(s), WrenchBatch) for s in ("wrist", "fixture")}
+    state = Publisher(session, keys.arm_state("arm"), ArmState)
+    ctl = subprocess.Popen(
+        [sys.executable, "-m", "controller.cli.main", "run", str(tmp / "cell.yaml"), "--no-progress",
+         "--runs", str(tmp / "runs")],
+        stdout=subprocess.DEVNULL, stderr=open(tmp / "controller.log", "w"), cwd=ROOT,  # noqa: SIM115
+    )
+    quiet = np.zeros((1, 6))
+    spike = np.array([[0.0, 0.0, -200.0, 0.0, 0.0, 0.0]])
+    pose = (0.0, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0)
+    latencies: list[float] = []
+    t_start = time.perf_counter()
+    next_spike = t_start + 3.0  # let the controller connect and start its first cycle
+    pending: float | None = None
+    seq = 0
+    cpu0 = wall0 = None
+    try:
+        while time.perf_counter() - t_start < args.seconds + 3.0:
+            now = time.perf_counter()
+            if cpu0 is None and now - t_start > 3.0:
+                cpu0, wall0 = cpu_seconds(ctl.pid), now
+            seq += 1
+            t = time.monotonic()
+            hot = pending is None and now >= next_spike
+            ft["wrist"].put(WrenchBatch(seq=seq, t=np.array([t]), wrench=spike if hot else quiet))
+            if hot:
+                pending = time.perf_counter()
+                with lock:
+                    stops.clear()
+            ft["fixture"].put(WrenchBatch(seq=seq, t=np.array([t]), wrench=quiet))
+            if seq % 10 == 0:
+                state.put(ArmState(t=t, seq=seq, cmd_id=0, status="holding", gripper="open", pose=pose,
+                                   twist=(0.0,) * 6, target=pose, gripper_width=0.08, q=(), dq=(), tau=()))
+            if pending is not None:
+                with lock:
+                    first = stops[0] if stops else None
+                if first is not None:
+                    latencies.append((first - pending) * 1e3)
+                    pending, next_spike = None, time.perf_counter() + 0.1
+                elif time.perf_counter() - pending > 1.0:
+                    pending, next_spike = None, time.perf_counter() + 0.1  # lost: not counted
+            # 1 kHz, paced on the wall clock
+            time.sleep(max(0.0, 0.001 - (time.perf_counter() - now)))
+        cpu1, wall1 = cpu_seconds(ctl.pid), time.perf_counter()
+    finally:
+        ctl.kill()
+        ctl.wait()
+    rtt = zenoh_rtt(session, endpoint)
+    token.undeclare()
+    session.close()
+    lat = np.array(latencies)
+    p = np.percentile
+    result = {
+        "samples": len(lat),
+        "p50_ms": round(float(p(lat, 50)), 3) if len(lat) else None,
+        "p99_ms": round(float(p(lat, 99)), 3) if len(lat) else None,
+        "max_ms": round(float(lat.max()), 3) if len(lat) else None,
+        "controller_cpu_percent": round(100 * (cpu1 - cpu0) / (wall1 - wall0), 1) if cpu0 is not None else None,
+        "zenoh_rtt_p50_ms": round(float(p(rtt, 50)), 3),
+        "zenoh_rtt_p99_ms": round(float(p(rtt, 99)), 3),
+        "ratio_p50_to_zenoh_rtt": round(float(p(lat, 50) / p(rtt, 50)), 2) if len(lat) else None,
+        "streams": "2 x F/T at 1 kHz (1 sample per message), arm state at 100 Hz",
+    }
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
