@@ -104,6 +104,10 @@ def main(argv: list[str] | None = None) -> int:
     except (SimConfigError, BusError, ValueError) as exc:
         print(f"sim: error: {exc}", file=sys.stderr)
         return 2
+    except Exception as exc:  # e.g. no display for --gui: still one line (--log-level debug: traceback)
+        logging.getLogger("sim").debug("failed", exc_info=True)
+        print(f"sim: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 2
     finally:
         if node is not None:
             node.close()

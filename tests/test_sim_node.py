@@ -282,3 +282,19 @@ def test_tare_zeroes_the_current_reading(sim: Sim) -> None:
         assert np.vstack([b.wrench for b in batches[-10:]])[:, 0].mean() == pytest.approx(0.0, abs=0.3)
     finally:
         sub.close()
+
+
+def test_realtime_paces_to_the_wall_clock_and_its_watchdog_uses_it() -> None:
+    s = Sim("pih_single_arm.yaml", "--realtime")
+    try:
+        c0, w0 = s.get(KEYS.sim_clock), time.monotonic()
+        time.sleep(1.0)
+        c1, w1 = s.get(KEYS.sim_clock), time.monotonic()
+        assert c1.realtime and not c1.lockstep
+        assert (c1.t - c0.t) / (w1 - w0) == pytest.approx(1.0, abs=0.25)
+        # a guarded move with no heartbeat: held ~100 ms of wall time later
+        arm = s.client(KEYS.arm_cmd("arm"))
+        arm.call(GuardedMove(id=0, twist=(0.0, 0.0, -0.01, 0.0, 0.0, 0.0), guard="max", f_limit=10.0))
+        assert _wait_for(lambda: s.get(KEYS.arm_state("arm")).status == "watchdog", 5)
+    finally:
+        s.close()
