@@ -48,6 +48,12 @@ def _ragged(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
     return np.arange(total, dtype=np.int64) + np.repeat(starts - ex, counts)
 
 
+#: per byte value: number of set bits, and where its list of set-bit positions starts in _BITS
+_POP = np.array([bin(v).count("1") for v in range(256)], dtype=np.int64)
+_BITS_PTR = np.cumsum(_POP) - _POP
+_BITS = np.array([b for v in range(256) for b in range(8) if v >> b & 1], dtype=np.int64)
+
+
 def _uint_for(bits: int) -> type:
     return np.uint8 if bits <= 8 else np.uint16 if bits <= 16 else np.uint32 if bits <= 32 else np.uint64
 
@@ -87,6 +93,10 @@ class _Store:
     def take(self, ids: np.ndarray) -> np.ndarray:
         """Markings of ``ids`` as a len(ids) x P array."""
         return self._unpack(self.data[ids])
+
+    def unpack(self, d: np.ndarray) -> np.ndarray:
+        """Rows of packed planes (as sliced from ``data``) as a len(d) x P array."""
+        return self._unpack(d)
 
     def _unpack(self, d: np.ndarray) -> np.ndarray:
         k = d.shape[1]
@@ -207,10 +217,20 @@ class _Explorer:
         self.pair = _Index(pairs)
         places = sorted({k // self.P for k in pairs} | {k % self.P for k in pairs})
         self.pair_cols = np.array(places, dtype=np.int64)
+        self.pair_member = np.zeros(self.P, dtype=bool)
+        self.pair_member[self.pair_cols] = True
+        self.piv_pos = self._positions(self.piv)
+        self.one_pos = self._positions(self.one)
         self.free = np.array(free, dtype=np.int64)
         self.use_pairs = False
         self.single_rate = 0.0  # single-index candidates per state, at the last review
         self.chunks = 0
+
+    def _positions(self, index: _Index) -> np.ndarray:
+        """Place -> its position among a single-place index's keys (-1: not a key)."""
+        pos = np.full(self.P, -1, dtype=np.int64)
+        pos[index.keys] = np.arange(len(index.keys))
+        return pos
 
     def _build_deltas(self) -> None:
         ptr, ps, vs = [0], [], []
@@ -227,72 +247,95 @@ class _Explorer:
 
     # -- enabling ---------------------------------------------------------------------------
     @staticmethod
-    def _from_index(index: _Index, rows: np.ndarray, active: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """Candidates from a single-place index: the transitions of every marked pivot."""
-        sub = rows[:, index.cols]
+    def _marked(packed: np.ndarray, active: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """(row, place) of every marked place, by row then place, read from the packed bits."""
+        occ = packed[:, 0] if packed.shape[1] == 1 else np.bitwise_or.reduce(packed, axis=1)
         if active is not None:
-            sub = sub * active[:, None]
-        ii, jj = np.nonzero(sub)
+            occ = occ * active[:, None].astype(np.uint8)
+        ri, bi = np.nonzero(occ)
+        v = occ[ri, bi]
+        nb = _POP[v]
+        return np.repeat(ri, nb), np.repeat(bi * 8, nb) + _BITS[_ragged(_BITS_PTR[v], nb)]
+
+    @staticmethod
+    def _values(packed: np.ndarray, r: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Counts of places ``p`` in packed rows ``r`` (elementwise)."""
+        b = p >> 3
+        sh = (p & 7).astype(np.uint8)
+        one = np.uint8(1)
+        v = (packed[r, 0, b] >> sh) & one
+        if packed.shape[1] == 1:
+            return v
+        v = v.astype(np.int64)
+        for j in range(1, packed.shape[1]):
+            v |= ((packed[r, j, b] >> sh) & one).astype(np.int64) << j
+        return v
+
+    @staticmethod
+    def _from_index(index: _Index, pos_of: np.ndarray, ii: np.ndarray, pp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Candidates from a single-place index: the transitions of every marked pivot."""
+        pos = pos_of[pp]
+        sel = pos >= 0
+        jj = pos[sel]
         cnt = index.cnt[jj]
-        return np.repeat(ii.astype(np.int64), cnt), index.t[_ragged(index.ptr[jj], cnt)]
+        return np.repeat(ii[sel].astype(np.int64), cnt), index.t[_ragged(index.ptr[jj], cnt)]
 
     def _from_pairs(
-        self, rows: np.ndarray, active: np.ndarray | None, limit: float
+        self, ii: np.ndarray, pp: np.ndarray, limit: float
     ) -> tuple[np.ndarray, np.ndarray, int] | None:
         """Candidates from the pair index: transitions both of whose pivots are marked.
 
         None when that means enumerating more than ``limit`` pairs of marked places.
         """
-        sub = rows[:, self.pair_cols]
-        if active is not None:
-            sub = sub * active[:, None]
-        ii, jj = np.nonzero(sub)  # row-major: each row's marked places in increasing order
-        e = np.arange(len(ii), dtype=np.int64)
-        later = np.searchsorted(ii, ii, side="right") - e - 1
+        sel = self.pair_member[pp]
+        ri, pl = ii[sel], pp[sel]  # by row, then place
+        e = np.arange(len(ri), dtype=np.int64)
+        later = np.searchsorted(ri, ri, side="right") - e - 1
         if later.sum() > limit:
             return None
         pa = np.repeat(e, later)
         pb = _ragged(e + 1, later)
-        key = self.pair_cols[jj[pa]] * self.P + self.pair_cols[jj[pb]]
+        key = pl[pa] * self.P + pl[pb]
         keys = self.pair.keys
         pos = np.searchsorted(keys, key)
         np.minimum(pos, len(keys) - 1, out=pos)
         found = keys[pos] == key
         pos = pos[found]
         cnt = self.pair.cnt[pos]
-        ci = np.repeat(ii[pa[found]].astype(np.int64), cnt)
+        ci = np.repeat(ri[pa[found]].astype(np.int64), cnt)
         ct = self.pair.t[_ragged(self.pair.ptr[pos], cnt)]
-        c1, t1 = self._from_index(self.one, rows, active)
+        c1, t1 = self._from_index(self.one, self.one_pos, ii, pp)
         return np.concatenate([ci, c1]), np.concatenate([ct, t1]), len(pa) + len(ct) + len(t1)
 
-    def _candidates(self, rows: np.ndarray, active: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    def _candidates(self, ii: np.ndarray, pp: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         # Which index generates fewer candidates depends on how many places a marking marks;
         # compare both on chunks 1, 4, 16, 64, ... and keep the better one in between.
         self.chunks += 1
         review = len(self.pair.keys) > 0 and (self.chunks & (self.chunks - 1)) == 0 and self.chunks.bit_length() % 2 == 1
-        k = rows.shape[0]
         if review:
-            ci, ct = self._from_index(self.piv, rows, active)
+            ci, ct = self._from_index(self.piv, self.piv_pos, ii, pp)
             self.single_rate = len(ct) / k
-            got = self._from_pairs(rows, active, 0.7 * len(ct))
+            got = self._from_pairs(ii, pp, 0.7 * len(ct))
             self.use_pairs = got is not None and got[2] < 0.7 * len(ct)
             return (got[0], got[1]) if got is not None and self.use_pairs else (ci, ct)
         if self.use_pairs:
-            got = self._from_pairs(rows, active, 2 * self.single_rate * k)
+            got = self._from_pairs(ii, pp, 2 * self.single_rate * k)
             if got is not None:
                 return got[0], got[1]
-        return self._from_index(self.piv, rows, active)
+        return self._from_index(self.piv, self.piv_pos, ii, pp)
 
-    def _enabled(self, rows: np.ndarray, active: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """(row, transition) pairs enabled in ``rows`` (rows not ``active`` are skipped)."""
-        ci, ct = self._candidates(rows, active)
+    def _enabled(self, packed: np.ndarray, active: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """(row, transition) pairs enabled in the packed rows (rows not ``active`` skipped)."""
+        k = packed.shape[0]
+        ii, pp = self._marked(packed, active)
+        ci, ct = self._candidates(ii, pp, k)
         if len(self.free):
-            live = np.arange(rows.shape[0]) if active is None else np.flatnonzero(active)
+            live = np.arange(k) if active is None else np.flatnonzero(active)
             ci = np.concatenate([ci, np.repeat(live, len(self.free))])
             ct = np.concatenate([ct, np.tile(self.free, len(live))])
         n = self.ncond[ct]
         idx = _ragged(self.cond_ptr[ct], n)
-        val = rows[np.repeat(ci, n), self.cond_p[idx]]
+        val = self._values(packed, np.repeat(ci, n), self.cond_p[idx])
         bad = (val < self.cond_lo[idx]) | (val > self.cond_hi[idx])
         if bad.any():
             pair = np.repeat(np.arange(len(ct)), n)
@@ -341,13 +384,13 @@ class _Explorer:
         h2[0] = (m0u * r2).sum()
         store = _Store(self.P)
         store.append(self.m0[None, :])
+        max_in_place = self.m0.copy()
+        max_total = int(self.m0.sum())
         parent = np.full(cap, -1, dtype=np.int64) if check_cover else None
         via = np.zeros(cap, dtype=np.int64)  # the transition that discovered each state
         n = 1
         seen_k = h1[:1].copy()
         seen_id = np.zeros(1, dtype=np.int64)
-        max_in_place = np.zeros(self.P, dtype=np.int64)
-        max_total = 0
         num_edges = 0
         num_dead = 0
         dead_rows: list[np.ndarray] = []
@@ -363,20 +406,21 @@ class _Explorer:
             # states are numbered in BFS order, so any id range continues the search
             k = int(min(n - s, max(1, _CHUNK_WORK / max(work_per_state, self.P / 8))))
             e = s + k
-            rows = store.rows(s, e)
+            packed = store.data[s:e]  # the markings stay packed; only new ones are unpacked
             active = None
             if len(self.final_cols):
-                active = ~rows[:, self.final_cols].any(axis=1)
-            ci, ct = self._enabled(rows, active)
+                nf = len(self.final_cols)
+                fv = self._values(packed, np.repeat(np.arange(k), nf), np.tile(self.final_cols, k))
+                active = ~fv.reshape(k, nf).any(axis=1)
+            ci, ct = self._enabled(packed, active)
             work_per_state = 0.7 * work_per_state + 0.3 * ((len(ct) * 6 + self.P / 8) / k)
-            np.maximum(max_in_place, rows.max(axis=0), out=max_in_place)
-            max_total = max(max_total, int(rows.sum(axis=1, dtype=np.int64).max()))
             deg = np.bincount(ci, minlength=k)
             dead = deg == 0 if active is None else (deg == 0) & active
             nd = int(dead.sum())
             if nd:
                 if len(dead_rows) < DEADLOCKS_KEPT:
-                    dead_rows.extend(rows[np.flatnonzero(dead)[: DEADLOCKS_KEPT - len(dead_rows)]])
+                    first_dead = np.flatnonzero(dead)[: DEADLOCKS_KEPT - len(dead_rows)]
+                    dead_rows.extend(store.unpack(packed[first_dead]))
                 num_dead += nd
             fired[ct] = True
             num_edges += len(ct)
@@ -406,7 +450,9 @@ class _Explorer:
                         parent = np.concatenate([parent, np.full(cap - len(parent), -1, np.int64)])
                         via = np.resize(via, cap)
                 src_new = ci[miss[first]]
-                new_rows = self._apply(rows[src_new], ct[miss[first]])
+                new_rows = self._apply(store.unpack(packed[src_new]), ct[miss[first]])
+                np.maximum(max_in_place, new_rows.max(axis=0), out=max_in_place)
+                max_total = max(max_total, int(new_rows.sum(axis=1, dtype=np.int64).max()))
                 store.append(new_rows)
                 h1[n : n + m] = uk
                 h2[n : n + m] = k2m[first]
