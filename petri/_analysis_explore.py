@@ -3,9 +3,12 @@
 States get ids in BFS order, so the frontier is always an id range: the search takes the next
 chunk of ids, and for all of its markings at once:
 
-* candidate (state, transition) pairs come from a pivot input place per transition, which must
-  be marked; one gather checks every candidate's enabling intervals (inputs, reads,
-  inhibitors, capacities);
+* the chunk's markings stay bit-packed: marked places are read from the packed bytes (a
+  popcount table expands them), and the counts a check needs are gathered from the bit planes;
+* candidate (state, transition) pairs come from a pivot input place per transition that must
+  be marked, or, when markings mark few places, from a pair of input places that must both be
+  marked; one gather checks every candidate's enabling intervals (inputs, reads, inhibitors,
+  capacities);
 * successors are identified by two independent 64-bit *linear* hashes of the marking
   (``h(m) = sum m[p] * r[p] mod 2**64`` with random odd ``r``), so ``h(m') = h(m) + h(delta_t)``:
   one addition per edge, however many places the net has. The first hash is looked up in a
