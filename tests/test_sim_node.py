@@ -298,3 +298,59 @@ def test_realtime_paces_to_the_wall_clock_and_its_watchdog_uses_it() -> None:
         assert _wait_for(lambda: s.get(KEYS.arm_state("arm")).status == "watchdog", 5)
     finally:
         s.close()
+
+
+def test_same_seed_same_trajectory_in_lockstep(sim: Sim) -> None:
+    """A controller that acknowledges each clock tick and commands at a fixed sim time gets the
+    same F/T samples, bit for bit, from two cycles of the same seed. It waits for the command's
+    ack before acknowledging the tick: the sim applies a command at ``t_ack + lookahead`` as
+    known on arrival, so a heartbeat must not overtake the command it follows."""
+    beats = HeartbeatSender(sim.session, KEYS).start()
+    arm = sim.client(KEYS.arm_cmd("arm"))
+    run: dict = {}
+    lock = threading.Lock()
+
+    def on_clock(_k: str, m: SimClock) -> None:
+        with lock:
+            if not run.get("armed"):
+                # ticks of the previous cycle come first on this key; the new one starts at 0.01
+                if abs(m.t - 0.01) > 1e-9:
+                    return
+                run["armed"] = True
+            if not run.get("sent") and m.t >= 0.1 - 1e-9:
+                run["sent"] = True
+                arm.call(GuardedMove(id=0, twist=(0.0, 0.0, -0.04, 0.0, 0.0, 0.0), guard="max", f_limit=15.0, timeout_s=5.0))
+        beats.processed(m.t)
+
+    def on_ft(_k: str, m: WrenchBatch) -> None:
+        with lock:
+            if not run.get("ft_armed"):
+                if abs(m.t[0] - 0.001) > 1e-9:
+                    return
+                run["ft_armed"] = True
+            run.setdefault("ft", []).append(m.wrench.copy())
+
+    subs = [subscribe(sim.session, KEYS.sim_clock, SimClock, on_clock),
+            subscribe(sim.session, KEYS.ft("wrist"), WrenchBatch, on_ft)]
+    token = declare_token(sim.session, KEYS.alive_controller)
+    results = []
+    try:
+        for _ in range(2):
+            with lock:
+                run.clear()
+            beats.restart(0.0)
+            # the hole 4 mm off: the peg lands on the rim at ~1.1 s and presses
+            sim.client(KEYS.sim_inject).call(InjectRequest(id=0, seed=42, hole_offset_m=(0.004, 0.0)))
+            sim.reset(42)
+            assert _wait_for(lambda: len(run.get("ft", [])) >= 150, 30)  # 1.5 s: through contact
+            with lock:
+                results.append(np.vstack(run["ft"][:150]))
+    finally:
+        token.undeclare()
+        for s in subs:
+            s.close()
+        beats.close()
+    a, b = results
+    assert np.abs(a[:, 2]).max() > 5.0  # the peg reached the plate and pressed
+    diff = np.flatnonzero(np.any(a != b, axis=1))
+    assert diff.size == 0, f"first difference at sample {diff[0] if diff.size else None} of {len(a)}"
