@@ -20,6 +20,7 @@ from bus.messages import (
     ArmState,
     CameraRequest,
     FtTare,
+    Gripper,
     GroundTruth,
     GuardedMove,
     Heartbeat,
@@ -354,3 +355,39 @@ def test_same_seed_same_trajectory_in_lockstep(sim: Sim) -> None:
     assert np.abs(a[:, 2]).max() > 5.0  # the peg reached the plate and pressed
     diff = np.flatnonzero(np.any(a != b, axis=1))
     assert diff.size == 0, f"first difference at sample {diff[0] if diff.size else None} of {len(a)}"
+
+
+def test_impedance_ramp_reaches_the_target_and_gripper_releases_and_grasps(sim: Sim) -> None:
+    sim.reset(6)
+    hb = Publisher(sim.session, KEYS.ctl_heartbeat, Heartbeat)
+    stop = threading.Event()
+
+    def feed() -> None:  # keep the watchdog fed (free-running sim: fed at arrival)
+        while not stop.wait(0.005):
+            hb.put(Heartbeat(seq=1, t_ack=0.0, wall=time.time()))
+
+    feeder = threading.Thread(target=feed)
+    feeder.start()
+    try:
+        arm = sim.client(KEYS.arm_cmd("arm"))
+        st = sim.get(KEYS.arm_state("arm"))
+        goal = (st.pose[0] + 0.01, st.pose[1], st.pose[2] + 0.02, *st.pose[3:])
+        ack = arm.call(ImpedanceTarget(id=0, pose=goal, stiffness=(2000.0,) * 3 + (60.0,) * 3,
+                                       damping=(250.0,) * 3 + (15.0,) * 3, ramp_s=0.3, primitive="free_air"))
+        assert _wait_for(lambda: sim.get(KEYS.arm_state("arm")).cmd_id == ack.id)
+        assert _wait_for(lambda: sim.get(KEYS.arm_state("arm")).status == "holding", 10)
+        t_done = sim.get(KEYS.sim_clock).t
+        assert _wait_for(lambda: sim.get(KEYS.sim_clock).t > t_done + 1.0)  # let the arm settle
+        end = sim.get(KEYS.arm_state("arm"))
+        assert end.status == "holding"
+        assert np.allclose(end.target[:3], goal[:3], atol=1e-6)
+        assert np.allclose(end.pose[:3], goal[:3], atol=1e-3)
+        assert sim.get(KEYS.sim_truth).primitive == "free_air"
+        arm.call(Gripper(id=0, action="open"))
+        assert _wait_for(lambda: sim.get(KEYS.arm_state("arm")).gripper == "open")
+        arm.call(Gripper(id=0, action="close"))
+        assert _wait_for(lambda: sim.get(KEYS.arm_state("arm")).gripper in ("holding", "closed"))
+    finally:
+        stop.set()
+        feeder.join()
+        hb.close()
