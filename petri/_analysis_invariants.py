@@ -85,48 +85,61 @@ def nullspace_basis(c: Compiled) -> list[dict[int, int]]:
 
 
 def semiflows(c: Compiled, row_limit: int = FARKAS_ROW_LIMIT) -> list[dict[int, int]] | None:
-    """The minimal non-negative P-semiflows (Farkas algorithm), or None if it grows too large."""
-    P, T = c.num_places, c.num_transitions
-    inc = c.incidence()
-    # each row: (incidence part as list, identity part as sparse dict)
-    rows: list[tuple[list[int], dict[int, int]]] = [
-        ([int(v) for v in inc[p]], {p: 1}) for p in range(P)
-    ]
-    for t in range(T):
-        zero = [r for r in rows if r[0][t] == 0]
-        pos = [r for r in rows if r[0][t] > 0]
-        neg = [r for r in rows if r[0][t] < 0]
-        new = []
+    """The minimal non-negative P-semiflows (Farkas algorithm), or None if it grows too large.
+
+    Rows are sparse (``{transition: value}`` for the remaining incidence, ``{place: weight}``
+    for the combination), so the cost follows the arcs, not places x transitions.
+    """
+    Row = tuple[dict[int, int], dict[int, int]]
+    rows: list[Row] = []
+    for p in range(c.num_places):
+        rows.append(({}, {p: 1}))
+    for t, d in enumerate(c.delta):
+        for p, v in d.items():
+            rows[p][0][t] = v
+    for t in range(c.num_transitions):
+        zero: list[Row] = []
+        pos: list[Row] = []
+        neg: list[Row] = []
+        for r in rows:
+            v = r[0].get(t, 0)
+            (zero if v == 0 else pos if v > 0 else neg).append(r)
+        if not pos and not neg:
+            continue
+        new: list[Row] = []
         for a in pos:
             for b in neg:
                 fa, fb = -b[0][t], a[0][t]
                 g = gcd(fa, fb)
                 fa, fb = fa // g, fb // g
-                vec = [fa * x + fb * y for x, y in zip(a[0], b[0], strict=True)]
-                ident = dict(a[1])
-                for k, v in ident.items():
-                    ident[k] = v * fa
+                inc = {k: fa * v for k, v in a[0].items()}
+                for k, v in b[0].items():
+                    nv = inc.get(k, 0) + fb * v
+                    if nv:
+                        inc[k] = nv
+                    else:
+                        inc.pop(k, None)
+                ident = {k: fa * v for k, v in a[1].items()}
                 for k, v in b[1].items():
-                    ident[k] = ident.get(k, 0) + v * fb
+                    ident[k] = ident.get(k, 0) + fb * v
                 g = 0
-                for v in (*vec, *ident.values()):
+                for v in (*inc.values(), *ident.values()):
                     g = gcd(g, v)
                 if g > 1:
-                    vec = [v // g for v in vec]
+                    inc = {k: v // g for k, v in inc.items()}
                     ident = {k: v // g for k, v in ident.items()}
-                new.append((vec, ident))
-        rows = zero + new
-        # keep only rows with minimal support
-        rows.sort(key=lambda r: len(r[1]))
-        kept: list[tuple[list[int], dict[int, int]]] = []
-        supports: list[frozenset[int]] = []
-        for r in rows:
-            s = frozenset(r[1])
-            if any(o <= s for o in supports):
+                new.append((inc, ident))
+        # keep new rows whose support contains no other row's support (minimal support)
+        new.sort(key=lambda r: len(r[1]))
+        supports = [frozenset(r[1]) for r in zero]
+        kept: list[Row] = []
+        for r in new:
+            sup = frozenset(r[1])
+            if any(o <= sup for o in supports):
                 continue
             kept.append(r)
-            supports.append(s)
-        rows = kept
+            supports.append(sup)
+        rows = zero + kept
         if len(rows) > row_limit:
             return None
     return [_normalise(dict(sorted(r[1].items()))) for r in rows]
