@@ -52,7 +52,7 @@ from controller.cellfile import Cell
 from controller.environment import build_environment
 from controller.guards import GuardBank, scan, tagged
 from controller.lifecycle import Lifecycle, LifecycleError, State
-from controller.runlog import RunLog
+from controller.runlog import RunLog, sha256_of
 from controller.safety import Limits, Safety
 from controller.sensorview import SensorView
 from controller.skillhost import Context, SkillHost, SkillInstance
@@ -129,6 +129,12 @@ class Controller:
         self.readings = Readings(self.sensors)
         self.log = RunLog.create(runs_root or cell.resolve(spec.run.runs_dir), spec.cell)
         self.log.keep_file(cell.path, "cell.yaml")
+        # which models decided this run: enough to explain it later
+        self.log.keep_json("models.json", {
+            name: {"plugin": c.plugin, "model": c.model,
+                   "sha256": sha256_of(cell.resolve(c.model)) if c.model and cell.resolve(c.model).exists() else None}
+            for name, c in spec.classifiers.items()
+        })
         self.lifecycle = Lifecycle(on_change=self._lifecycle_changed)
         self._seq: dict[str, int] = {}
         self.cycle = 0

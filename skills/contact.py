@@ -248,7 +248,7 @@ class _Streaming(Skill):
 
     def _gains(self) -> tuple[Gains, Gains]:
         p = self.params
-        return p.stiffness or p.compliant(), p.damping or DAMPING
+        return p.stiffness or p.sliding(), p.damping or DAMPING
 
     def _send(self, ctx: SkillContext) -> None:
         p = self.params
@@ -267,7 +267,8 @@ class _Streaming(Skill):
         if self._back is not None:
             status = link.settled(self._back)
             if status == "holding":
-                return Outcome.done(**self._miss)
+                return Outcome.done(**{**self._miss, "searched_to": self._miss["pose"],
+                                       "pose": link.pose.tolist(), "returned": True})
             if status is not None:
                 return Outcome.failed(f"arm {status} while returning to the search start")
             return None
@@ -384,6 +385,7 @@ class CenterParams(FrameParams):
     step_m: float = Field(default=0.0005, gt=0.0, le=0.01)
     lift_m: float = Field(default=0.0005, ge=0.0, le=0.01, description="unload before moving")
     speed_mps: float = Field(default=0.005, gt=0.0, le=0.1)
+    settle_s: float = Field(default=0.5, ge=0.0, le=5.0, description="time allowed to reach the step")
     stiffness: Gains | None = None
     damping: Gains | None = None
     timeout_s: float = Field(default=3.0, gt=0.0)
@@ -410,13 +412,20 @@ class Center(Skill):
             goal[:3] += frame.axis(p.move) * p.step_m
         goal[:3] -= frame.approach * p.lift_m
         ramp = max((p.step_m + p.lift_m) / p.speed_mps, 0.01)
+        self._goal, self._held = goal, None
         self._cmd = link.impedance(goal, p.stiffness or p.compliant(), p.damping or DAMPING, ramp_s=ramp,
                                    primitive="insertion")
 
     def on_update(self, ctx: SkillContext) -> Outcome | None:
-        status = ctx.arm(self.arm_name).settled(self._cmd)
+        link = ctx.arm(self.arm_name)
+        status = link.settled(self._cmd)
         if status == "holding":
-            return Outcome.done(move=self.params.move, **wrenches(ctx))
+            # a compliant arm lags its set-point: give it settle_s to get there
+            self._held = ctx.now if self._held is None else self._held
+            err = float(np.linalg.norm(link.pose[:3] - self._goal[:3]))
+            if err <= 3e-4 or ctx.now - self._held >= self.params.settle_s:
+                return Outcome.done(move=self.params.move, pose=link.pose.tolist(), error_m=err, **wrenches(ctx))
+            return None
         if status is not None:
             return Outcome.failed(f"arm {status} during center", **wrenches(ctx))
         if ctx.now - self._since > self.params.timeout_s:

@@ -34,3 +34,11 @@ class FrameParams(SkillParams):
         lin = 400.0 + 1600.0 * a
         rot = 40.0 + 110.0 * a
         return (*map(float, lin), *map(float, rot))  # type: ignore[return-value]
+
+    def sliding(self) -> Gains:
+        """Gains stiff across the approach axis (so the peg follows a search path instead of
+        sticking: friction needs f_press * mu / k of lead) and softer along it (so the press
+        force stays gentle)."""
+        a = abs(self.frame().approach)
+        lin = 2000.0 - 1200.0 * a
+        return (*map(float, lin), 150.0, 150.0, 150.0)  # type: ignore[return-value]

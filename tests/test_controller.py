@@ -6,6 +6,7 @@ cycle and follows whichever controller is connected).
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -112,6 +113,8 @@ def test_full_cycle_reaches_an_outcome_and_logs_everything(session, tmp_path: Pa
     assert fired[:2] == ["t1_contact", "t1_classified"]
     assert any(m.places for m in markings)
     assert (run_dir / "cell.yaml").exists()
+    models = json.loads((run_dir / "models.json").read_text())
+    assert len(models["orientation"]["sha256"]) == 64
     assert [e["new"] for e in events if e["type"] == "lifecycle"][-1] == "done"
 
 
@@ -245,3 +248,31 @@ def test_kill_9_keeps_the_event_log(endpoint: str, tmp_path: Path) -> None:
     events = list(read_events(log))
     assert len(events) > 30
     assert [e["seq"] for e in events] == list(range(len(events)))
+
+
+def test_stale_sensor_stops_and_faults_within_the_timeout(tmp_path: Path) -> None:
+    """A driver that goes silent (here: the sim process frozen with SIGSTOP) trips the stale
+    sensor watchdog: stop sent, cycle failed, within the timeout."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    sim = SimProcess(CELL, cell_id="pih_single_arm", endpoint=ep, log_path=tmp_path / "sim.log").start()
+    s = open_session({"endpoint": ep})
+    try:
+        with make_controller(s, tmp_path, **{"safety.stale_sensor_s": 0.3}) as ctl:
+            th, results = run_in_thread(ctl, cycles=1, seed=9)
+            assert wait_for(lambda: active(ctl) == ["approach"] and ctl.t > 0.3)
+            frozen = time.monotonic()
+            os.kill(sim.proc.pid, signal.SIGSTOP)
+            try:
+                th.join(timeout=10)
+                took = time.monotonic() - frozen
+            finally:
+                os.kill(sim.proc.pid, signal.SIGCONT)
+            (r,) = results
+            assert r.outcome == "fault" and "no sample" in r.reason
+            assert 0.3 <= took < 1.5
+            events = list(read_events(ctl.log.run_dir))
+            fault = next(i for i, e in enumerate(events) if e["type"] == "error" and e["name"] == "safety")
+            assert events[fault - 1]["type"] == "command" and events[fault - 1]["msg"] == "arm.stop"
+    finally:
+        s.close()
+        sim.stop()

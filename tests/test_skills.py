@@ -1,0 +1,139 @@
+"""Each skill against the real simulator, run by the real controller through a one-line net.
+
+A chain net runs the given skill instances one after another (each on the previous one's
+``skill.done``); the test reads every skill's result from the cycle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+import skills
+from bus.session import open_session
+from bus.testing import free_port
+from controller.cellfile import SkillSpec, load_cell
+from controller.controller import Controller
+from controller.simproc import SimProcess
+
+ROOT = Path(__file__).resolve().parents[1]
+CELL = ROOT / "cells" / "pih_single_arm.yaml"
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory: pytest.TempPathFactory) -> Iterator[object]:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    sim = SimProcess(CELL, cell_id="pih_single_arm", endpoint=ep,
+                     log_path=tmp_path_factory.mktemp("sim") / "sim.log").start()
+    s = open_session({"endpoint": ep})
+    try:
+        yield s
+    finally:
+        s.close()
+        sim.stop()
+
+
+def chain(tmp_path: Path, steps: list[tuple[str, str, dict]], session, offset=(0.0, 0.0)) -> list[dict]:
+    """Run ``steps`` (instance name, skill type, params) in order; return the skill results."""
+    cell = load_cell(CELL)
+    cell.spec.skills = {name: SkillSpec(type=kind, params=params) for name, kind, params in steps}
+    cell.spec.classifiers = {}
+    places = {f"p{i}": {"action": name} for i, (name, _k, _p) in enumerate(steps)}
+    places["p0"]["tokens"] = 1
+    places["end"] = {"final": "success"}
+    places["broken"] = {"final": "failed"}
+    transitions = {}
+    for i in range(len(steps)):
+        nxt = f"p{i + 1}" if i + 1 < len(steps) else "end"
+        transitions[f"t{i}"] = {"in": [f"p{i}"], "out": [nxt], "on": "skill.done"}
+        transitions[f"f{i}"] = {"in": [f"p{i}"], "out": ["broken"], "on": "skill.failed"}
+    import yaml
+
+    net = tmp_path / "chain.yaml"
+    net.write_text(yaml.safe_dump({"net": "chain", "places": places, "transitions": transitions}))
+    with Controller(cell, session, {}, runs_root=tmp_path / "runs", net=net) as ctl:
+        assert ctl._driver.wait(ctl._driver_key, alive=True, timeout=30)
+        ctl.lifecycle.apply("start")
+        result = ctl.run_cycle(0, 11, offset)
+    assert result.outcome in ("success", "failed"), result
+    return result.skills
+
+
+APPROACH = ("approach", "move_max", {"speed_mps": 0.02, "f_max": 8.0, "hold_n": 10.0})
+
+
+def test_every_builtin_skill_is_registered_with_a_schema() -> None:
+    assert set(skills.kinds()) >= {"move_to", "move_max", "move_min", "orient", "lateral_search", "insert",
+                                   "center", "spiral_search", "retract", "gripper", "wait_stable"}
+    schema = skills.schema()
+    assert schema["move_max"]["properties"]["f_max"]["default"] == 10.0
+
+
+def test_move_to_and_retract_reach_their_goals(session, tmp_path: Path) -> None:
+    out = chain(tmp_path, [("up", "move_to", {"offset": [0.0, 0.0, 0.02]}),
+                           ("side", "move_to", {"offset": [0.01, 0.0, 0.0], "tolerance_m": 0.001}),
+                           ("back", "retract", {"distance_m": 0.01})], session)
+    assert [s["event"] for s in out] == ["done", "done", "done"]
+    z0 = out[0]["data"]["pose"][2]
+    assert out[1]["data"]["pose"][0] == pytest.approx(0.01, abs=0.0015)
+    assert out[2]["data"]["pose"][2] == pytest.approx(z0 + 0.01, abs=0.002)
+
+
+def test_move_max_then_wait_stable_then_move_min(session, tmp_path: Path) -> None:
+    out = chain(tmp_path, [APPROACH, ("settle", "wait_stable", {"min_s": 0.3}),
+                           ("release", "move_min", {"direction": "+z", "f_min": 2.0, "speed_mps": 0.005})],
+                session, offset=(0.004, 0.0))
+    approach, settle, release = out
+    assert approach["data"]["contact"] and approach["data"]["force"] > 7.0
+    assert settle["data"]["stable"] and len(settle["data"]["ft"]) == 12
+    assert abs(settle["data"]["wrench"]["wrist"][2] + 10.0) < 2.5  # pressing 10 N, tool z down
+    assert release["event"] == "done" and release["data"]["contact"]  # |f| fell below 2 N
+    assert release["data"]["travelled_m"] < 0.01
+
+
+def test_spiral_search_finds_a_nearby_hole_and_insert_goes_in(session, tmp_path: Path) -> None:
+    out = chain(tmp_path, [APPROACH, ("spiral", "spiral_search", {"pitch_m": 0.001, "max_radius_m": 0.004}),
+                           ("insert", "insert", {"depth_m": 0.0185})], session, offset=(0.0025, 0.0))
+    _approach, spiral, insert = out
+    assert spiral["data"]["found"], spiral
+    assert insert["data"]["inserted"], insert
+
+
+def test_lateral_search_misses_in_the_wrong_direction_and_returns(session, tmp_path: Path) -> None:
+    out = chain(tmp_path, [APPROACH, ("search", "lateral_search", {"toward_deg": 180.0, "max_distance_m": 0.004})],
+                session, offset=(0.004, 0.0))
+    search = out[1]
+    assert search["event"] == "done" and not search["data"]["found"]
+    start_x = out[0]["data"]["pose"][0]
+    assert search["data"]["searched_to"][0] < start_x - 0.002  # it went the way it was told
+    assert search["data"]["returned"] and search["data"]["pose"][0] == pytest.approx(start_x, abs=0.001)
+
+
+def test_orient_tilts_and_aligns(session, tmp_path: Path) -> None:
+    out = chain(tmp_path, [("up", "move_to", {"offset": [0.0, 0.0, 0.01]}),
+                           ("tilt", "orient", {"toward_deg": 90.0, "tilt_deg": 5.0}),
+                           ("align", "orient", {"tilt_deg": 0.0})], session)
+    assert out[1]["data"]["tilt_deg"] == pytest.approx(5.0, abs=1.0)
+    assert out[2]["data"]["tilt_deg"] < 0.5
+
+
+def test_center_step_moves_the_chosen_way(session, tmp_path: Path) -> None:
+    out = chain(tmp_path, [("up", "move_to", {"offset": [0.0, 0.0, 0.01]}),
+                           ("step", "center", {"move": "-y", "step_m": 0.002, "lift_m": 0.0})], session)
+    y0, y1 = out[0]["data"]["pose"][1], out[1]["data"]["pose"][1]
+    assert out[1]["event"] == "done" and out[1]["data"]["move"] == "-y"
+    assert y1 - y0 == pytest.approx(-0.002, abs=0.0007)
+
+
+def test_gripper_opens(session, tmp_path: Path) -> None:
+    out = chain(tmp_path, [("open", "gripper", {"action": "open"})], session)
+    assert out[0]["event"] == "done" and out[0]["data"]["gripper"] == "open"
+
+
+def test_bad_parameters_fail_the_skill_with_the_key(session, tmp_path: Path) -> None:
+    with pytest.raises(skills.SkillError, match="speed_mps"):
+        skills.build("move_to", "x", "arm", {"offset": [0, 0, 0.01], "speed_mps": -1})
