@@ -17,7 +17,7 @@ import petri._analysis_explore as explore_mod
 from petri._analysis_compile import compile_net
 from petri._analysis_explore import _Store, explore
 from petri._analysis_invariants import nullspace_basis, semiflows
-from petri._analysis_reference import fire, reference_graph
+from petri._analysis_reference import reference_graph
 from petri.analysis import p_invariants, reachability
 from petri.model import Arc, ArcKind, Net, Place, Transition
 from petri.pnml import load_pnml, save_pnml
@@ -375,9 +375,6 @@ def test_p_invariants_of_an_mcc_net() -> None:
     inv = p_invariants(net)
     assert inv and all(v > 0 for y in inv for v in y.values())
     _keeps(net, inv, steps=2000)
-    c = compile_net(net)
-    m = tuple(int(v) for v in c.m0)
-    assert fire(c, m, 0) != m or True  # fire is the reference rule; used by _keeps above
 
 
 # -- the command line ------------------------------------------------------------------------
