@@ -28,13 +28,7 @@ def load_net(path: str) -> Any:
     from petri.errors import NetError
 
     try:
-        loader = getattr(petri, "load", None)
-        if loader is None:  # petri.load dispatches by extension; same rule here meanwhile
-            if path.endswith((".pnml", ".pnml.gz", ".xml")):
-                from petri.pnml import load_pnml as loader
-            else:
-                from petri.yaml_io import load_yaml as loader
-        return loader(path)
+        return petri.load(path)  # by extension: .yaml/.yml, .pnml/.pnml.gz
     except NetError as exc:
         raise CliError(str(exc)) from None
     except OSError as exc:
