@@ -431,7 +431,12 @@ def test_cli_unbounded_and_max_states(tmp_path: Path, capsys: pytest.CaptureFixt
 def test_cli_bad_files_are_one_line_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bad = tmp_path / "bad.pnml"
     bad.write_text('<?xml version="1.0"?>\n<pnml>\n<net id="n">\n<arc id="a" source="x" target="y"/>\n</net>\n</pnml>\n')
-    for args in ((str(bad),), (str(tmp_path / "missing.pnml"),), (str(bad), "--max-states", "0")):
+    bad_yaml = tmp_path / "bad.yaml"
+    bad_yaml.write_text("net: n\nplaces:\n  p: {tokens: [1\n")
+    other = tmp_path / "net.txt"
+    other.write_text("hello")
+    cases = ((str(bad),), (str(tmp_path / "missing.pnml"),), (str(bad), "--max-states", "0"), (str(bad_yaml),), (str(other),))
+    for args in cases:
         code, _out, err = cell_main(capsys, "net", "analyze", *args)
         assert code == 2
         lines = err.strip().splitlines()
