@@ -14,8 +14,9 @@ chunk of ids, and for all of its markings at once:
   one addition per edge, however many places the net has. The first hash is looked up in a
   sorted array of known states, the second must then agree; for two different markings both
   agree with probability below 2**-100, and a disagreement restarts with new multipliers;
-* only markings not seen before are materialised, and stored bit-packed (while every count is
-  0 or 1) or as byte rows that widen when a count needs it.
+* only markings not seen before are unpacked and materialised; they are stored as bit planes
+  (one bit per place and plane; one plane while the net is 1-safe, a plane more each time the
+  largest count doubles).
 """
 
 from __future__ import annotations
