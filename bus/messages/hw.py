@@ -186,7 +186,7 @@ MAX_JOINTS = 32
 @register
 @dataclass(frozen=True)
 class ArmState(BinaryMessage):
-    """State of one arm, published by the driver at its state rate (sim default 250 Hz).
+    """State of one arm, published by the driver at its state rate (sim default 100 Hz).
 
     ``t``: driver clock (s; sim time in the sim). ``cmd_id``: id of the command that set the
     current motion (0 before any). ``pose``/``target``: measured TCP pose and the current
