@@ -118,7 +118,8 @@ class ErrorConfig:
 
     ``hole_offset_m`` is the hole's position error in its plane: world [x, y] when the hole
     faces up (the fixture cell); ``error_position`` (0..7), when set, replaces it with seed
-    002's ``error_radius_m`` at ``error_position * 45`` degrees. Grasp errors are in the TCP
+    002's peg error ``e`` of ``error_radius_m`` at ``error_position * 45`` degrees (the hole
+    is then at ``-e``). Grasp errors are in the TCP
     frame: an offset (m) and a rotation vector (rad).
     """
 

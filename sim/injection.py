@@ -51,8 +51,10 @@ def resolve(cell: CellConfig, errors: ErrorConfig, seed: int, overrides: dict[st
     r = errors.randomize
     offset = errors.hole_offset_m
     if errors.error_position is not None:
+        # seed 002's e (eq. 1-3) is the peg's error: the peg ends up at e from the hole, so
+        # the hole is at -e from where the controller believes it is
         th = math.radians(45.0 * errors.error_position)
-        offset = (errors.error_radius_m * math.cos(th), errors.error_radius_m * math.sin(th))
+        offset = (-errors.error_radius_m * math.cos(th), -errors.error_radius_m * math.sin(th))
     if r.hole_offset_m:
         offset = (float(rng.uniform(*r.hole_offset_m)), float(rng.uniform(*r.hole_offset_m)))
     friction = float(rng.uniform(*r.friction)) if r.friction else cell.sim.friction

@@ -100,10 +100,10 @@ def test_4mm_offset_stops_on_the_plate_above_10n(world_factory) -> None:
 
 
 def test_error_position_of_seed_002_moves_the_peg_in_the_hole_plane(world_factory) -> None:
-    w = world_factory(_cell(error_position=2, error_radius_m=0.004))  # 90 degrees: hole at +y
+    w = world_factory(_cell(error_position=2, error_radius_m=0.004))  # 90 degrees: peg at +y
     tip = w.truth()["tip_in_hole"]
-    assert tip[0] == pytest.approx(0.0, abs=1e-4) and tip[1] == pytest.approx(-0.004, abs=1e-4)
-    assert w.errors.hole_offset_m == pytest.approx((0.0, 0.004), abs=1e-12)
+    assert tip[0] == pytest.approx(0.0, abs=1e-4) and tip[1] == pytest.approx(0.004, abs=1e-4)
+    assert w.errors.hole_offset_m == pytest.approx((0.0, -0.004), abs=1e-12)
 
 
 def test_grasp_errors_show_in_ground_truth(world_factory) -> None:
