@@ -54,7 +54,7 @@ skills:                           # named skill instances the nets' places run
   tilt: {type: orient, params: {tilt_deg: 0.0}}
   lateral: {type: lateral_search, params: {speed_mps: 0.004, max_distance_m: 0.007, press_n: 6.0, f_lateral: 12.0, drop_m: 0.001}}
   align: {type: orient, params: {tilt_deg: 0.0}}
-  insert: {type: insert, params: {depth_m: 0.0185, speed_mps: 0.008, f_max: 25.0}}
+  insert: {type: insert, params: {goal_along_m: -0.0255, tolerance_m: 0.0005, speed_mps: 0.008, f_max: 25.0}}   # TCP z 25.5 mm: peg 19.5 mm in
   center_step: {type: center, params: {step_m: 0.0005, lift_m: 0.001}}
 classifiers:                      # named classifier instances the guards call
   orientation: {plugin: threshold, model: ../models/pih_single_arm/threshold_orientation}

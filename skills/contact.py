@@ -162,6 +162,10 @@ class MoveMin(_Guarded):
 
 class InsertParams(FrameParams):
     depth_m: float = Field(default=0.02, gt=0.0, le=0.5, description="travel down the hole axis")
+    goal_along_m: float | None = Field(
+        default=None, ge=-10.0, le=10.0,
+        description="where the TCP is when the peg is fully in, as its coordinate along the approach "
+                    "axis (world); when given, success is reaching it, however deep the peg started")
     speed_mps: float = Field(default=0.005, gt=0.0, le=0.5)
     f_max: float = Field(default=20.0, gt=0.0, description="jam limit: stop when |f| >= f_max")
     tolerance_m: float = Field(default=0.001, gt=0.0)
@@ -194,7 +198,7 @@ class Insert(_Guarded):
         link = ctx.arm(self.arm_name)
         self._leg_origin = link.pose[:3].copy()
         self._leg_start = ctx.now
-        left = max(p.depth_m - self._depth(ctx), 1e-4)
+        left = max(self._left(ctx), 1e-4)
         self._cmd = link.guarded(
             [*(p.frame().approach * p.speed_mps), 0.0, 0.0, 0.0], "max", p.f_max,
             timeout_s=max(self._time_left, 1e-3), max_distance_m=left, sensor=p.sensor,
@@ -205,11 +209,23 @@ class Insert(_Guarded):
         moved = ctx.arm(self.arm_name).pose[:3] - self._origin
         return float(np.dot(moved, self.params.frame().approach))
 
+    def _left(self, ctx: SkillContext) -> float:
+        p = self.params
+        if p.goal_along_m is None:
+            return p.depth_m - self._depth(ctx)
+        along = float(np.dot(ctx.arm(self.arm_name).pose[:3], p.frame().approach))
+        return p.goal_along_m - along + p.tolerance_m  # aim a little past: the tolerance
+
     def result(self, ctx: SkillContext, contact: bool) -> Outcome:
+        p = self.params
         depth = self._depth(ctx)
         out = super().result(ctx, contact)
-        return Outcome.done(**out.data, depth_m=depth,
-                            inserted=depth >= self.params.depth_m - self.params.tolerance_m)
+        if p.goal_along_m is None:
+            inserted = depth >= p.depth_m - p.tolerance_m
+        else:
+            along = float(np.dot(ctx.arm(self.arm_name).pose[:3], p.frame().approach))
+            inserted = along >= p.goal_along_m - p.tolerance_m
+        return Outcome.done(**out.data, depth_m=depth, inserted=inserted)
 
     def on_pause(self, ctx: SkillContext) -> None:
         self._time_left -= ctx.now - self._leg_start
@@ -241,6 +257,7 @@ class _Streaming(Skill):
         self._frame = self.params.frame()
         self._start = link.pose.copy()
         self._s = 0.0
+        self._dropped_at = math.inf
         self._back: int | None = None
         self._last = ctx.now
         self._sent = -math.inf
@@ -280,6 +297,13 @@ class _Streaming(Skill):
         # wrist wrenches are in the tool frame, whose z is the approach axis (protocol §5)
         lateral = float(math.hypot(w[0], w[1]))
         drop = float(np.dot(link.pose[:3] - self._start[:3], self._frame.approach))
+        if (p.after_drop_m > 0 and drop >= p.drop_m and lateral < p.f_lateral
+                and self._s < self._dropped_at + p.after_drop_m):
+            # the rim dropped away under the peg's edge: the hole's centre is a little further
+            self._dropped_at = min(self._dropped_at, self._s)
+            if ctx.now - self._sent >= self.period_s:
+                self._send(ctx)
+            return None
         if drop >= p.drop_m or lateral >= p.f_lateral:
             ctx.arm(self.arm_name).stop()
             return Outcome.done(found=True, dropped=drop >= p.drop_m, lateral=lateral >= p.f_lateral,
@@ -313,6 +337,7 @@ class LateralParams(FrameParams):
     press_n: float = Field(default=5.0, ge=0.0, le=100.0)
     f_lateral: float = Field(default=8.0, gt=0.0)
     drop_m: float = Field(default=0.0015, gt=0.0)
+    after_drop_m: float = Field(default=0.0, ge=0.0, le=0.01, description="keep going this far after the drop")
     return_on_miss: bool = Field(default=True, description="back to the start when nothing is found")
     stiffness: Gains | None = None
     damping: Gains | None = None
@@ -353,6 +378,7 @@ class SpiralParams(FrameParams):
     press_n: float = Field(default=5.0, ge=0.0, le=100.0)
     f_lateral: float = Field(default=12.0, gt=0.0)
     drop_m: float = Field(default=0.0015, gt=0.0)
+    after_drop_m: float = Field(default=0.0, ge=0.0, le=0.01, description="keep going this far after the drop")
     return_on_miss: bool = Field(default=True, description="back to the start when nothing is found")
     stiffness: Gains | None = None
     damping: Gains | None = None

@@ -1,6 +1,6 @@
 # Seed 002's S8 (Fig. 4, Table 1): while the insertion jams, let the centering classifier pick
 # a small correcting move (+x, -x, +y, -y, or insert: keep inserting) and insert again, at most
-# four times. Runs as the subnet of pih_insert's place s8_adjust; the token that enters carries
+# six times. Runs as the subnet of pih_insert's place s8_adjust; the token that enters carries
 # the attempt counter `adj`. Outcomes: `centered` (inserted) or `gave_up`.
 net: pih_recovery
 uses:
@@ -18,9 +18,9 @@ transitions:
     in: [r0_settle]
     out: [r1_center]
     on: skill.done
-    guard: "token.adj < 4"
+    guard: "token.adj < 6"
     set: {move: "classify('centering', event.wrench)", adj: "token.adj + 1"}
-  r_exhausted: {in: [r0_settle], out: [gave_up], on: skill.done, guard: "token.adj >= 4"}
+  r_exhausted: {in: [r0_settle], out: [gave_up], on: skill.done, guard: "token.adj >= 6"}
   r_stepped: {in: [r1_center], out: [r2_insert], on: skill.done}
   r_in: {in: [r2_insert], out: [centered], on: skill.done, guard: "event.inserted"}
   r_jam: {in: [r2_insert], out: [r0_settle], on: skill.done, guard: "not event.inserted"}
