@@ -180,3 +180,27 @@ def test_gripper_open_releases_the_peg_and_close_grasps_it_again(world_factory) 
     w.run(0.05)
     assert w.gripper("arm", close=True) == "grasped"
     assert w.holding("arm")
+
+
+def test_guarded_move_whose_condition_already_holds_does_not_move(world_factory) -> None:
+    w = world_factory(_cell(hole_offset_m=(0.035, 0.0)))
+    assert _descend(w, 0.02, 8.0, 4.0) == "guard_hit"  # pressing ~8 N on the plate
+    arm = w.peg_arm
+    before = arm.sp_pos
+    arm.move_velocity((0.0, 0.0, -0.01, 0.0, 0.0, 0.0), w.time, 9, 1.0, Guard("wrist", fmax=2.0),
+                      force_now=w.sensors["wrist"].last_force_norm())
+    assert arm.motion.status == "guard_hit" and arm.motion.command_id == 9
+    w.run(0.1)
+    assert arm.sp_pos == before
+
+
+def test_runtime_overrides_replace_drawn_values_without_shifting_the_stream() -> None:
+    from sim.injection import resolve
+
+    cell = _cell(randomize=replace(load_cell(CELLS / "pih_single_arm.yaml").sim.errors.randomize, friction=(0.1, 0.9)))
+    drawn = resolve(cell, cell.sim.errors, 5)
+    over = resolve(cell, cell.sim.errors, 5, {"bad_part": True, "hole_offset_m": (0.002, -0.001)})
+    assert over.bad_part == "oversize" and over.hole_offset_m == (0.002, -0.001)
+    assert over.friction == drawn.friction  # the draws did not move
+    with pytest.raises(ValueError, match=r"sensor_bias\.nope"):
+        resolve(cell, cell.sim.errors, 5, {"sensor_bias": {"nope": (0.0,) * 6}})
