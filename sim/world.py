@@ -12,6 +12,7 @@ import contextlib
 import math
 import shutil
 import tempfile
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -78,6 +79,8 @@ class CellWorld:
         if self.c < 0:
             raise RuntimeError("cannot connect to pybullet" + (" (no display for --gui?)" if gui else ""))
         self._tmp = Path(tempfile.mkdtemp(prefix="petricell-sim-"))
+        # removed by close(), or at exit / garbage collection if nobody closed the world
+        self._cleanup = weakref.finalize(self, shutil.rmtree, str(self._tmp), True)
         self.errors_spec: ErrorConfig = cell.sim.errors
         self.steps = 0
         self.ft_out: list[tuple[str, float, np.ndarray]] = []
@@ -91,7 +94,7 @@ class CellWorld:
             with contextlib.suppress(pb.error):
                 pb.disconnect(self.c)
             self.c = -1
-        shutil.rmtree(self._tmp, ignore_errors=True)
+        self._cleanup()
 
     @property
     def time(self) -> float:
