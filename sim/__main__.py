@@ -64,6 +64,10 @@ def _import_pybullet_quietly() -> None:
 def main(argv: list[str] | None = None) -> int:
     """Run the sim; returns the exit status."""
     args = build_parser().parse_args(argv)
+    if args.gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        # pybullet's GUI would print a page of X11 messages and exit(1) from C
+        print("sim: error: --gui needs a display (DISPLAY is not set)", file=sys.stderr)
+        return 2
     logging.basicConfig(level=getattr(logging, args.log_level.upper()), format="sim: %(levelname)s %(name)s: %(message)s")
     parent = os.getppid()
     _die_with_parent()

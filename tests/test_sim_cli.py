@@ -111,3 +111,11 @@ def test_the_sim_dies_with_its_parent() -> None:
                 os.kill(k, signal.SIGKILL)
         watch.close()
         session.close()
+
+
+def test_gui_without_a_display_is_a_one_line_error() -> None:
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    p = subprocess.run([sys.executable, "-m", "sim", str(CELL), "--gui"], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2
+    assert p.stderr.strip().splitlines() == ["sim: error: --gui needs a display (DISPLAY is not set)"]
