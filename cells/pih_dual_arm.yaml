@@ -59,10 +59,10 @@ hardware:
 skills:
   approach: {type: move_max, arm: peg_arm, params: {approach: "+y", speed_mps: 0.02, f_max: 8.0, hold_n: 10.0, max_distance_m: 0.08, timeout_s: 15}}
   settle: {type: wait_stable, params: {min_s: 0.3, max_s: 1.5, window_s: 0.2}}
-  tilt: {type: orient, arm: peg_arm, params: {approach: "+y", tilt_deg: 0.0}}
-  lateral: {type: lateral_search, arm: peg_arm, params: {approach: "+y", speed_mps: 0.004, max_distance_m: 0.007, press_n: 6.0, f_lateral: 12.0, drop_m: 0.001}}
+  tilt: {type: orient, arm: peg_arm, params: {approach: "+y", tilt_deg: 2.0}}
+  lateral: {type: lateral_search, arm: peg_arm, params: {approach: "+y", stiffness: [400, 2000, 400, 40, 150, 40], speed_mps: 0.004, max_distance_m: 0.007, press_n: 6.0, f_lateral: 12.0, drop_m: 0.001}}
   align: {type: orient, arm: peg_arm, params: {approach: "+y", tilt_deg: 0.0}}
-  insert: {type: insert, arm: peg_arm, params: {approach: "+y", goal_along_m: -0.0255, tolerance_m: 0.0005, speed_mps: 0.008, f_max: 25.0}}   # TCP y: peg 19.5 mm in
+  insert: {type: insert, arm: peg_arm, params: {approach: "+y", depth_m: 0.0185, speed_mps: 0.008, f_max: 25.0}}
   center_step: {type: center, arm: peg_arm, params: {approach: "+y", step_m: 0.0005, lift_m: 0.001}}
 classifiers:
   orientation: {plugin: threshold, model: ../models/pih_dual_arm/threshold_orientation}
