@@ -227,7 +227,8 @@ class _Explorer:
         self.one_pos = self._positions(self.one)
         self.free = np.array(free, dtype=np.int64)
         self.use_pairs = False
-        self.single_rate = 0.0  # single-index candidates per state, at the last review
+        self.single_rate = 0.0  # single-index checking work per state, at the last review
+        self.last_work = 0  # candidates and conditions checked in the last chunk
         self.chunks = 0
 
     def _positions(self, index: _Index) -> np.ndarray:
@@ -309,7 +310,8 @@ class _Explorer:
         ci = np.repeat(ri[pa[found]].astype(np.int64), cnt)
         ct = self.pair.t[_ragged(self.pair.ptr[pos], cnt)]
         c1, t1 = self._from_index(self.one, self.one_pos, ii, pp)
-        return np.concatenate([ci, c1]), np.concatenate([ct, t1]), len(pa) + len(ct) + len(t1)
+        ct = np.concatenate([ct, t1])
+        return np.concatenate([ci, c1]), ct, len(pa) + int(self.ncond[ct].sum())
 
     def _candidates(self, ii: np.ndarray, pp: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         # Which index generates fewer candidates depends on how many places a marking marks;
@@ -317,10 +319,12 @@ class _Explorer:
         self.chunks += 1
         review = len(self.pair.keys) > 0 and (self.chunks & (self.chunks - 1)) == 0 and self.chunks.bit_length() % 2 == 1
         if review:
+            # work: pairs enumerated plus enabling conditions the candidates need checked
             ci, ct = self._from_index(self.piv, self.piv_pos, ii, pp)
-            self.single_rate = len(ct) / k
-            got = self._from_pairs(ii, pp, 0.7 * len(ct))
-            self.use_pairs = got is not None and got[2] < 0.7 * len(ct)
+            single = int(self.ncond[ct].sum())
+            self.single_rate = single / k
+            got = self._from_pairs(ii, pp, 0.7 * single)
+            self.use_pairs = got is not None and got[2] < 0.7 * single
             return (got[0], got[1]) if got is not None and self.use_pairs else (ci, ct)
         if self.use_pairs:
             got = self._from_pairs(ii, pp, 2 * self.single_rate * k)
@@ -339,6 +343,7 @@ class _Explorer:
             ct = np.concatenate([ct, np.tile(self.free, len(live))])
         n = self.ncond[ct]
         idx = _ragged(self.cond_ptr[ct], n)
+        self.last_work = len(idx) + len(ct)
         val = self._values(packed, np.repeat(ci, n), self.cond_p[idx])
         bad = (val < self.cond_lo[idx]) | (val > self.cond_hi[idx])
         if bad.any():
@@ -417,7 +422,7 @@ class _Explorer:
                 fv = self._values(packed, np.repeat(np.arange(k), nf), np.tile(self.final_cols, k))
                 active = ~fv.reshape(k, nf).any(axis=1)
             ci, ct = self._enabled(packed, active)
-            work_per_state = 0.7 * work_per_state + 0.3 * ((len(ct) * 6 + self.P / 8) / k)
+            work_per_state = 0.7 * work_per_state + 0.3 * ((self.last_work + len(ct) * 6 + self.P / 8) / k)
             deg = np.bincount(ci, minlength=k)
             dead = deg == 0 if active is None else (deg == 0) & active
             nd = int(dead.sum())
