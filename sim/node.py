@@ -457,6 +457,9 @@ class SimNode:
         for name, t0, samples in w.ft_out:
             self._history[name].append(samples)
             t = t0 + self.dt * np.arange(len(samples))
+            # read-only, contiguous: the message takes them as they are instead of copying
+            t.setflags(write=False)
+            samples.setflags(write=False)
             self.ft_pubs[name].put(WrenchBatch(seq=self._next_seq("ft/" + name), t=t, wrench=samples))
         w.ft_out.clear()
         for name, st in states:
