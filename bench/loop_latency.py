@@ -33,8 +33,8 @@ sys.path.insert(0, str(ROOT))
 
 from bus.keys import CellKeys  # noqa: E402
 from bus.liveliness import declare_token  # noqa: E402
-from bus.messages import ARM_COMMANDS, ArmState, FtTare, Stop, WrenchBatch  # noqa: E402
-from bus.pubsub import Publisher  # noqa: E402
+from bus.messages import ARM_COMMANDS, ArmState, ControllerState, FtTare, Stop, WrenchBatch  # noqa: E402
+from bus.pubsub import Publisher, subscribe_state  # noqa: E402
 from bus.rpc import CommandServer  # noqa: E402
 from bus.session import open_session  # noqa: E402
 from bus.testing import free_port  # noqa: E402
@@ -121,6 +121,13 @@ def main() -> None:
     token = declare_token(session, keys.alive_driver("bench"))
     ft = {s: Publisher(session, keys.ft(s), WrenchBatch) for s in ("wrist", "fixture")}
     state = Publisher(session, keys.arm_state("arm"), ArmState)
+    # spike only into a running cycle (after a trip the controller starts the next one)
+    running = {"since": None}
+
+    def on_state(_key, msg):
+        running["since"] = time.perf_counter() if msg.lifecycle == "running" else None
+
+    state_sub = subscribe_state(session, keys.ctl_state, ControllerState, on_state)
     ctl = subprocess.Popen(
         [sys.executable, "-m", "controller.cli.main", "run", str(tmp / "cell.yaml"), "--no-progress",
          "--runs", str(tmp / "runs")],
@@ -130,6 +137,7 @@ def main() -> None:
     spike = np.array([[0.0, 0.0, -200.0, 0.0, 0.0, 0.0]])
     pose = (0.0, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0)
     latencies: list[float] = []
+    lost = 0
     t_start = time.perf_counter()
     next_spike = t_start + 3.0  # let the controller connect and start its first cycle
     pending: float | None = None
@@ -142,7 +150,8 @@ def main() -> None:
                 cpu0, wall0 = cpu_seconds(ctl.pid), now
             seq += 1
             t = time.monotonic()
-            hot = pending is None and now >= next_spike
+            since = running["since"]
+            hot = pending is None and now >= next_spike and since is not None and now - since > 0.05
             ft["wrist"].put(WrenchBatch(seq=seq, t=np.array([t]), wrench=spike if hot else quiet))
             if hot:
                 pending = time.perf_counter()
@@ -157,15 +166,17 @@ def main() -> None:
                     first = stops[0] if stops else None
                 if first is not None:
                     latencies.append((first - pending) * 1e3)
-                    pending, next_spike = None, time.perf_counter() + 0.1
+                    pending, next_spike = None, time.perf_counter() + 0.05
                 elif time.perf_counter() - pending > 1.0:
-                    pending, next_spike = None, time.perf_counter() + 0.1  # lost: not counted
+                    lost += 1
+                    pending, next_spike = None, time.perf_counter() + 0.05
             # 1 kHz, paced on the wall clock
             time.sleep(max(0.0, 0.001 - (time.perf_counter() - now)))
         cpu1, wall1 = cpu_seconds(ctl.pid), time.perf_counter()
     finally:
         ctl.kill()
         ctl.wait()
+    state_sub.close()
     rtt = zenoh_rtt(session, endpoint)
     token.undeclare()
     session.close()
@@ -173,6 +184,7 @@ def main() -> None:
     p = np.percentile
     result = {
         "samples": len(lat),
+        "lost": lost,
         "p50_ms": round(float(p(lat, 50)), 3) if len(lat) else None,
         "p99_ms": round(float(p(lat, 99)), 3) if len(lat) else None,
         "max_ms": round(float(lat.max()), 3) if len(lat) else None,

@@ -64,6 +64,8 @@ log = logging.getLogger(__name__)
 EPOCH_GAP_S = 0.25
 #: ... unless this many come in a row: then the driver clock really jumped
 RESYNC = 1000
+#: how often (driver time, s) the net and the skills advance when no sim clock drives them
+TICK_S = 0.005
 
 
 
@@ -405,12 +407,15 @@ class Controller:
         def on_batch(_key: str, msg: WrenchBatch) -> None:
             w = msg.wrench
             # safety first, before the lock: a stop must not wait for a firing in progress
-            if not self._fresh(float(msg.t[-1])):
+            # without a sim clock the F/T samples are the clock
+            if not self._fresh(float(msg.t[-1]), advance=not self.simulated):
                 return
             ok = self.safety.check(sensor, w)
             with self._lock:
                 self.readings.add(sensor, msg.t, w)
-                if ok and not self.simulated and sensor == self.sensors[0]:
+                # without a sim clock, the first sensor's samples drive the net and the skills,
+                # at most every TICK_S (safety above sees every sample)
+                if ok and not self.simulated and sensor == self.sensors[0] and msg.t[-1] >= self.t + TICK_S:
                     self._tick(float(msg.t[-1]))
         return on_batch
 
