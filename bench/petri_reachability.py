@@ -161,7 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--models", nargs="+", default=DEFAULT_MODELS, help="MCC model names")
     ap.add_argument("--repeat", type=int, default=3, help="petricell runs per net (best kept)")
     ap.add_argument("--peer-repeat", type=int, default=1, help="peer runs per net (best kept)")
-    ap.add_argument("--peer-max-states", type=float, default=30_000, help="peers run on nets up to this size")
+    # 25,000 takes in Peterson-PT-2 (20,754) and keeps `make bench` to a couple of minutes
+    ap.add_argument("--peer-max-states", type=float, default=25_000, help="peers run on nets up to this size")
     ap.add_argument("--reference-max-states", type=float, default=30_000)
     args = ap.parse_args(argv)
 
