@@ -9,17 +9,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-import petri
-from bus.errors import BusConfigError
-from bus.session import open_session
-from classifiers.errors import DatasetError
-from controller import campaign
-from controller.cellfile import CellError, load_cell
 from controller.cli.commands.run import _non_negative, _one_line, _positive
 from controller.cli.errors import CliError
-from controller.controller import Controller
-from controller.environment import build_environment
-from controller.simproc import SimProcess, SimProcessError
+
+TASKS = ("orientation", "centering")  # controller.campaign.TASKS, without importing it here
 
 ORDER = 30
 CAMPAIGNS = ("seed002",)
@@ -39,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("cell", type=Path, metavar="CELL.yaml")
     p.add_argument("--campaign", required=True, choices=CAMPAIGNS)
-    p.add_argument("--task", choices=campaign.TASKS, default="orientation",
+    p.add_argument("--task", choices=TASKS, default="orientation",
                    help="orientation: the 8 error positions (default); centering: Table 1's contact states")
     p.add_argument("--out", type=Path, required=True, help="dataset directory (created, or resumed)")
     p.add_argument("--samples", type=_positive, default=2000, help="samples to collect (default 2000)")
@@ -50,6 +43,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def handler(args: argparse.Namespace) -> int:
+    import petri
+    from bus.errors import BusConfigError
+    from bus.session import open_session
+    from classifiers.errors import DatasetError
+    from controller import campaign
+    from controller.cellfile import CellError, load_cell
+    from controller.controller import Controller
+    from controller.environment import build_environment
+    from controller.simproc import SimProcess, SimProcessError
+
+    assert campaign.TASKS == TASKS
     try:
         cell = load_cell(args.cell)
     except CellError as exc:
@@ -139,7 +143,7 @@ class _Bar:
         if self._rich is not None:
             self._rich.stop()
 
-    def update(self, sample: campaign.Sample, stored: bool) -> None:
+    def update(self, sample: Any, stored: bool) -> None:
         self.done += 1
         if self._rich is not None:
             self._rich.update(self._task, completed=self.done)

@@ -8,15 +8,12 @@ import sys
 import time
 from collections import Counter
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from bus.errors import BusConfigError
-from bus.session import open_session
-from controller.cellfile import CellError, load_cell
 from controller.cli.errors import CliError
-from controller.controller import Controller, CycleResult
-from controller.simproc import SimProcess, SimProcessError
-from controller.validate import check_loaded
+
+if TYPE_CHECKING:  # the heavy imports wait for the handler: `cell --help` stays instant
+    from controller.controller import CycleResult
 
 ORDER = 10
 
@@ -94,6 +91,13 @@ def _error_label(r: CycleResult) -> str:
 
 def handler(args: argparse.Namespace) -> int:
     """Run the cycles and print the summary; exit 0 even when cycles fail (the summary says)."""
+    from bus.errors import BusConfigError
+    from bus.session import open_session
+    from controller.cellfile import CellError, load_cell
+    from controller.controller import Controller
+    from controller.simproc import SimProcess, SimProcessError
+    from controller.validate import check_loaded
+
     try:
         cell = load_cell(args.cell)
     except CellError as exc:

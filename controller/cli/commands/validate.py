@@ -4,10 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-import petri
-from controller.cellfile import is_cell_file
-from controller.validate import check_cell
-
 ORDER = 20
 
 
@@ -32,6 +28,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def handler(args: argparse.Namespace) -> int:
     """Validate each file; 2 if any problem was found."""
+    import petri
+    from controller.validate import check_cell
+
     found = 0
     for path in args.files:
         problems = check_cell(path) if _is_cell(path) else petri.validate(path)
@@ -46,6 +45,8 @@ def handler(args: argparse.Namespace) -> int:
 def _is_cell(path: str) -> bool:
     """Whether ``path`` is a cell file; anything unreadable as YAML text is left to
     :func:`petri.validate`, which reports it as ``FILE: message`` (PNML, gzip, bad UTF-8)."""
+    from controller.cellfile import is_cell_file
+
     if not path.lower().endswith((".yaml", ".yml")):
         return False
     try:
