@@ -67,6 +67,10 @@ skills:
 classifiers:
   orientation: {plugin: threshold, model: ../models/pih_dual_arm/threshold_orientation}
   centering: {plugin: threshold, model: ../models/pih_dual_arm/threshold_centering}
+  # seed 002's networks, trained on the same data; bind them per transition with `bindings:`
+  # (e.g. t1_classified: orientation_dnn) or swap them in while the cell runs
+  orientation_dnn: {plugin: dnn, model: ../models/pih_dual_arm/dnn_orientation}
+  centering_dnn: {plugin: centering_dnn, model: ../models/pih_dual_arm/dnn_centering}
 nets:
   main: nets/pih_insert.yaml
 safety:

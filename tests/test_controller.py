@@ -191,8 +191,10 @@ def test_abort_cancels_skills_and_stops_the_arm(session, tmp_path: Path) -> None
 def test_swap_accepted_refused_and_invalid_commands(session, tmp_path: Path) -> None:
     client = CommandClient(session, KEYS.ctl_cmd, timeout=5)
     with make_controller(session, tmp_path) as ctl:
+        ack = client.call(ControllerCommand(id=0, command="swap", transition="t1_classified", classifier="orientation_dnn"))
+        assert ack.detail == {"transition": "t1_classified", "classifier": "orientation_dnn"}
+        assert ctl.guards.bound("t1_classified", "orientation") == "orientation_dnn"
         ack = client.call(ControllerCommand(id=0, command="swap", transition="t1_classified", classifier="orientation"))
-        assert ack.detail == {"transition": "t1_classified", "classifier": "orientation"}
         # the centering classifier answers moves (+x, ...), not the classes 0..7 the net expects
         with pytest.raises(CommandError, match="rejected: swap: classifier 'centering' can answer"):
             client.call(ControllerCommand(id=0, command="swap", transition="t1_classified", classifier="centering"))
