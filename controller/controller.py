@@ -226,6 +226,11 @@ class Controller:
     def _sensor_reader(self, sensor: str) -> Callable[[], SensorView]:
         return lambda: SensorView(self.readings.mean(sensor, 0.02))
 
+    def wait_for_driver(self, timeout: float) -> bool:
+        """Whether the cell's driver is on the bus (its liveliness token), waiting up to
+        ``timeout`` s."""
+        return self._driver.wait(self._driver_key, alive=True, timeout=timeout)
+
     def close(self) -> None:
         """Stop every arm, undeclare everything, close the run log (not the session).
 
@@ -508,7 +513,7 @@ class Controller:
 
     def _on_liveliness(self, key: str, alive: bool) -> None:
         self._emit("log", "liveliness", {"key": key, "alive": alive})
-        if not alive and key == self._driver_key:
+        if not alive and key == self._driver_key and self.lifecycle.state not in (State.IDLE, State.DONE):
             self.safety.driver_lost(self.spec.hardware.driver)
 
     # -- commands -------------------------------------------------------------------------------

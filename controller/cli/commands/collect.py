@@ -44,14 +44,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def handler(args: argparse.Namespace) -> int:
     import petri
-    from bus.errors import BusConfigError
-    from bus.session import open_session
     from classifiers.errors import DatasetError
     from controller import campaign
     from controller.cellfile import CellError, load_cell
+    from controller.cli.driving import bus_session, driver
     from controller.controller import Controller
     from controller.environment import build_environment
-    from controller.simproc import SimProcess, SimProcessError
 
     assert campaign.TASKS == TASKS
     try:
@@ -74,39 +72,17 @@ def handler(args: argparse.Namespace) -> int:
     except DatasetError as exc:
         raise CliError(str(exc)) from None
     todo = sum(1 for _ in campaign.pending(samples, writer))
-    bus = dict(spec.bus)
-    if args.endpoint:
-        bus.pop("listen", None)
-        bus.pop("connect", None)
-        bus["endpoint"] = args.endpoint
-    try:
-        session = open_session(bus)
-    except BusConfigError as exc:
-        raise CliError(f"{cell.where('bus')}: {exc}") from None
     t0 = time.monotonic()
-    sim = None
-    counts: dict[str, Any] = {}
-    try:
-        with Controller(cell, session, {}, runs_root=args.runs or cell.resolve(spec.run.runs_dir),
-                        net=net_path) as ctl:
-            sim = SimProcess(cell.path, cell_id=spec.cell, endpoint=bus.get("endpoint"),
-                             log_path=ctl.log.run_dir / "sim.log").start()
-            try:
-                sim.wait_alive(ctl._driver, ctl._driver_key)
-            except SimProcessError as exc:
-                raise CliError(f"{cell.path}: {exc}") from None
-            ctl.lifecycle.apply("start", f"campaign {args.campaign}/{args.task}")
-            bar = _Bar(todo, len(samples) - todo)
-            with bar:
-                stored, missed = campaign.run(ctl.run_cycle, samples, writer, sensors, bar.update)
-            ds = writer.load()
-            counts = {"dataset": str(args.out), "samples": len(ds), "stored_now": stored, "missed": missed,
-                      "counts": ds.manifest["counts"], "wall_s": round(time.monotonic() - t0, 1),
-                      "run_dir": str(ctl.log.run_dir)}
-    finally:
-        if sim is not None:
-            sim.stop()
-        session.close()
+    with bus_session(cell, args.endpoint) as (session, bus), \
+            Controller(cell, session, {}, runs_root=args.runs or cell.resolve(spec.run.runs_dir),
+                       net=net_path) as ctl, driver(ctl, bus):
+        ctl.lifecycle.apply("start", f"campaign {args.campaign}/{args.task}")
+        with _Bar(todo, len(samples) - todo) as bar:
+            stored, missed = campaign.run(ctl.run_cycle, samples, writer, sensors, bar.update)
+        ds = writer.load()
+        counts = {"dataset": str(args.out), "samples": len(ds), "stored_now": stored, "missed": missed,
+                  "counts": ds.manifest["counts"], "wall_s": round(time.monotonic() - t0, 1),
+                  "run_dir": str(ctl.log.run_dir)}
     json.dump(counts, sys.stdout, indent=2)
     print()
     return 0

@@ -91,11 +91,9 @@ def _error_label(r: CycleResult) -> str:
 
 def handler(args: argparse.Namespace) -> int:
     """Run the cycles and print the summary; exit 0 even when cycles fail (the summary says)."""
-    from bus.errors import BusConfigError
-    from bus.session import open_session
     from controller.cellfile import CellError, load_cell
+    from controller.cli.driving import bus_session, driver
     from controller.controller import Controller
-    from controller.simproc import SimProcess, SimProcessError
     from controller.validate import check_loaded
 
     try:
@@ -106,40 +104,15 @@ def handler(args: argparse.Namespace) -> int:
     if problems:
         raise CliError(_one_line(problems))
     spec = cell.spec
-    bus = dict(spec.bus)
-    if args.endpoint:
-        bus.pop("listen", None)
-        bus.pop("connect", None)
-        bus["endpoint"] = args.endpoint
-    try:
-        session = open_session(bus)
-    except BusConfigError as exc:
-        raise CliError(f"{cell.where('bus')}: {exc}") from None
     runs_root = args.runs or cell.resolve(spec.run.runs_dir)
     t0 = time.monotonic()
-    sim: SimProcess | None = None
     progress = _Progress(args.cycles or spec.run.cycles, enabled=not args.no_progress)
-    try:
-        with Controller(cell, session, models, runs_root=runs_root, progress=progress.update) as ctl:
-            if spec.hardware.simulated:
-                sim = SimProcess(cell.path, cell_id=spec.cell, endpoint=bus.get("endpoint"),
-                                 log_path=ctl.log.run_dir / "sim.log")
-                sim.start()
-                try:
-                    sim.wait_alive(ctl._driver, ctl._driver_key)
-                except SimProcessError as exc:
-                    raise CliError(f"{cell.path}: {exc}") from None
-            else:
-                if not ctl._driver.wait(ctl._driver_key, alive=True, timeout=10.0):
-                    raise CliError(f"no driver {spec.hardware.driver!r} on the bus (is it running?)")
-            with progress:
-                results = ctl.run(args.cycles, args.seed)
-            summary = summarise(results, time.monotonic() - t0, ctl.log.run_dir)
-            ctl.log.keep_json("summary.json", summary)
-    finally:
-        if sim is not None:
-            sim.stop()
-        session.close()
+    with bus_session(cell, args.endpoint) as (session, bus), \
+            Controller(cell, session, models, runs_root=runs_root, progress=progress.update) as ctl, \
+            driver(ctl, bus), progress:
+        results = ctl.run(args.cycles, args.seed)
+        summary = summarise(results, time.monotonic() - t0, ctl.log.run_dir)
+        ctl.log.keep_json("summary.json", summary)
     json.dump(summary, sys.stdout, indent=2)
     print()
     return 0
