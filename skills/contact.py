@@ -68,17 +68,30 @@ class _Guarded(Skill):
         self._travelled_before = 0.0
         self._issue(ctx)
 
+    def move_direction(self) -> np.ndarray:
+        """The unit direction of the move (world)."""
+        p = self.params
+        return p.frame().approach if p.direction is None else geometry.direction(p.direction)
+
+    def remaining(self, ctx: SkillContext) -> float | None:
+        """Distance still to go (None: unlimited)."""
+        p = self.params
+        return None if p.max_distance_m is None else p.max_distance_m - self._travelled_before
+
+    def gains(self) -> tuple[Gains, Gains]:
+        return self.params.stiffness or STIFFNESS, self.params.damping or DAMPING
+
     def _issue(self, ctx: SkillContext) -> None:
         p = self.params
         link = ctx.arm(self.arm_name)
         self._leg_origin = link.pose[:3].copy()
         self._leg_start = ctx.now
-        d = p.frame().approach if p.direction is None else geometry.direction(p.direction)
-        left = None if p.max_distance_m is None else max(p.max_distance_m - self._travelled_before, 1e-4)
+        left = self.remaining(ctx)
+        k, d = self.gains()
         self._cmd = link.guarded(
-            [*(d * p.speed_mps), 0.0, 0.0, 0.0], self.guard, self.limit(),
-            timeout_s=max(self._time_left, 1e-3), max_distance_m=left, sensor=p.sensor,
-            stiffness=p.stiffness or STIFFNESS, damping=p.damping or DAMPING, primitive=p.primitive,
+            [*(self.move_direction() * p.speed_mps), 0.0, 0.0, 0.0], self.guard, self.limit(),
+            timeout_s=max(self._time_left, 1e-3), max_distance_m=None if left is None else max(left, 1e-4),
+            sensor=p.sensor, stiffness=k, damping=d, primitive=getattr(p, "primitive", "insertion"),
         )
 
     def travelled(self, ctx: SkillContext) -> float:
@@ -187,23 +200,14 @@ class Insert(_Guarded):
     def limit(self) -> float:
         return self.params.f_max
 
-    def on_start(self, ctx: SkillContext) -> None:
-        self._origin = ctx.arm(self.arm_name).pose[:3].copy()
-        self._time_left = float(self.params.timeout_s)
-        self._travelled_before = 0.0
-        self._issue(ctx)
+    def move_direction(self) -> np.ndarray:
+        return self.params.frame().approach
 
-    def _issue(self, ctx: SkillContext) -> None:
-        p = self.params
-        link = ctx.arm(self.arm_name)
-        self._leg_origin = link.pose[:3].copy()
-        self._leg_start = ctx.now
-        left = max(self._left(ctx), 1e-4)
-        self._cmd = link.guarded(
-            [*(p.frame().approach * p.speed_mps), 0.0, 0.0, 0.0], "max", p.f_max,
-            timeout_s=max(self._time_left, 1e-3), max_distance_m=left, sensor=p.sensor,
-            stiffness=p.stiffness or p.compliant(), damping=p.damping or DAMPING, primitive="insertion",
-        )
+    def remaining(self, ctx: SkillContext) -> float | None:
+        return self._left(ctx)
+
+    def gains(self) -> tuple[Gains, Gains]:
+        return self.params.stiffness or self.params.compliant(), self.params.damping or DAMPING
 
     def _depth(self, ctx: SkillContext) -> float:
         moved = ctx.arm(self.arm_name).pose[:3] - self._origin
@@ -226,9 +230,6 @@ class Insert(_Guarded):
             along = float(np.dot(ctx.arm(self.arm_name).pose[:3], p.frame().approach))
             inserted = along >= p.goal_along_m - p.tolerance_m
         return Outcome.done(**out.data, depth_m=depth, inserted=inserted)
-
-    def on_pause(self, ctx: SkillContext) -> None:
-        self._time_left -= ctx.now - self._leg_start
 
 
 # -- searches that stream impedance targets ------------------------------------------------------
