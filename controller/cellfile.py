@@ -113,7 +113,7 @@ class RunSpec(Strict):
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
     cycle_timeout_s: float = Field(default=120.0, gt=0.0, description="driver time per cycle")
     errors: ErrorSpec = Field(default_factory=ErrorSpec)
-    runs_dir: str = "runs"
+    runs_dir: str = Field(default="runs", description="where run logs go, relative to the current directory")
 
 
 class CellSpec(Strict):

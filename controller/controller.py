@@ -129,7 +129,7 @@ class Controller:
         self._progress = progress
         self.sensors = spec.sensor_names()
         self.readings = Readings(self.sensors)
-        self.log = RunLog.create(runs_root or cell.resolve(spec.run.runs_dir), spec.cell)
+        self.log = RunLog.create(runs_root or Path(spec.run.runs_dir), spec.cell)
         self.log.keep_file(cell.path, "cell.yaml")
         # which models decided this run: enough to explain it later
         self.log.keep_json("models.json", {

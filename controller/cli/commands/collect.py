@@ -74,7 +74,7 @@ def handler(args: argparse.Namespace) -> int:
     todo = sum(1 for _ in campaign.pending(samples, writer))
     t0 = time.monotonic()
     with bus_session(cell, args.endpoint) as (session, bus), \
-            Controller(cell, session, {}, runs_root=args.runs or cell.resolve(spec.run.runs_dir),
+            Controller(cell, session, {}, runs_root=args.runs or Path(spec.run.runs_dir),
                        net=net_path) as ctl, driver(ctl, bus):
         ctl.lifecycle.apply("start", f"campaign {args.campaign}/{args.task}")
         with _Bar(todo, len(samples) - todo) as bar:

@@ -104,7 +104,7 @@ def handler(args: argparse.Namespace) -> int:
     if problems:
         raise CliError(_one_line(problems))
     spec = cell.spec
-    runs_root = args.runs or cell.resolve(spec.run.runs_dir)
+    runs_root = args.runs or Path(spec.run.runs_dir)
     t0 = time.monotonic()
     progress = _Progress(args.cycles or spec.run.cycles, enabled=not args.no_progress)
     with bus_session(cell, args.endpoint) as (session, bus), \
