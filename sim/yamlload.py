@@ -54,11 +54,15 @@ def load_yaml(path: str | Path) -> Any:
         raise SimConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise SimConfigError(f"{path}: not UTF-8 text") from None
+    # _LineLoader is a SafeLoader: only plain YAML types are constructed
+    loader = _LineLoader(text)
     try:
-        return yaml.load(text, Loader=_LineLoader)
+        return loader.get_single_data()
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = f":{mark.line + 1}" if mark is not None else ""
         raise SimConfigError(f"{path}{line}: invalid YAML: {exc.problem or exc.context}") from None
     except yaml.YAMLError as exc:
         raise SimConfigError(f"{path}: invalid YAML: {exc}") from None
+    finally:
+        loader.dispose()
