@@ -172,15 +172,7 @@ class Controller:
         self.cnet = petri.compile_net(tagged(self.net), self.env)
         self.engine: petri.Engine | None = None
         self._fault_receptive = 0
-        limits = {
-            s: Limits(
-                force_n=(spec.safety.sensors.get(s) and spec.safety.sensors[s].force_n) or spec.safety.force_limit_n,
-                torque_nm=(spec.safety.sensors.get(s) and spec.safety.sensors[s].torque_nm) or spec.safety.torque_limit_nm,
-                stale_s=(spec.safety.sensors.get(s) and spec.safety.sensors[s].stale_s) or spec.safety.stale_sensor_s,
-            )
-            for s in self.sensors
-        }
-        self.safety = Safety(limits, self._on_trip)
+        self.safety = Safety({s: _limits(spec, s) for s in self.sensors}, self._on_trip)
         self.simulated = spec.hardware.simulated
         self._pub_state = StatePublisher(session, self.keys.ctl_state, ControllerState)
         self._pub_marking = StatePublisher(session, self.keys.ctl_marking, Marking)
@@ -210,7 +202,6 @@ class Controller:
         self._cycle_over = threading.Event()
         self._cycle_end: tuple[str, str] | None = None
         self._stop_run = False
-        self._cycle_started_wall = time.monotonic()
         self._publish_state()
         self.heartbeat.start()
         self.safety.start()
@@ -663,6 +654,15 @@ class Controller:
     def _on_command_sent(self, arm: str, cmd: Any) -> None:
         # hardware commands are frequent (streamed targets): the log keeps them, the bus too
         self.log.write("command", t=self.t, name=self.keys.arm_cmd(arm), msg=cmd.TYPE, id=cmd.id)
+
+
+def _limits(spec: Any, sensor: str) -> Limits:
+    """A sensor's safety limits: its own from ``safety.sensors``, else the cell's."""
+    own = spec.safety.sensors.get(sensor)
+    pick = (lambda key, default: getattr(own, key) or default) if own else (lambda _key, default: default)
+    return Limits(force_n=pick("force_n", spec.safety.force_limit_n),
+                  torque_nm=pick("torque_nm", spec.safety.torque_limit_nm),
+                  stale_s=pick("stale_s", spec.safety.stale_sensor_s))
 
 
 def _truth_dict(msg: Any) -> dict[str, Any]:
