@@ -278,3 +278,19 @@ def test_stale_sensor_stops_and_faults_within_the_timeout(tmp_path: Path) -> Non
     finally:
         s.close()
         sim.stop()
+
+
+def test_estop_stops_everything_and_ends_the_run_faulted(session, tmp_path: Path) -> None:
+    states: list[ArmState] = []
+    sub = subscribe(session, KEYS.arm_state("arm"), ArmState, lambda _k, m: states.append(m))
+    client = CommandClient(session, KEYS.ctl_cmd, timeout=5)
+    with make_controller(session, tmp_path) as ctl:
+        th, results = run_in_thread(ctl, cycles=3, seed=10)
+        assert wait_for(lambda: active(ctl) == ["approach"] and ctl.t > 0.3)
+        client.call(ControllerCommand(id=0, command="estop", reason="test"))
+        th.join(timeout=30)
+        assert [r.outcome for r in results] == ["estop"]
+        assert ctl.lifecycle.state is State.FAULTED and "estop" in ctl.lifecycle.reason
+        assert wait_for(lambda: states and states[-1].status == "stopped")
+    sub.close()
+    client.close()
