@@ -40,15 +40,23 @@ class SensorHistory:
         return self.wrench[(self.count - 1) % self.capacity].copy()
 
     def window(self, seconds: float) -> np.ndarray:
-        """The samples of the last ``seconds`` (oldest first), shape (n, 6)."""
-        n = min(self.count, self.capacity)
-        if n == 0:
+        """The samples of the last ``seconds`` (oldest first), shape (n, 6).
+
+        Samples arrive in time order, so each of the ring's two segments is sorted: a binary
+        search finds the window's start without reordering the whole buffer.
+        """
+        if self.count == 0:
             return np.zeros((0, 6))
-        end = self.count % self.capacity
-        order = np.r_[end:self.capacity, 0:end] if self.count >= self.capacity else np.arange(n)
-        t = self.t[order]
-        keep = t >= self.last_t - seconds + 1e-12
-        return self.wrench[order][keep]
+        cut = self.last_t - seconds + 1e-12
+        if self.count < self.capacity:
+            n = self.count
+            return self.wrench[int(np.searchsorted(self.t[:n], cut)):n]
+        end = self.count % self.capacity  # the oldest sample; the newest is just before it
+        newer_t = self.t[:end]
+        if end and newer_t[0] < cut:
+            return self.wrench[int(np.searchsorted(newer_t, cut)):end]
+        j = end + int(np.searchsorted(self.t[end:], cut))
+        return np.concatenate((self.wrench[j:], self.wrench[:end])) if end else self.wrench[j:]
 
 
 class Readings:
