@@ -1,0 +1,102 @@
+"""``cell monitor [CELL_ID | '*']``: watch running cells over Zenoh (read-only).
+
+The live view refreshes about 10 times a second; ``--once`` prints one snapshot and exits
+(``--json``: ``{lifecycle, marking, active_skills, last_events, ...}``). The logic lives in
+:mod:`controller.monitor`; this module only wires arguments to it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from controller.cli.errors import CliError
+
+ORDER = 40
+DEFAULT_TIMEOUT_S = 5.0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``monitor`` subcommand."""
+    p = subparsers.add_parser(
+        "monitor",
+        help="live view of running cells over Zenoh (joins at any time; read-only)",
+        description=(
+            "Show the lifecycle, marking, active skills, events, classifier decisions and F/T "
+            "force norms of CELL_ID, or of every cell with '*' (the default). Joins at any "
+            "time and shows the current state at once; a cell whose controller leaves is shown "
+            "as gone until it comes back. Sends no command (that is cell ctl)."
+        ),
+    )
+    p.add_argument("cell", nargs="?", default="*", metavar="CELL_ID", help="a cell id, or '*' for every cell (default)")
+    p.add_argument("--connect", metavar="ENDPOINT", help="a Zenoh endpoint of the cell (default: tcp/127.0.0.1:7447)")
+    p.add_argument("--once", action="store_true", help="print one snapshot and exit")
+    p.add_argument("--json", action="store_true", help="with --once: the snapshot as JSON")
+    p.add_argument("--events", type=int, default=20, metavar="N", help="with --once: last N events (default 20)")
+    p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="S",
+                   help=f"with --once: seconds to wait for the cell (default: {DEFAULT_TIMEOUT_S:g})")
+    p.set_defaults(func=handler)
+
+
+def handler(args: argparse.Namespace) -> int:
+    """Run the monitor."""
+    from bus.errors import BusError
+    from controller.monitor.connect import DEFAULT_ENDPOINT, open_tool_session
+    from controller.monitor.feed import ALL, MonitorFeed
+
+    if args.json and not args.once:
+        raise CliError("monitor: --json needs --once")
+    if not args.timeout > 0:
+        raise CliError(f"monitor: --timeout must be positive, got {args.timeout:g}")
+    if args.events < 0:
+        raise CliError(f"monitor: --events must not be negative, got {args.events}")
+    endpoint = args.connect or DEFAULT_ENDPOINT
+    try:
+        session = open_tool_session(endpoint)
+    except BusError as exc:
+        raise CliError(f"monitor: {exc}") from None
+    try:
+        try:
+            feed = MonitorFeed(session, args.cell)
+        except BusError as exc:
+            raise CliError(f"monitor: {exc}") from None
+        with feed:
+            if args.once:
+                return _once(feed, args, endpoint, ALL)
+            return _live(feed, args.cell)
+    finally:
+        session.close()
+
+
+def _once(feed: object, args: argparse.Namespace, endpoint: str, all_cells: str) -> int:
+    from controller.monitor.view import render_text
+
+    ok = feed.wait_for_any(args.timeout) if args.cell == all_cells else feed.wait_for_controller(args.cell, args.timeout)
+    if not ok:
+        who = "no cell" if args.cell == all_cells else f"no controller of cell {args.cell!r}"
+        raise CliError(f"monitor: {who} answered on {endpoint} within {args.timeout:g} s")
+    feed.settle()
+    if args.json:
+        if args.cell == all_cells:
+            print(json.dumps({c.cell_id: c.snapshot(args.events) for c in feed.model.cells()}))
+        else:
+            print(json.dumps(feed.model.cell(args.cell).snapshot(args.events)))
+    else:
+        print(render_text(feed.model, waiting_for=args.cell), end="")
+    return 0
+
+
+def _live(feed: object, cell: str) -> int:
+    import time
+
+    from rich.live import Live
+
+    from controller.monitor.view import render
+
+    try:
+        with Live(render(feed.model, cell), refresh_per_second=10, screen=False) as live:
+            while True:
+                time.sleep(0.1)
+                live.update(render(feed.model, cell))
+    except KeyboardInterrupt:
+        return 0
