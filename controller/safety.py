@@ -71,6 +71,10 @@ class Safety:
         self._last_seen[sensor] = time.monotonic()
         if lim is None or len(wrench) == 0:
             return True
+        if len(wrench) == 1:  # one sample per message (a real driver at 1 kHz): skip numpy's overhead
+            fx, fy, fz, tx, ty, tz = wrench[0].tolist()
+            if fx * fx + fy * fy + fz * fz <= lim.force_n**2 and tx * tx + ty * ty + tz * tz <= lim.torque_nm**2:
+                return True
         f2 = np.einsum("ij,ij->i", wrench[:, :3], wrench[:, :3])
         t2 = np.einsum("ij,ij->i", wrench[:, 3:], wrench[:, 3:])
         if f2.max() <= lim.force_n**2 and t2.max() <= lim.torque_nm**2:
