@@ -10,7 +10,9 @@ echo process and back), the floor under any controller.
 
     .venv/bin/python bench/loop_latency.py [--seconds 20] [--record]
 
-Prints JSON: ``p50_ms``, ``p99_ms``, ``controller_cpu_percent``, the Zenoh round trip, ratios.
+Prints JSON: ``p50_ms``, ``p99_ms``, ``controller_cpu_percent`` (5 s of streaming with no
+fault), ``controller_cpu_percent_with_faults`` (during the latency phase: every spike is a fault
+and a new cycle), the Zenoh round trip, ratios.
 """
 
 from __future__ import annotations
@@ -139,14 +141,19 @@ def main() -> None:
     latencies: list[float] = []
     lost = 0
     t_start = time.perf_counter()
-    next_spike = t_start + 3.0  # let the controller connect and start its first cycle
+    quiet_s = 5.0  # streaming only, no spikes: the controller's steady CPU load
+    next_spike = t_start + 3.0 + quiet_s  # let the controller connect and start its first cycle
     pending: float | None = None
     seq = 0
     cpu0 = wall0 = None
+    steady_cpu: float | None = None  # CPU % while only streaming
     try:
-        while time.perf_counter() - t_start < args.seconds + 3.0:
+        while time.perf_counter() - t_start < args.seconds + 3.0 + quiet_s:
             now = time.perf_counter()
             if cpu0 is None and now - t_start > 3.0:
+                cpu0, wall0 = cpu_seconds(ctl.pid), now
+            if steady_cpu is None and now - t_start > 3.0 + quiet_s:
+                steady_cpu = 100 * (cpu_seconds(ctl.pid) - cpu0) / (now - wall0)
                 cpu0, wall0 = cpu_seconds(ctl.pid), now
             seq += 1
             t = time.monotonic()
@@ -188,7 +195,8 @@ def main() -> None:
         "p50_ms": round(float(p(lat, 50)), 3) if len(lat) else None,
         "p99_ms": round(float(p(lat, 99)), 3) if len(lat) else None,
         "max_ms": round(float(lat.max()), 3) if len(lat) else None,
-        "controller_cpu_percent": round(100 * (cpu1 - cpu0) / (wall1 - wall0), 1) if cpu0 is not None else None,
+        "controller_cpu_percent": round(steady_cpu, 1) if steady_cpu is not None else None,
+        "controller_cpu_percent_with_faults": round(100 * (cpu1 - cpu0) / (wall1 - wall0), 1) if cpu0 is not None else None,
         "zenoh_rtt_p50_ms": round(float(p(rtt, 50)), 3),
         "zenoh_rtt_p99_ms": round(float(p(rtt, 99)), 3),
         "ratio_p50_to_zenoh_rtt": round(float(p(lat, 50) / p(rtt, 50)), 2) if len(lat) else None,
