@@ -1,0 +1,184 @@
+"""``cell monitor`` against a real controller and the real simulator over Zenoh on loopback:
+late joining, ``--once --json`` equal to the controller's marking, two cells, gone and back."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import yaml
+
+from bus.session import open_session
+from bus.testing import free_port
+from controller.cellfile import load_cell
+from controller.controller import Controller
+from controller.monitor.feed import MonitorFeed
+from controller.monitor.view import render_text
+from controller.simproc import SimProcess
+from controller.validate import check_loaded
+
+ROOT = Path(__file__).resolve().parents[1]
+CELL = ROOT / "cells" / "pih_single_arm.yaml"
+
+
+@pytest.fixture(scope="module")
+def endpoint(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    log = tmp_path_factory.mktemp("sim") / "sim.log"
+    sim = SimProcess(CELL, cell_id="pih_single_arm", endpoint=ep, log_path=log).start()
+    try:
+        yield ep
+    finally:
+        sim.stop()
+
+
+@pytest.fixture
+def session(endpoint: str) -> Iterator[object]:
+    s = open_session({"endpoint": endpoint})
+    try:
+        yield s
+    finally:
+        s.close()
+
+
+def copy_cell(tmp_path: Path, cell_id: str) -> Path:
+    """The single-arm cell under another id, its relative paths made absolute."""
+    data = yaml.safe_load(CELL.read_text())
+    data["cell"] = cell_id
+    data["nets"]["main"] = str((CELL.parent / data["nets"]["main"]).resolve())
+    for c in data["classifiers"].values():
+        c["model"] = str((CELL.parent / c["model"]).resolve())
+    path = tmp_path / f"{cell_id}.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def make_controller(session, tmp_path: Path, cell_path: Path = CELL) -> Controller:
+    cell = load_cell(cell_path)
+    models, problems = check_loaded(cell)
+    assert problems == []
+    return Controller(cell, session, models, runs_root=tmp_path / "runs")
+
+
+def wait_for(pred, timeout: float = 15.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def monitor_cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "controller.cli.main", "monitor", *args],
+                          capture_output=True, text=True, timeout=60)
+
+
+@pytest.mark.slow
+def test_late_monitor_once_json_matches_the_controllers_marking(session, endpoint: str, tmp_path: Path) -> None:
+    with make_controller(session, tmp_path) as ctl:
+        assert ctl.wait_for_driver(30)
+        (result,) = ctl.run(cycles=1, seed=5)
+        # the monitor starts after the run: it must get the state from the publishers' caches
+        proc = monitor_cli("pih_single_arm", "--once", "--json", "--connect", endpoint)
+        assert proc.returncode == 0, proc.stderr
+        snap = json.loads(proc.stdout)
+        assert snap["marking"] == json.loads(json.dumps(ctl.marking_snapshot()))
+        assert snap["lifecycle"] == "done" and snap["alive"] is True
+        fired = [e["name"] for e in snap["last_events"] if e["kind"] == "firing"]
+        assert fired, snap["last_events"]
+        assert snap["active_skills"] == []
+        text = monitor_cli("pih_single_arm", "--once", "--connect", endpoint)
+        assert text.returncode == 0 and "cell pih_single_arm" in text.stdout
+        assert "done" in text.stdout
+    assert result.outcome in ("success", "failed")
+
+
+@pytest.mark.slow
+def test_monitor_follows_a_running_cycle_and_ctl_pauses_it(session, endpoint: str, tmp_path: Path) -> None:
+    with make_controller(session, tmp_path) as ctl:
+        assert ctl.wait_for_driver(30)
+        th = threading.Thread(target=ctl.run, kwargs={"cycles": 1, "seed": 5}, daemon=True)
+        th.start()
+        mon = open_session({"endpoint": endpoint})
+        try:
+            with MonitorFeed(mon, "pih_single_arm") as feed:
+                cell = feed.model.cell("pih_single_arm")
+                assert wait_for(lambda: cell.snapshot()["active_skills"])
+                assert wait_for(lambda: cell.sensors() == ["fixture", "wrist"])
+                ctl_cli = [sys.executable, "-m", "controller.cli.main", "ctl", "pih_single_arm"]
+                p = subprocess.run([*ctl_cli, "pause", "--connect", endpoint], capture_output=True, text=True, timeout=60)
+                assert p.returncode == 0 and json.loads(p.stdout) == {"lifecycle": "paused"}, p.stderr
+                assert wait_for(lambda: cell.snapshot()["lifecycle"] == "paused")
+                with ctl._lock:
+                    want = ctl.marking_snapshot()
+                assert wait_for(lambda: cell.snapshot()["marking"] == json.loads(json.dumps(want)), 5)
+                p = subprocess.run([*ctl_cli, "resume", "--connect", endpoint], capture_output=True, text=True, timeout=60)
+                assert p.returncode == 0, p.stderr
+                th.join(60)
+                assert wait_for(lambda: cell.snapshot()["lifecycle"] == "done")
+                kinds = {e["kind"] for e in cell.snapshot(events=256)["last_events"]}
+                assert {"firing", "decision", "skill", "command", "lifecycle"} <= kinds
+        finally:
+            mon.close()
+
+
+CONTROLLER_PROCESS = textwrap.dedent("""
+    import sys, time
+    from pathlib import Path
+    from bus.session import open_session
+    from controller.cellfile import load_cell
+    from controller.controller import Controller
+    from controller.validate import check_loaded
+    cell = load_cell(Path(sys.argv[1]))
+    models, _ = check_loaded(cell)
+    s = open_session({"endpoint": sys.argv[2]})
+    ctl = Controller(cell, s, models, runs_root=Path(sys.argv[3]))
+    print("up", flush=True)
+    time.sleep(600)
+""")
+
+
+@pytest.mark.slow
+def test_two_cells_a_killed_controller_is_gone_and_one_that_returns_is_back(
+        session, endpoint: str, tmp_path: Path) -> None:
+    other = copy_cell(tmp_path, "pih_other")
+    proc = subprocess.Popen([sys.executable, "-c", CONTROLLER_PROCESS, str(other), endpoint, str(tmp_path / "r2")],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=ROOT,
+                            env={**os.environ, "PYTHONPATH": str(ROOT)})
+    mon = open_session({"endpoint": endpoint})
+    try:
+        with MonitorFeed(mon, "*") as feed:
+            with make_controller(session, tmp_path):
+                assert proc.stdout is not None and proc.stdout.readline().strip() == "up"
+                assert wait_for(lambda: feed.model.get("pih_other") is not None
+                                and feed.model.cell("pih_other").has_state()
+                                and feed.model.cell("pih_single_arm").has_state())
+                text = render_text(feed.model)
+                assert "cell pih_single_arm" in text and "cell pih_other" in text
+                os.kill(proc.pid, signal.SIGKILL)
+                proc.wait(10)
+                other_cell = feed.model.cell("pih_other")
+                assert wait_for(lambda: other_cell.gone, 12)
+                assert "GONE" in render_text(feed.model)
+                assert not feed.model.cell("pih_single_arm").gone
+            # the controller closed (its token left): gone; a new one is back, same monitor
+            here = feed.model.cell("pih_single_arm")
+            assert wait_for(lambda: here.gone, 5)
+            with make_controller(session, tmp_path):
+                assert wait_for(lambda: not here.gone and here.comebacks == 1, 10)
+                assert wait_for(lambda: here.snapshot()["lifecycle"] == "idle", 5)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+        mon.close()
