@@ -1,0 +1,77 @@
+"""``cell validate`` on whole cells: the shipped ones are clean, broken ones are located."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import petri
+from controller.validate import check_cell
+
+ROOT = Path(__file__).resolve().parents[1]
+CELLS = ["pih_single_arm.yaml", "pih_dual_arm.yaml"]
+
+
+@pytest.mark.parametrize("name", CELLS)
+def test_shipped_cells_validate(name: str) -> None:
+    assert check_cell(ROOT / "cells" / name) == []
+
+
+@pytest.mark.parametrize("name", ["pih_insert.yaml", "pih_recovery.yaml", "collect_contact.yaml"])
+def test_shipped_nets_are_bounded_and_sound(name: str) -> None:
+    r = petri.reachability(petri.load(ROOT / "cells" / "nets" / name))
+    assert r.bounded and r.sound and r.num_deadlocks == 0
+
+
+def broken_copy(tmp_path: Path, old: str, new: str) -> Path:
+    text = (ROOT / "cells" / "pih_single_arm.yaml").read_text()
+    assert old in text
+    text = text.replace(old, new).replace("nets/pih_insert.yaml", str(ROOT / "cells/nets/pih_insert.yaml"))
+    text = text.replace("../models/", str(ROOT / "models") + "/")
+    path = tmp_path / "cell.yaml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "words"),
+    [
+        ("type: move_max", "type: move_maxx", "unknown skill type 'move_maxx' (did you mean 'move_max'?)"),
+        ("f_max: 8.0", "f_max: -8.0", "f_max: Input should be greater than 0"),
+        ("plugin: threshold, model: ../models/pih_single_arm/threshold_orientation",
+         "plugin: threshold, model: ../models/nowhere", "not a model directory"),
+        ("- {name: fixture, mount: fixture}", "- {name: fixture, mount: table}", "mount 'table'"),
+    ],
+)
+def test_problems_are_located(tmp_path: Path, old: str, new: str, words: str) -> None:
+    path = broken_copy(tmp_path, old, new)
+    problems = check_cell(path)
+    assert problems, "expected a problem"
+    hit = [p for p in problems if words in p]
+    assert hit, problems
+    assert hit[0].startswith(f"{path}:") and hit[0].split(":")[1].isdigit()
+
+
+def test_cli_prints_every_problem_and_exits_2(tmp_path: Path) -> None:
+    path = broken_copy(tmp_path, "f_max: 8.0", "f_max: -8.0, bogus: 1")
+    proc = subprocess.run([sys.executable, "-m", "controller.cli.main", "validate", str(path)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    lines = proc.stdout.strip().splitlines()
+    assert lines[0].startswith(f"{path}:52:")  # the skill instance in the cell file...
+    assert any("pih_insert.yaml:" in line and "s1_approach" in line for line in lines)  # ...and the place
+    assert all(line.split(":")[1].isdigit() for line in lines)
+    assert "Traceback" not in proc.stderr
+
+
+def test_guard_label_the_classifier_cannot_give_is_reported(tmp_path: Path) -> None:
+    net = (ROOT / "cells/nets/pih_insert.yaml").read_text().replace(
+        'guard: "event.contact"}', 'guard: "event.contact and classify(\'orientation\', event.ft) == 9"}', 1)
+    net = net.replace("file: pih_recovery.yaml", f"file: {ROOT / 'cells/nets/pih_recovery.yaml'}")
+    (tmp_path / "net.yaml").write_text(net)
+    path = broken_copy(tmp_path, "main: nets/pih_insert.yaml", f"main: {tmp_path / 'net.yaml'}")
+    problems = check_cell(path)
+    assert any("t1_contact" in p and "9" in p and "labels" in p for p in problems), problems
