@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from controller.cli.errors import CliError
+from controller.cli.netrender import register_render
 
 ORDER = 30
 #: default --max-states: far above the MCC conformance nets (300,000 states), and a stop
@@ -67,7 +68,7 @@ def _register_analyze(sub: argparse._SubParsersAction) -> None:
 
 
 #: registration functions of the ``cell net`` subcommands
-SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_register_analyze]
+SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_register_analyze, register_render]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
