@@ -63,7 +63,18 @@ def train(
     """
     if not 0 <= test_fraction < 1:
         raise ClassifierError(f"test fraction must be in [0, 1), got {test_fraction}")
-    features = features_of_sensors(dataset, sensors)
+    params = dict(params or {})
+    if params.get("features") is not None:
+        # named columns (e.g. only the moments): ``--param features=[...]`` selects them
+        named = params.pop("features")
+        if not isinstance(named, list | tuple) or not named or not all(isinstance(f, str) for f in named):
+            raise ClassifierError(f"features must be a non-empty list of feature names, got {named!r}")
+        features = tuple(f for f in named if sensors is None or split_feature(f)[0] in set(sensors))
+        if not features:
+            raise ClassifierError(f"none of the features {list(named)} is from the sensors {list(sensors or [])}")
+    else:
+        params.pop("features", None)
+        features = features_of_sensors(dataset, sensors)
     X = select_features(dataset, features)
     y = dataset.y
     labels, counts = np.unique(y, return_counts=True)
@@ -79,7 +90,7 @@ def train(
             raise DatasetError(f"{dataset.path}: cannot split {len(y)} samples {test_fraction:.0%} for testing: {exc}") from None
     else:
         X_tr, y_tr, X_te, y_te = X, y, None, None
-    model = registry.make(model_name, features=features, **dict(params or {}))
+    model = registry.make(model_name, features=features, **params)
     fit_params: dict[str, Any] = {}
     if getattr(model, "accepts_eval_set", False) and X_te is not None:
         fit_params["eval_set"] = (X_te, y_te)
