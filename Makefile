@@ -40,7 +40,8 @@ bench: setup bench-setup
 	@for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 # Recollect the datasets (cell collect, seed 002's protocol) and retrain the models the shipped
-# cells use; deterministic in the seeds. About 10 minutes per cell on this machine.
+# cells use (threshold and DNN; the centering DNN reads the Mx/My moments, see docs/results.md);
+# deterministic in the seeds. About 10 minutes per cell on this machine.
 ORIENT_SAMPLES ?= 240
 CENTER_SAMPLES ?= 100
 models: setup
@@ -54,7 +55,27 @@ models: setup
 	    $(BIN)/cell train --model threshold --data data/$$cell/$$task --out models/$$cell/threshold_$$task > /dev/null; \
 	    cp data/$$cell/$$task/manifest.json models/$$cell/threshold_$$task/data_manifest.json; \
 	  done; \
+	  case $$cell in pih_single_arm) s1=wrist; s2=fixture;; *) s1=peg_wrist; s2=hole_wrist;; esac; \
+	  rm -rf models/$$cell/dnn_orientation models/$$cell/dnn_centering; \
+	  $(BIN)/cell train --model dnn --data data/$$cell/orientation --out models/$$cell/dnn_orientation > /dev/null; \
+	  cp data/$$cell/orientation/manifest.json models/$$cell/dnn_orientation/data_manifest.json; \
+	  $(BIN)/cell train --model centering_dnn --data data/$$cell/centering --out models/$$cell/dnn_centering \
+	    --param "features=[\"$$s1.mx\",\"$$s1.my\",\"$$s2.mx\",\"$$s2.my\"]" > /dev/null; \
+	  cp data/$$cell/centering/manifest.json models/$$cell/dnn_centering/data_manifest.json; \
 	done
+
+# Seed 002's Tables 3, 4 and 6 on the sim -> docs/results.md (controller/report.py). Datasets go
+# to data/report (cell collect, resumable: a re-run reuses them). The paper's scale by default,
+# which takes over an hour here; smaller: make report REPORT_TRAIN=320 REPORT_CYCLES=24 ...
+REPORT_CELLS ?= pih_single_arm,pih_dual_arm
+REPORT_TRAIN ?= 2000
+REPORT_CENTERING ?= 400
+REPORT_VALIDATION ?= 159,130,240,120,35
+REPORT_CYCLES ?= 40
+report: setup
+	$(BIN)/python -m controller.report --cells $(REPORT_CELLS) --train-samples $(REPORT_TRAIN) \
+	  --centering-samples $(REPORT_CENTERING) --validation-samples $(REPORT_VALIDATION) \
+	  --cycles $(REPORT_CYCLES) --json data/report/results.json --out docs/results.md
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache build *.egg-info

@@ -1,0 +1,470 @@
+"""Seed 002's Tables 3, 4 and 6 measured on the simulated cells, written to ``docs/results.md``.
+
+``python -m controller.report`` (``make report``) collects the datasets it needs with
+``cell collect`` (resumable: a second run reuses what is on disk), trains every algorithm of
+Table 3 with one and with two F/T sensors on a stratified 70/30 split, evaluates the one- and
+two-sensor DNNs on validation sets recorded with other campaign seeds (Table 4), runs full
+assembly cycles with the DNNs as the guards of the orientation decision and of S8 (Table 6), and
+renders the tables next to the paper's figures. Nothing here adjusts a figure: what the sim
+measures is what is written.
+
+Datasets and the models trained for the report live under ``--data`` (default
+``data/report``, gitignored), one directory per cell:
+
+```
+data/report/<cell>/orientation      seed 0, the Table 3 training set (first N samples used)
+data/report/<cell>/centering        seed 0, for the S8 centering DNNs of Table 6
+data/report/<cell>/validation-seedK seeds 1..5, Table 4
+data/report/<cell>/models/...       the models the tables come from
+data/report/<cell>/runs/...         the Table 6 run logs
+```
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+import classifiers
+from classifiers.dataset import Dataset, load_dataset
+from classifiers.spec import split_feature
+from classifiers.training import evaluate_dataset, train
+
+ALGORITHMS = ("threshold", "random_forest", "decision_tree", "knn", "mlp", "dnn")
+ALGORITHM_NAMES = {
+    "threshold": "Threshold",
+    "random_forest": "Random Forest",
+    "decision_tree": "Decision Tree",
+    "knn": "K Nearest Neighbors",
+    "mlp": "Multi Layer Perceptron",
+    "dnn": "Deep Neural Networks",
+}
+# Seed 002, Table 3: (acc one, F1 one, acc two, F1 two) in %; None = "NA" in the paper.
+PAPER_TABLE3: dict[str, tuple[float | None, ...]] = {
+    "threshold": (22.0, None, 31.0, None),
+    "random_forest": (80.0, 80.0, 94.9, 94.8),
+    "decision_tree": (78.0, 78.0, 92.0, 92.0),
+    "knn": (71.9, 72.4, 78.7, 78.4),
+    "mlp": (79.6, 79.3, 93.5, 93.1),
+    "dnn": (91.0, 91.0, 98.0, 98.0),
+}
+# Seed 002, Table 4: (samples, EMR one sensor %, EMR two sensors %), in the paper's order.
+PAPER_TABLE4 = ((159, 63.0, 93.0), (130, 53.0, 81.0), (240, 36.0, 84.0), (120, 30.0, 85.0), (35, 51.0, 88.0))
+# Seed 002, Table 6: configuration -> (examples, average steps, success ratio %).
+PAPER_TABLE6 = {"one": (40, 17.65, 68.0), "two": (40, 14.975, 98.0)}
+VALIDATION_SIZES = tuple(n for n, _, _ in PAPER_TABLE4)
+DEFAULT_CELLS = ("pih_single_arm", "pih_dual_arm")
+CONFIGS = ("one", "two")
+
+
+@dataclasses.dataclass(frozen=True)
+class Scale:
+    """How much the report measures (the paper's scale by default)."""
+
+    train_samples: int = 2000
+    centering_samples: int = 400
+    validation: tuple[int, ...] = VALIDATION_SIZES
+    cycles: int = 40
+    epochs: int = 180
+
+
+class ReportError(Exception):
+    """A step of the report failed (a collection, a run); the message says which."""
+
+
+# -- data --------------------------------------------------------------------------------------
+
+
+def first_samples(ds: Dataset, n: int) -> Dataset:
+    """The first ``n`` samples of a campaign dataset in collection order (cycle index).
+
+    A resumed campaign may hold more samples than asked for; the report uses exactly the first
+    ``n`` so that its scale is the one it states.
+    """
+    key = ds.extra.get("cycle", ds.sample_id)
+    order = np.argsort(key, kind="stable")[:n]
+    return dataclasses.replace(
+        ds, X=ds.X[order], y=ds.y[order], sample_id=ds.sample_id[order],
+        extra={k: v[order] for k, v in ds.extra.items()},
+    )
+
+
+def sensors_of(ds: Dataset) -> list[str]:
+    """The dataset's sensors in column order; the first is the peg arm's wrist (one sensor)."""
+    out: list[str] = []
+    for f in ds.features:
+        s = split_feature(f)[0]
+        if s not in out:
+            out.append(s)
+    return out
+
+
+def config_sensors(ds: Dataset, config: str) -> list[str]:
+    """``one``: the wrist sensor of the arm holding the peg; ``two``: both sensors."""
+    sensors = sensors_of(ds)
+    return sensors[:1] if config == "one" else sensors
+
+
+def free_port() -> int:
+    """A free loopback TCP port (bind port 0)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _cell_command() -> list[str]:
+    return [sys.executable, "-m", "controller.cli.main"]
+
+
+def collect(cell: Path, task: str, samples: int, seed: int, out: Path, log: Callable[[str], None]) -> Dataset:
+    """``cell collect`` (resumable) until ``out`` has ``samples`` planned samples; loads it."""
+    have = 0
+    if (out / "manifest.json").exists():
+        have = len(load_dataset(out))
+    if have < samples:
+        log(f"collect {cell.stem} {task} seed {seed}: {have} -> {samples} samples into {out}")
+        cmd = [*_cell_command(), "collect", str(cell), "--campaign", "seed002", "--task", task,
+               "--samples", str(samples), "--seed", str(seed), "--out", str(out),
+               "--endpoint", f"tcp/127.0.0.1:{free_port()}", "--runs", str(out.parent / "runs")]
+        done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if done.returncode != 0:
+            raise ReportError(f"{' '.join(cmd[2:5])} {out}: exit {done.returncode}: {done.stderr.strip()[-300:]}")
+    ds = load_dataset(out)
+    return first_samples(ds, samples)
+
+
+# -- tables ------------------------------------------------------------------------------------
+
+
+def table3(ds: Dataset, models_dir: Path, *, epochs: int = 180, seed: int = 0,
+           algorithms: Sequence[str] = ALGORITHMS) -> list[dict[str, Any]]:
+    """Accuracy and F1 (macro) on the 30 % held-out split, one sensor vs two, per algorithm."""
+    rows = []
+    for alg in algorithms:
+        row: dict[str, Any] = {"algorithm": alg}
+        for config in CONFIGS:
+            params = {"epochs": epochs} if alg == "dnn" else {}
+            rep = train(alg, ds, models_dir / f"{alg}_{config}", params=params, test_fraction=0.3,
+                        seed=seed, sensors=config_sensors(ds, config))
+            row[config] = {"accuracy": rep["test"]["accuracy"], "f1": rep["test"]["f1_macro"],
+                           "n_train": rep["split"]["n_train"], "n_test": rep["split"]["n_test"]}
+        rows.append(row)
+    return rows
+
+
+def table4(models: dict[str, Any], validation: Sequence[Dataset]) -> list[dict[str, Any]]:
+    """Exact match ratio of the one- and two-sensor DNN on each validation set."""
+    rows = []
+    for ds in validation:
+        row: dict[str, Any] = {"samples": len(ds), "seeds": list(ds.manifest.get("seeds", []))}
+        for config in CONFIGS:
+            row[config] = evaluate_dataset(models[config], ds)["evaluation"]["exact_match_ratio"]
+        rows.append(row)
+    return rows
+
+
+def train_centering(ds: Dataset, out: Path, config: str, *, epochs: int = 180) -> dict[str, Any]:
+    """The S8 centering DNN on the Mx/My moments of the configuration's sensors.
+
+    Moments only: the campaign records centering contacts at the approach's 10 N, S8 settles
+    at the insertion's ~23 N; with the forces as inputs the network extrapolates to ``insert``.
+    """
+    features = [f for f in ds.features
+                if split_feature(f)[1] in ("mx", "my") and split_feature(f)[0] in config_sensors(ds, config)]
+    return train("centering_dnn", ds, out, params={"features": features, "epochs": epochs}, test_fraction=0.3)
+
+
+def guard_cell(cell: Path, orientation_model: Path, centering_model: Path, out: Path) -> Path:
+    """A copy of ``cell`` whose orientation decision and S8 use the given DNNs (absolute paths)."""
+    spec = yaml.safe_load(cell.read_text())
+    base = cell.resolve().parent
+    spec["nets"]["main"] = str((base / spec["nets"]["main"]).resolve())
+    for c in spec.get("classifiers", {}).values():
+        c["model"] = str((base / c["model"]).resolve())
+    spec["classifiers"]["report_orientation"] = {"plugin": "dnn", "model": str(orientation_model.resolve())}
+    spec["classifiers"]["report_centering"] = {"plugin": "centering_dnn", "model": str(centering_model.resolve())}
+    spec["bindings"] = {"t1_classified": "report_orientation", "r_classified": "report_centering"}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(yaml.safe_dump(spec, sort_keys=False))
+    return out
+
+
+def run_cycles(cell: Path, cycles: int, runs: Path) -> dict[str, Any]:
+    """``cell run`` for ``cycles`` cycles; its JSON summary."""
+    cmd = [*_cell_command(), "run", str(cell), "--cycles", str(cycles), "--no-progress",
+           "--endpoint", f"tcp/127.0.0.1:{free_port()}", "--runs", str(runs)]
+    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise ReportError(f"cell run {cell}: exit {done.returncode}: {done.stderr.strip()[-300:]}")
+    return json.loads(done.stdout)
+
+
+# -- rendering ---------------------------------------------------------------------------------
+
+
+def _pct(v: float | None) -> str:
+    return "NA" if v is None else f"{100 * v:.1f}%"
+
+
+def _paper(v: float | None) -> str:
+    return "NA" if v is None else f"{v:g}%"
+
+
+def render_table3(rows: Sequence[dict[str, Any]]) -> str:
+    """Markdown: ours beside the paper's, one sensor vs two."""
+    out = ["| algorithm | acc one (sim) | F1 one (sim) | acc two (sim) | F1 two (sim) "
+           "| acc one (paper) | F1 one (paper) | acc two (paper) | F1 two (paper) |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        p = PAPER_TABLE3.get(r["algorithm"], (None,) * 4)
+        out.append(f"| {ALGORITHM_NAMES.get(r['algorithm'], r['algorithm'])} | {_pct(r['one']['accuracy'])} "
+                   f"| {_pct(r['one']['f1'])} | {_pct(r['two']['accuracy'])} | {_pct(r['two']['f1'])} "
+                   f"| {' | '.join(_paper(v) for v in p)} |")
+    return "\n".join(out)
+
+
+def render_table4(rows: Sequence[dict[str, Any]]) -> str:
+    """Markdown: exact match ratio per validation set, ours beside the paper's row of that rank."""
+    out = ["| validation set (seed) | samples (sim) | EMR one (sim) | EMR two (sim) "
+           "| samples (paper) | EMR one (paper) | EMR two (paper) |",
+           "| --- | --- | --- | --- | --- | --- | --- |"]
+    for i, r in enumerate(rows):
+        p = PAPER_TABLE4[i] if i < len(PAPER_TABLE4) else ("", None, None)
+        seeds = ",".join(str(s) for s in r.get("seeds", [])[:1])  # the campaign seed
+        out.append(f"| {i + 1} ({seeds}) | {r['samples']} | {_pct(r['one'])} | {_pct(r['two'])} "
+                   f"| {p[0]} | {_paper(p[1])} | {_paper(p[2])} |")
+    return "\n".join(out)
+
+
+def render_table6(rows: dict[str, dict[str, Any]]) -> str:
+    """Markdown: full assembly cycles, one sensor vs two, beside the paper's."""
+    out = ["| sensors | cycles (sim) | average steps (sim) | success ratio (sim) "
+           "| examples (paper) | average steps (paper) | success ratio (paper) |",
+           "| --- | --- | --- | --- | --- | --- | --- |"]
+    for config in CONFIGS:
+        if config not in rows:
+            continue
+        r = rows[config]
+        p = PAPER_TABLE6[config]
+        out.append(f"| {'one (wrist)' if config == 'one' else 'two'} | {r['cycles']} | {r['mean_steps']:.3f} "
+                   f"| {_pct(r['success_ratio'])} | {p[0]} | {p[1]} | {p[2]:g}% |")
+    return "\n".join(out)
+
+
+def render(results: dict[str, Any]) -> str:
+    """The whole ``docs/results.md`` from the measured ``results``."""
+    s = results["scale"]
+    parts = [
+        "# Results: seed 002's Tables 3, 4 and 6 on the simulated cells",
+        "",
+        "Generated by `make report` (`python -m controller.report`); do not edit by hand, re-run it.",
+        f"Generated {results['generated']} at commit `{results.get('commit', '?')}`, wall time "
+        f"{results.get('wall_s', 0):.0f} s.",
+        "",
+        f"Command: `{results['command']}`",
+        "",
+        f"Scale: {s['train_samples']} orientation training samples per cell (campaign seed 0; 70/30 "
+        f"stratified split, split seed 0), {s['centering_samples']} centering samples (seed 0), "
+        f"validation sets of {', '.join(map(str, s['validation']))} samples (campaign seeds "
+        f"1..{len(s['validation'])}), {s['cycles']} assembly cycles per Table 6 row, DNN epochs "
+        f"{s['epochs']}. The paper's scale is 2056 samples, the validation sizes 159/130/240/120/35 "
+        "and 40 cycles.",
+        "",
+        "One sensor = the wrist F/T of the arm holding the peg (6 features: `wrist` in the single-arm "
+        "cell, `peg_wrist` in the dual-arm cell); two sensors = both (12 features: plus `fixture`, "
+        "resp. `hole_wrist`). Figures are what the sim measured; the paper's are beside them, "
+        "never adjusted.",
+    ]
+    for cell, r in results["cells"].items():
+        parts += ["", f"## {cell}", ""]
+        if "table3" in r:
+            n = r["table3"][0]["two"] if r["table3"] else {}
+            parts += [f"### Table 3: held-out accuracy and F1 (macro), {n.get('n_train', '?')} train / "
+                      f"{n.get('n_test', '?')} test samples", "", render_table3(r["table3"])]
+        if "table4" in r:
+            parts += ["", "### Table 4: exact match ratio of the DNNs on validation sets (other seeds)", "",
+                      render_table4(r["table4"])]
+        if "table6" in r:
+            parts += ["", "### Table 6: full assembly cycles with the DNNs as guards (orientation and S8)", "",
+                      "Success is the simulator's ground truth (full insertion); steps are the net's firings "
+                      "per cycle as `cell run` reports them (`mean_steps`).", "",
+                      render_table6(r["table6"])]
+        if r.get("notes"):
+            parts += ["", *r["notes"]]
+    parts += ["", "## Where the sim and the paper differ, and why", "", *discussion(results)]
+    return "\n".join(parts) + "\n"
+
+
+def discussion(results: dict[str, Any]) -> list[str]:
+    """Where the sim and the paper differ, from the measured figures (and why, from the sim)."""
+    out: list[str] = []
+    for cell, r in results["cells"].items():
+        t3 = {row["algorithm"]: row for row in r.get("table3", [])}
+        if "dnn" in t3:
+            d = t3["dnn"]
+            gap = 100 * (d["two"]["accuracy"] - d["one"]["accuracy"])
+            goal = "meets" if d["two"]["accuracy"] >= 0.98 else "misses"
+            out.append(f"- **{cell}, DNN (Table 3).** Two sensors {_pct(d['two']['accuracy'])}, one sensor "
+                       f"{_pct(d['one']['accuracy'])}: a one-sensor gap of {gap:.1f} points (paper: 98% vs 91%, "
+                       f"7 points); the two-sensor DNN {goal} the paper's 98%.")
+        if "threshold" in t3:
+            t = t3["threshold"]
+            out.append(f"- **{cell}, threshold (Table 3).** {_pct(t['one']['accuracy'])} / "
+                       f"{_pct(t['two']['accuracy'])} (one / two sensors) against the paper's 22% / 31%. "
+                       "The sim's contact at a 4 mm offset gives each of the 8 directions its own Mx/My sign "
+                       "pattern with little spread (one rigid contact model, no grasp slip, Gaussian sensor "
+                       "noise only); the paper's boxes of classes 0, 6 and 7 nearly coincide (Table 2).")
+        if r.get("table4"):
+            one = [row["one"] for row in r["table4"]]
+            two = [row["two"] for row in r["table4"]]
+            out.append(f"- **{cell}, validation (Table 4).** Exact match ratio {_pct(min(one))}-{_pct(max(one))} "
+                       f"with one sensor, {_pct(min(two))}-{_pct(max(two))} with two (paper: 30-63% and 81-93%). "
+                       "The paper's validation sets were recorded later on the real robot and drift from its "
+                       "training data; ours come from the same simulator with other campaign seeds, so they "
+                       "differ from the training set only by the seeds' offset jitter and sensor noise.")
+        if r.get("table6"):
+            t6 = r["table6"]
+            parts = [f"{c} sensor(s) {_pct(t6[c]['success_ratio'])} in {t6[c]['mean_steps']:.2f} steps"
+                     for c in CONFIGS if c in t6]
+            out.append(f"- **{cell}, assembly cycles (Table 6).** {'; '.join(parts)} (paper: 68% in 17.65, "
+                       "98% in 14.975). Our steps are the net's firings (approach, settle, orient, search, "
+                       "align, insert, and S8's settle/step/insert per centering attempt), not the paper's "
+                       "count of sequence steps, so they compare in trend only. The sim's failures come "
+                       "mostly from S8 (the insertion jams after the lateral search and the centering "
+                       "moves do not free it within six attempts), where the centering classifiers work "
+                       "out of their training distribution (next point).")
+    out.append("- **Centering DNN inputs.** The centering campaign records contacts at the approach's "
+               "10 N; S8 settles at the insertion's ~23 N. A centering DNN on all 12 channels answers "
+               "`insert` for nearly every S8 contact (Fz outside its training range), so the centering "
+               "DNNs read the Mx/My moments only, the channels the threshold rule uses. A centering "
+               "campaign that records the jammed-insertion state itself would remove the mismatch.")
+    return out
+
+
+# -- the whole report --------------------------------------------------------------------------
+
+
+def build(cells: Sequence[str], scale: Scale, data: Path, *, cells_dir: Path = Path("cells"),
+          log: Callable[[str], None] = print, table6: bool = True) -> dict[str, Any]:
+    """Collect, train, evaluate and run everything; the results to :func:`render`."""
+    results: dict[str, Any] = {"scale": dataclasses.asdict(scale), "cells": {}}
+    for cell in cells:
+        cell_file = cells_dir / f"{cell}.yaml"
+        if not cell_file.is_file():
+            raise ReportError(f"{cell_file}: no such cell file")
+        root = data / cell
+        models = root / "models"
+        train_ds = collect(cell_file, "orientation", scale.train_samples, 0, root / "orientation", log)
+        log(f"{cell}: Table 3 on {len(train_ds)} samples")
+        r: dict[str, Any] = {"table3": table3(train_ds, models, epochs=scale.epochs)}
+        validation = [collect(cell_file, "orientation", n, k + 1, root / f"validation-seed{k + 1}", log)
+                      for k, n in enumerate(scale.validation)]
+        dnns = {c: classifiers.load(models / f"dnn_{c}") for c in CONFIGS}
+        r["table4"] = table4(dnns, validation)
+        if table6:
+            centering = collect(cell_file, "centering", scale.centering_samples, 0, root / "centering", log)
+            r["table6"] = {}
+            for config in CONFIGS:
+                train_centering(centering, models / f"centering_dnn_{config}", config, epochs=scale.epochs)
+                tmp = guard_cell(cell_file, models / f"dnn_{config}", models / f"centering_dnn_{config}",
+                                 root / f"cell_{config}.yaml")
+                log(f"{cell}: Table 6, {config} sensor(s), {scale.cycles} cycles")
+                summary = run_cycles(tmp, scale.cycles, root / "runs")
+                r["table6"][config] = {k: summary[k] for k in ("cycles", "success_ratio", "mean_steps")}
+                r["table6"][config]["run_dir"] = summary.get("run_dir")
+        results["cells"][cell] = r
+    return results
+
+
+def write_results(results: dict[str, Any], out: Path) -> Path:
+    """Render ``results`` into ``out`` atomically (a reader never sees half a file)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text(render(results))
+    tmp.replace(out)
+    return out
+
+
+def _commit() -> str:
+    done = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False)
+    return done.stdout.strip() or "?"
+
+
+def _sizes(text: str) -> tuple[int, ...]:
+    try:
+        sizes = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated sample counts, got {text!r}") from None
+    if not sizes or min(sizes) < 1:
+        raise argparse.ArgumentTypeError(f"sample counts must be >= 1, got {text!r}")
+    return sizes
+
+
+def _positive(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m controller.report``: measure and write ``docs/results.md``."""
+    p = argparse.ArgumentParser(prog="python -m controller.report", description=__doc__.splitlines()[0])
+    p.add_argument("--cells", default=",".join(DEFAULT_CELLS), help="comma-separated cell names under cells/")
+    p.add_argument("--train-samples", type=_positive, default=Scale.train_samples)
+    p.add_argument("--centering-samples", type=_positive, default=Scale.centering_samples)
+    p.add_argument("--validation-samples", type=_sizes, default=VALIDATION_SIZES,
+                   help="comma-separated validation set sizes (default: the paper's 159,130,240,120,35)")
+    p.add_argument("--cycles", type=_positive, default=Scale.cycles, help="assembly cycles per Table 6 row")
+    p.add_argument("--epochs", type=_positive, default=Scale.epochs)
+    p.add_argument("--data", type=Path, default=Path("data/report"))
+    p.add_argument("--out", type=Path, default=Path("docs/results.md"))
+    p.add_argument("--json", type=Path, help="also write the raw results as JSON")
+    p.add_argument("--render-only", type=Path, metavar="JSON",
+                   help="measure nothing: render --out from the results JSON of an earlier run")
+    args = p.parse_args(argv)
+    if args.render_only is not None:
+        try:
+            results = json.loads(args.render_only.read_text())
+            write_results(results, args.out)
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            print(f"report: error: {args.render_only}: cannot render: {exc!r}", file=sys.stderr)
+            return 2
+        print(f"report: wrote {args.out} from {args.render_only}", file=sys.stderr)
+        return 0
+    scale = Scale(args.train_samples, args.centering_samples, args.validation_samples, args.cycles, args.epochs)
+    started = time.monotonic()
+    try:
+        results = build([c for c in args.cells.split(",") if c], scale, args.data,
+                        log=lambda m: print(f"report: {m}", file=sys.stderr, flush=True))
+    except (ReportError, classifiers.ClassifierError) as exc:
+        print(f"report: error: {exc}", file=sys.stderr)
+        return 2
+    results["wall_s"] = time.monotonic() - started
+    results["generated"] = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
+    results["commit"] = _commit()
+    results["command"] = "python -m controller.report " + " ".join(sys.argv[1:] if argv is None else argv)
+    write_results(results, args.out)
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=2, default=str))
+    print(f"report: wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

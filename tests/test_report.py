@@ -1,0 +1,147 @@
+"""The results report (controller.report): its tables on small real datasets, and docs/results.md."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import classifiers
+from classifiers.dataset import create_dataset, load_dataset
+from classifiers.synthetic import error_position_wrenches
+from controller import report
+from controller.cellfile import load_cell
+from controller.validate import check_cell
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _dataset(path: Path, n_per_class: int, seed: int) -> classifiers.dataset.Dataset:
+    X, y, features = error_position_wrenches(n_per_class, seed=seed)
+    w = create_dataset(path, features=features, labels=list(range(8)), task="orientation",
+                       protocol={"synthetic": True}, seeds=[seed], extra_columns={"cycle": "int64"})
+    n = len(y)
+    # stored out of collection order, as a resumed campaign can leave them
+    order = np.arange(n)[::-1]
+    w.append(X[order], y[order], sample_id=seed * 1000 + order, cycle=order, seeds=[seed])
+    return load_dataset(path)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[dict], Path, Path]:
+    root = tmp_path_factory.mktemp("report")
+    ds = _dataset(root / "train", 15, seed=0)
+    rows = report.table3(ds, root / "models", epochs=40)
+    return rows, root / "models", root
+
+
+def test_first_samples_takes_collection_order(tmp_path: Path) -> None:
+    ds = _dataset(tmp_path / "d", 3, seed=4)
+    sub = report.first_samples(ds, 10)
+    assert len(sub) == 10
+    assert list(sub.extra["cycle"]) == list(range(10))
+    assert len(report.first_samples(ds, 1000)) == len(ds)
+
+
+def test_table3_all_algorithms_one_vs_two_sensors(trained: tuple[list[dict], Path, Path]) -> None:
+    rows, models, _ = trained
+    assert [r["algorithm"] for r in rows] == list(report.ALGORITHMS)
+    for r in rows:
+        for config in report.CONFIGS:
+            assert 0.0 <= r[config]["accuracy"] <= 1.0 and 0.0 <= r[config]["f1"] <= 1.0
+            assert r[config]["n_test"] == 36 and r[config]["n_train"] == 84  # the paper's 70/30 of 120
+    one = classifiers.load(models / "dnn_one")
+    two = classifiers.load(models / "dnn_two")
+    assert one.input_spec.sensors == ("wrist",)
+    assert two.input_spec.sensors == ("wrist", "fixture")
+    forest = next(r for r in rows if r["algorithm"] == "random_forest")
+    assert forest["two"]["accuracy"] > 0.5  # the synthetic positions are learnable
+
+
+def test_table4_is_exact_match_on_other_seeds(trained: tuple[list[dict], Path, Path]) -> None:
+    _, models, root = trained
+    val = _dataset(root / "val", 4, seed=7)
+    dnns = {c: classifiers.load(models / f"dnn_{c}") for c in report.CONFIGS}
+    rows = report.table4(dnns, [val])
+    assert rows[0]["samples"] == 32 and rows[0]["seeds"] == [7]
+    X_two = val.X
+    expected = float(np.mean(dnns["two"].predict(X_two) == val.y))
+    assert rows[0]["two"] == pytest.approx(expected)
+    expected_one = float(np.mean(dnns["one"].predict(X_two[:, :6]) == val.y))
+    assert rows[0]["one"] == pytest.approx(expected_one)
+
+
+def test_centering_dnn_reads_the_moments_of_its_sensors(tmp_path: Path) -> None:
+    X, _, features = error_position_wrenches(12, labels=("+x", "+y", "-x", "-y"), seed=3)
+    labels = np.array(["+x", "+y", "-x", "-y"] * 12)
+    w = create_dataset(tmp_path / "c", features=features, labels=["+x", "-x", "+y", "-y", "insert"],
+                       task="centering", protocol={}, seeds=[0])
+    w.append(X, labels, sample_id=np.arange(len(labels)))
+    ds = load_dataset(tmp_path / "c")
+    report.train_centering(ds, tmp_path / "one", "one", epochs=5)
+    report.train_centering(ds, tmp_path / "two", "two", epochs=5)
+    assert classifiers.load(tmp_path / "one").input_spec.features == ("wrist.mx", "wrist.my")
+    assert classifiers.load(tmp_path / "two").input_spec.features == (
+        "wrist.mx", "wrist.my", "fixture.mx", "fixture.my")
+
+
+def test_guard_cell_is_a_valid_cell_binding_the_dnns(tmp_path: Path) -> None:
+    models = REPO / "models" / "pih_single_arm"
+    out = report.guard_cell(REPO / "cells" / "pih_single_arm.yaml", models / "dnn_orientation",
+                            models / "dnn_centering", tmp_path / "deep" / "cell.yaml")
+    assert check_cell(out) == []  # the controller's own checks: nets and models resolve from elsewhere
+    assert load_cell(out).spec.bindings == {"t1_classified": "report_orientation", "r_classified": "report_centering"}
+
+
+def test_results_md_has_the_three_tables_beside_the_paper(trained: tuple[list[dict], Path, Path],
+                                                          tmp_path: Path) -> None:
+    rows, _, _ = trained
+    results = {
+        "scale": {"train_samples": 120, "centering_samples": 10, "validation": [32], "cycles": 3, "epochs": 40},
+        "generated": "now", "commit": "abc", "wall_s": 1.0, "command": "python -m controller.report --x",
+        "cells": {"pih_single_arm": {
+            "table3": rows,
+            "table4": [{"samples": 32, "seeds": [7], "one": 0.5, "two": 0.75}],
+            "table6": {"one": {"cycles": 3, "success_ratio": 2 / 3, "mean_steps": 17.0},
+                       "two": {"cycles": 3, "success_ratio": 1.0, "mean_steps": 14.0}},
+        }},
+    }
+    out = tmp_path / "docs" / "results.md"
+    report.write_results(results, out)
+    text = out.read_text()
+    assert "## pih_single_arm" in text and "`python -m controller.report --x`" in text
+    for title in ("### Table 3", "### Table 4", "### Table 6"):
+        assert title in text
+    forest = next(r for r in rows if r["algorithm"] == "random_forest")
+    assert f"| Random Forest | {100 * forest['one']['accuracy']:.1f}% |" in text
+    assert "| 94.9% | 94.8% |" in text  # the paper's two-sensor forest beside ours
+    assert "| 1 (7) | 32 | 50.0% | 75.0% | 159 | 63% | 93% |" in text
+    assert "| two | 3 | 14.000 | 100.0% | 40 | 14.975 | 98% |" in text
+    assert "| one (wrist) | 3 | 17.000 | 66.7% | 40 | 17.65 | 68% |" in text
+    assert not (tmp_path / "docs" / "results.md.tmp").exists()
+    assert "two sensor(s) 100.0% in 14.00 steps" in text  # the discussion quotes the measured figures
+    dnn = next(r for r in rows if r["algorithm"] == "dnn")
+    assert f"Two sensors {100 * dnn['two']['accuracy']:.1f}%" in text
+
+
+def test_render_only_rewrites_from_saved_json(tmp_path: Path) -> None:
+    results = {"scale": {"train_samples": 1, "centering_samples": 1, "validation": [], "cycles": 1, "epochs": 1},
+               "generated": "g", "command": "c", "cells": {"c1": {"table6": {
+                   "two": {"cycles": 1, "success_ratio": 1.0, "mean_steps": 9.0}}}}}
+    src = tmp_path / "r.json"
+    src.write_text(json.dumps(results))
+    assert report.main(["--render-only", str(src), "--out", str(tmp_path / "r.md")]) == 0
+    assert "| two | 1 | 9.000 | 100.0% |" in (tmp_path / "r.md").read_text()
+    src.write_text("{")
+    assert report.main(["--render-only", str(src), "--out", str(tmp_path / "r.md")]) == 2
+
+
+def test_bad_arguments_are_one_line_errors(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        report.main(["--validation-samples", "10,x"])
+    assert exc.value.code == 2
+    assert "comma-separated sample counts" in capsys.readouterr().err
+    assert report.main(["--cells", "no_such_cell", "--data", "/nonexistent/x"]) == 2
+    assert "no such cell file" in capsys.readouterr().err
