@@ -67,8 +67,10 @@ skills:
 classifiers:
   orientation: {plugin: threshold, model: ../models/pih_dual_arm/threshold_orientation}
   centering: {plugin: threshold, model: ../models/pih_dual_arm/threshold_centering}
-  # seed 002's networks, trained on the same data; bind them per transition with `bindings:`
-  # (e.g. t1_classified: orientation_dnn) or swap them in while the cell runs
+  # seed 002's networks, trained on the same data (the centering one on the Mx/My moments only:
+  # S8 presses harder than the campaign's contacts); bind them per transition with `bindings:`
+  # (e.g. t1_classified: orientation_dnn) or swap them in while the cell runs. Not bound by
+  # default: over 16-24 cycles they have not yet done as well as threshold (docs/results.md)
   orientation_dnn: {plugin: dnn, model: ../models/pih_dual_arm/dnn_orientation}
   centering_dnn: {plugin: centering_dnn, model: ../models/pih_dual_arm/dnn_centering}
 nets:
