@@ -37,9 +37,13 @@ def _subnet_of(net: Net, path: str) -> Net | None:
 
 
 def marking_at(net: Net, events: Iterable[Mapping[str, Any]], cycle: int = 0,
-               at: float | None = None) -> tuple[dict[str, list[Any]], int]:
+               at: float | None = None, *, final_tokens: bool = True) -> tuple[dict[str, list[Any]], int]:
     """The marking of ``cycle`` ``at`` seconds after its start (None: at its end), and how
-    many firings were replayed. Raises :class:`ReplayError` if the cycle is not in the log."""
+    many firings were replayed. Raises :class:`ReplayError` if the cycle is not in the log.
+
+    ``final_tokens``: keep the token that reached a final place of the main net (for
+    pictures); the engine removes it as the net ends, so the controller's own published
+    marking is the replay with ``final_tokens=False``."""
     marking: dict[str, list[Any]] = {}
     started = False
     t0 = 0.0
@@ -90,6 +94,14 @@ def marking_at(net: Net, events: Iterable[Mapping[str, Any]], cycle: int = 0,
                         if sp.initial:
                             marking.setdefault(f"{key}.{sp.id}", []).extend(
                                 [dict(toks[0]) if toks else {} for _ in sp.initial])
+            if here is not None and place in here.places and here.places[place].final:
+                # the engine ends a net whose token reaches a final place: a subnet's tokens
+                # go (its outcome is the parent's event); the main net's stay only if asked
+                if prefix:
+                    for k in [k for k in marking if k.startswith(prefix)]:
+                        del marking[k]
+                elif not final_tokens:
+                    marking.pop(key, None)
         fired += 1
     if not started:
         raise ReplayError(f"cycle {cycle} is not in the run log")

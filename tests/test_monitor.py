@@ -17,17 +17,23 @@ from pathlib import Path
 import pytest
 import yaml
 
+from bus.keys import CellKeys
+from bus.messages import Marking
+from bus.pubsub import subscribe_state
 from bus.session import open_session
 from bus.testing import free_port
 from controller.cellfile import load_cell
 from controller.controller import Controller
 from controller.monitor.feed import MonitorFeed
 from controller.monitor.view import render_text
+from controller.netpicture import marking_at
+from controller.runlog import read_events
 from controller.simproc import SimProcess
 from controller.validate import check_loaded
 
 ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "cells" / "pih_single_arm.yaml"
+KEYS = CellKeys("pih_single_arm")
 
 
 @pytest.fixture(scope="module")
@@ -85,9 +91,19 @@ def monitor_cli(*args: str) -> subprocess.CompletedProcess[str]:
 
 @pytest.mark.slow
 def test_late_monitor_once_json_matches_the_controllers_marking(session, endpoint: str, tmp_path: Path) -> None:
+    markings: list[Marking] = []
+    sub = subscribe_state(session, KEYS.ctl_marking, Marking, lambda _k, m: markings.append(m))
     with make_controller(session, tmp_path) as ctl:
         assert ctl.wait_for_driver(30)
         (result,) = ctl.run(cycles=1, seed=5)
+        sub.close()
+        # the run log replays to every marking the controller published, in order
+        events = list(read_events(ctl.log.run_dir))
+        t0 = next(e["t"] for e in events if e["type"] == "cycle")
+        assert len(markings) >= 5
+        for m in markings:
+            replayed, _ = marking_at(ctl.net, events, 0, m.t - t0, final_tokens=False)
+            assert replayed == json.loads(json.dumps({k: list(v) for k, v in m.places.items()})), m
         # the monitor starts after the run: it must get the state from the publishers' caches
         proc = monitor_cli("pih_single_arm", "--once", "--json", "--connect", endpoint)
         assert proc.returncode == 0, proc.stderr
@@ -152,14 +168,16 @@ CONTROLLER_PROCESS = textwrap.dedent("""
 def test_two_cells_a_killed_controller_is_gone_and_one_that_returns_is_back(
         session, endpoint: str, tmp_path: Path) -> None:
     other = copy_cell(tmp_path, "pih_other")
+    err = (tmp_path / "controller.err").open("w")
     proc = subprocess.Popen([sys.executable, "-c", CONTROLLER_PROCESS, str(other), endpoint, str(tmp_path / "r2")],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=err, text=True, cwd=ROOT,
                             env={**os.environ, "PYTHONPATH": str(ROOT)})
     mon = open_session({"endpoint": endpoint})
     try:
         with MonitorFeed(mon, "*") as feed:
             with make_controller(session, tmp_path):
-                assert proc.stdout is not None and proc.stdout.readline().strip() == "up"
+                up = proc.stdout.readline().strip() if proc.stdout is not None else ""
+                assert up == "up", (tmp_path / "controller.err").read_text()[-2000:]
                 assert wait_for(lambda: feed.model.get("pih_other") is not None
                                 and feed.model.cell("pih_other").has_state()
                                 and feed.model.cell("pih_single_arm").has_state())
@@ -182,3 +200,4 @@ def test_two_cells_a_killed_controller_is_gone_and_one_that_returns_is_back(
             proc.kill()
             proc.wait(10)
         mon.close()
+        err.close()
