@@ -45,6 +45,7 @@ def test_first_samples_takes_collection_order(tmp_path: Path) -> None:
     assert len(report.first_samples(ds, 1000)) == len(ds)
 
 
+@pytest.mark.slow  # trains all 12 models of Table 3 (with their plots): ~6-12 s here
 def test_table3_all_algorithms_one_vs_two_sensors(trained: tuple[list[dict], Path, Path]) -> None:
     rows, models, _ = trained
     assert [r["algorithm"] for r in rows] == list(report.ALGORITHMS)
@@ -145,3 +146,14 @@ def test_bad_arguments_are_one_line_errors(capsys: pytest.CaptureFixture[str]) -
     assert "comma-separated sample counts" in capsys.readouterr().err
     assert report.main(["--cells", "no_such_cell", "--data", "/nonexistent/x"]) == 2
     assert "no such cell file" in capsys.readouterr().err
+
+
+def test_train_with_named_features_checks_them(tmp_path: Path) -> None:
+    from classifiers.training import train
+
+    ds = _dataset(tmp_path / "d", 3, seed=5)
+    with pytest.raises(classifiers.DatasetError, match="no feature"):
+        train("threshold", ds, tmp_path / "m", params={"features": ["wrist.nope"]})
+    with pytest.raises(classifiers.ClassifierError, match="non-empty list"):
+        train("threshold", ds, tmp_path / "m", params={"features": "wrist.mx"})
+    assert not (tmp_path / "m").exists()
