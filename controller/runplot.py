@@ -1,0 +1,104 @@
+"""``cell plot``: the F/T force norms of a recorded run with every firing marked.
+
+What the run log holds today: each contact skill's result carries ``ft``, the newest wrench of
+every sensor (concatenated in the cell's sensor order) when the skill ended, so the curves
+are sampled at skill ends, not the 1 kHz stream (that needs the sensor-stream recording of
+issue 7, not done). Cycles restart the driver clock; they are laid end to end on the x axis.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+
+@dataclass
+class RunSeries:
+    """What :func:`collect` found: per sensor ``(x, force norm)`` points, firings
+    ``(x, transition)``, cycle spans ``(x0, x1, cycle, outcome)``."""
+
+    sensors: list[str]
+    points: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
+    firings: list[tuple[float, str]] = field(default_factory=list)
+    cycles: list[tuple[float, float, int, str]] = field(default_factory=list)
+
+
+def sensor_order(run_dir: Path) -> list[str]:
+    """The F/T sensor names of the run's cell file (its copy in the run directory)."""
+    import yaml
+
+    try:
+        data = yaml.safe_load((run_dir / "cell.yaml").read_text(encoding="utf-8"))
+        return [str(s["name"]) for s in data["hardware"]["ft_sensors"]]
+    except (OSError, yaml.YAMLError, KeyError, TypeError):
+        return []
+
+
+def collect(events: Iterable[Mapping[str, Any]], sensors: list[str]) -> RunSeries:
+    """Lay the run's cycles end to end and gather the points, firings and cycle spans."""
+    out = RunSeries(list(sensors))
+    offset = 0.0
+    start: tuple[float, int] | None = None  # (x of the cycle start, cycle)
+    last_x = 0.0
+    t0 = 0.0
+    for rec in events:
+        kind = rec.get("type")
+        t = float(rec.get("t", 0.0) or 0.0)
+        if kind == "cycle":
+            offset = last_x
+            t0 = t
+            start = (offset, int(rec.get("cycle", 0)))
+            continue
+        x = offset + (t - t0)
+        last_x = max(last_x, x)
+        if kind == "firing":
+            out.firings.append((x, str(rec.get("name", ""))))
+        elif kind == "skill" and isinstance(rec.get("ft"), list):
+            ft = rec["ft"]
+            n = len(ft) // 6
+            names = out.sensors if len(out.sensors) == n else [f"sensor{i}" for i in range(n)]
+            out.sensors = names
+            for i, name in enumerate(names):
+                fx, fy, fz = (float(v) for v in ft[6 * i: 6 * i + 3])
+                out.points.setdefault(name, []).append((x, math.sqrt(fx * fx + fy * fy + fz * fz)))
+        elif kind == "cycle.end" and start is not None:
+            out.cycles.append((start[0], x, start[1], str(rec.get("outcome", ""))))
+            start = None
+    return out
+
+
+def plot_run(run_dir: Path, out: Path) -> RunSeries:
+    """Write the plot of ``run_dir`` to ``out`` (.png, .svg or .pdf); return the data."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from controller.runlog import read_events
+
+    series = collect(read_events(run_dir), sensor_order(run_dir))
+    fig, ax = plt.subplots(figsize=(14, 5), dpi=110)
+    for i, (x0, x1, cycle, outcome) in enumerate(series.cycles):
+        ax.axvspan(x0, x1, color="#e8f5e9" if outcome == "success" else "#ffebee", alpha=0.6 if i % 2 else 0.35, lw=0)
+        ax.text((x0 + x1) / 2, 1.0, f"cycle {cycle}: {outcome}", transform=ax.get_xaxis_transform(),
+                ha="center", va="bottom", fontsize=8)
+    for name in series.sensors:
+        pts = series.points.get(name, [])
+        if pts:
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", ms=3, lw=1, label=f"{name} |F| at skill end")
+    for x, name in series.firings:
+        ax.axvline(x, color="#9e9e9e", lw=0.6, ls=":")
+        ax.text(x, 0.98, name, rotation=90, transform=ax.get_xaxis_transform(), ha="right", va="top",
+                fontsize=6, color="#424242")
+    ax.set_xlabel("driver time, cycles end to end (s)")
+    ax.set_ylabel("force norm (N)")
+    ax.set_title(f"run {run_dir.name}: {len(series.firings)} firings", pad=16)
+    if any(series.points.values()):
+        ax.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return series
