@@ -73,3 +73,13 @@ def test_waiting_view_and_sparkline() -> None:
     assert sparkline([0.0, 0.0]) == "▁▁"
     assert sparkline([]) == ""
     assert len(sparkline([1.0] * 500, width=60)) == 60
+
+
+def test_clock_follows_a_restart_but_not_a_slightly_late_message() -> None:
+    model = _fed()
+    cell = model.cell("c1")
+    assert cell.t == 1.5
+    cell.on_event(Event(t=1.4, seq=3, kind="log", name="late"))
+    assert cell.t == 1.5
+    cell.on_state(ControllerState(t=0.02, seq=2, lifecycle="running", net="pih", cycle=3))
+    assert cell.t == 0.02  # the next cycle's epoch

@@ -24,6 +24,8 @@ EVENTS_KEPT = 256
 DECISIONS_KEPT = 32
 #: force-norm points kept per sensor (one per F/T batch: 10 ms at the sim's 1 kHz / 10)
 FT_POINTS = 400
+#: a clock this far (s) behind the newest time seen has restarted (a new cycle's epoch)
+CLOCK_RESTART_S = 1.0
 
 
 class CellModel:
@@ -47,8 +49,14 @@ class CellModel:
 
     # -- inputs ----------------------------------------------------------------------------
 
+    def _advance(self, t: float) -> None:
+        # the driver clock restarts with each cycle (a sim reset): a time far behind is the
+        # new epoch; a little behind is a message that crossed another on its way
+        if t >= self.t or t < self.t - CLOCK_RESTART_S:
+            self.t = t
+
     def _seen(self, t: float) -> None:
-        self.t = max(self.t, float(t))
+        self._advance(float(t))
         self.updated_wall = time.time()
 
     def on_state(self, msg: ControllerState) -> None:
@@ -90,7 +98,7 @@ class CellModel:
                 hist = self.ft[sensor] = deque(maxlen=FT_POINTS)
             hist.append((float(t[-1]), norm))
             # the driver clock, but not updated_wall: that says when the controller last spoke
-            self.t = max(self.t, float(t[-1]))
+            self._advance(float(t[-1]))
 
     def on_alive(self, role: str, name: str, alive: bool) -> None:
         """A liveliness token appeared or disappeared (``role``: controller or driver)."""
