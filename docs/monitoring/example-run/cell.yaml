@@ -1,0 +1,78 @@
+# Peg-in-hole, one arm: a Franka Panda holds a square peg above a Cranfield-like plate with a
+# square hole; F/T sensors at the wrist and under the plate (the "double F/T sensor" of seed 002).
+# Units: metres, kilograms, degrees. World frame (docs/protocol.md): z up, origin at the centre
+# of the plate's top surface. TCP: between the fingertips, z out of the gripper, x along the
+# finger motion axis; the peg tip is 45 mm beyond the TCP (60 mm peg held 15 mm from its top).
+cell: pih_single_arm
+bus:                              # Zenoh: peer mode on loopback, no router (docs/protocol.md §1)
+  endpoint: tcp/127.0.0.1:7447
+hardware:
+  arms:
+    - name: arm
+      base_position: [-0.5, 0.0, -0.03]   # on the table the plate stands on
+      base_yaw_deg: 0
+      holds: peg
+      home:                      # peg tip 40 mm above the plate
+        position: [0.0, 0.0, 0.085]
+        z_axis: [0, 0, -1]        # tool axis pointing down: insertion along world -z
+        x_axis: [1, 0, 0]
+  ft_sensors:
+    - {name: wrist, mount: arm}       # between flange and hand
+    - {name: fixture, mount: fixture} # between the table mount and the plate
+  camera:
+    name: camera
+    width: 320
+    height: 240
+    fov_deg: 45
+    eye: [0.30, 0.25, 0.29]
+    target: [0.0, 0.0, 0.01]
+    up: [0, 0, 1]
+  sim:
+    timestep: 0.001              # 1 kHz physics and impedance control
+    solver_iterations: 10        # enough for 0.5 N on a 10 N press (tests), 15-30% faster than 20
+    seed: 0
+    friction: 0.3                # steel on steel, lubricated-ish
+    peg: {shape: square, size: 0.030, length: 0.060, mass: 0.10, grasp_from_top: 0.015}
+    hole: {clearance: 0.0004, chamfer: 0.0015, depth: 0.020}
+    hole_part: {mount: fixture, size: [0.16, 0.16], thickness: 0.030, mass: 2.0, position: [0.0, 0.0, -0.03]}
+    noise: {force_std: 0.4, torque_std: 0.0067}   # seed 002's sensor: about +-1.2 N, +-0.02 Nm
+    sensor_batch: 10             # 1 kHz samples, 10 per message
+    state_rate_hz: 100            # arm.state (protocol: >= 100 Hz)
+    max_speed: 0.1               # ramp limits of the pose set-point
+    max_angular_speed_deg: 45
+    errors:                      # seed 000/001/002 experiments; all zero: nominal
+      hole_offset_m: [0.0, 0.0]  # world x, y (or error_position: 0..7 at error_radius_m)
+      grasp_offset_m: [0.0, 0.0, 0.0]          # TCP frame
+      grasp_angle_offset_deg: [0.0, 0.0, 0.0]  # rotation vector, TCP frame
+      bad_part: none             # none | oversize | bent
+      randomize: {}              # e.g. {friction: [0.2, 0.4], clearance_m: [0.0002, 0.0005]}
+
+# -- the controller's part (docs/cells.md) ------------------------------------------------------
+skills:                           # named skill instances the nets' places run
+  approach: {type: move_max, params: {speed_mps: 0.02, f_max: 8.0, hold_n: 10.0, max_distance_m: 0.08, timeout_s: 15}}
+  settle: {type: wait_stable, params: {min_s: 0.3, max_s: 1.5, window_s: 0.2}}
+  tilt: {type: orient, params: {tilt_deg: 0.0}}
+  lateral: {type: lateral_search, params: {speed_mps: 0.004, max_distance_m: 0.007, press_n: 6.0, f_lateral: 12.0, drop_m: 0.001}}
+  align: {type: orient, params: {tilt_deg: 0.0}}
+  insert: {type: insert, params: {goal_along_m: -0.0255, tolerance_m: 0.0005, speed_mps: 0.008, f_max: 25.0}}   # TCP z 25.5 mm: peg 19.5 mm in
+  center_step: {type: center, params: {step_m: 0.0005, lift_m: 0.001}}
+classifiers:                      # named classifier instances the guards call
+  orientation: {plugin: threshold, model: ../models/pih_single_arm/threshold_orientation}
+  centering: {plugin: threshold, model: ../models/pih_single_arm/threshold_centering}
+  # seed 002's networks, trained on the same data (the centering one on the Mx/My moments only:
+  # S8 presses harder than the campaign's contacts); bind them per transition with `bindings:`
+  # (e.g. t1_classified: orientation_dnn) or swap them in while the cell runs. Not bound by
+  # default: over 16-24 cycles they have not yet done as well as threshold (docs/results.md)
+  orientation_dnn: {plugin: dnn, model: ../models/pih_single_arm/dnn_orientation}
+  centering_dnn: {plugin: centering_dnn, model: ../models/pih_single_arm/dnn_centering}
+nets:
+  main: nets/pih_insert.yaml      # its recovery subnet: nets/pih_recovery.yaml
+safety:
+  force_limit_n: 120.0
+  torque_limit_nm: 12.0
+  stale_sensor_s: 2.0             # wall time; a loaded machine can stall the lock-stepped sim
+run:
+  cycles: 20
+  seed: 0
+  cycle_timeout_s: 60.0
+  errors: {pattern: ring, radius_m: 0.004, directions: 8, jitter_m: 0.0005}
