@@ -201,3 +201,20 @@ def test_two_cells_a_killed_controller_is_gone_and_one_that_returns_is_back(
             proc.wait(10)
         mon.close()
         err.close()
+
+
+@pytest.mark.slow
+def test_live_view_runs_until_interrupted(session, endpoint: str, tmp_path: Path) -> None:
+    with make_controller(session, tmp_path):
+        proc = subprocess.Popen([sys.executable, "-m", "controller.cli.main", "monitor", "pih_single_arm",
+                                 "--connect", endpoint], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            time.sleep(4.0)
+            proc.send_signal(signal.SIGINT)
+            out, err = proc.communicate(timeout=20)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(10)
+    assert proc.returncode == 0, err
+    assert "cell pih_single_arm" in out and "idle" in out, out[-2000:]

@@ -87,12 +87,20 @@ def _once(feed: object, args: argparse.Namespace, endpoint: str, all_cells: str)
 
 
 def _live(feed: object, cell: str) -> int:
+    import signal
     import time
 
     from rich.live import Live
 
     from controller.monitor.view import render
 
+    def _stop(_sig: int, _frame: object) -> None:
+        raise KeyboardInterrupt
+
+    # SIGTERM (and SIGINT even where a shell set it to ignore) end the view cleanly: the
+    # session is closed on the way out, so the process never hangs at exit
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
     try:
         with Live(render(feed.model, cell), refresh_per_second=10, screen=False) as live:
             while True:
