@@ -25,6 +25,7 @@ from bus.testing import free_port
 from controller.cellfile import load_cell
 from controller.controller import Controller
 from controller.monitor.feed import MonitorFeed
+from controller.monitor.replay import replay_steps
 from controller.monitor.view import render_text
 from controller.netpicture import marking_at
 from controller.runlog import read_events
@@ -104,6 +105,18 @@ def test_late_monitor_once_json_matches_the_controllers_marking(session, endpoin
         for m in markings:
             replayed, _ = marking_at(ctl.net, events, 0, m.t - t0, final_tokens=False)
             assert replayed == json.loads(json.dumps({k: list(v) for k, v in m.places.items()})), m
+        live = [(m.t, json.loads(json.dumps({k: list(v) for k, v in m.places.items()}))) for m in markings]
+        steps = [(s.t, s.payload["places"]) for s in replay_steps(ctl.net, events) if s.kind == "marking"]
+        assert steps == live  # the replay reproduces the marking sequence exactly
+        # ... and re-published on the bus under a replay id, as the controller published it
+        got: dict[int, Marking] = {}
+        rsub = subscribe_state(session, CellKeys("replay_x").ctl_marking, Marking, lambda _k, m: got.setdefault(m.seq, m))
+        p = subprocess.run([sys.executable, "-m", "controller.cli.main", "replay", str(ctl.log.run_dir), "--net", str(CELL),
+                            "--speed", "0", "--publish", "--as", "replay_x", "--connect", endpoint, "--quiet",
+                            "--linger", "0.5"], capture_output=True, text=True, timeout=60)
+        rsub.close()
+        assert p.returncode == 0, p.stderr
+        assert [(got[k].t, json.loads(json.dumps({a: list(b) for a, b in got[k].places.items()}))) for k in sorted(got)] == live
         # the monitor starts after the run: it must get the state from the publishers' caches
         proc = monitor_cli("pih_single_arm", "--once", "--json", "--connect", endpoint)
         assert proc.returncode == 0, proc.stderr
