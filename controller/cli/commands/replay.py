@@ -39,6 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--connect", metavar="ENDPOINT", help="with --publish: a Zenoh endpoint (default: tcp/127.0.0.1:7447)")
     p.add_argument("--linger", type=float, default=2.0, metavar="S",
                    help="with --publish: keep the final state up S seconds after the last step (default 2)")
+    p.add_argument("--listen", metavar="ENDPOINT",
+                   help="with --publish: listen on ENDPOINT instead of connecting (no cell running: "
+                        "monitors then --connect to it)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=handler)
 
@@ -101,8 +104,15 @@ def handler(args: argparse.Namespace) -> int:
     from controller.monitor.connect import DEFAULT_ENDPOINT, open_tool_session
 
     replay_id = args.cell_id or f"{cell_id or 'run'}-replay"[:64]
+    from bus.session import open_session
+
+    if args.listen and args.connect:
+        raise CliError("replay: --listen and --connect exclude each other")
     try:
-        session = open_tool_session(args.connect or DEFAULT_ENDPOINT)
+        if args.listen:
+            session = open_session({"listen": [args.listen], "connect": []})
+        else:
+            session = open_tool_session(args.connect or DEFAULT_ENDPOINT)
     except BusError as exc:
         raise CliError(f"replay: {exc}") from None
     try:
