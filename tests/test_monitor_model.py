@@ -73,6 +73,9 @@ def test_waiting_view_and_sparkline() -> None:
     assert sparkline([0.0, 0.0]) == "▁▁"
     assert sparkline([]) == ""
     assert len(sparkline([1.0] * 500, width=60)) == 60
+    spike = [0.0] * 400
+    spike[201] = 5.0
+    assert sparkline(spike, width=40).count("█") == 1  # a one-sample spike survives the buckets
 
 
 def test_clock_follows_a_restart_but_not_a_slightly_late_message() -> None:

@@ -16,7 +16,7 @@ from rich.panel import Panel
 from rich.table import Table
 from rich.text import Text
 
-from controller.monitor.model import CellModel, MonitorModel
+from controller.monitor.model import FT_POINTS, CellModel, MonitorModel
 
 BARS = "▁▂▃▄▅▆▇█"
 SPARK_WIDTH = 60
@@ -27,8 +27,13 @@ _LIFECYCLE_STYLE = {"running": "bold green", "paused": "bold yellow", "faulted":
 
 
 def sparkline(values: list[float], width: int = SPARK_WIDTH) -> str:
-    """``values`` as a line of block characters, the last ``width`` of them, scaled 0..max."""
-    vals = values[-width:]
+    """``values`` as at most ``width`` block characters scaled 0..max; more values than
+    ``width`` are grouped in ``width`` consecutive buckets, each shown by its peak (a short
+    contact spike stays visible)."""
+    vals = list(values)
+    if len(vals) > width:
+        n = len(vals)
+        vals = [max(vals[i * n // width:(i + 1) * n // width]) for i in range(width)]
     if not vals:
         return ""
     top = max(vals)
@@ -102,7 +107,7 @@ def render_cell(cell: CellModel) -> RenderableType:
         decisions.add_row(f"{d['t']:.3f}", d["transition"], str(d["classifier"]), str(d["label"]),
                           f"{d['confidence']}")
 
-    ft = Table(title="F/T force norm (N)", title_justify="left", expand=True, show_edge=False, box=None)
+    ft = Table(title=f"F/T force norm (N), last {FT_POINTS // 100} s", title_justify="left", expand=True, show_edge=False, box=None)
     ft.add_column("sensor")
     ft.add_column("now", justify="right")
     ft.add_column("max", justify="right")
@@ -110,7 +115,7 @@ def render_cell(cell: CellModel) -> RenderableType:
     for sensor in cell.sensors():
         hist = cell.force_history(sensor)
         if hist:
-            ft.add_row(sensor, f"{hist[-1]:.1f}", f"{max(hist[-SPARK_WIDTH:]):.1f}", sparkline(hist))
+            ft.add_row(sensor, f"{hist[-1]:.1f}", f"{max(hist):.1f}", sparkline(hist))
 
     border = "red" if cell.gone else "blue"
     return Panel(Group(head, marking, skills, decisions, events, ft), title=f"cell {cell.cell_id}",
