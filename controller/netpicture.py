@@ -181,11 +181,12 @@ def load_net_or_cell(path: Path) -> tuple[Net, str]:
     """A net file, or a cell file (its ``nets.main``); returns the net and what it came from."""
     import yaml
 
-    text = path.read_text(encoding="utf-8")
-    try:
-        head = yaml.safe_load(text)
-    except yaml.YAMLError:
-        head = None  # petri.load gives the located error
+    head = None
+    if path.suffix.lower() in (".yaml", ".yml"):  # PNML (.pnml, .pnml.gz) is a net
+        try:
+            head = yaml.safe_load(path.read_text(encoding="utf-8"))
+        except yaml.YAMLError:
+            head = None  # petri.load gives the located error
     if isinstance(head, dict) and "cell" in head and "nets" in head:
         from controller.cellfile import load_cell
 

@@ -127,3 +127,28 @@ def test_bad_net_file_is_one_line(tmp_path: Path) -> None:
     bad.write_text("net: x\nplaces: [1, 2\n")
     p = cell("net", "render", str(bad), "-o", str(tmp_path / "x.svg"))
     assert p.returncode == 2 and "bad.yaml" in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
+
+
+PNML = """<?xml version="1.0"?>
+<pnml xmlns="http://www.pnml.org/version-2009/grammar/pnml">
+  <net id="tiny" type="http://www.pnml.org/version-2009/grammar/ptnet"><page id="pg">
+    <place id="a"><initialMarking><text>2</text></initialMarking></place>
+    <place id="b"/>
+    <transition id="t"/>
+    <arc id="e1" source="a" target="t"/><arc id="e2" source="t" target="b"/>
+  </page></net>
+</pnml>
+"""
+
+
+def test_cli_renders_a_gzipped_pnml_net(tmp_path: Path) -> None:
+    import gzip
+
+    src = tmp_path / "tiny.pnml.gz"
+    src.write_bytes(gzip.compress(PNML.encode()))
+    out = tmp_path / "tiny.svg"
+    p = cell("net", "render", str(src), "-o", str(out))
+    assert p.returncode == 0, p.stderr
+    root = ET.fromstring(out.read_text())
+    texts = [t.text for t in root.iter("{http://www.w3.org/2000/svg}text")]
+    assert "a" in texts and "b" in texts and "t" in texts and "2" in texts
