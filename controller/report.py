@@ -211,6 +211,32 @@ def run_cycles(cell: Path, cycles: int, runs: Path) -> dict[str, Any]:
     return json.loads(done.stdout)
 
 
+def failure_causes(run_dir: Path) -> dict[str, int]:
+    """Failed cycles of a run log by the transition that ended them (``t9_gave_up``: S8 gave up).
+
+    Read from ``events.jsonl``: the last firing of the main net before each failed ``cycle.end``.
+    """
+    causes: dict[str, int] = {}
+    last: dict[int, str] = {}
+    with (run_dir / "events.jsonl").open() as f:
+        for line in f:
+            e = json.loads(line)
+            if e.get("type") == "firing" and "/" not in str(e.get("path", "/")):  # main net only
+                last[int(e.get("cycle", -1))] = str(e.get("name"))
+            elif e.get("type") == "cycle.end" and not e.get("success"):
+                name = last.get(int(e.get("cycle", -1)), e.get("reason") or "?")
+                causes[name] = causes.get(name, 0) + 1
+    return causes
+
+
+def _add_failure_causes(results: dict[str, Any]) -> None:
+    for r in results["cells"].values():
+        for row in r.get("table6", {}).values():
+            run_dir = row.get("run_dir")
+            if "failures_by" not in row and run_dir and (Path(run_dir) / "events.jsonl").is_file():
+                row["failures_by"] = failure_causes(Path(run_dir))
+
+
 # -- rendering ---------------------------------------------------------------------------------
 
 
@@ -275,6 +301,8 @@ def render(results: dict[str, Any]) -> str:
         "",
         f"Command: `{results['command']}`",
         "",
+        *([f"Rendered from that run's results by `{results['rendered']}` (no figure changed).", ""]
+          if results.get("rendered") else []),
         f"Scale: {s['train_samples']} orientation training samples per cell (campaign seed 0; 70/30 "
         f"stratified split, split seed 0), {s['centering_samples']} centering samples (seed 0), "
         f"validation sets of {', '.join(map(str, s['validation']))} samples (campaign seeds "
@@ -338,13 +366,19 @@ def discussion(results: dict[str, Any]) -> list[str]:
             t6 = r["table6"]
             parts = [f"{c} sensor(s) {_pct(t6[c]['success_ratio'])} in {t6[c]['mean_steps']:.2f} steps"
                      for c in CONFIGS if c in t6]
+            causes = [f"{c}: " + ", ".join(f"{n} x {k}" for k, n in sorted(t6[c]["failures_by"].items()))
+                      for c in CONFIGS if t6.get(c, {}).get("failures_by")]
             out.append(f"- **{cell}, assembly cycles (Table 6).** {'; '.join(parts)} (paper: 68% in 17.65, "
                        "98% in 14.975). Our steps are the net's firings (approach, settle, orient, search, "
                        "align, insert, and S8's settle/step/insert per centering attempt), not the paper's "
-                       "count of sequence steps, so they compare in trend only. The sim's failures come "
-                       "mostly from S8 (the insertion jams after the lateral search and the centering "
-                       "moves do not free it within six attempts), where the centering classifiers work "
-                       "out of their training distribution (next point).")
+                       "count of sequence steps, so they compare in trend only."
+                       + (f" Failed cycles by the transition that ended them ({'; '.join(causes)}; "
+                          "`t9_gave_up` = S8 gave up after six centering attempts, `t6_give_up` = the "
+                          "lateral search found no hole after both retries)." if causes else "")
+                       + ("" if "two" not in t6 else
+                          " The issue's goal with two sensors (success >= 98% in fewer than 14.975 steps) is "
+                          + ("met." if t6["two"]["success_ratio"] >= 0.98 and t6["two"]["mean_steps"] < 14.975
+                             else "missed.")))
     out.append("- **Centering DNN inputs.** The centering campaign records contacts at the approach's "
                "10 N; S8 settles at the insertion's ~23 N. A centering DNN on all 12 channels answers "
                "`insert` for nearly every S8 contact (Fz outside its training range), so the centering "
@@ -441,6 +475,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.render_only is not None:
         try:
             results = json.loads(args.render_only.read_text())
+            _add_failure_causes(results)
+            results["rendered"] = "python -m controller.report " + " ".join(sys.argv[1:] if argv is None else argv)
             write_results(results, args.out)
         except (OSError, ValueError, KeyError, TypeError) as exc:
             print(f"report: error: {args.render_only}: cannot render: {exc!r}", file=sys.stderr)
@@ -459,6 +495,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     results["generated"] = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
     results["commit"] = _commit()
     results["command"] = "python -m controller.report " + " ".join(sys.argv[1:] if argv is None else argv)
+    _add_failure_causes(results)
     write_results(results, args.out)
     if args.json:
         args.json.write_text(json.dumps(results, indent=2, default=str))

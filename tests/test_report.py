@@ -157,3 +157,19 @@ def test_train_with_named_features_checks_them(tmp_path: Path) -> None:
     with pytest.raises(classifiers.ClassifierError, match="non-empty list"):
         train("threshold", ds, tmp_path / "m", params={"features": "wrist.mx"})
     assert not (tmp_path / "m").exists()
+
+
+def test_failure_causes_from_a_run_log(tmp_path: Path) -> None:
+    events = [
+        {"type": "firing", "name": "t1_contact", "cycle": 0, "path": "pih_insert"},
+        {"type": "firing", "name": "t8_jammed", "cycle": 0, "path": "pih_insert"},
+        {"type": "firing", "name": "r_classified", "cycle": 0, "path": "pih_insert/s8_adjust"},
+        {"type": "firing", "name": "t9_gave_up", "cycle": 0, "path": "pih_insert"},
+        {"type": "cycle.end", "cycle": 0, "success": False},
+        {"type": "firing", "name": "t5_inserted", "cycle": 1, "path": "pih_insert"},
+        {"type": "cycle.end", "cycle": 1, "success": True},
+        {"type": "firing", "name": "t6_give_up", "cycle": 2, "path": "pih_insert"},
+        {"type": "cycle.end", "cycle": 2, "success": False},
+    ]
+    (tmp_path / "events.jsonl").write_text("".join(json.dumps(e) + "\n" for e in events))
+    assert report.failure_causes(tmp_path) == {"t9_gave_up": 1, "t6_give_up": 1}
