@@ -1,9 +1,10 @@
 """``cell plot``: the F/T force norms of a recorded run with every firing marked.
 
-What the run log holds today: each contact skill's result carries ``ft``, the newest wrench of
-every sensor (concatenated in the cell's sensor order) when the skill ended, so the curves
-are sampled at skill ends, not the 1 kHz stream (that needs the sensor-stream recording of
-issue 7, not done). Cycles restart the driver clock; they are laid end to end on the x axis.
+Two sources: ``ft.jsonl``, the decimated F/T stream the controller records beside the run log
+(:mod:`controller.ftrecord`: each batch's mean, 100 Hz with the sim), drawn as lines; and the
+run log's contact-skill results, whose ``ft`` is every sensor's newest wrench (concatenated in
+the cell's sensor order) when the skill ended, drawn as dots (the only source for runs
+recorded before ``ft.jsonl``). Cycles restart the driver clock; they are laid end to end.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ class RunSeries:
     points: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
     firings: list[tuple[float, str]] = field(default_factory=list)
     cycles: list[tuple[float, float, int, str]] = field(default_factory=list)
+    #: the recorded F/T stream (``ft.jsonl``) per sensor, on the same x axis; {} if none
+    stream: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
 
 
 def sensor_order(run_dir: Path) -> list[str]:
@@ -70,6 +73,33 @@ def collect(events: Iterable[Mapping[str, Any]], sensors: list[str]) -> RunSerie
     return out
 
 
+def add_stream(series: RunSeries, events: list[Mapping[str, Any]], rows: Iterable[Mapping[str, Any]]) -> None:
+    """Put the recorded F/T stream (``ft.jsonl`` rows) on the same x axis as ``series``:
+    a row belongs to the cycle whose wall-time window holds it, at its driver time since the
+    cycle's start; rows between cycles (resets) are left out."""
+    windows = []  # (wall0, wall1, t0, t1, x0)
+    start: Mapping[str, Any] | None = None
+    spans = iter(series.cycles)
+    for rec in events:
+        if rec.get("type") == "cycle":
+            start = rec
+        elif rec.get("type") == "cycle.end" and start is not None:
+            span = next(spans, None)
+            if span is None:
+                break
+            windows.append((float(start["wall"]), float(rec["wall"]), float(start["t"]), float(rec["t"]), span[0]))
+            start = None
+    stream: dict[str, list[tuple[float, float]]] = {}
+    for row in rows:
+        wall, t = float(row["wall"]), float(row["t"])
+        for w0, w1, t0, t1, x0 in windows:
+            if w0 <= wall <= w1 and t0 - 1e-6 <= t <= t1 + 1e-6:
+                fx, fy, fz = (float(v) for v in row["mean"][:3])
+                stream.setdefault(str(row["sensor"]), []).append((x0 + t - t0, math.sqrt(fx * fx + fy * fy + fz * fz)))
+                break
+    series.stream = {k: sorted(v) for k, v in stream.items()}
+
+
 def plot_run(run_dir: Path, out: Path) -> RunSeries:
     """Write the plot of ``run_dir`` to ``out`` (.png, .svg or .pdf); return the data."""
     import matplotlib
@@ -77,18 +107,24 @@ def plot_run(run_dir: Path, out: Path) -> RunSeries:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from controller.ftrecord import read_ft
     from controller.runlog import read_events
 
-    series = collect(read_events(run_dir), sensor_order(run_dir))
+    events = list(read_events(run_dir))
+    series = collect(events, sensor_order(run_dir))
+    add_stream(series, events, read_ft(run_dir))
     fig, ax = plt.subplots(figsize=(14, 5), dpi=110)
     for i, (x0, x1, cycle, outcome) in enumerate(series.cycles):
         ax.axvspan(x0, x1, color="#e8f5e9" if outcome == "success" else "#ffebee", alpha=0.6 if i % 2 else 0.35, lw=0)
         ax.text((x0 + x1) / 2, 1.0, f"cycle {cycle}: {outcome}", transform=ax.get_xaxis_transform(),
                 ha="center", va="bottom", fontsize=8)
+    for name, pts in sorted(series.stream.items()):
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], lw=0.7, label=f"{name} |F| (100 Hz, recorded)")
     for name in series.sensors:
         pts = series.points.get(name, [])
         if pts:
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", ms=3, lw=1, label=f"{name} |F| at skill end")
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", ms=3, lw=0 if series.stream else 1,
+                    label=f"{name} |F| at skill end")
     for x, name in series.firings:
         ax.axvline(x, color="#9e9e9e", lw=0.6, ls=":")
         ax.text(x, 0.98, name, rotation=90, transform=ax.get_xaxis_transform(), ha="right", va="top",

@@ -24,6 +24,7 @@ from bus.session import open_session
 from bus.testing import free_port
 from controller.cellfile import load_cell
 from controller.controller import Controller
+from controller.ftrecord import read_ft
 from controller.monitor.feed import MonitorFeed
 from controller.monitor.replay import replay_steps
 from controller.monitor.view import render_text
@@ -130,6 +131,11 @@ def test_late_monitor_once_json_matches_the_controllers_marking(session, endpoin
         assert text.returncode == 0 and "cell pih_single_arm" in text.stdout
         assert "done" in text.stdout
     assert result.outcome in ("success", "failed")
+    # the decimated F/T recording beside the log: both sensors, a row each per 10 ms of wall
+    # time (half of that is enough on a loaded machine)
+    rows = read_ft(ctl.log.run_dir)
+    assert {r["sensor"] for r in rows} == {"wrist", "fixture"}
+    assert len(rows) > 2 * 100 * result.wall_s * 0.5
 
 
 @pytest.mark.slow
