@@ -5,7 +5,7 @@ the newest batch's mean wrench and its peak force norm, for each sensor every 10
 time (the sim's 10-sample batches at real-time pace: about every batch). The recorder has its
 own Zenoh subscriber with a ring channel (not the controller's ordered stream subscription,
 not its lock, no Python callback per message) and its own thread, so the control loop never
-waits for a disk and shares little of its CPU. ``PETRICELL_RECORD_FT=0`` turns it off (for the loop-latency bench).
+waits for a disk and shares little of its CPU. ``PETRICELL_RECORD_FT=1`` turns it on (off by default: see :func:`enabled`).
 """
 
 from __future__ import annotations
@@ -33,8 +33,9 @@ RING = 64
 
 
 def enabled() -> bool:
-    """Whether F/T recording is on (the default; ``PETRICELL_RECORD_FT=0`` turns it off)."""
-    return os.environ.get(ENV, "1").strip() not in ("0", "false", "no", "off")
+    """Whether F/T recording is on: ``PETRICELL_RECORD_FT=1``. Off by default until the
+    loop-latency bench shows it costs the control loop nothing (docs/benchmarks.md)."""
+    return os.environ.get(ENV, "0").strip().lower() in ("1", "true", "yes", "on")
 
 
 class FtRecorder:

@@ -61,8 +61,10 @@ def test_read_ft_skips_a_cut_last_line_and_names_a_bad_one(tmp_path: Path) -> No
         read_ft(tmp_path)
 
 
-def test_env_turns_it_off(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_env_turns_it_on(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("PETRICELL_RECORD_FT", raising=False)
+    assert not enabled()
+    monkeypatch.setenv("PETRICELL_RECORD_FT", "1")
     assert enabled()
     monkeypatch.setenv("PETRICELL_RECORD_FT", "0")
     assert not enabled()

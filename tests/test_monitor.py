@@ -92,7 +92,9 @@ def monitor_cli(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 @pytest.mark.slow
-def test_late_monitor_once_json_matches_the_controllers_marking(session, endpoint: str, tmp_path: Path) -> None:
+def test_late_monitor_once_json_matches_the_controllers_marking(
+        session, endpoint: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("PETRICELL_RECORD_FT", "1")  # and the F/T recording (off by default)
     markings: list[Marking] = []
     sub = subscribe_state(session, KEYS.ctl_marking, Marking, lambda _k, m: markings.append(m))
     with make_controller(session, tmp_path) as ctl:
