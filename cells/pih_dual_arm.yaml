@@ -69,10 +69,12 @@ classifiers:
   centering: {plugin: threshold, model: ../models/pih_dual_arm/threshold_centering}
   # seed 002's networks, trained on the same data (the centering one on the Mx/My moments only:
   # S8 presses harder than the campaign's contacts); bind them per transition with `bindings:`
-  # (e.g. t1_classified: orientation_dnn) or swap them in while the cell runs. Not bound by
-  # default: over 16-24 cycles they have not yet done as well as threshold (docs/results.md)
+  # (e.g. t1_classified: orientation_dnn) or swap them in while the cell runs
   orientation_dnn: {plugin: dnn, model: ../models/pih_dual_arm/dnn_orientation}
   centering_dnn: {plugin: centering_dnn, model: ../models/pih_dual_arm/dnn_centering}
+# the DNNs guard the orientation decision and S8 (seed 002): paired runs of seed 0, threshold vs
+# DNNs, 24 cycles 62.5% vs 66.7%, 40 cycles 65.0% vs 72.5% (15.35 vs 15.08 steps)
+bindings: {t1_classified: orientation_dnn, r_classified: centering_dnn}
 nets:
   main: nets/pih_insert.yaml
 safety:
