@@ -119,7 +119,7 @@ def plot_run(run_dir: Path, out: Path) -> RunSeries:
         ax.text((x0 + x1) / 2, 1.0, f"cycle {cycle}: {outcome}", transform=ax.get_xaxis_transform(),
                 ha="center", va="bottom", fontsize=8)
     for name, pts in sorted(series.stream.items()):
-        ax.plot([p[0] for p in pts], [p[1] for p in pts], lw=0.7, label=f"{name} |F| (100 Hz, recorded)")
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], lw=0.7, label=f"{name} |F| (ft.jsonl, every 10 ms)")
     for name in series.sensors:
         pts = series.points.get(name, [])
         if pts:
