@@ -62,7 +62,7 @@ classifiers:                      # named classifier instances the guards call
   # seed 002's networks, trained on the same data (the centering one on the Mx/My moments only:
   # S8 presses harder than the campaign's contacts); bind them per transition with `bindings:`
   # (e.g. t1_classified: orientation_dnn) or swap them in while the cell runs. Not bound by
-  # default: over 16-24 cycles they have not yet done as well as threshold (docs/results.md)
+  # default: pooled over 56-64 cycles threshold 78% vs DNNs 71% (docs/benchmarks.md)
   orientation_dnn: {plugin: dnn, model: ../models/pih_single_arm/dnn_orientation}
   centering_dnn: {plugin: centering_dnn, model: ../models/pih_single_arm/dnn_centering}
 nets:
