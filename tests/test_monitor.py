@@ -72,6 +72,9 @@ def copy_cell(tmp_path: Path, cell_id: str) -> Path:
 
 def make_controller(session, tmp_path: Path, cell_path: Path = CELL) -> Controller:
     cell = load_cell(cell_path)
+    # these tests are about what a monitor sees, not about stale sensors: a loaded CI machine
+    # can stall the lock-stepped sim for seconds
+    cell.spec.safety.stale_sensor_s = 10.0
     models, problems = check_loaded(cell)
     assert problems == []
     return Controller(cell, session, models, runs_root=tmp_path / "runs")
@@ -163,8 +166,10 @@ def test_monitor_follows_a_running_cycle_and_ctl_pauses_it(session, endpoint: st
                 assert p.returncode == 0, p.stderr
                 th.join(60)
                 assert wait_for(lambda: cell.snapshot()["lifecycle"] == "done")
-                kinds = {e["kind"] for e in cell.snapshot(events=256)["last_events"]}
-                assert {"firing", "decision", "skill", "command", "lifecycle"} <= kinds
+                events = cell.snapshot(events=256)["last_events"]
+                kinds = {e["kind"] for e in events}
+                errors = [e for e in events if e["kind"] == "error"]
+                assert {"firing", "decision", "skill", "command", "lifecycle"} <= kinds, errors
         finally:
             mon.close()
 
