@@ -186,8 +186,9 @@ class Controller:
         routes: dict[str, Any] = {self.keys.ft(s): (WrenchBatch, self._wrench_handler(s)) for s in self.sensors}
         routes.update({self.keys.arm_state(a): (ArmState, self._arm_handler(a)) for a in self.links})
         self.truth: GroundTruth | None = None
-        self._t_seen = 0.0  # newest driver time of the current epoch
+        self._t_seen: float | None = None  # newest driver time of the current epoch (None: none yet)
         self._rejected = 0
+        self._epoch_live = threading.Event()  # a clock tick of the current epoch arrived
         if self.simulated:
             routes[self.keys.sim_clock] = (SimClock, self._on_sim_clock)
             routes[self.keys.sim_truth] = (GroundTruth, self._on_truth)
@@ -299,7 +300,7 @@ class Controller:
         if not self.simulated:
             # a real driver's clock is its own: start the cycle at its newest sample
             deadline = time.monotonic() + 2.0
-            while self._t_seen == 0.0 and time.monotonic() < deadline:
+            while not self._t_seen and time.monotonic() < deadline:
                 time.sleep(0.005)
         with self._lock:
             self.cycle = index
@@ -355,23 +356,32 @@ class Controller:
             angle = 2 * np.pi * cls / err.directions
             r = err.radius_m + (rng.uniform(-err.jitter_m, err.jitter_m) if err.jitter_m else 0.0)
             offset = (float(r * np.cos(angle)), float(r * np.sin(angle)))
-        with self._lock:
-            # Acknowledge from 0 before asking for the reset: a heartbeat still carrying the
-            # old epoch's time would let the reset sim run (and apply commands) that far ahead.
-            self.engine = None
-            self.t = 0.0
-            self._t_seen = 0.0
-            self.heartbeat.restart(0.0)
-            self.heartbeat.beat()
-        try:
-            self._inject_client.call(InjectRequest(id=0, seed=int(seed), hole_offset_m=offset))
-            done: ResetDone = self._reset_client.call(ResetRequest(id=0, seed=int(seed)))
-        except BusError as exc:
-            raise RuntimeError(f"sim reset failed: {exc}") from None
-        with self._lock:
-            self.t = max(self.t, float(done.t))
-            self._t_seen = max(self._t_seen, self.t)
-            self.heartbeat.processed(self.t)
+        for attempt in range(3):
+            with self._lock:
+                # Acknowledge from 0 before asking for the reset: a heartbeat still carrying the
+                # old epoch's time would let the reset sim run (and apply commands) that far ahead.
+                self.engine = None
+                self.t = 0.0
+                self._t_seen = 0.0
+                self._epoch_live.clear()
+                self.heartbeat.restart(0.0)
+                self.heartbeat.beat()
+            try:
+                self._inject_client.call(InjectRequest(id=0, seed=int(seed), hole_offset_m=offset))
+                done: ResetDone = self._reset_client.call(ResetRequest(id=0, seed=int(seed)))
+            except BusError as exc:
+                raise RuntimeError(f"sim reset failed: {exc}") from None
+            with self._lock:
+                self.t = max(self.t, float(done.t))
+                self._t_seen = max(self._t_seen or 0.0, self.t)
+                self.heartbeat.processed(self.t)
+                self.heartbeat.beat()
+            # The new epoch must be ticking before the cycle starts; a sim that stays silent
+            # (a lock-step handshake lost in the reset) gets the reset again.
+            if self._epoch_live.wait(timeout=1.0):
+                break
+            log.warning("no sim clock after reset (attempt %d): resetting again", attempt + 1)
+            self._emit("log", "reset.retry", {"attempt": attempt + 1})
         inj = _truth_dict(done.injection)
         if err.pattern == "ring" and drawn:
             inj["error_class"] = index % err.directions
@@ -394,6 +404,8 @@ class Controller:
         (acknowledging it would let the sim run that far ahead, or deadlock its lock-step).
         A driver clock that really jumped is followed after :data:`RESYNC` such samples.
         """
+        if self._t_seen is None:  # the first sample this controller sees starts its epoch
+            self._t_seen = t
         if t <= self._t_seen + EPOCH_GAP_S:
             if advance and t > self._t_seen:
                 self._t_seen = t
@@ -437,6 +449,7 @@ class Controller:
         with self._lock:
             if not self._fresh(t, advance=True):
                 return
+            self._epoch_live.set()
             self._tick(t)
             self.heartbeat.processed(t)
 
