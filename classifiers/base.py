@@ -188,6 +188,16 @@ class GuardClassifier(ClassifierMixin, BaseEstimator):
         return tags
 
 
+def layer_arrays(layers: Sequence[tuple[np.ndarray, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Dense layers ``[(W, b), ...]`` as the named arrays a model directory stores
+    (``W0``, ``b0``, ``W1``, ...)."""
+    out: dict[str, np.ndarray] = {}
+    for i, (W, b) in enumerate(layers):
+        out[f"W{i}"] = W
+        out[f"b{i}"] = b
+    return out
+
+
 def check_shape(arrays: Mapping[str, np.ndarray], name: str, shape: tuple[int | None, ...]) -> np.ndarray:
     """Return ``arrays[name]`` if it exists with ``shape`` (``None`` = any size), else raise."""
     if name not in arrays:

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from classifiers.base import GuardClassifier, check_shape
+from classifiers.base import GuardClassifier, check_shape, layer_arrays
 from classifiers.errors import ModelFormatError
 from classifiers.scaling import StandardScaling
 
@@ -239,11 +239,7 @@ class DNNClassifier(StandardScaling, GuardClassifier):
         return self._forward(row)
 
     def _weights(self) -> dict[str, np.ndarray]:
-        out: dict[str, np.ndarray] = {}
-        for i, (W, b) in enumerate(self.layers_):
-            out[f"W{i}"] = W
-            out[f"b{i}"] = b
-        return out
+        return layer_arrays(self.layers_)
 
     def _set_weights(self, arrays: Mapping[str, np.ndarray]) -> None:
         self._check_params()

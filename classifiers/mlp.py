@@ -11,7 +11,7 @@ import numpy as np
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.neural_network import MLPClassifier as _SkMLP
 
-from classifiers.base import GuardClassifier, check_shape
+from classifiers.base import GuardClassifier, check_shape, layer_arrays
 from classifiers.errors import ModelFormatError
 from classifiers.scaling import StandardScaling
 
@@ -111,11 +111,7 @@ class MLPClassifier(StandardScaling, GuardClassifier):
         return self._proba(row)
 
     def _weights(self) -> dict[str, np.ndarray]:
-        out: dict[str, np.ndarray] = {}
-        for i, (W, b) in enumerate(self.layers_):
-            out[f"W{i}"] = W
-            out[f"b{i}"] = b
-        return out
+        return layer_arrays(self.layers_)
 
     def _set_weights(self, arrays: Mapping[str, np.ndarray]) -> None:
         if self.activation not in _ACTIVATIONS:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -20,3 +21,33 @@ def repo_root() -> Path:
 def _isolated_cwd(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Run each test from a scratch directory, so nothing relies on the working directory."""
     monkeypatch.chdir(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def endpoint(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    """The endpoint of a simulated single-arm cell (``python -m sim``), one per test module.
+
+    Modules that need another driver define their own ``endpoint``."""
+    from bus.testing import free_port
+    from controller.simproc import SimProcess
+
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    log = tmp_path_factory.mktemp("sim") / "sim.log"
+    sim = SimProcess(ROOT / "cells" / "pih_single_arm.yaml", cell_id="pih_single_arm", endpoint=ep,
+                     log_path=log).start()
+    try:
+        yield ep
+    finally:
+        sim.stop()
+
+
+@pytest.fixture
+def session(endpoint: str) -> Iterator[object]:
+    """A Zenoh session connected to ``endpoint``, closed after the test."""
+    from bus.session import open_session
+
+    s = open_session({"endpoint": endpoint})
+    try:
+        yield s
+    finally:
+        s.close()

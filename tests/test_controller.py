@@ -13,7 +13,6 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -37,26 +36,6 @@ CELL = ROOT / "cells" / "pih_single_arm.yaml"
 KEYS = CellKeys("pih_single_arm")
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture(scope="module")
-def endpoint(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    log = tmp_path_factory.mktemp("sim") / "sim.log"
-    sim = SimProcess(CELL, cell_id="pih_single_arm", endpoint=ep, log_path=log).start()
-    try:
-        yield ep
-    finally:
-        sim.stop()
-
-
-@pytest.fixture
-def session(endpoint: str) -> Iterator[object]:
-    s = open_session({"endpoint": endpoint})
-    try:
-        yield s
-    finally:
-        s.close()
 
 
 def make_controller(session, tmp_path: Path, **overrides) -> Controller:

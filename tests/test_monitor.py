@@ -11,7 +11,6 @@ import sys
 import textwrap
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -21,7 +20,6 @@ from bus.keys import CellKeys
 from bus.messages import Marking
 from bus.pubsub import subscribe_state
 from bus.session import open_session
-from bus.testing import free_port
 from controller.cellfile import load_cell
 from controller.controller import Controller
 from controller.ftrecord import read_ft
@@ -30,32 +28,11 @@ from controller.monitor.replay import replay_steps
 from controller.monitor.view import render_text
 from controller.netpicture import marking_at
 from controller.runlog import read_events
-from controller.simproc import SimProcess
 from controller.validate import check_loaded
 
 ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "cells" / "pih_single_arm.yaml"
 KEYS = CellKeys("pih_single_arm")
-
-
-@pytest.fixture(scope="module")
-def endpoint(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    log = tmp_path_factory.mktemp("sim") / "sim.log"
-    sim = SimProcess(CELL, cell_id="pih_single_arm", endpoint=ep, log_path=log).start()
-    try:
-        yield ep
-    finally:
-        sim.stop()
-
-
-@pytest.fixture
-def session(endpoint: str) -> Iterator[object]:
-    s = open_session({"endpoint": endpoint})
-    try:
-        yield s
-    finally:
-        s.close()
 
 
 def copy_cell(tmp_path: Path, cell_id: str) -> Path:

@@ -13,10 +13,8 @@ import pytest
 
 import skills
 from bus.session import open_session
-from bus.testing import free_port
 from controller.cellfile import SkillSpec, load_cell
 from controller.controller import Controller
-from controller.simproc import SimProcess
 
 ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "cells" / "pih_single_arm.yaml"
@@ -25,16 +23,13 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def session(tmp_path_factory: pytest.TempPathFactory) -> Iterator[object]:
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    sim = SimProcess(CELL, cell_id="pih_single_arm", endpoint=ep,
-                     log_path=tmp_path_factory.mktemp("sim") / "sim.log").start()
-    s = open_session({"endpoint": ep})
+def session(endpoint: str) -> Iterator[object]:
+    """One session for the module (the conftest's sim ``endpoint``): the chains reuse it."""
+    s = open_session({"endpoint": endpoint})
     try:
         yield s
     finally:
         s.close()
-        sim.stop()
 
 
 def chain(tmp_path: Path, steps: list[tuple[str, str, dict]], session, offset=(0.0, 0.0)) -> list[dict]:
