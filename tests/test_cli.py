@@ -46,3 +46,11 @@ def test_bad_log_level_is_one_line() -> None:
 def test_main_returns_code_without_exiting(capsys) -> None:
     assert main(["nonsense"]) == 2
     assert capsys.readouterr().err.startswith("cell: error:")
+
+
+def test_collect_lists_the_campaign_tasks() -> None:
+    """``cell collect`` names the tasks without importing the campaign (fast --help)."""
+    from controller import campaign
+    from controller.cli.commands import collect
+
+    assert collect.TASKS == campaign.TASKS

@@ -51,7 +51,6 @@ def handler(args: argparse.Namespace) -> int:
     from controller.controller import Controller
     from controller.environment import build_environment
 
-    assert campaign.TASKS == TASKS
     try:
         cell = load_cell(args.cell)
     except CellError as exc:
