@@ -50,8 +50,6 @@ from bus.rpc import CommandClient, CommandServer
 from classifiers import GuardModel
 from controller.cellfile import Cell
 from controller.environment import build_environment
-from controller.ftrecord import FtRecorder
-from controller.ftrecord import enabled as ft_record_enabled
 from controller.guards import GuardBank, scan, tagged
 from controller.lifecycle import Lifecycle, LifecycleError, State
 from controller.runlog import RunLog, sha256_of
@@ -193,8 +191,6 @@ class Controller:
             routes[self.keys.sim_clock] = (SimClock, self._on_sim_clock)
             routes[self.keys.sim_truth] = (GroundTruth, self._on_truth)
         self._subs = [subscribe_ordered(session, self.keys.prefix + "/**", routes)]
-        # a decimated F/T recording for plots, on its own subscriber and writer thread
-        self._ft_record = FtRecorder(session, self.keys, self.log.run_dir) if ft_record_enabled() else None
         if self.simulated:
             self._reset_client = CommandClient(session, self.keys.sim_reset, timeout=30.0)
             self._inject_client = CommandClient(session, self.keys.sim_inject, timeout=5.0)
@@ -240,8 +236,6 @@ class Controller:
         self.heartbeat.close()
         for sub in self._subs:
             sub.close()
-        if self._ft_record is not None:
-            self._ft_record.close()
         self._commands.close()
         self._driver.close()
         with self._lock:

@@ -1,10 +1,10 @@
 """``cell plot``: the F/T force norms of a recorded run with every firing marked.
 
-Two sources: ``ft.jsonl``, the decimated F/T stream the controller records beside the run log
-(:mod:`controller.ftrecord`: each batch's mean, 100 Hz with the sim), drawn as lines; and the
-run log's contact-skill results, whose ``ft`` is every sensor's newest wrench (concatenated in
-the cell's sensor order) when the skill ended, drawn as dots (the only source for runs
-recorded before ``ft.jsonl``). Cycles restart the driver clock; they are laid end to end.
+Two sources: ``run.mcap``, the run's recording (:mod:`controller.recording`: every F/T sample,
+drawn here as the mean of each 10 ms), drawn as lines; and the run log's contact-skill results,
+whose ``ft`` is every sensor's newest wrench (concatenated in the cell's sensor order) when the
+skill ended, drawn as dots (the only source for a run recorded with ``--no-record``). Cycles
+restart the driver clock; they are laid end to end.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ class RunSeries:
     points: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
     firings: list[tuple[float, str]] = field(default_factory=list)
     cycles: list[tuple[float, float, int, str]] = field(default_factory=list)
-    #: the recorded F/T stream (``ft.jsonl``) per sensor, on the same x axis; {} if none
+    #: the recorded F/T stream (``run.mcap``) per sensor, on the same x axis; {} if none
     stream: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
 
 
@@ -74,7 +74,7 @@ def collect(events: Iterable[Mapping[str, Any]], sensors: list[str]) -> RunSerie
 
 
 def add_stream(series: RunSeries, events: list[Mapping[str, Any]], rows: Iterable[Mapping[str, Any]]) -> None:
-    """Put the recorded F/T stream (``ft.jsonl`` rows) on the same x axis as ``series``:
+    """Put the recorded F/T stream (:func:`recorded_rows`) on the same x axis as ``series``:
     a row belongs to the cycle whose wall-time window holds it, at its driver time since the
     cycle's start; rows between cycles (resets) are left out."""
     windows = []  # (wall0, wall1, t0, t1, x0)
@@ -100,6 +100,25 @@ def add_stream(series: RunSeries, events: list[Mapping[str, Any]], rows: Iterabl
     series.stream = {k: sorted(v) for k, v in stream.items()}
 
 
+def recorded_rows(run_dir: Path, every: int = 10) -> list[dict[str, Any]]:
+    """The run recording's F/T samples as the mean of each ``every`` samples: rows of ``wall``
+    (s), ``t`` (driver clock, s), ``sensor`` and ``mean`` (fx, fy, fz, tx, ty, tz); [] if the
+    run has no recording."""
+    from controller.recording.reader import ft_streams
+    from controller.recording.recorder import FILENAME
+
+    path = Path(run_dir) / FILENAME
+    if not path.is_file():
+        return []
+    rows = []
+    for sensor, s in ft_streams(path).items():
+        for i in range(0, len(s.t), every):
+            j = min(i + every, len(s.t))
+            rows.append({"wall": float(s.log_ns[j - 1]) / 1e9, "t": float(s.t[j - 1]), "sensor": sensor,
+                         "mean": s.wrench[i:j].mean(axis=0).tolist()})
+    return rows
+
+
 def plot_run(run_dir: Path, out: Path) -> RunSeries:
     """Write the plot of ``run_dir`` to ``out`` (.png, .svg or .pdf); return the data."""
     import matplotlib
@@ -107,19 +126,18 @@ def plot_run(run_dir: Path, out: Path) -> RunSeries:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from controller.ftrecord import read_ft
     from controller.runlog import read_events
 
     events = list(read_events(run_dir))
     series = collect(events, sensor_order(run_dir))
-    add_stream(series, events, read_ft(run_dir))
+    add_stream(series, events, recorded_rows(run_dir))
     fig, ax = plt.subplots(figsize=(14, 5), dpi=110)
     for i, (x0, x1, cycle, outcome) in enumerate(series.cycles):
         ax.axvspan(x0, x1, color="#e8f5e9" if outcome == "success" else "#ffebee", alpha=0.6 if i % 2 else 0.35, lw=0)
         ax.text((x0 + x1) / 2, 1.0, f"cycle {cycle}: {outcome}", transform=ax.get_xaxis_transform(),
                 ha="center", va="bottom", fontsize=8)
     for name, pts in sorted(series.stream.items()):
-        ax.plot([p[0] for p in pts], [p[1] for p in pts], lw=0.7, label=f"{name} |F| (ft.jsonl, every 10 ms)")
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], lw=0.7, label=f"{name} |F| (run.mcap, 10 ms means)")
     for name in series.sensors:
         pts = series.points.get(name, [])
         if pts:

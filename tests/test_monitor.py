@@ -22,7 +22,6 @@ from bus.pubsub import subscribe_state
 from bus.session import open_session
 from controller.cellfile import load_cell
 from controller.controller import Controller
-from controller.ftrecord import read_ft
 from controller.monitor.feed import MonitorFeed
 from controller.monitor.replay import replay_steps
 from controller.monitor.view import render_text
@@ -73,8 +72,7 @@ def monitor_cli(*args: str) -> subprocess.CompletedProcess[str]:
 
 @pytest.mark.slow
 def test_late_monitor_once_json_matches_the_controllers_marking(
-        session, endpoint: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("PETRICELL_RECORD_FT", "1")  # and the F/T recording (off by default)
+        session, endpoint: str, tmp_path: Path) -> None:
     markings: list[Marking] = []
     sub = subscribe_state(session, KEYS.ctl_marking, Marking, lambda _k, m: markings.append(m))
     with make_controller(session, tmp_path) as ctl:
@@ -113,11 +111,6 @@ def test_late_monitor_once_json_matches_the_controllers_marking(
         assert text.returncode == 0 and "cell pih_single_arm" in text.stdout
         assert "done" in text.stdout
     assert result.outcome in ("success", "failed")
-    # the decimated F/T recording beside the log: both sensors, a row each per 10 ms of wall
-    # time (half of that is enough on a loaded machine)
-    rows = read_ft(ctl.log.run_dir)
-    assert {r["sensor"] for r in rows} == {"wrist", "fixture"}
-    assert len(rows) > 2 * 100 * result.wall_s * 0.5
 
 
 @pytest.mark.slow

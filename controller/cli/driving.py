@@ -3,7 +3,8 @@
 :func:`bus_session` opens the cell's Zenoh session (``--endpoint`` overrides the cell file's);
 :func:`driver` makes sure the cell's driver is there while a controller runs: for a simulated
 cell it starts ``python -m sim`` (its output in the run directory) and stops it afterwards,
-otherwise it waits for the driver's liveliness token.
+otherwise it waits for the driver's liveliness token. :func:`recorder` records the run into
+``run.mcap`` beside its log (:mod:`controller.recording`), in a process of its own.
 """
 
 from __future__ import annotations
@@ -57,3 +58,40 @@ def driver(ctl: Any, bus: dict[str, Any]) -> Iterator[None]:
         yield
     finally:
         sim.stop()
+
+
+def tool_endpoint(bus: dict[str, Any]) -> str:
+    """The endpoint a tool (recorder, monitor) of the same cell connects to."""
+    from bus.session import DEFAULT_ENDPOINT
+
+    for key in ("connect", "listen"):
+        eps = bus.get(key)
+        if isinstance(eps, str):
+            return eps
+        if eps:
+            return str(eps[0])
+    return str(bus.get("endpoint", DEFAULT_ENDPOINT))
+
+
+@contextmanager
+def recorder(ctl: Any, bus: dict[str, Any], *, enabled: bool = True) -> Iterator[None]:
+    """The run's MCAP recording, taking everything on the bus while the block runs."""
+    if not enabled:
+        yield
+        return
+    from controller.recording.process import RecorderError, RecorderProcess
+    from controller.recording.recorder import FILENAME
+
+    run_dir = ctl.log.run_dir
+    rec = RecorderProcess(tool_endpoint(bus), ctl.spec.cell, run_dir / FILENAME, log_path=run_dir / "recorder.log",
+                          metadata={"run": run_dir.name})
+    try:
+        rec.start()
+    except RecorderError as exc:
+        raise CliError(f"{run_dir / FILENAME}: {exc}") from None
+    try:
+        yield
+    finally:
+        status = rec.stop()
+        if status not in (0, None):
+            ctl.log.write("recorder.failed", status=status)

@@ -33,6 +33,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--once", action="store_true", help="print one snapshot and exit")
     p.add_argument("--json", action="store_true", help="with --once: the snapshot as JSON")
     p.add_argument("--events", type=int, default=20, metavar="N", help="with --once: last N events (default 20)")
+    p.add_argument("--foxglove", action="store_true",
+                   help="serve CELL_ID to the Foxglove app (a WebSocket server) instead of the terminal view")
+    p.add_argument("--host", default="127.0.0.1", help="with --foxglove: the address to serve on (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=None, metavar="P", help="with --foxglove: the port (default 8765)")
     p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="S",
                    help=f"with --once: seconds to wait for the cell (default: {DEFAULT_TIMEOUT_S:g})")
     p.set_defaults(func=handler)
@@ -46,6 +50,10 @@ def handler(args: argparse.Namespace) -> int:
 
     if args.json and not args.once:
         raise CliError("monitor: --json needs --once")
+    if args.foxglove:
+        return _foxglove(args)
+    if args.port is not None:
+        raise CliError("monitor: --port needs --foxglove")
     if not args.timeout > 0:
         raise CliError(f"monitor: --timeout must be positive, got {args.timeout:g}")
     if args.events < 0:
@@ -108,3 +116,46 @@ def _live(feed: object, cell: str) -> int:
                 live.update(render(feed.model, cell))
     except KeyboardInterrupt:
         return 0
+
+
+def _foxglove(args: argparse.Namespace) -> int:
+    import signal
+    import sys
+    import threading
+
+    from bus.errors import BusError
+    from bus.keys import validate_name
+    from controller.monitor.connect import DEFAULT_ENDPOINT, open_tool_session
+    from controller.recording.bridge import DEFAULT_PORT, BridgeError, serve
+
+    if args.once:
+        raise CliError("monitor: --foxglove serves until stopped; it does not go with --once")
+    if args.cell == "*":
+        raise CliError("monitor: --foxglove needs one CELL_ID (a Foxglove connection shows one cell)")
+    try:
+        validate_name(args.cell, "cell id")
+    except BusError as exc:
+        raise CliError(f"monitor: {exc}") from None
+    port = DEFAULT_PORT if args.port is None else args.port
+    if not 0 <= port <= 65535:
+        raise CliError(f"monitor: --port must be 0..65535, got {port}")
+    endpoint = args.connect or DEFAULT_ENDPOINT
+    try:
+        session = open_tool_session(endpoint)
+    except BusError as exc:
+        raise CliError(f"monitor: {exc}") from None
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+
+    def started(bridge: object) -> None:
+        print(f"cell {args.cell}: Foxglove bridge on {bridge.url} (open it in the Foxglove app; "
+              "Ctrl-C stops)", file=sys.stderr, flush=True)
+
+    try:
+        serve(session, args.cell, stop, host=args.host, port=port, started=started)
+    except BridgeError as exc:
+        raise CliError(f"monitor: --foxglove: {exc}") from None
+    finally:
+        session.close()
+    return 0

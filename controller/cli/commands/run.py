@@ -26,7 +26,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Run N assembly cycles. A cell with a hardware.sim block gets its simulator started "
             "as a process, reset with a fresh injected error before each cycle. Progress goes "
-            "to stderr; the JSON summary to stdout; every event to runs/<run-id>/events.jsonl."
+            "to stderr; the JSON summary to stdout; every event to runs/<run-id>/events.jsonl, and "
+            "the sensor streams and controller state to runs/<run-id>/run.mcap (Foxglove)."
         ),
     )
     p.add_argument("cell", type=Path, metavar="CELL.yaml")
@@ -35,6 +36,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--endpoint", help="the cell's Zenoh endpoint, e.g. tcp/127.0.0.1:7447 (default: bus.endpoint)")
     p.add_argument("--runs", type=Path, help="directory for run logs (default: run.runs_dir)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-record", action="store_true",
+                   help="no MCAP recording (runs/<run-id>/run.mcap) of the run's streams")
     p.set_defaults(func=handler)
 
 
@@ -92,7 +95,7 @@ def _error_label(r: CycleResult) -> str:
 def handler(args: argparse.Namespace) -> int:
     """Run the cycles and print the summary; exit 0 even when cycles fail (the summary says)."""
     from controller.cellfile import CellError, load_cell
-    from controller.cli.driving import bus_session, driver
+    from controller.cli.driving import bus_session, driver, recorder
     from controller.controller import Controller
     from controller.validate import check_loaded
 
@@ -109,7 +112,7 @@ def handler(args: argparse.Namespace) -> int:
     progress = _Progress(args.cycles or spec.run.cycles, enabled=not args.no_progress)
     with bus_session(cell, args.endpoint) as (session, bus), \
             Controller(cell, session, models, runs_root=runs_root, progress=progress.update) as ctl, \
-            driver(ctl, bus), progress:
+            driver(ctl, bus), recorder(ctl, bus, enabled=not args.no_record), progress:
         results = ctl.run(args.cycles, args.seed)
         summary = summarise(results, time.monotonic() - t0, ctl.log.run_dir)
         ctl.log.keep_json("summary.json", summary)

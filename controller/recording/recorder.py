@@ -1,0 +1,160 @@
+"""Recording a cell into an MCAP file (Foxglove's format) from the bus.
+
+:func:`record` logs a cell's streams (:class:`~controller.recording.logger.CellLogger`) into
+``run.mcap`` until told to stop, then waits for the streams to go quiet and closes the file
+(its summary and index written: Foxglove opens it and seeks in it). The recorder is a reader
+of the bus like the monitor, so it runs beside the controller, not in it: ``cell run`` starts
+it as its own process (:class:`~controller.recording.process.RecorderProcess`), and the
+control loop shares neither its interpreter lock nor its disk writes. ``cell record`` runs it
+from any machine that reaches the cell's Zenoh network.
+
+``python -m controller.recording --connect EP --cell-id ID --out FILE.mcap`` prints ``ready``
+once subscribed, and stops on SIGINT/SIGTERM (with ``--until-stdin-closes`` also when its
+standard input closes: its parent died), so a recording is always closed properly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import foxglove
+import zenoh
+from foxglove.mcap import MCAPWriteOptions
+
+from controller.recording.logger import CellLogger
+
+FILENAME = "run.mcap"
+#: how long the F/T streams must be silent before a stopped recorder closes its file (s)
+QUIET_S = 0.2
+#: the longest a stopped recorder waits for them to go silent (s)
+DRAIN_MAX_S = 3.0
+
+
+@dataclass
+class RecordStats:
+    """What a recording holds: messages per topic, and samples rejected by the bus codec."""
+
+    path: Path
+    counts: dict[str, int] = field(default_factory=dict)
+    rejected: int = 0
+
+    @property
+    def messages(self) -> int:
+        """Messages written."""
+        return sum(self.counts.values())
+
+
+def writer_options() -> MCAPWriteOptions:
+    """Zstd chunks compressed on the logging thread (no pool: the cell has two cores)."""
+    return MCAPWriteOptions(compression_threads=0)
+
+
+def record(session: zenoh.Session, cell_id: str, path: Path, stop: threading.Event, *,
+           ready: Callable[[], None] | None = None, metadata: dict[str, str] | None = None,
+           first_sample_s: float = 0.0) -> RecordStats:
+    """Record ``cell_id`` into ``path`` (which must not exist) until ``stop`` is set.
+
+    ``ready`` is called once subscribed and, with ``first_sample_s``, once the first F/T
+    sample arrived (or that many seconds passed): the driver's side then knows our
+    subscribers, so what the caller starts next is recorded from its first sample.
+    """
+    path = Path(path)
+    if path.exists():
+        raise FileExistsError(f"{path}: exists; a recording never overwrites one")
+    context = foxglove.Context()
+    writer = foxglove.open_mcap(path, context=context, writer_options=writer_options())
+    try:
+        meta = {"cell": cell_id, "started": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+                "topics": "docs/monitoring.md#recordings"}
+        meta.update(metadata or {})
+        writer.write_metadata("petricell", meta)
+        logger = CellLogger(session, cell_id, context)
+        try:
+            deadline = time.monotonic() + first_sample_s
+            while logger.quiet_for() == float("inf") and time.monotonic() < deadline and not stop.is_set():
+                time.sleep(0.01)
+            if ready is not None:
+                ready()
+            stop.wait()
+            deadline = time.monotonic() + DRAIN_MAX_S
+            while logger.quiet_for() < QUIET_S and time.monotonic() < deadline:
+                time.sleep(0.05)
+        finally:
+            logger.close()
+        return RecordStats(path, dict(logger.counts), logger.rejected)
+    finally:
+        writer.close()
+
+
+# -- the recorder process ------------------------------------------------------------------------
+
+
+def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m controller.recording",
+                                description="record a cell's bus streams into an MCAP file")
+    p.add_argument("--connect", required=True, metavar="ENDPOINT", help="the cell's Zenoh endpoint")
+    p.add_argument("--cell-id", required=True)
+    p.add_argument("--out", required=True, type=Path, metavar="FILE.mcap")
+    p.add_argument("--until-stdin-closes", action="store_true",
+                   help="also stop when standard input closes (the parent process died)")
+    p.add_argument("--first-sample-s", type=float, default=3.0, metavar="S",
+                   help="say ready once the first F/T sample arrived, or after S s (default 3)")
+    p.add_argument("--meta", action="append", default=[], metavar="KEY=VALUE",
+                   help="a metadata entry of the recording (repeatable)")
+    return p.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The recorder process: see the module docstring. Exit 2 with one line on bad input."""
+    from bus.errors import BusConfigError, BusKeyError
+    from controller.monitor.connect import open_tool_session
+
+    args = _parse(argv)
+    meta = {}
+    for item in args.meta:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            print(f"recorder: error: --meta {item!r}: expected KEY=VALUE", file=sys.stderr)
+            return 2
+        meta[key] = value
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    if args.until_stdin_closes:
+        threading.Thread(target=_stop_at_eof, args=(stop,), daemon=True, name="stdin-eof").start()
+    try:
+        session = open_tool_session(args.connect)
+    except BusConfigError as exc:
+        print(f"recorder: error: --connect {args.connect}: {exc}", file=sys.stderr)
+        return 2
+    try:
+        stats = record(session, args.cell_id, args.out, stop, ready=lambda: print("ready", flush=True),
+                       metadata=meta, first_sample_s=args.first_sample_s)
+    except (BusKeyError, FileExistsError, OSError) as exc:
+        print(f"recorder: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        session.close()
+    print(f"recorded {stats.messages} messages into {stats.path} ({stats.rejected} malformed samples dropped)",
+          file=sys.stderr)
+    return 0
+
+
+def _stop_at_eof(stop: threading.Event) -> None:
+    # os.read, not sys.stdin: a daemon thread blocked inside a buffered reader holds its lock,
+    # and the interpreter aborts at exit when it cannot take it
+    try:
+        while os.read(0, 1024):
+            pass
+    except OSError:
+        pass
+    stop.set()

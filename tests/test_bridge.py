@@ -1,0 +1,127 @@
+"""The Foxglove bridge (``cell monitor CELL_ID --foxglove``): a real foxglove-sdk WebSocket server
+fed over real Zenoh on loopback, read by a WebSocket client speaking Foxglove's protocol as the
+Foxglove app does."""
+
+from __future__ import annotations
+
+import json
+import struct
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from websockets.sync.client import connect
+
+from bus.keys import CellKeys
+from bus.messages import Marking, WrenchBatch
+from bus.pubsub import Publisher, StatePublisher
+from bus.testing import free_port, loopback_pair
+from controller.recording.bridge import Bridge, BridgeError
+
+CELL = "fox_cell"
+KEYS = CellKeys(CELL)
+SUBPROTOCOL = "foxglove.sdk.v1"
+
+
+def _recv_json(ws, op: str, timeout: float = 10.0) -> dict:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        msg = ws.recv(timeout=max(end - time.monotonic(), 0.01))
+        if isinstance(msg, str):
+            d = json.loads(msg)
+            if d.get("op") == op:
+                return d
+    raise AssertionError(f"no {op} within {timeout} s")
+
+
+def _advertised(ws, topic: str, timeout: float = 10.0) -> dict:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        d = _recv_json(ws, "advertise", max(end - time.monotonic(), 0.01))
+        for ch in d["channels"]:
+            if ch["topic"] == topic:
+                return ch
+    raise AssertionError(f"{topic} not advertised")
+
+
+def _message_data(ws, sub_id: int, timeout: float = 10.0) -> tuple[int, dict]:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        msg = ws.recv(timeout=max(end - time.monotonic(), 0.01))
+        if isinstance(msg, bytes) and msg[0] == 0x01:  # opcode 1: message data
+            sid, log_time = struct.unpack_from("<IQ", msg, 1)
+            if sid == sub_id:
+                return log_time, json.loads(msg[13:])
+    raise AssertionError("no message data")
+
+
+def test_foxglove_client_sees_the_cells_marking_and_ft_live() -> None:
+    with loopback_pair() as (cell, tool, _port), Bridge(tool, CELL, port=0) as bridge:
+        marking = StatePublisher(cell, KEYS.ctl_marking, Marking)
+        ft = Publisher(cell, KEYS.ft("wrist"), WrenchBatch)
+        try:
+            time.sleep(0.5)
+            marking.put(Marking(t=1.0, seq=1, places={"s1_approach": ({},)}))
+            with connect(bridge.url, subprotocols=[SUBPROTOCOL], open_timeout=10) as ws:
+                info = _recv_json(ws, "serverInfo")
+                assert CELL in info["name"]
+                ch = _advertised(ws, "/ctl/marking")
+                assert ch["encoding"] == "json" and ch["schemaName"] == "petricell.Marking"
+                assert json.loads(ch["schema"])["properties"]["active"]["type"] == "string"
+                ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": ch["id"]}]}))
+                time.sleep(0.3)
+                marking.put(Marking(t=2.0, seq=2, places={"s2_settle": ({"adj": 1},)}))
+                _log, data = _message_data(ws, 7)
+                assert data["active"] == "s2_settle" and data["places"] == {"s2_settle": [{"adj": 1}]}
+                # F/T: a channel per sensor, one message per sample, for the Plot panel
+                t = np.arange(10) * 0.001
+                ft.put(WrenchBatch(seq=1, t=t, wrench=np.tile([0.0, 0.0, -5.0, 0, 0, 0], (10, 1))))
+                fch = _advertised(ws, "/ft/wrist")
+                ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 8, "channelId": fch["id"]}]}))
+                time.sleep(0.3)
+                ft.put(WrenchBatch(seq=2, t=t + 0.01, wrench=np.tile([3.0, 4.0, 0.0, 0, 0, 0], (10, 1))))
+                _log, sample = _message_data(ws, 8)
+                assert sample["force_norm"] == pytest.approx(5.0) and sample["seq"] == 2
+        finally:
+            marking.close()
+            ft.close()
+
+
+def test_a_taken_port_is_a_clear_error() -> None:
+    with loopback_pair() as (_cell, tool, _port), Bridge(tool, CELL, port=0) as first, \
+            pytest.raises(BridgeError, match=f"cannot serve on 127.0.0.1:{first.port}"):
+        Bridge(tool, CELL, port=first.port)
+
+
+def _monitor(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "controller.cli.main", "monitor", *args],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["*", "--foxglove"], "needs one CELL_ID"),
+    ([CELL, "--foxglove", "--once"], "does not go with --once"),
+    ([CELL, "--foxglove", "--port", "70000"], "must be 0..65535"),
+    ([CELL, "--port", "9000"], "--port needs --foxglove"),
+])
+def test_monitor_foxglove_bad_arguments_exit_2(args: list[str], needle: str) -> None:
+    p = _monitor(*args)
+    assert p.returncode == 2 and needle in p.stderr and "Traceback" not in p.stderr
+
+
+def test_monitor_foxglove_serves_until_stopped() -> None:
+    port = free_port()
+    with loopback_pair() as (_cell, _tool, zport):
+        proc = subprocess.Popen([sys.executable, "-m", "controller.cli.main", "monitor", CELL, "--foxglove",
+                                 "--port", str(port), "--connect", f"tcp/127.0.0.1:{zport}"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            line = proc.stderr.readline()
+            assert f"ws://127.0.0.1:{port}" in line, line
+            with connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL], open_timeout=10) as ws:
+                assert CELL in _recv_json(ws, "serverInfo")["name"]
+        finally:
+            proc.terminate()
+            assert proc.wait(20) == 0

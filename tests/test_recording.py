@@ -1,0 +1,220 @@
+"""Recording a cell into MCAP (controller.recording) over real Zenoh on loopback: topics, the
+in-process recorder, the recorder process, ``cell record``, the reader's bad-input cases."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bus.keys import CellKeys
+from bus.messages import ControllerState, Event, Marking, WrenchBatch
+from bus.pubsub import EVENTS_HISTORY, Publisher, StatePublisher
+from bus.testing import loopback_pair
+from controller.recording import reader, topics
+from controller.recording.process import RecorderProcess
+from controller.recording.reader import RecordingError
+from controller.recording.recorder import record
+
+CELL = "rec_cell"
+KEYS = CellKeys(CELL)
+
+
+def batch(seq: int, n: int = 10) -> WrenchBatch:
+    t = 0.001 * (np.arange(n) + seq * n)
+    w = np.column_stack([np.sin(t), np.cos(t), -10 + t, 0.01 * t, -0.01 * t, 0 * t])
+    return WrenchBatch(seq=seq, t=t, wrench=w)
+
+
+def test_ft_rows_round_trip_to_the_bus_batch() -> None:
+    b = batch(7)
+    rows = topics.ft_rows(b)
+    assert len(rows) == 10 and rows[0]["seq"] == 7
+    assert rows[3]["force_norm"] == pytest.approx(float(np.linalg.norm(b.wrench[3, :3])), abs=1e-5)
+    back = topics.batch_of(rows)
+    assert back.seq == 7
+    assert np.allclose(back.t, b.t, atol=1e-6) and np.allclose(back.wrench, b.wrench, atol=1e-5)
+
+
+def test_decision_rows_carry_label_and_confidence() -> None:
+    ev = Event(t=1.0, seq=1, kind="decision", name="t1_classified",
+               data={"classifier": "orientation", "label": "3", "confidence": 0.93})
+    assert topics.decision_row(ev) == {"t": 1.0, "transition": "t1_classified", "classifier": "orientation",
+                                       "label": "3", "confidence": 0.93}
+    assert topics.decision_row(Event(t=1.0, seq=2, kind="firing", name="t1")) is None
+
+
+def _publish_cell(session, stop: threading.Event, batches: int = 40) -> None:
+    """A cell's traffic: two F/T streams, its state, a marking, events (one decision)."""
+    with Publisher(session, KEYS.ft("wrist"), WrenchBatch) as wrist, \
+            Publisher(session, KEYS.ft("fixture"), WrenchBatch) as fixture:
+        for seq in range(1, batches + 1):
+            wrist.put(batch(seq))
+            fixture.put(batch(seq))
+            time.sleep(0.002)
+        # a malformed sample on an F/T key: dropped and counted, never recorded
+        session.put(KEYS.ft("wrist"), b"\x00garbage")
+
+
+def test_record_takes_every_sample_the_late_state_and_the_decisions(tmp_path: Path) -> None:
+    out = tmp_path / "run.mcap"
+    with loopback_pair() as (cell, tool, _port):
+        state = StatePublisher(cell, KEYS.ctl_state, ControllerState)
+        marking = StatePublisher(cell, KEYS.ctl_marking, Marking)
+        events = StatePublisher(cell, KEYS.ctl_events, Event, history=EVENTS_HISTORY)
+        # published before the recorder exists: a late recorder still gets the current state
+        state.put(ControllerState(t=0.5, seq=1, lifecycle="running", net="pih_insert", cycle=0))
+        marking.put(Marking(t=0.5, seq=1, places={"s1_approach": ({},)}))
+        time.sleep(0.3)
+        stop = threading.Event()
+        ready = threading.Event()
+        result: list = []
+        th = threading.Thread(target=lambda: result.append(
+            record(tool, CELL, out, stop, ready=ready.set, metadata={"run": "r1"})))
+        th.start()
+        assert ready.wait(10)
+        time.sleep(0.5)  # the subscribers' declarations reach the cell's session
+        _publish_cell(cell, stop)
+        marking.put(Marking(t=1.0, seq=2, places={"s2_settle": ({"adj": 0},)}))
+        events.put(Event(t=1.0, seq=1, kind="decision", name="t1_classified",
+                         data={"classifier": "orientation", "label": "2", "confidence": 0.8}))
+        time.sleep(0.5)
+        stop.set()
+        th.join(15)
+        for p in (state, marking, events):
+            p.close()
+    (stats,) = result
+    assert stats.rejected == 1
+    streams = reader.ft_streams(out)
+    assert sorted(streams) == ["fixture", "wrist"]
+    for s in streams.values():
+        assert len(s.t) == 400  # 40 batches of 10: none lost
+        assert np.all(np.diff(s.seq) >= 0) and set(np.diff(s.seq).tolist()) <= {0, 1}
+        assert np.all(np.diff(s.log_ns) > 0)  # each sensor's log time only increases
+        assert np.allclose(s.t, 0.001 * np.arange(10, 410), atol=1e-6)
+    msgs = list(reader.read_messages(out, ["/ctl/marking", "/ctl/state", "/ctl/decisions"]))
+    by = {}
+    for m in msgs:
+        by.setdefault(m.topic, []).append(m.data)
+    assert [d["active"] for d in by["/ctl/marking"]] == ["s1_approach", "s2_settle"]
+    assert by["/ctl/state"][0]["lifecycle"] == "running"
+    assert by["/ctl/decisions"] == [{"t": 1.0, "transition": "t1_classified", "classifier": "orientation",
+                                     "label": "2", "confidence": 0.8}]
+    meta = reader.metadata(out)
+    assert meta["cell"] == CELL and meta["run"] == "r1"
+    # the channels carry JSON schemas (Foxglove shows the fields)
+    from mcap.reader import make_reader
+    with open(out, "rb") as f:
+        schemas = {s.name: json.loads(s.data) for s in make_reader(f).get_summary().schemas.values()}
+    assert schemas["petricell.FtSample"]["properties"]["force"]["properties"].keys() == {"x", "y", "z"}
+
+
+def test_record_refuses_to_overwrite(tmp_path: Path) -> None:
+    out = tmp_path / "run.mcap"
+    out.write_bytes(b"precious")
+    with loopback_pair() as (_cell, tool, _port), pytest.raises(FileExistsError, match="never overwrites"):
+        record(tool, CELL, out, threading.Event())
+    assert out.read_bytes() == b"precious"
+
+
+def test_reader_names_the_file_of_bad_input(tmp_path: Path) -> None:
+    with pytest.raises(RecordingError, match=r"nope\.mcap: cannot read"):
+        list(reader.read_messages(tmp_path / "nope.mcap"))
+    bad = tmp_path / "bad.mcap"
+    bad.write_text("not an mcap file at all")
+    with pytest.raises(RecordingError, match=r"bad\.mcap: not a readable MCAP recording"):
+        list(reader.read_messages(bad))
+    assert reader.metadata(bad) == {}
+
+
+def _recorder_cli(port: int, out: Path, *extra: str) -> subprocess.Popen[bytes]:
+    return subprocess.Popen([sys.executable, "-m", "controller.recording", "--connect", f"tcp/127.0.0.1:{port}",
+                             "--cell-id", CELL, "--out", str(out), *extra],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+@pytest.mark.slow
+def test_the_recorder_process_closes_its_file_on_sigterm_and_when_its_parent_dies(tmp_path: Path) -> None:
+    with loopback_pair() as (cell, _tool, port):
+        rec = RecorderProcess(f"tcp/127.0.0.1:{port}", CELL, tmp_path / "a.mcap", log_path=tmp_path / "a.log").start()
+        time.sleep(0.5)
+        _publish_cell(cell, threading.Event(), batches=20)
+        time.sleep(0.3)
+        assert rec.stop() == 0
+        assert len(reader.ft_streams(tmp_path / "a.mcap")["wrist"].t) == 200
+        assert "recorded" in (tmp_path / "a.log").read_text()
+        # the parent's pipe closes (cell run killed): the recorder still closes its file
+        proc = _recorder_cli(port, tmp_path / "b.mcap", "--until-stdin-closes")
+        assert proc.stdout.readline().strip() == b"ready"
+        time.sleep(0.5)
+        _publish_cell(cell, threading.Event(), batches=5)
+        time.sleep(0.3)
+        proc.stdin.close()
+        assert proc.wait(15) == 0
+        assert len(reader.ft_streams(tmp_path / "b.mcap")["fixture"].t) == 50
+        from mcap.reader import make_reader
+        with open(tmp_path / "b.mcap", "rb") as f:
+            assert make_reader(f).get_summary() is not None  # closed properly: summary and index
+
+
+def test_a_recording_cut_short_reads_up_to_the_cut(tmp_path: Path) -> None:
+    import foxglove
+    from foxglove.mcap import MCAPWriteOptions
+
+    path = tmp_path / "full.mcap"
+    ctx = foxglove.Context()
+    w = foxglove.open_mcap(path, context=ctx, writer_options=MCAPWriteOptions(chunk_size=2048, compression=None))
+    ch = foxglove.Channel("/ft/wrist", schema=topics.FT_SAMPLE, context=ctx)
+    for i, row in enumerate(topics.ft_rows(batch(1, n=500))):
+        ch.log(json.dumps(row).encode(), log_time=1_000_000 * (i + 1))
+    w.close()
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    n = len(reader.ft_streams(cut).get("wrist", reader.FtStream("wrist", *(np.zeros(0),) * 4)).t)
+    assert 0 < n < 500
+
+
+def test_recorder_process_bad_arguments_exit_2_with_one_line(tmp_path: Path) -> None:
+    out = tmp_path / "x.mcap"
+    out.write_bytes(b"keep")
+    p = subprocess.run([sys.executable, "-m", "controller.recording", "--connect", "tcp/127.0.0.1:1",
+                        "--cell-id", CELL, "--out", str(out)], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "never overwrites" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    assert out.read_bytes() == b"keep"
+    p = subprocess.run([sys.executable, "-m", "controller.recording", "--connect", "tcp/127.0.0.1:1",
+                        "--cell-id", CELL, "--out", str(tmp_path / "y.mcap"), "--meta", "novalue"],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "KEY=VALUE" in p.stderr
+
+
+def _cell(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "controller.cli.main", *args], capture_output=True, text=True, timeout=60)
+
+
+def test_cell_record_records_for_a_duration_and_checks_its_arguments(tmp_path: Path) -> None:
+    with loopback_pair() as (cell, _tool, port):
+        stop = threading.Event()
+        th = threading.Thread(target=lambda: [(_publish_cell(cell, stop, batches=10), time.sleep(0.2))
+                                              for _ in range(15)], daemon=True)
+        th.start()
+        out = tmp_path / "r.mcap"
+        p = _cell("record", CELL, "-o", str(out), "--connect", f"tcp/127.0.0.1:{port}", "--duration", "1.5")
+        th.join(30)
+    assert p.returncode == 0, p.stderr
+    assert "messages on" in p.stderr
+    assert len(reader.ft_streams(out)["wrist"].t) > 0
+    for args, needle in [(["record", CELL, "-o", str(out)], "exists"),
+                         (["record", CELL, "-o", str(tmp_path / "r.txt")], "must end in .mcap"),
+                         (["record", CELL, "-o", str(tmp_path / "no" / "r.mcap")], "no such directory"),
+                         (["record", "bad id", "-o", str(tmp_path / "z.mcap")], "not a valid name"),
+                         (["record", CELL, "-o", str(tmp_path / "z.mcap"), "--duration", "0"], "must be positive")]:
+        p = _cell(*args)
+        assert p.returncode == 2 and needle in p.stderr, (args, p.stderr)
+        assert "Traceback" not in p.stderr
