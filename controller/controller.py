@@ -589,6 +589,12 @@ class Controller:
 
     # -- outputs -------------------------------------------------------------------------------
 
+    def published_seqs(self) -> dict[str, int]:
+        """The ``seq`` of the last message published on each ``ctl`` key (``state``,
+        ``marking``, ``skills``, ``events``): a recorder stops once it has them all."""
+        with self._lock:
+            return dict(self._seq)
+
     def _next_seq(self, key: str) -> int:
         self._seq[key] = self._seq.get(key, 0) + 1
         return self._seq[key]

@@ -3,6 +3,7 @@ in-process recorder, the recorder process, ``cell record``, the reader's bad-inp
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
@@ -115,6 +116,25 @@ def test_record_takes_every_sample_the_late_state_and_the_decisions(tmp_path: Pa
     assert schemas["petricell.FtSample"]["properties"]["force"]["properties"].keys() == {"x", "y", "z"}
 
 
+def test_a_stopped_recorder_waits_for_the_controllers_last_messages(tmp_path: Path) -> None:
+    out = tmp_path / "run.mcap"
+    with loopback_pair() as (cell, tool, _port):
+        marking = StatePublisher(cell, KEYS.ctl_marking, Marking)
+        stop, ready = threading.Event(), threading.Event()
+        th = threading.Thread(target=record, args=(tool, CELL, out, stop),
+                              kwargs={"ready": ready.set, "expect": {"marking": 2}})
+        th.start()
+        assert ready.wait(10)
+        time.sleep(0.3)
+        marking.put(Marking(t=1.0, seq=1, places={"a": ({},)}))
+        stop.set()  # ... before the controller's last marking went out
+        time.sleep(1.0)
+        marking.put(Marking(t=2.0, seq=2, places={}))
+        th.join(15)
+        marking.close()
+    assert [m.data["seq"] for m in reader.read_messages(out, ["/ctl/marking"])] == [1, 2]
+
+
 def test_record_refuses_to_overwrite(tmp_path: Path) -> None:
     out = tmp_path / "run.mcap"
     out.write_bytes(b"precious")
@@ -150,7 +170,7 @@ def test_the_recorder_process_closes_its_file_on_sigterm_and_when_its_parent_die
         assert len(reader.ft_streams(tmp_path / "a.mcap")["wrist"].t) == 200
         assert "recorded" in (tmp_path / "a.log").read_text()
         # the parent's pipe closes (cell run killed): the recorder still closes its file
-        proc = _recorder_cli(port, tmp_path / "b.mcap", "--until-stdin-closes")
+        proc = _recorder_cli(port, tmp_path / "b.mcap", "--stdin-control")
         assert proc.stdout.readline().strip() == b"ready"
         time.sleep(0.5)
         _publish_cell(cell, threading.Event(), batches=5)
@@ -218,3 +238,59 @@ def test_cell_record_records_for_a_duration_and_checks_its_arguments(tmp_path: P
         p = _cell(*args)
         assert p.returncode == 2 and needle in p.stderr, (args, p.stderr)
         assert "Traceback" not in p.stderr
+
+
+@pytest.mark.slow
+def test_a_cell_run_is_recorded_and_replays_its_skills_and_ft_streams(tmp_path: Path) -> None:
+    """``cell run`` (real controller, real sim) records run.mcap: the recorded markings are
+    the ones the run log replays to, every F/T batch is there, and ``cell replay --publish``
+    puts the same batches and skills back on the bus."""
+    from bus.messages import ActiveSkills
+    from bus.pubsub import subscribe, subscribe_state
+    from bus.testing import free_port
+    from controller.monitor.replay import replay_steps
+    from controller.netpicture import load_net_or_cell
+    from controller.runlog import read_events
+
+    root = Path(__file__).resolve().parents[1]
+    cell_file = root / "cells" / "pih_single_arm.yaml"
+    p = subprocess.run([sys.executable, "-m", "controller.cli.main", "run", str(cell_file), "--cycles", "1",
+                        "--endpoint", f"tcp/127.0.0.1:{free_port()}", "--runs", str(tmp_path / "runs"),
+                        "--no-progress"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    run_dir = Path(json.loads(p.stdout)["run_dir"])
+    mcap = run_dir / "run.mcap"
+    assert mcap.is_file()
+    net, _ = load_net_or_cell(cell_file)
+    events = list(read_events(run_dir))
+    want = [s.payload["places"] for s in replay_steps(net, events) if s.kind == "marking"]
+    got = [m.data["places"] for m in reader.read_messages(mcap, ["/ctl/marking"])]
+    assert got == want  # the recording saw every marking the controller published
+    streams = reader.ft_streams(mcap)
+    assert sorted(streams) == ["fixture", "wrist"]
+    for s in streams.values():
+        steps = np.diff(s.seq)
+        # within the run no batch is missing: the sim's counter only restarts at a reset
+        assert set(steps[steps >= 0].tolist()) <= {0, 1}, s.sensor
+    skills = [m.data["skills"] for m in reader.read_messages(mcap, ["/ctl/skills"])]
+    assert any(skills)
+
+    # replay it onto a network of ours, as the run's driver and controller
+    got_ft: list[WrenchBatch] = []
+    got_skills: list[ActiveSkills] = []
+    with loopback_pair() as (listener, _other, port):
+        keys = CellKeys("replay_z")
+        f_sub = subscribe(listener, keys.ft("wrist"), WrenchBatch, lambda _k, m: got_ft.append(m))
+        s_sub = subscribe_state(listener, keys.ctl_skills, ActiveSkills, lambda _k, m: got_skills.append(m))
+        r = subprocess.run([sys.executable, "-m", "controller.cli.main", "replay", str(run_dir), "--net", str(cell_file),
+                            "--speed", "0", "--publish", "--as", "replay_z", "--connect", f"tcp/127.0.0.1:{port}",
+                            "--quiet", "--linger", "1"], capture_output=True, text=True, timeout=300)
+        f_sub.close()
+        s_sub.close()
+    assert r.returncode == 0, r.stderr
+    wrist = streams["wrist"]
+    assert sum(len(b.t) for b in got_ft) == len(wrist.t)
+    assert np.allclose(np.concatenate([b.t for b in got_ft]), wrist.t)
+    assert np.allclose(np.concatenate([b.wrench for b in got_ft]), wrist.wrench)
+    assert [b.seq for b in got_ft] == [int(k) for k, _ in itertools.groupby(wrist.seq)]  # batch by batch
+    assert [[s.to_dict() for s in m.skills] for m in got_skills] == skills

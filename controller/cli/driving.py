@@ -92,6 +92,6 @@ def recorder(ctl: Any, bus: dict[str, Any], *, enabled: bool = True) -> Iterator
     try:
         yield
     finally:
-        status = rec.stop()
+        status = rec.stop(ctl.published_seqs())
         if status not in (0, None):
             ctl.log.write("recorder.failed", status=status)

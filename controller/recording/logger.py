@@ -55,6 +55,8 @@ class CellLogger:
         self._lock = threading.Lock()
         self._channels: dict[str, foxglove.Channel] = {}
         self._last_ns: dict[str, int] = {}
+        #: the ``seq`` of the newest message seen per ctl key (state, marking, skills, events)
+        self.last_seq: dict[str, int] = {}
         k = self.keys
         on_error = self._on_error
         self._subs: list[Subscription] = [
@@ -116,16 +118,24 @@ class CellLogger:
     def _on_truth(self, key: str, msg: GroundTruth) -> None:
         self._log("/sim/truth", topics.TRUTH, topics.truth_row(msg))
 
+    def _seen(self, key: str, seq: int) -> None:
+        if seq > self.last_seq.get(key, 0):
+            self.last_seq[key] = seq
+
     def _on_state(self, key: str, msg: ControllerState) -> None:
+        self._seen("state", msg.seq)
         self._log("/ctl/state", topics.CTL_STATE, topics.state_row(msg))
 
     def _on_marking(self, key: str, msg: Marking) -> None:
+        self._seen("marking", msg.seq)
         self._log("/ctl/marking", topics.MARKING, topics.marking_row(msg))
 
     def _on_skills(self, key: str, msg: ActiveSkills) -> None:
+        self._seen("skills", msg.seq)
         self._log("/ctl/skills", topics.SKILLS, topics.skills_row(msg))
 
     def _on_event(self, key: str, msg: Event) -> None:
+        self._seen("events", msg.seq)
         now = self._clock()
         self._log("/ctl/events", topics.EVENT, topics.event_row(msg), now)
         decision = topics.decision_row(msg)
@@ -133,6 +143,10 @@ class CellLogger:
             self._log("/ctl/decisions", topics.DECISION, decision, now)
 
     # -- lifecycle ------------------------------------------------------------------------------
+
+    def has_seen(self, seqs: dict[str, int]) -> bool:
+        """Whether every ctl key's message up to ``seqs[key]`` has arrived."""
+        return all(self.last_seq.get(k, 0) >= int(v) for k, v in seqs.items())
 
     def quiet_for(self) -> float:
         """Seconds since the last F/T batch (inf before the first): to drain before closing."""

@@ -2,13 +2,15 @@
 
 It is started once the driver is up and before the first cycle, and waited for until it has
 subscribed (it prints ``ready``), so the recording holds the whole run; at the end it is
-told to stop (SIGTERM), drains what is still on the way and closes the file. Its standard
+told to stop (a ``stop`` line on its standard input, with the seq of the controller's last
+messages), waits for those, drains what is still on the way and closes the file. Its standard
 input is a pipe from us: if ``cell run`` is killed, the pipe closes and the recorder still
 closes its file.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -28,7 +30,7 @@ class RecorderProcess:
                  metadata: dict[str, str] | None = None) -> None:
         self.out = Path(out)
         self.args = [sys.executable, "-m", "controller.recording", "--connect", endpoint,
-                     "--cell-id", cell_id, "--out", str(self.out), "--until-stdin-closes"]
+                     "--cell-id", cell_id, "--out", str(self.out), "--stdin-control"]
         for k, v in (metadata or {}).items():
             self.args += ["--meta", f"{k}={v}"]
         self.log_path = log_path
@@ -57,12 +59,17 @@ class RecorderProcess:
         lines = [ln for ln in self.log_path.read_text(errors="replace").splitlines() if ln.strip()]
         return f": {lines[-1][:300]}" if lines else ""
 
-    def stop(self, timeout: float = 15.0) -> int | None:
-        """Ask it to finish (SIGTERM), wait; SIGKILL if it hangs. Its exit status."""
+    def stop(self, expect: dict[str, int] | None = None, timeout: float = 15.0) -> int | None:
+        """Ask it to finish once it has the controller's last messages (``expect``: seq per
+        ctl key, :meth:`Controller.published_seqs`), wait; SIGKILL if it hangs. Its exit status."""
         if self.proc is None:
             return None
         if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.stdin.write(b"stop " + json.dumps(expect or {}).encode() + b"\n")  # type: ignore[union-attr]
+                self.proc.stdin.flush()  # type: ignore[union-attr]
+            except OSError:
+                self.proc.send_signal(signal.SIGTERM)
             try:
                 self.proc.wait(timeout=timeout)
             except subprocess.TimeoutExpired:

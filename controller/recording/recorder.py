@@ -9,14 +9,17 @@ control loop shares neither its interpreter lock nor its disk writes. ``cell rec
 from any machine that reaches the cell's Zenoh network.
 
 ``python -m controller.recording --connect EP --cell-id ID --out FILE.mcap`` prints ``ready``
-once subscribed, and stops on SIGINT/SIGTERM (with ``--until-stdin-closes`` also when its
-standard input closes: its parent died), so a recording is always closed properly.
+once subscribed, and stops on SIGINT/SIGTERM; with ``--stdin-control`` also on a line
+``stop {"marking": 12, ...}`` (the last seq the controller published per ctl key: it waits
+for those first) and when its standard input closes (its parent died), so a recording is
+always complete and closed properly.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime as dt
+import json
 import os
 import signal
 import sys
@@ -35,8 +38,8 @@ from controller.recording.logger import CellLogger
 FILENAME = "run.mcap"
 #: how long the F/T streams must be silent before a stopped recorder closes its file (s)
 QUIET_S = 0.2
-#: the longest a stopped recorder waits for them to go silent (s)
-DRAIN_MAX_S = 3.0
+#: the longest a stopped recorder waits for them to go silent and the last state to arrive (s)
+DRAIN_MAX_S = 5.0
 
 
 @dataclass
@@ -60,12 +63,14 @@ def writer_options() -> MCAPWriteOptions:
 
 def record(session: zenoh.Session, cell_id: str, path: Path, stop: threading.Event, *,
            ready: Callable[[], None] | None = None, metadata: dict[str, str] | None = None,
-           first_sample_s: float = 0.0) -> RecordStats:
+           first_sample_s: float = 0.0, expect: dict[str, int] | None = None) -> RecordStats:
     """Record ``cell_id`` into ``path`` (which must not exist) until ``stop`` is set.
 
     ``ready`` is called once subscribed and, with ``first_sample_s``, once the first F/T
     sample arrived (or that many seconds passed): the driver's side then knows our
     subscribers, so what the caller starts next is recorded from its first sample.
+    ``expect`` (filled in by whoever sets ``stop``): the last ``seq`` the controller published
+    per ctl key; the recorder waits for those before it closes (up to :data:`DRAIN_MAX_S`).
     """
     path = Path(path)
     if path.exists():
@@ -86,7 +91,8 @@ def record(session: zenoh.Session, cell_id: str, path: Path, stop: threading.Eve
                 ready()
             stop.wait()
             deadline = time.monotonic() + DRAIN_MAX_S
-            while logger.quiet_for() < QUIET_S and time.monotonic() < deadline:
+            while time.monotonic() < deadline and not (
+                    logger.quiet_for() >= QUIET_S and logger.has_seen(expect or {})):
                 time.sleep(0.05)
         finally:
             logger.close()
@@ -104,8 +110,9 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--connect", required=True, metavar="ENDPOINT", help="the cell's Zenoh endpoint")
     p.add_argument("--cell-id", required=True)
     p.add_argument("--out", required=True, type=Path, metavar="FILE.mcap")
-    p.add_argument("--until-stdin-closes", action="store_true",
-                   help="also stop when standard input closes (the parent process died)")
+    p.add_argument("--stdin-control", action="store_true",
+                   help="stop on a line 'stop [JSON of the last ctl seqs]' on standard input, or "
+                        "when it closes (the parent process died)")
     p.add_argument("--first-sample-s", type=float, default=3.0, metavar="S",
                    help="say ready once the first F/T sample arrived, or after S s (default 3)")
     p.add_argument("--meta", action="append", default=[], metavar="KEY=VALUE",
@@ -129,8 +136,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    if args.until_stdin_closes:
-        threading.Thread(target=_stop_at_eof, args=(stop,), daemon=True, name="stdin-eof").start()
+    if args.stdin_control:
+        # Ctrl-C in a terminal reaches the whole process group; the parent then stops us
+        # itself, once it knows the controller's last messages
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    expect: dict[str, int] = {}
+    if args.stdin_control:
+        threading.Thread(target=_stdin_control, args=(stop, expect), daemon=True, name="stdin").start()
     try:
         session = open_tool_session(args.connect)
     except BusConfigError as exc:
@@ -138,7 +150,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         stats = record(session, args.cell_id, args.out, stop, ready=lambda: print("ready", flush=True),
-                       metadata=meta, first_sample_s=args.first_sample_s)
+                       metadata=meta, first_sample_s=args.first_sample_s, expect=expect)
     except (BusKeyError, FileExistsError, OSError) as exc:
         print(f"recorder: error: {exc}", file=sys.stderr)
         return 2
@@ -149,12 +161,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-def _stop_at_eof(stop: threading.Event) -> None:
+def _stdin_control(stop: threading.Event, expect: dict[str, int]) -> None:
     # os.read, not sys.stdin: a daemon thread blocked inside a buffered reader holds its lock,
     # and the interpreter aborts at exit when it cannot take it
+    buf = b""
     try:
-        while os.read(0, 1024):
-            pass
+        while chunk := os.read(0, 1024):
+            buf += chunk
+            while b"\n" in buf:
+                line, buf = buf.split(b"\n", 1)
+                word, _, rest = line.decode("utf-8", "replace").strip().partition(" ")
+                if word != "stop":
+                    print(f"recorder: ignored an unknown control line {line[:60]!r}", file=sys.stderr)
+                    continue
+                try:
+                    seqs = json.loads(rest) if rest.strip() else {}
+                except json.JSONDecodeError:
+                    seqs = {}
+                if isinstance(seqs, dict):
+                    expect.update({str(k): int(v) for k, v in seqs.items()
+                                   if isinstance(v, int) and not isinstance(v, bool)})
+                stop.set()
     except OSError:
         pass
     stop.set()

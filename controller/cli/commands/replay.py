@@ -3,7 +3,8 @@
 Without ``--publish`` each step (state, marking, event) is printed as a JSON line; with it the
 steps are also published on the bus under a replay cell id, as the controller published them,
 so that ``cell monitor <cell>-replay`` shows the run as if live. The replay comes from the run's
-``events.jsonl`` (the F/T streams are not recorded yet).
+``events.jsonl`` and, when the run was recorded, its ``run.mcap`` (the running skills and the F/T
+streams; F/T steps are published, not printed).
 """
 
 from __future__ import annotations
@@ -42,6 +43,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--listen", metavar="ENDPOINT",
                    help="with --publish: listen on ENDPOINT instead of connecting (no cell running: "
                         "monitors then --connect to it)")
+    p.add_argument("--no-streams", action="store_true",
+                   help="leave out the recording (run.mcap): no skills, no F/T streams")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=handler)
 
@@ -78,7 +81,9 @@ def handler(args: argparse.Namespace) -> int:
     import time
 
     from bus.errors import BusError
-    from controller.monitor.replay import Publisher, pace, replay_steps
+    from controller.monitor.replay import Publisher, merge, pace, recording_steps, replay_steps
+    from controller.recording.reader import RecordingError
+    from controller.recording.recorder import FILENAME
     from controller.runlog import read_events
 
     if not (args.run / "events.jsonl").is_file():
@@ -93,9 +98,16 @@ def handler(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise CliError(str(exc)) from None
     steps = list(replay_steps(net, events))
+    recording = args.run / FILENAME
+    if recording.is_file() and not args.no_streams:
+        try:
+            steps = list(merge(steps, recording_steps(recording, events)))
+        except RecordingError as exc:
+            raise CliError(f"replay: {exc}") from None
+    sensors = sorted({s.payload["sensor"] for s in steps if s.kind == "ft"})
 
     def show(step: object) -> None:
-        if not args.quiet:
+        if not args.quiet and step.kind != "ft":
             print(json.dumps({"cycle": step.cycle, "t": step.t, "kind": step.kind, **step.payload}), flush=True)
 
     if not args.publish:
@@ -117,7 +129,7 @@ def handler(args: argparse.Namespace) -> int:
         raise CliError(f"replay: {exc}") from None
     try:
         try:
-            pub = Publisher(session, replay_id)
+            pub = Publisher(session, replay_id, sensors)
         except BusError as exc:
             raise CliError(f"replay: {exc}") from None
         try:
