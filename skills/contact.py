@@ -298,8 +298,10 @@ class _Streaming(Skill):
         # wrist wrenches are in the tool frame, whose z is the approach axis (protocol §5)
         lateral = float(math.hypot(w[0], w[1]))
         drop = float(np.dot(link.pose[:3] - self._start[:3], self._frame.approach))
+        # the path's end bounds the continuation too: s stops growing there, so a drop close
+        # to the end would otherwise keep the search going for ever
         if (p.after_drop_m > 0 and drop >= p.drop_m and lateral < p.f_lateral
-                and self._s < self._dropped_at + p.after_drop_m):
+                and self._s < min(self._dropped_at + p.after_drop_m, self.path_length())):
             # the rim dropped away under the peg's edge: the hole's centre is a little further
             self._dropped_at = min(self._dropped_at, self._s)
             if ctx.now - self._sent >= self.period_s:

@@ -108,6 +108,18 @@ def test_lateral_search_misses_in_the_wrong_direction_and_returns(session, tmp_p
     assert search["data"]["returned"] and search["data"]["pose"][0] == pytest.approx(start_x, abs=0.001)
 
 
+def test_lateral_search_going_on_after_the_drop_ends_at_the_path_end(session, tmp_path: Path) -> None:
+    # after_drop_m reaches past the path: the search ends at the path's end, found, with the
+    # peg dropped into the hole (before the fix it kept streaming until the cycle timed out)
+    out = chain(tmp_path, [APPROACH, ("search", "lateral_search",
+                                      {"toward_deg": 0.0, "max_distance_m": 0.005, "drop_m": 0.001, "after_drop_m": 0.004})],
+                session, offset=(0.004, 0.0))
+    search = out[1]
+    assert search["event"] == "done" and search["data"]["found"] and search["data"]["dropped"], search["data"]
+    assert search["data"]["searched_m"] == pytest.approx(0.005, abs=1e-4)
+    assert search["data"]["drop_m"] > 0.002  # went on into the hole, past the 1.5 mm chamfer
+
+
 def test_orient_tilts_and_aligns(session, tmp_path: Path) -> None:
     out = chain(tmp_path, [("up", "move_to", {"offset": [0.0, 0.0, 0.01]}),
                            ("tilt", "orient", {"toward_deg": 90.0, "tilt_deg": 5.0}),
