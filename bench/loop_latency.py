@@ -8,11 +8,14 @@ its publication to the arrival of the controller's ``arm.stop`` is one latency s
 peer figure, measured in the same run, is Zenoh's own cross-process round trip (a ping to an
 echo process and back), the floor under any controller.
 
-    .venv/bin/python bench/loop_latency.py [--seconds 20] [--record]
+    .venv/bin/python bench/loop_latency.py [--seconds 20] [--record off|on|both]
 
-Prints JSON: ``p50_ms``, ``p99_ms``, ``controller_cpu_percent`` (5 s of streaming with no
-fault), ``controller_cpu_percent_with_faults`` (during the latency phase: every spike is a fault
-and a new cycle), the Zenoh round trip, ratios.
+``--record both`` (the default) measures the same driver input twice, first with ``cell run
+--no-record``, then with the run's MCAP recording on (the recorder process beside the
+controller), and prints both and their ratios. Per run: ``p50_ms``, ``p99_ms``,
+``controller_cpu_percent`` (5 s of streaming with no fault), ``controller_cpu_percent_with_faults``
+(during the latency phase: every spike is a fault and a new cycle), ``recorder_cpu_percent``,
+the Zenoh round trip, ratios.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -99,10 +103,45 @@ def zenoh_rtt(session, endpoint: str, n: int = 2000) -> list[float]:
         proc.wait()
 
 
+def children(pid: int) -> list[int]:
+    """The direct children of ``pid``."""
+    try:
+        return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+def recorder_pid(pid: int) -> int | None:
+    """The recorder process among ``cell run``'s children, if any."""
+    for c in children(pid):
+        try:
+            if b"controller.recording" in Path(f"/proc/{c}/cmdline").read_bytes():
+                return c
+        except OSError:
+            continue
+    return None
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--record", choices=("off", "on", "both"), default="both")
     args = ap.parse_args()
+    modes = {"off": [False], "on": [True], "both": [False, True]}[args.record]
+    runs = {("on" if rec else "off"): measure(args.seconds, rec) for rec in modes}
+    out: dict = {"runs": runs}
+    if len(runs) == 2:
+        off, on = runs["off"], runs["on"]
+        for k in ("p50_ms", "p99_ms", "controller_cpu_percent"):
+            if off.get(k) and on.get(k) is not None:
+                out[f"ratio_{k}_on_to_off"] = round(on[k] / off[k], 2)
+    out["load_average"] = [round(x, 2) for x in os.getloadavg()]
+    print(json.dumps(out, indent=2))
+
+
+def measure(seconds: float, record: bool) -> dict:
+    """One controller run against this driver; ``record``: with its MCAP recording."""
+    args = argparse.Namespace(seconds=seconds)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     keys = CellKeys("bench")
     tmp = Path(tempfile.mkdtemp(prefix="loop-latency-"))
@@ -132,7 +171,7 @@ def main() -> None:
     state_sub = subscribe_state(session, keys.ctl_state, ControllerState, on_state)
     ctl = subprocess.Popen(
         [sys.executable, "-m", "controller.cli.main", "run", str(tmp / "cell.yaml"), "--no-progress",
-         "--runs", str(tmp / "runs")],
+         "--runs", str(tmp / "runs"), *([] if record else ["--no-record"])],
         stdout=subprocess.DEVNULL, stderr=open(tmp / "controller.log", "w"), cwd=ROOT,  # noqa: SIM115
     )
     quiet = np.zeros((1, 6))
@@ -146,12 +185,20 @@ def main() -> None:
     pending: float | None = None
     seq = 0
     cpu0 = wall0 = None
+    rec_pid: int | None = None
+    rec0: float | None = None
+    rec_wall0 = 0.0
     steady_cpu: float | None = None  # CPU % while only streaming
     try:
         while time.perf_counter() - t_start < args.seconds + 3.0 + quiet_s:
             now = time.perf_counter()
             if cpu0 is None and now - t_start > 3.0:
                 cpu0, wall0 = cpu_seconds(ctl.pid), now
+            if record and rec_pid is None and seq % 100 == 0:
+                # cell run starts its recorder once it has loaded the cell: look until it is there
+                rec_pid = recorder_pid(ctl.pid)
+                if rec_pid:
+                    rec0, rec_wall0 = cpu_seconds(rec_pid), now
             if steady_cpu is None and now - t_start > 3.0 + quiet_s:
                 steady_cpu = 100 * (cpu_seconds(ctl.pid) - cpu0) / (now - wall0)
                 cpu0, wall0 = cpu_seconds(ctl.pid), now
@@ -180,16 +227,28 @@ def main() -> None:
             # 1 kHz, paced on the wall clock
             time.sleep(max(0.0, 0.001 - (time.perf_counter() - now)))
         cpu1, wall1 = cpu_seconds(ctl.pid), time.perf_counter()
+        rec_cpu = None
+        if rec_pid and rec0 is not None:
+            rec_cpu = 100 * (cpu_seconds(rec_pid) - rec0) / (wall1 - rec_wall0)
     finally:
-        ctl.kill()
-        ctl.wait()
+        # SIGINT, as Ctrl-C: cell run stops its recorder, which closes the file
+        ctl.send_signal(signal.SIGINT)
+        try:
+            ctl.wait(30)
+        except subprocess.TimeoutExpired:
+            ctl.kill()
+            ctl.wait()
     state_sub.close()
     rtt = zenoh_rtt(session, endpoint)
     token.undeclare()
     session.close()
     lat = np.array(latencies)
     p = np.percentile
+    recording = next(iter((tmp / "runs").glob("*/run.mcap")), None)
     result = {
+        "record": record,
+        "recording_bytes": recording.stat().st_size if recording else None,
+        "recorder_cpu_percent": round(rec_cpu, 1) if rec_cpu is not None else None,
         "samples": len(lat),
         "lost": lost,
         "p50_ms": round(float(p(lat, 50)), 3) if len(lat) else None,
@@ -202,7 +261,7 @@ def main() -> None:
         "ratio_p50_to_zenoh_rtt": round(float(p(lat, 50) / p(rtt, 50)), 2) if len(lat) else None,
         "streams": "2 x F/T at 1 kHz (1 sample per message), arm state at 100 Hz",
     }
-    print(json.dumps(result, indent=2))
+    return result
 
 
 if __name__ == "__main__":

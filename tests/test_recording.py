@@ -43,6 +43,16 @@ def test_ft_rows_round_trip_to_the_bus_batch() -> None:
     assert np.allclose(back.t, b.t, atol=1e-6) and np.allclose(back.wrench, b.wrench, atol=1e-5)
 
 
+def test_ft_json_is_the_rows_as_json() -> None:
+    b = batch(3)
+    for text, row in zip(topics.ft_json(b), topics.ft_rows(b), strict=True):
+        got = json.loads(text)
+        assert got.keys() == row.keys() and got["seq"] == 3
+        for k in ("force", "torque"):
+            assert got[k] == pytest.approx(row[k], abs=1e-5)
+        assert got["t"] == pytest.approx(row["t"], abs=1e-6)
+
+
 def test_decision_rows_carry_label_and_confidence() -> None:
     ev = Event(t=1.0, seq=1, kind="decision", name="t1_classified",
                data={"classifier": "orientation", "label": "3", "confidence": 0.93})

@@ -99,7 +99,7 @@ class CellLogger:
             return
         topic = topics.ft_topic(parts[-2])
         ch = self._channel(topic, topics.FT_SAMPLE)
-        rows = topics.ft_rows(msg)
+        rows = topics.ft_json(msg)
         now = self._clock()
         n = len(rows)
         # the samples of a batch arrive together: spread their log times back from now, never
@@ -107,7 +107,7 @@ class CellLogger:
         last = self._last_ns.get(topic, 0)
         dt = min(SAMPLE_NS, max(now - last, 0) // max(n, 1)) if last else SAMPLE_NS
         for i, row in enumerate(rows):
-            ch.log(json.dumps(row, separators=(",", ":")).encode(), log_time=now - (n - 1 - i) * dt)
+            ch.log(row, log_time=now - (n - 1 - i) * dt)
         self._last_ns[topic] = now
         self.counts[topic] += n
 

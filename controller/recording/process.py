@@ -18,6 +18,10 @@ import sys
 import threading
 from pathlib import Path
 
+#: the recorder's CPU priority below the controller's: on a busy machine the control loop
+#: gets the cores first, and the recording catches up from Zenoh's queue
+NICE = 10
+
 
 class RecorderError(RuntimeError):
     """The recorder did not start, or did not close its file."""
@@ -30,7 +34,7 @@ class RecorderProcess:
                  metadata: dict[str, str] | None = None) -> None:
         self.out = Path(out)
         self.args = [sys.executable, "-m", "controller.recording", "--connect", endpoint,
-                     "--cell-id", cell_id, "--out", str(self.out), "--stdin-control"]
+                     "--cell-id", cell_id, "--out", str(self.out), "--stdin-control", "--nice", str(NICE)]
         for k, v in (metadata or {}).items():
             self.args += ["--meta", f"{k}={v}"]
         self.log_path = log_path

@@ -115,6 +115,9 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
                         "when it closes (the parent process died)")
     p.add_argument("--first-sample-s", type=float, default=3.0, metavar="S",
                    help="say ready once the first F/T sample arrived, or after S s (default 3)")
+    p.add_argument("--nice", type=int, default=0, metavar="N",
+                   help="lower this process's CPU priority by N (cell run: 10, so the controller "
+                        "comes first; a recording waits in Zenoh's queue, a control loop cannot)")
     p.add_argument("--meta", action="append", default=[], metavar="KEY=VALUE",
                    help="a metadata entry of the recording (repeatable)")
     return p.parse_args(argv)
@@ -133,6 +136,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"recorder: error: --meta {item!r}: expected KEY=VALUE", file=sys.stderr)
             return 2
         meta[key] = value
+    if args.nice:
+        os.nice(args.nice)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

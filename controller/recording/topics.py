@@ -132,6 +132,20 @@ def ft_rows(msg: WrenchBatch) -> list[dict[str, Any]]:
     return rows
 
 
+_FT_ROW = ('{"t":%.6f,"seq":%d,"force":{"x":%.5f,"y":%.5f,"z":%.5f},'
+           '"torque":{"x":%.5f,"y":%.5f,"z":%.5f},"force_norm":%.5f}')
+
+
+def ft_json(msg: WrenchBatch) -> list[bytes]:
+    """:func:`ft_rows` already encoded as JSON: the recorder's hot path (a format string is
+    several times cheaper than building and dumping a dict per sample). The bus has checked
+    every value finite, so the text is always valid JSON."""
+    w = msg.wrench
+    norms = np.sqrt(np.einsum("ij,ij->i", w[:, :3], w[:, :3]))
+    seq = msg.seq
+    return [(_FT_ROW % (t, seq, *s, n)).encode() for t, s, n in zip(msg.t.tolist(), w.tolist(), norms.tolist(), strict=True)]
+
+
 def batch_of(rows: list[dict[str, Any]]) -> WrenchBatch:
     """The bus batch of rows that :func:`ft_rows` made of one (for replay)."""
     t = np.array([r["t"] for r in rows], dtype=float)

@@ -39,6 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=_non_negative, default=0, help="campaign seed (default 0)")
     p.add_argument("--endpoint", help="the cell's Zenoh endpoint (default: bus.endpoint)")
     p.add_argument("--runs", type=Path, help="directory for run logs (default: run.runs_dir)")
+    p.add_argument("--record", action="store_true",
+                   help="also record the campaign's streams into runs/<run-id>/run.mcap (off: a "
+                        "2000-sample campaign is hours of 1 kHz F/T, most of a gigabyte)")
     p.set_defaults(func=handler)
 
 
@@ -47,7 +50,7 @@ def handler(args: argparse.Namespace) -> int:
     from classifiers.errors import DatasetError
     from controller import campaign
     from controller.cellfile import CellError, load_cell
-    from controller.cli.driving import bus_session, driver
+    from controller.cli.driving import bus_session, driver, recorder
     from controller.controller import Controller
     from controller.environment import build_environment
 
@@ -74,7 +77,7 @@ def handler(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     with bus_session(cell, args.endpoint) as (session, bus), \
             Controller(cell, session, {}, runs_root=args.runs or Path(spec.run.runs_dir),
-                       net=net_path) as ctl, driver(ctl, bus):
+                       net=net_path) as ctl, driver(ctl, bus), recorder(ctl, bus, enabled=args.record):
         ctl.lifecycle.apply("start", f"campaign {args.campaign}/{args.task}")
         with _Bar(todo, len(samples) - todo) as bar:
             stored, missed = campaign.run(ctl.run_cycle, samples, writer, sensors, bar.update)
