@@ -19,6 +19,8 @@ from bus.errors import BusKeyError, MessageError
 from bus.keys import validate_name
 
 JSON_MAX_DEPTH = 8
+#: arrays up to this many values are checked for NaN/inf by a float sum (see Array.check)
+SMALL_ARRAY = 512
 
 
 def _fail(path: str, reason: str) -> MessageError:
@@ -317,15 +319,19 @@ class Array(Spec):
                 arr = np.asarray(value, dtype=np.float64)
             except (TypeError, ValueError):
                 raise _fail(path, "must be an array of numbers") from None
-        if arr.ndim != len(self.shape) or any(
-            want is not None and got != want
-            for got, want in zip(arr.shape, self.shape, strict=True)
+        shape = arr.shape
+        if len(shape) != len(self.shape) or any(
+            want is not None and got != want for got, want in zip(shape, self.shape, strict=True)
         ):
             want = tuple("n" if s is None else s for s in self.shape)
             raise _fail(path, f"must have shape {want}, got {arr.shape}")
-        if arr.ndim and arr.shape[0] > self.max_rows:
+        if shape and shape[0] > self.max_rows:
             raise _fail(path, f"more than {self.max_rows} rows")
-        if not np.isfinite(arr).all():
+        # NaN and inf propagate through a float sum: for the small arrays of a stream message
+        # (an F/T batch) that is several times cheaper than np.isfinite; a sum that overflows
+        # gets the exact test
+        small = arr.size <= SMALL_ARRAY
+        if (not small or not math.isfinite(sum(arr.ravel().tolist()))) and not np.isfinite(arr).all():
             raise _fail(path, "must be finite (NaN or inf found)")
         if arr.flags.writeable or not arr.flags.c_contiguous:
             arr = np.array(arr, dtype=np.float64, order="C")  # a private, read-only copy

@@ -146,6 +146,13 @@ def test_binary_malformed() -> None:
     struct.pack_into("<d", nan, 12 + 80 + 16, float("nan"))
     with pytest.raises(MessageError, match="wrench: must be finite"):
         WrenchBatch.decode(bytes(nan))
+    inf = bytearray(good)
+    struct.pack_into("<d", inf, 12 + 80 + 8 * 59, float("-inf"))  # the batch's last value
+    with pytest.raises(MessageError, match="wrench: must be finite"):
+        WrenchBatch.decode(bytes(inf))
+    # huge but finite values whose sum overflows are still finite: accepted
+    big = WrenchBatch(seq=1, t=np.array([0.0, 0.001]), wrench=np.full((2, 6), 1.7e308))
+    assert np.all(WrenchBatch.decode(big.encode()).wrench == 1.7e308)
     back = bytearray(good)
     struct.pack_into("<d", back, 12 + 8, 0.0)  # second timestamp before the first
     with pytest.raises(MessageError, match="t: sample times must be non-decreasing"):

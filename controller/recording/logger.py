@@ -36,6 +36,10 @@ from controller.recording import topics
 
 #: a sample's spacing in log time when batches come slower than real time (1 kHz sensors)
 SAMPLE_NS = 1_000_000
+#: F/T messages queued for the drain thread (a minute of the sim's two sensors at 100 batches/s)
+FT_QUEUE = 12_000
+#: how often the drain thread wakes up (s)
+DRAIN_PERIOD_S = 0.005
 
 
 class CellLogger:
@@ -59,8 +63,13 @@ class CellLogger:
         self.last_seq: dict[str, int] = {}
         k = self.keys
         on_error = self._on_error
+        # F/T (most of the traffic) is drained in batches by a thread of ours from a FIFO
+        # channel: no Python callback per message on Zenoh's threads
+        self._ft_sub = session.declare_subscriber(k.all_ft, zenoh.handlers.FifoChannel(FT_QUEUE))
+        self._stopping = threading.Event()
+        self._ft_thread = threading.Thread(target=self._drain_ft, name="record-ft", daemon=True)
+        self._ft_thread.start()
         self._subs: list[Subscription] = [
-            subscribe(session, k.all_ft, WrenchBatch, self._on_ft, on_error=on_error),
             subscribe(session, k.all_arm_states, ArmState, self._on_arm, on_error=on_error),
             subscribe(session, k.sim_truth, GroundTruth, self._on_truth, on_error=on_error),
             subscribe_state(session, k.ctl_state, ControllerState, self._on_state, on_error=on_error),
@@ -92,6 +101,28 @@ class CellLogger:
     def _on_error(self, key: str, err: MessageError) -> None:
         with self._lock:
             self.rejected += 1
+
+    def _drain_ft(self) -> None:
+        while True:
+            stopping = self._stopping.wait(DRAIN_PERIOD_S)
+            while True:
+                try:
+                    sample = self._ft_sub.try_recv()
+                except zenoh.ZError:
+                    return  # undeclared
+                if sample is None:
+                    break
+                if sample.kind != zenoh.SampleKind.PUT:
+                    continue
+                key = str(sample.key_expr)
+                try:
+                    msg = WrenchBatch.decode(sample.payload)
+                except MessageError as exc:
+                    self._on_error(key, exc)
+                    continue
+                self._on_ft(key, msg)
+            if stopping:
+                return
 
     def _on_ft(self, key: str, msg: WrenchBatch) -> None:
         parts = key.split("/")
@@ -154,7 +185,11 @@ class CellLogger:
         return float("inf") if not last else (self._clock() - last) / 1e9
 
     def close(self) -> None:
-        """Undeclare the subscribers; messages already logged stay in the sinks."""
+        """Undeclare the subscribers (what is queued is logged first); messages already
+        logged stay in the sinks."""
+        self._stopping.set()
+        self._ft_thread.join(timeout=10)
+        self._ft_sub.undeclare()
         for sub in self._subs:
             sub.close()
         self._subs = []

@@ -25,6 +25,7 @@ its Plot panel.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -137,13 +138,14 @@ _FT_ROW = ('{"t":%.6f,"seq":%d,"force":{"x":%.5f,"y":%.5f,"z":%.5f},'
 
 
 def ft_json(msg: WrenchBatch) -> list[bytes]:
-    """:func:`ft_rows` already encoded as JSON: the recorder's hot path (a format string is
-    several times cheaper than building and dumping a dict per sample). The bus has checked
-    every value finite, so the text is always valid JSON."""
-    w = msg.wrench
-    norms = np.sqrt(np.einsum("ij,ij->i", w[:, :3], w[:, :3]))
+    """:func:`ft_rows` already encoded as JSON: the recorder's hot path (a format string per
+    sample is several times cheaper than building and dumping a dict, and plain floats beat
+    numpy for the few rows of a batch). The bus has checked every value finite, so the text is
+    always valid JSON."""
     seq = msg.seq
-    return [(_FT_ROW % (t, seq, *s, n)).encode() for t, s, n in zip(msg.t.tolist(), w.tolist(), norms.tolist(), strict=True)]
+    sqrt = math.sqrt
+    return [(_FT_ROW % (t, seq, fx, fy, fz, tx, ty, tz, sqrt(fx * fx + fy * fy + fz * fz))).encode()
+            for t, (fx, fy, fz, tx, ty, tz) in zip(msg.t.tolist(), msg.wrench.tolist(), strict=True)]
 
 
 def batch_of(rows: list[dict[str, Any]]) -> WrenchBatch:
