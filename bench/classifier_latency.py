@@ -115,7 +115,7 @@ def main() -> int:
         theirs = min(runs_peer, key=lambda r: r["p99_us"]) | {"p99_us_all_repeats": [r["p99_us"] for r in runs_peer]}
         goal = GOAL_P99_US[name]
         results[name] = {
-            "ours": {"what": "predict_one (numpy)", **ours},
+            "ours": {"what": "predict_one (numpy; threshold: plain floats)", **ours},
             "peer": {"what": peer_name, **theirs},
             "ratio_p99_peer_over_ours": round(theirs["p99_us"] / ours["p99_us"], 2),
             "ratio_p50_peer_over_ours": round(theirs["p50_us"] / ours["p50_us"], 2),

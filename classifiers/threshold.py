@@ -94,16 +94,11 @@ class ThresholdClassifier(GuardClassifier):
         # A zero-spread feature makes a point box and its distance is measured unscaled.
         self._inv_sigma = np.where(positive, 1.0 / np.where(positive, self.sigma_, 1.0), 1.0)
         self._k2 = np.where(positive, float(self.k) ** 2, 0.0)
-        # Full-width copies for the single-row path: unused columns get mu 0 and 1/sigma 0, so
-        # they add 0 to every distance and pass every box test, and no column gather is needed.
-        width = self.n_features_in_
-        k = len(self.classes_)
-        self._mu_full = np.zeros((k, width))
-        self._inv_full = np.zeros((k, width))
-        self._k2_full = np.ones((k, width))
-        self._mu_full[:, self.columns_] = self.mu_
-        self._inv_full[:, self.columns_] = self._inv_sigma
-        self._k2_full[:, self.columns_] = self._k2
+        # The single-row path's boxes as plain floats: per class, (column, mu, 1/sigma, k^2).
+        cols = self.columns_.tolist()
+        self._boxes = [list(zip(cols, mu, inv, k2, strict=True))
+                       for mu, inv, k2 in zip(self.mu_.tolist(), self._inv_sigma.tolist(),
+                                              np.broadcast_to(self._k2, self.mu_.shape).tolist(), strict=True)]
 
     # Box test: ((x - mu) / sigma)^2 <= k^2 on every column, the same expression in both paths
     # so that predict_one and predict agree to the last bit.
@@ -120,15 +115,26 @@ class ThresholdClassifier(GuardClassifier):
         return e / e.sum(axis=1, keepdims=True)
 
     def _best_one(self, row: np.ndarray) -> tuple[int, float]:
-        z = (row - self._mu_full) * self._inv_full
-        z2 = z * z
-        inside = (z2 <= self._k2_full).all(axis=1).tolist()
-        d = z2.sum(axis=1).tolist()
-        candidates = [c for c, ok in enumerate(inside) if ok]
-        if len(candidates) == 1:
-            return candidates[0], 1.0
-        if not candidates:
-            candidates = range(len(d))
+        # plain floats: a handful of columns and classes is several times cheaper in Python
+        # than in numpy's per-call overhead; the same operations in the same order as _proba
+        v = row.tolist()
+        inside: list[int] = []
+        d: list[float] = []
+        for c, boxes in enumerate(self._boxes):
+            total = 0.0
+            ok = True
+            for col, mu, inv, k2 in boxes:
+                z = (v[col] - mu) * inv
+                z2 = z * z
+                total += z2
+                if z2 > k2:
+                    ok = False
+            d.append(total)
+            if ok:
+                inside.append(c)
+        if len(inside) == 1:
+            return inside[0], 1.0
+        candidates: Sequence[int] = inside or range(len(d))
         best = min(candidates, key=d.__getitem__)
         dmin = d[best]
         return best, 1.0 / sum(math.exp(-0.5 * (d[c] - dmin)) for c in candidates)

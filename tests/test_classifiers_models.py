@@ -22,6 +22,18 @@ def test_threshold_limits_are_mu_plus_minus_sigma_of_mx_my_per_class() -> None:
         np.testing.assert_allclose(high[c], rows.mean(0) + rows.std(0))
 
 
+def test_threshold_single_row_path_agrees_with_the_batch_path() -> None:
+    X, y, features = error_position_wrenches(40, sensors=("wrist", "fixture"), seed=9)
+    model = classifiers.make("threshold", features=features).fit(X, y)
+    rng = np.random.default_rng(1)
+    rows = np.vstack([X, X + rng.normal(0, 0.05, X.shape), rng.normal(0, 1, (50, X.shape[1]))])
+    proba = model.predict_proba(rows)
+    for row, p in zip(rows, proba, strict=True):
+        label, conf = model.predict_one(row)
+        assert label == model.classes_[int(np.argmax(p))]
+        assert conf == pytest.approx(float(p.max()), rel=1e-12)
+
+
 def _two_boxes():
     # Class "a" around (0, 0) with sigma 1, class "b" around (1, 0) with sigma 1 (Mx, My).
     X = np.array([[-1.0, -1.0], [1.0, 1.0], [0.0, 2.0], [2.0, -2.0]])
