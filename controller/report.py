@@ -303,6 +303,7 @@ def render(results: dict[str, Any]) -> str:
         "",
         *([f"Rendered from that run's results by `{results['rendered']}` (no figure changed).", ""]
           if results.get("rendered") else []),
+        *_provenance_lines(results),
         f"Scale: {s['train_samples']} orientation training samples per cell (campaign seed 0; 70/30 "
         f"stratified split, split seed 0), {s['centering_samples']} centering samples (seed 0), "
         f"validation sets of {', '.join(map(str, s['validation']))} samples (campaign seeds "
@@ -333,6 +334,25 @@ def render(results: dict[str, Any]) -> str:
             parts += ["", *r["notes"]]
     parts += ["", "## Where the sim and the paper differ, and why", "", *discussion(results)]
     return "\n".join(parts) + "\n"
+
+
+def _provenance_lines(results: dict[str, Any]) -> list[str]:
+    """Which run measured which table, when the report was measured in parts (``--tables``)."""
+    prov = results.get("provenance") or {}
+    runs: dict[str, list[str]] = {}
+    for t, p in sorted(prov.items()):
+        key = json.dumps(p, sort_keys=True, default=str)
+        runs.setdefault(key, []).append(t)
+    if len(runs) < 2:
+        return []
+    lines = ["Measured in parts:"]
+    for key, ts in runs.items():
+        p = json.loads(key)
+        sc = p.get("scale") or {}
+        lines.append(f"- Table {', '.join(ts)}: {p.get('generated')} at commit `{p.get('commit')}`, "
+                     f"{p.get('wall_s') or 0:.0f} s, `{p.get('command')}` (scale: {sc.get('train_samples')} "
+                     f"training, {sc.get('centering_samples')} centering samples, {sc.get('cycles')} cycles).")
+    return [*lines, ""]
 
 
 def discussion(results: dict[str, Any]) -> list[str]:
@@ -390,9 +410,17 @@ def discussion(results: dict[str, Any]) -> list[str]:
 # -- the whole report --------------------------------------------------------------------------
 
 
+ALL_TABLES = (3, 4, 6)
+
+
 def build(cells: Sequence[str], scale: Scale, data: Path, *, cells_dir: Path = Path("cells"),
-          log: Callable[[str], None] = print, table6: bool = True) -> dict[str, Any]:
-    """Collect, train, evaluate and run everything; the results to :func:`render`."""
+          log: Callable[[str], None] = print, table6: bool = True,
+          tables: Sequence[int] = ALL_TABLES) -> dict[str, Any]:
+    """Collect, train, evaluate and run everything in ``tables``; the results to :func:`render`.
+
+    Table 4 without Table 3 and Table 6 use the orientation DNNs an earlier Table 3 trained
+    (``data/<cell>/models``)."""
+    wanted = set(tables) if table6 else set(tables) - {6}
     results: dict[str, Any] = {"scale": dataclasses.asdict(scale), "cells": {}}
     for cell in cells:
         cell_file = cells_dir / f"{cell}.yaml"
@@ -400,14 +428,19 @@ def build(cells: Sequence[str], scale: Scale, data: Path, *, cells_dir: Path = P
             raise ReportError(f"{cell_file}: no such cell file")
         root = data / cell
         models = root / "models"
-        train_ds = collect(cell_file, "orientation", scale.train_samples, 0, root / "orientation", log)
-        log(f"{cell}: Table 3 on {len(train_ds)} samples")
-        r: dict[str, Any] = {"table3": table3(train_ds, models, epochs=scale.epochs)}
-        validation = [collect(cell_file, "orientation", n, k + 1, root / f"validation-seed{k + 1}", log)
-                      for k, n in enumerate(scale.validation)]
-        dnns = {c: classifiers.load(models / f"dnn_{c}") for c in CONFIGS}
-        r["table4"] = table4(dnns, validation)
-        if table6:
+        r: dict[str, Any] = {}
+        if 3 in wanted:
+            train_ds = collect(cell_file, "orientation", scale.train_samples, 0, root / "orientation", log)
+            log(f"{cell}: Table 3 on {len(train_ds)} samples")
+            r["table3"] = table3(train_ds, models, epochs=scale.epochs)
+        if wanted & {4, 6} and not all((models / f"dnn_{c}" / "model.json").is_file() for c in CONFIGS):
+            raise ReportError(f"{models}: no orientation DNNs; measure Table 3 first (--tables 3,...)")
+        if 4 in wanted:
+            validation = [collect(cell_file, "orientation", n, k + 1, root / f"validation-seed{k + 1}", log)
+                          for k, n in enumerate(scale.validation)]
+            dnns = {c: classifiers.load(models / f"dnn_{c}") for c in CONFIGS}
+            r["table4"] = table4(dnns, validation)
+        if 6 in wanted:
             centering = collect(cell_file, "centering", scale.centering_samples, 0, root / "centering", log)
             r["table6"] = {}
             for config in CONFIGS:
@@ -420,6 +453,28 @@ def build(cells: Sequence[str], scale: Scale, data: Path, *, cells_dir: Path = P
                 r["table6"][config]["run_dir"] = summary.get("run_dir")
         results["cells"][cell] = r
     return results
+
+
+def merge_results(old: dict[str, Any], new: dict[str, Any], tables: Sequence[int]) -> dict[str, Any]:
+    """``old`` with the ``tables`` of ``new`` put in (the other tables, their provenance kept)."""
+    out = json.loads(json.dumps(old))
+    prov = out.setdefault("provenance", {str(t): _provenance_of(old) for t in ALL_TABLES
+                                         if any(f"table{t}" in r for r in old.get("cells", {}).values())})
+    for cell, r in new["cells"].items():
+        dst = out.setdefault("cells", {}).setdefault(cell, {})
+        for t in tables:
+            if f"table{t}" in r:
+                dst[f"table{t}"] = r[f"table{t}"]
+    for t in tables:
+        prov[str(t)] = _provenance_of(new)
+    for k in ("generated", "commit", "command", "wall_s", "scale"):
+        if k in new:
+            out[k] = new[k]
+    return out
+
+
+def _provenance_of(results: dict[str, Any]) -> dict[str, Any]:
+    return {k: results.get(k) for k in ("generated", "commit", "command", "wall_s", "scale")}
 
 
 def write_results(results: dict[str, Any], out: Path) -> Path:
@@ -446,6 +501,16 @@ def _sizes(text: str) -> tuple[int, ...]:
     return sizes
 
 
+def _tables(text: str) -> tuple[int, ...]:
+    try:
+        tables = tuple(sorted({int(t) for t in text.split(",") if t.strip()}))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a list of tables: {text!r} (e.g. 3,4,6)") from None
+    if not tables or not set(tables) <= set(ALL_TABLES):
+        raise argparse.ArgumentTypeError(f"tables must be among 3, 4, 6, got {text!r}")
+    return tables
+
+
 def _positive(text: str) -> int:
     try:
         v = int(text)
@@ -469,6 +534,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--data", type=Path, default=Path("data/report"))
     p.add_argument("--out", type=Path, default=Path("docs/results.md"))
     p.add_argument("--json", type=Path, help="also write the raw results as JSON")
+    p.add_argument("--tables", type=_tables, default=ALL_TABLES, metavar="3,4,6",
+                   help="measure only these tables; with --json naming an earlier run's results, the "
+                        "other tables are kept from it (default: all)")
     p.add_argument("--render-only", type=Path, metavar="JSON",
                    help="measure nothing: render --out from the results JSON of an earlier run")
     args = p.parse_args(argv)
@@ -486,7 +554,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     scale = Scale(args.train_samples, args.centering_samples, args.validation_samples, args.cycles, args.epochs)
     started = time.monotonic()
     try:
-        results = build([c for c in args.cells.split(",") if c], scale, args.data,
+        earlier = None
+        if set(args.tables) != set(ALL_TABLES):
+            if args.json is None or not args.json.is_file():
+                raise ReportError("--tables without all of 3,4,6 needs --json naming an earlier run's results")
+            try:
+                earlier = json.loads(args.json.read_text())
+            except (OSError, ValueError) as exc:
+                raise ReportError(f"{args.json}: cannot read the earlier results: {exc}") from None
+        results = build([c for c in args.cells.split(",") if c], scale, args.data, tables=args.tables,
                         log=lambda m: print(f"report: {m}", file=sys.stderr, flush=True))
     except (ReportError, classifiers.ClassifierError) as exc:
         print(f"report: error: {exc}", file=sys.stderr)
@@ -495,6 +571,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     results["generated"] = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
     results["commit"] = _commit()
     results["command"] = "python -m controller.report " + " ".join(sys.argv[1:] if argv is None else argv)
+    if earlier is not None:
+        results = merge_results(earlier, results, args.tables)
     _add_failure_causes(results)
     write_results(results, args.out)
     if args.json:

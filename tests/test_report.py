@@ -173,3 +173,30 @@ def test_failure_causes_from_a_run_log(tmp_path: Path) -> None:
     ]
     (tmp_path / "events.jsonl").write_text("".join(json.dumps(e) + "\n" for e in events))
     assert report.failure_causes(tmp_path) == {"t9_gave_up": 1, "t6_give_up": 1}
+
+
+def test_a_report_measured_in_parts_keeps_the_other_tables_and_says_which_run_made_which(tmp_path: Path) -> None:
+    scale = {"train_samples": 2000, "centering_samples": 400, "validation": [159], "cycles": 40, "epochs": 180}
+    old = {"scale": scale, "generated": "t1", "commit": "aaa", "command": "first", "wall_s": 10.0,
+           "cells": {"c1": {"table3": [], "table4": [{"samples": 159, "seeds": [1], "one": 0.8, "two": 0.9}],
+                            "table6": {"two": {"cycles": 40, "success_ratio": 0.5, "mean_steps": 20.0}}}}}
+    new = {"scale": scale, "generated": "t2", "commit": "bbb", "command": "second", "wall_s": 5.0,
+           "cells": {"c1": {"table6": {"two": {"cycles": 40, "success_ratio": 0.9, "mean_steps": 14.0}}}}}
+    merged = report.merge_results(old, new, (6,))
+    c1 = merged["cells"]["c1"]
+    assert c1["table4"] == old["cells"]["c1"]["table4"]
+    assert c1["table6"]["two"]["success_ratio"] == 0.9
+    assert merged["provenance"]["4"]["commit"] == "aaa" and merged["provenance"]["6"]["commit"] == "bbb"
+    out = tmp_path / "r.md"
+    report.write_results(merged, out)
+    text = out.read_text()
+    assert "Measured in parts:" in text and "- Table 6: t2 at commit `bbb`" in text and "- Table 3, 4: t1 at commit `aaa`" in text
+    assert old["cells"]["c1"]["table6"]["two"]["success_ratio"] == 0.5  # the earlier results untouched
+
+
+def test_tables_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        report.main(["--tables", "5"])
+    assert exc.value.code == 2 and "tables must be among 3, 4, 6" in capsys.readouterr().err
+    assert report.main(["--tables", "6", "--json", str(tmp_path / "none.json")]) == 2
+    assert "needs --json naming an earlier run's results" in capsys.readouterr().err
