@@ -72,10 +72,13 @@ REPORT_TRAIN ?= 2000
 REPORT_CENTERING ?= 400
 REPORT_VALIDATION ?= 159,130,240,120,35
 REPORT_CYCLES ?= 40
+# A part of the report (e.g. REPORT_TABLES=6 after a change to the cells), the other tables kept
+# from data/report/results.json
+REPORT_TABLES ?= 3,4,6
 report: setup
 	$(BIN)/python -m controller.report --cells $(REPORT_CELLS) --train-samples $(REPORT_TRAIN) \
 	  --centering-samples $(REPORT_CENTERING) --validation-samples $(REPORT_VALIDATION) \
-	  --cycles $(REPORT_CYCLES) --json data/report/results.json --out docs/results.md
+	  --cycles $(REPORT_CYCLES) --tables $(REPORT_TABLES) --json data/report/results.json --out docs/results.md
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache build *.egg-info
