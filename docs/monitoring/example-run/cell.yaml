@@ -52,7 +52,10 @@ skills:                           # named skill instances the nets' places run
   approach: {type: move_max, params: {speed_mps: 0.02, f_max: 8.0, hold_n: 10.0, max_distance_m: 0.08, timeout_s: 15}}
   settle: {type: wait_stable, params: {min_s: 0.3, max_s: 1.5, window_s: 0.2}}
   tilt: {type: orient, params: {tilt_deg: 0.0}}
-  lateral: {type: lateral_search, params: {speed_mps: 0.004, max_distance_m: 0.007, press_n: 6.0, f_lateral: 12.0, drop_m: 0.001}}
+  # after_drop_m: go on 2.5 mm once the rim drops away, so the peg slides over the chamfer's foot
+  # into the hole (or against its far wall) instead of stopping on the chamfer: stopped there, it
+  # jammed on the sim's 0.6 mm wide flat at the chamfer's foot and every cycle went through S8
+  lateral: {type: lateral_search, params: {speed_mps: 0.004, max_distance_m: 0.007, press_n: 6.0, f_lateral: 12.0, drop_m: 0.001, after_drop_m: 0.0025}}
   align: {type: orient, params: {tilt_deg: 0.0}}
   insert: {type: insert, params: {goal_along_m: -0.0255, tolerance_m: 0.0005, speed_mps: 0.008, f_max: 25.0}}   # TCP z 25.5 mm: peg 19.5 mm in
   center_step: {type: center, params: {step_m: 0.0005, lift_m: 0.001}}
@@ -60,11 +63,12 @@ classifiers:                      # named classifier instances the guards call
   orientation: {plugin: threshold, model: ../models/pih_single_arm/threshold_orientation}
   centering: {plugin: threshold, model: ../models/pih_single_arm/threshold_centering}
   # seed 002's networks, trained on the same data (the centering one on the Mx/My moments only:
-  # S8 presses harder than the campaign's contacts); bind them per transition with `bindings:`
-  # (e.g. t1_classified: orientation_dnn) or swap them in while the cell runs. Not bound by
-  # default: over 16-24 cycles they have not yet done as well as threshold (docs/results.md)
+  # S8 presses harder than the campaign's contacts)
   orientation_dnn: {plugin: dnn, model: ../models/pih_single_arm/dnn_orientation}
   centering_dnn: {plugin: centering_dnn, model: ../models/pih_single_arm/dnn_centering}
+# the DNNs guard the orientation decision and S8 (seed 002): paired runs of seed 0, 2 x 20 cycles
+# each, threshold 39/40 in 7.6 steps vs DNNs 40/40 in 6.05 steps (docs/benchmarks.md)
+bindings: {t1_classified: orientation_dnn, r_classified: centering_dnn}
 nets:
   main: nets/pih_insert.yaml      # its recovery subnet: nets/pih_recovery.yaml
 safety:
