@@ -95,3 +95,27 @@ def recorder(ctl: Any, bus: dict[str, Any], *, enabled: bool = True) -> Iterator
         status = rec.stop(ctl.published_seqs())
         if status not in (0, None):
             ctl.log.write("recorder.failed", status=status)
+
+
+def tool_session(command: str, connect: str | None) -> tuple[Any, str]:
+    """A tool's session joined to ``connect`` (default: the shipped cells' endpoint) and that
+    endpoint; a bad endpoint is a one-line :class:`CliError` naming ``command``."""
+    from bus.errors import BusError
+    from controller.monitor.connect import DEFAULT_ENDPOINT, open_tool_session
+
+    endpoint = connect or DEFAULT_ENDPOINT
+    try:
+        return open_tool_session(endpoint), endpoint
+    except BusError as exc:
+        raise CliError(f"{command}: {exc}") from None
+
+
+def stop_on_signals() -> Any:
+    """A ``threading.Event`` set by SIGINT or SIGTERM: how a serving tool is told to finish."""
+    import signal
+    import threading
+
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop

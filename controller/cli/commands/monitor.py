@@ -45,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def handler(args: argparse.Namespace) -> int:
     """Run the monitor."""
     from bus.errors import BusError
-    from controller.monitor.connect import DEFAULT_ENDPOINT, open_tool_session
+    from controller.cli.driving import tool_session
     from controller.monitor.feed import ALL, MonitorFeed
 
     if args.json and not args.once:
@@ -58,11 +58,7 @@ def handler(args: argparse.Namespace) -> int:
         raise CliError(f"monitor: --timeout must be positive, got {args.timeout:g}")
     if args.events < 0:
         raise CliError(f"monitor: --events must not be negative, got {args.events}")
-    endpoint = args.connect or DEFAULT_ENDPOINT
-    try:
-        session = open_tool_session(endpoint)
-    except BusError as exc:
-        raise CliError(f"monitor: {exc}") from None
+    session, endpoint = tool_session("monitor", args.connect)
     try:
         try:
             feed = MonitorFeed(session, args.cell)
@@ -119,13 +115,11 @@ def _live(feed: object, cell: str) -> int:
 
 
 def _foxglove(args: argparse.Namespace) -> int:
-    import signal
     import sys
-    import threading
 
     from bus.errors import BusError
     from bus.keys import validate_name
-    from controller.monitor.connect import DEFAULT_ENDPOINT, open_tool_session
+    from controller.cli.driving import stop_on_signals, tool_session
     from controller.recording.bridge import DEFAULT_PORT, BridgeError, serve
 
     if args.once:
@@ -139,14 +133,8 @@ def _foxglove(args: argparse.Namespace) -> int:
     port = DEFAULT_PORT if args.port is None else args.port
     if not 0 <= port <= 65535:
         raise CliError(f"monitor: --port must be 0..65535, got {port}")
-    endpoint = args.connect or DEFAULT_ENDPOINT
-    try:
-        session = open_tool_session(endpoint)
-    except BusError as exc:
-        raise CliError(f"monitor: {exc}") from None
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    session, _endpoint = tool_session("monitor", args.connect)
+    stop = stop_on_signals()
 
     def started(bridge: object) -> None:
         print(f"cell {args.cell}: Foxglove bridge on {bridge.url} (open it in the Foxglove app; "

@@ -36,13 +36,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def handler(args: argparse.Namespace) -> int:
     """Record until stopped; print what was recorded."""
-    import signal
     import sys
     import threading
 
     from bus.errors import BusError
     from bus.keys import validate_name
-    from controller.monitor.connect import DEFAULT_ENDPOINT, open_tool_session
+    from controller.cli.driving import stop_on_signals, tool_session
     from controller.recording.recorder import record
 
     try:
@@ -57,14 +56,8 @@ def handler(args: argparse.Namespace) -> int:
         raise CliError(f"record: {args.out}: exists; a recording never overwrites one")
     if not args.out.parent.is_dir():
         raise CliError(f"record: {args.out.parent}: no such directory")
-    endpoint = args.connect or DEFAULT_ENDPOINT
-    try:
-        session = open_tool_session(endpoint)
-    except BusError as exc:
-        raise CliError(f"record: {exc}") from None
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    session, endpoint = tool_session("record", args.connect)
+    stop = stop_on_signals()
     if args.duration is not None:
         threading.Timer(args.duration, stop.set).start()
 
