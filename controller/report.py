@@ -340,16 +340,20 @@ def _provenance_lines(results: dict[str, Any]) -> list[str]:
     """Which run measured which table, when the report was measured in parts (``--tables``)."""
     prov = results.get("provenance") or {}
     runs: dict[str, list[str]] = {}
-    for t, p in sorted(prov.items()):
-        key = json.dumps(p, sort_keys=True, default=str)
-        runs.setdefault(key, []).append(t)
+    for what, p in sorted(prov.items()):
+        runs.setdefault(json.dumps(p, sort_keys=True, default=str), []).append(what)
     if len(runs) < 2:
         return []
     lines = ["Measured in parts:"]
-    for key, ts in runs.items():
+    for key, whats in runs.items():
         p = json.loads(key)
         sc = p.get("scale") or {}
-        lines.append(f"- Table {', '.join(ts)}: {p.get('generated')} at commit `{p.get('commit')}`, "
+        by_cell: dict[str, list[str]] = {}
+        for w in whats:
+            cell, _, t = w.rpartition(" ")
+            by_cell.setdefault(cell, []).append(t)
+        which = "; ".join(f"{c} Table {', '.join(ts)}" for c, ts in by_cell.items())
+        lines.append(f"- {which}: {p.get('generated')} at commit `{p.get('commit')}`, "
                      f"{p.get('wall_s') or 0:.0f} s, `{p.get('command')}` (scale: {sc.get('train_samples')} "
                      f"training, {sc.get('centering_samples')} centering samples, {sc.get('cycles')} cycles).")
     return [*lines, ""]
@@ -456,17 +460,20 @@ def build(cells: Sequence[str], scale: Scale, data: Path, *, cells_dir: Path = P
 
 
 def merge_results(old: dict[str, Any], new: dict[str, Any], tables: Sequence[int]) -> dict[str, Any]:
-    """``old`` with the ``tables`` of ``new`` put in (the other tables, their provenance kept)."""
+    """``old`` with the ``tables`` of ``new``'s cells put in (the rest, and its provenance, kept).
+    ``provenance`` says which run measured each ``<cell> <table>``."""
     out = json.loads(json.dumps(old))
-    prov = out.setdefault("provenance", {str(t): _provenance_of(old) for t in ALL_TABLES
-                                         if any(f"table{t}" in r for r in old.get("cells", {}).values())})
+    prov = out.get("provenance")
+    if prov is None:
+        prov = {f"{cell} {t}": _provenance_of(old) for cell, r in old.get("cells", {}).items()
+                for t in ALL_TABLES if f"table{t}" in r}
+        out["provenance"] = prov
     for cell, r in new["cells"].items():
         dst = out.setdefault("cells", {}).setdefault(cell, {})
         for t in tables:
             if f"table{t}" in r:
                 dst[f"table{t}"] = r[f"table{t}"]
-    for t in tables:
-        prov[str(t)] = _provenance_of(new)
+                prov[f"{cell} {t}"] = _provenance_of(new)
     for k in ("generated", "commit", "command", "wall_s", "scale"):
         if k in new:
             out[k] = new[k]

@@ -186,11 +186,11 @@ def test_a_report_measured_in_parts_keeps_the_other_tables_and_says_which_run_ma
     c1 = merged["cells"]["c1"]
     assert c1["table4"] == old["cells"]["c1"]["table4"]
     assert c1["table6"]["two"]["success_ratio"] == 0.9
-    assert merged["provenance"]["4"]["commit"] == "aaa" and merged["provenance"]["6"]["commit"] == "bbb"
+    assert merged["provenance"]["c1 4"]["commit"] == "aaa" and merged["provenance"]["c1 6"]["commit"] == "bbb"
     out = tmp_path / "r.md"
     report.write_results(merged, out)
     text = out.read_text()
-    assert "Measured in parts:" in text and "- Table 6: t2 at commit `bbb`" in text and "- Table 3, 4: t1 at commit `aaa`" in text
+    assert "Measured in parts:" in text and "- c1 Table 6: t2 at commit `bbb`" in text and "- c1 Table 3, 4: t1 at commit `aaa`" in text
     assert old["cells"]["c1"]["table6"]["two"]["success_ratio"] == 0.5  # the earlier results untouched
 
 
