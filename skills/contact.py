@@ -415,9 +415,16 @@ class CenterParams(FrameParams):
     lift_m: float = Field(default=0.0005, ge=0.0, le=0.01, description="unload before moving")
     speed_mps: float = Field(default=0.005, gt=0.0, le=0.1)
     settle_s: float = Field(default=0.5, ge=0.0, le=5.0, description="time allowed to reach the step")
+    unload_n: float | None = Field(
+        default=None, gt=0.0, le=100.0,
+        description="first back off along the approach axis until |f| <= unload_n (N), then lift and "
+                    "step; None: lift_m from the measured pose only. A part held by a compliant arm "
+                    "springs back after the peg as it lifts, so a fixed lift keeps it loaded and the "
+                    "step drags the part along instead of moving the peg over it")
+    unload_max_m: float = Field(default=0.02, gt=0.0, le=0.1, description="the back-off's longest travel")
     stiffness: Gains | None = None
     damping: Gains | None = None
-    timeout_s: float = Field(default=3.0, gt=0.0)
+    timeout_s: float = Field(default=3.0, gt=0.0, description="for the step (the back-off has its own)")
 
 
 @register
@@ -430,6 +437,19 @@ class Center(Skill):
 
     def on_start(self, ctx: SkillContext) -> None:
         self._cmd = None
+        self._unloading: int | None = None
+        p = self.params
+        if p.unload_n is None:
+            self._step(ctx)
+            return
+        link = ctx.arm(self.arm_name)
+        back = -p.frame().approach * p.speed_mps
+        self._unloading = link.guarded(
+            [*back, 0.0, 0.0, 0.0], "min", p.unload_n, timeout_s=p.unload_max_m / p.speed_mps + 1.0,
+            max_distance_m=p.unload_max_m, stiffness=p.stiffness or p.compliant(),
+            damping=p.damping or DAMPING, primitive="insertion")
+
+    def _step(self, ctx: SkillContext) -> None:
         self._since = ctx.now
         p = self.params
         link = ctx.arm(self.arm_name)
@@ -447,6 +467,15 @@ class Center(Skill):
 
     def on_update(self, ctx: SkillContext) -> Outcome | None:
         link = ctx.arm(self.arm_name)
+        if self._unloading is not None:
+            status = link.settled(self._unloading)
+            if status is None:
+                return None
+            if status not in ("guard_hit", "guard_expired"):
+                return Outcome.failed(f"arm {status} while unloading during center", **wrenches(ctx))
+            self._unloading = None
+            self._step(ctx)
+            return None
         status = link.settled(self._cmd)
         if status == "holding":
             # a compliant arm lags its set-point: give it settle_s to get there

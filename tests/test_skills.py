@@ -136,6 +136,19 @@ def test_center_step_moves_the_chosen_way(session, tmp_path: Path) -> None:
     assert y1 - y0 == pytest.approx(-0.002, abs=0.0007)
 
 
+def test_center_step_unloads_by_force_before_it_steps(session, tmp_path: Path) -> None:
+    # pressing 10 N on the plate, the step first backs off until |f| <= 2 N, then moves
+    out = chain(tmp_path, [APPROACH,
+                           ("step", "center", {"move": "+x", "step_m": 0.001, "lift_m": 0.0003, "unload_n": 2.0,
+                                               "speed_mps": 0.01, "stiffness": [2000, 2000, 2000, 150, 150, 150]})],
+                session, offset=(0.008, 0.0))
+    approach, step = out
+    assert approach["data"]["force"] > 7.0
+    assert step["event"] == "done" and step["data"]["move"] == "+x", step
+    assert abs(step["data"]["wrench"]["wrist"][2]) < 3.0  # unloaded
+    assert step["data"]["pose"][0] - approach["data"]["pose"][0] == pytest.approx(0.001, abs=0.0005)
+
+
 def test_gripper_opens(session, tmp_path: Path) -> None:
     out = chain(tmp_path, [("open", "gripper", {"action": "open"})], session)
     assert out[0]["event"] == "done" and out[0]["data"]["gripper"] == "open"
