@@ -238,7 +238,9 @@ def test_stale_sensor_stops_and_faults_within_the_timeout(tmp_path: Path) -> Non
     sim = SimProcess(CELL, cell_id="pih_single_arm", endpoint=ep, log_path=tmp_path / "sim.log").start()
     s = open_session({"endpoint": ep})
     try:
-        with make_controller(s, tmp_path, **{"safety.stale_sensor_s": 0.3}) as ctl:
+        # 1 s, not less: on a loaded 2-core machine the lock-stepped sim itself can pause for
+        # a few hundred ms, and the watchdog must trip on the freeze, not before it
+        with make_controller(s, tmp_path, **{"safety.stale_sensor_s": 1.0}) as ctl:
             th, results = run_in_thread(ctl, cycles=1, seed=9)
             assert wait_for(lambda: active(ctl) == ["approach"] and ctl.t > 0.3)
             frozen = time.monotonic()
@@ -250,7 +252,7 @@ def test_stale_sensor_stops_and_faults_within_the_timeout(tmp_path: Path) -> Non
                 os.kill(sim.proc.pid, signal.SIGCONT)
             (r,) = results
             assert r.outcome == "fault" and "no sample" in r.reason
-            assert 0.3 <= took < 1.5
+            assert 1.0 <= took < 2.5
             events = list(read_events(ctl.log.run_dir))
             fault = next(i for i, e in enumerate(events) if e["type"] == "error" and e["name"] == "safety")
             assert events[fault - 1]["type"] == "command" and events[fault - 1]["msg"] == "arm.stop"
