@@ -60,10 +60,16 @@ skills:
   approach: {type: move_max, arm: peg_arm, params: {approach: "+y", speed_mps: 0.02, f_max: 8.0, hold_n: 10.0, max_distance_m: 0.08, timeout_s: 15}}
   settle: {type: wait_stable, params: {min_s: 0.3, max_s: 1.5, window_s: 0.2}}
   tilt: {type: orient, arm: peg_arm, params: {approach: "+y", tilt_deg: 2.0}}
-  lateral: {type: lateral_search, arm: peg_arm, params: {approach: "+y", stiffness: [400, 2000, 400, 40, 150, 40], speed_mps: 0.004, max_distance_m: 0.007, press_n: 6.0, f_lateral: 12.0, drop_m: 0.001}}
+  # the search slides with the default (stiff) gains and goes on 2.5 mm after the drop, into the
+  # hole; the insertion resists tilting (150 Nm/rad; at the default 40 failed cycles ended with the
+  # peg 3-5 degrees off the hole's axis, wedged); each centering step first backs off until the
+  # force is under 2 N, as the hole arm springs back after the peg (after a 1 mm lift it pushed the
+  # peg 5 mm further back, still in contact, and the steps moved the part with the peg: the offset
+  # stayed), then steps with stiff gains. Measured runs: docs/cells.md.
+  lateral: {type: lateral_search, arm: peg_arm, params: {approach: "+y", speed_mps: 0.004, max_distance_m: 0.007, press_n: 6.0, f_lateral: 12.0, drop_m: 0.001, after_drop_m: 0.0025}}
   align: {type: orient, arm: peg_arm, params: {approach: "+y", tilt_deg: 0.0}}
-  insert: {type: insert, arm: peg_arm, params: {approach: "+y", depth_m: 0.0185, speed_mps: 0.008, f_max: 25.0}}
-  center_step: {type: center, arm: peg_arm, params: {approach: "+y", step_m: 0.0005, lift_m: 0.001}}
+  insert: {type: insert, arm: peg_arm, params: {approach: "+y", depth_m: 0.0185, speed_mps: 0.008, f_max: 25.0, stiffness: [400, 2000, 400, 150, 150, 150]}}
+  center_step: {type: center, arm: peg_arm, params: {approach: "+y", step_m: 0.0005, lift_m: 0.0003, unload_n: 2.0, speed_mps: 0.01, stiffness: [2000, 2000, 2000, 150, 150, 150]}}
 classifiers:
   orientation: {plugin: threshold, model: ../models/pih_dual_arm/threshold_orientation}
   centering: {plugin: threshold, model: ../models/pih_dual_arm/threshold_centering}
@@ -72,8 +78,8 @@ classifiers:
   # (e.g. t1_classified: orientation_dnn) or swap them in while the cell runs
   orientation_dnn: {plugin: dnn, model: ../models/pih_dual_arm/dnn_orientation}
   centering_dnn: {plugin: centering_dnn, model: ../models/pih_dual_arm/dnn_centering}
-# the DNNs guard the orientation decision and S8 (seed 002): paired runs of seed 0, threshold vs
-# DNNs, 24 cycles 62.5% vs 66.7%, 40 cycles 65.0% vs 72.5% (15.35 vs 15.08 steps)
+# the DNNs guard the orientation decision and S8 (seed 002): runs of seed 0 with these skills,
+# DNNs 74/80 in 11.35 steps (4 x 20 cycles) vs threshold 18/20 in 12.45 (docs/cells.md)
 bindings: {t1_classified: orientation_dnn, r_classified: centering_dnn}
 nets:
   main: nets/pih_insert.yaml
