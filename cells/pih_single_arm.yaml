@@ -58,7 +58,10 @@ skills:                           # named skill instances the nets' places run
   lateral: {type: lateral_search, params: {speed_mps: 0.004, max_distance_m: 0.007, press_n: 6.0, f_lateral: 12.0, drop_m: 0.001, after_drop_m: 0.0025}}
   align: {type: orient, params: {tilt_deg: 0.0}}
   insert: {type: insert, params: {goal_along_m: -0.0255, tolerance_m: 0.0005, speed_mps: 0.008, f_max: 25.0}}   # TCP z 25.5 mm: peg 19.5 mm in
-  center_step: {type: center, params: {step_m: 0.0005, lift_m: 0.001}}
+  # each centering step unloads by force, lifts 0.3 mm and steps with stiff gains (the peg slides
+  # over the chamfer's foot): with every cycle sent through S8 (after_drop_m 0), S8 recovered
+  # 55/60 cycles this way vs 30/40 with a 1 mm lift and compliant steps (docs/cells.md)
+  center_step: {type: center, params: {step_m: 0.0005, lift_m: 0.0003, unload_n: 2.0, speed_mps: 0.01, stiffness: [2000, 2000, 2000, 150, 150, 150]}}
 classifiers:                      # named classifier instances the guards call
   orientation: {plugin: threshold, model: ../models/pih_single_arm/threshold_orientation}
   centering: {plugin: threshold, model: ../models/pih_single_arm/threshold_centering}
@@ -66,8 +69,8 @@ classifiers:                      # named classifier instances the guards call
   # S8 presses harder than the campaign's contacts)
   orientation_dnn: {plugin: dnn, model: ../models/pih_single_arm/dnn_orientation}
   centering_dnn: {plugin: centering_dnn, model: ../models/pih_single_arm/dnn_centering}
-# the DNNs guard the orientation decision and S8 (seed 002): paired runs of seed 0, 2 x 20 cycles
-# each, threshold 39/40 in 7.6 steps vs DNNs 40/40 in 6.05 steps (docs/benchmarks.md)
+# the DNNs guard the orientation decision and S8 (seed 002): seed 0, threshold 20/20 in 8.15 steps
+# vs DNNs 40/40 in 6.0 (2 x 20); seed 1, DNNs 40/40 in 6.9 (docs/cells.md)
 bindings: {t1_classified: orientation_dnn, r_classified: centering_dnn}
 nets:
   main: nets/pih_insert.yaml      # its recovery subnet: nets/pih_recovery.yaml
