@@ -408,6 +408,13 @@ def discussion(results: dict[str, Any]) -> list[str]:
                "`insert` for nearly every S8 contact (Fz outside its training range), so the centering "
                "DNNs read the Mx/My moments only, the channels the threshold rule uses. A centering "
                "campaign that records the jammed-insertion state itself would remove the mismatch.")
+    out.append("- **Few steps, and S8 rarely.** The simulated hole has a flat about 0.6 mm wide at the foot "
+               "of each chamfer (the chamfer pieces are built smaller to allow for pybullet's collision "
+               "margin, `sim/parts.py`): a peg tip 0.25-0.8 mm off centre rests on it 1.5 mm down instead "
+               "of sliding in. The shipped cells' lateral search therefore goes on 2.5 mm after the rim "
+               "drops away, so the peg slides past the flat into the hole; most cycles then need no "
+               "centering (S8) at all, which is why our average steps are far below the paper's. S8's "
+               "remaining failures are pegs left on that flat, 0.3-0.9 mm off.")
     return out
 
 
