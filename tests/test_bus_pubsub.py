@@ -85,6 +85,9 @@ def test_late_joiner_gets_the_current_state(pair: tuple[zenoh.Session, zenoh.Ses
     pub = StatePublisher(a, KEYS.ctl_state, ControllerState)
     for seq, life in enumerate(("idle", "starting", "running"), start=1):
         pub.put(ControllerState(t=0.1 * seq, seq=seq, lifecycle=life, net="peg"))
+    # late means after those went out: on a loaded machine the puts can still be queued when a
+    # subscriber declared at once is learnt, and it then receives them live
+    time.sleep(0.5)
     got: list[ControllerState] = []
     t0 = time.monotonic()
     sub = subscribe_state(b, KEYS.ctl_state, ControllerState, lambda k, m: got.append(m))
