@@ -41,8 +41,9 @@ bench: setup bench-setup
 
 # Recollect the datasets (cell collect, seed 002's protocol) and retrain the models the shipped
 # cells use (threshold and DNN; the centering DNN reads the Mx/My moments, see docs/results.md);
-# deterministic in the seeds. About 10 minutes per cell on this machine.
-ORIENT_SAMPLES ?= 240
+# deterministic in the seeds. The orientation models learn from seed 002's 2000 samples: about 35
+# minutes of collection per cell here (ORIENT_SAMPLES=240 for a quick set: 10 minutes, ~95 %).
+ORIENT_SAMPLES ?= 2000
 CENTER_SAMPLES ?= 100
 models: setup
 	@set -e; port=7460; for cell in pih_single_arm pih_dual_arm; do \
