@@ -17,6 +17,15 @@ from pathlib import Path
 from bus.liveliness import LivelinessWatcher
 
 
+def wait_or_kill(proc: subprocess.Popen[bytes], timeout: float) -> int:
+    """Wait ``timeout`` s for a child told to stop; SIGKILL it if it hangs. Its exit status."""
+    try:
+        return proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.kill(proc.pid, signal.SIGKILL)
+        return proc.wait(timeout=timeout)
+
+
 class SimProcessError(RuntimeError):
     """The simulator did not start, or died."""
 
@@ -82,11 +91,7 @@ class SimProcess:
             return None
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                os.kill(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(timeout=timeout)
+            wait_or_kill(self.proc, timeout)
         return self.proc.returncode
 
     def __enter__(self) -> SimProcess:

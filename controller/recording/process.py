@@ -11,12 +11,13 @@ closes its file.
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
 import threading
 from pathlib import Path
+
+from controller.simproc import wait_or_kill
 
 #: the recorder's CPU priority below the controller's: on a busy machine the control loop
 #: gets the cores first, and the recording catches up from Zenoh's queue
@@ -74,11 +75,7 @@ class RecorderProcess:
                 self.proc.stdin.flush()  # type: ignore[union-attr]
             except OSError:
                 self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                os.kill(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(timeout=timeout)
+            wait_or_kill(self.proc, timeout)
         for pipe in (self.proc.stdin, self.proc.stdout):
             if pipe is not None:
                 pipe.close()
