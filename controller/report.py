@@ -398,7 +398,9 @@ def discussion(results: dict[str, Any]) -> list[str]:
                        "count of sequence steps, so they compare in trend only."
                        + (f" Failed cycles by the transition that ended them ({'; '.join(causes)}; "
                           "`t9_gave_up` = S8 gave up after six centering attempts, `t6_give_up` = the "
-                          "lateral search found no hole after both retries)." if causes else "")
+                          "lateral search found no hole after both retries, `t9_centered` = the net "
+                          "judged the peg in, the sim's ground truth did not: on the dual arm the "
+                          "insertion's travel is partly spent pushing the yielding hole arm back)." if causes else "")
                        + ("" if "two" not in t6 else
                           " The issue's goal with two sensors (success >= 98% in fewer than 14.975 steps) is "
                           + ("met." if t6["two"]["success_ratio"] >= 0.98 and t6["two"]["mean_steps"] < 14.975
