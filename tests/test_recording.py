@@ -304,3 +304,26 @@ def test_a_cell_run_is_recorded_and_replays_its_skills_and_ft_streams(tmp_path: 
     assert np.allclose(np.concatenate([b.wrench for b in got_ft]), wrist.wrench)
     assert [b.seq for b in got_ft] == [int(k) for k, _ in itertools.groupby(wrist.seq)]  # batch by batch
     assert [[s.to_dict() for s in m.skills] for m in got_skills] == skills
+
+
+def test_tool_endpoint_follows_the_bus_block() -> None:
+    from controller.cli.driving import tool_endpoint
+
+    assert tool_endpoint({"endpoint": "tcp/127.0.0.1:9001"}) == "tcp/127.0.0.1:9001"
+    assert tool_endpoint({"connect": ["tcp/10.0.0.5:7447"], "listen": ["tcp/0.0.0.0:7000"]}) == "tcp/10.0.0.5:7447"
+    assert tool_endpoint({"listen": ["tcp/127.0.0.1:7000"]}) == "tcp/127.0.0.1:7000"  # the controller listens
+    assert tool_endpoint({}) == "tcp/127.0.0.1:7447"
+
+
+@pytest.mark.slow
+def test_cell_run_no_record_leaves_no_recording(tmp_path: Path) -> None:
+    from bus.testing import free_port
+
+    cell_file = Path(__file__).resolve().parents[1] / "cells" / "pih_single_arm.yaml"
+    p = subprocess.run([sys.executable, "-m", "controller.cli.main", "run", str(cell_file), "--cycles", "1",
+                        "--endpoint", f"tcp/127.0.0.1:{free_port()}", "--runs", str(tmp_path / "runs"),
+                        "--no-progress", "--no-record"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    run_dir = Path(json.loads(p.stdout)["run_dir"])
+    assert (run_dir / "events.jsonl").is_file()
+    assert not (run_dir / "run.mcap").exists() and not (run_dir / "recorder.log").exists()
