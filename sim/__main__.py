@@ -15,7 +15,7 @@ import signal
 import sys
 from pathlib import Path
 
-from sim.lookahead import parse_lookahead
+from bus.lookahead import parse_lookahead
 
 
 class _Parser(argparse.ArgumentParser):

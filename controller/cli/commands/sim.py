@@ -8,13 +8,13 @@ sim itself exits when this process dies.
 from __future__ import annotations
 
 import argparse
-import math
 import signal
 import subprocess
 import sys
 from pathlib import Path
 from types import FrameType
 
+from bus.lookahead import parse_lookahead
 from controller.cli.errors import CliError
 
 ORDER = 50
@@ -22,12 +22,7 @@ FORWARDED = (signal.SIGINT, signal.SIGTERM)
 
 
 def _lookahead(text: str) -> str:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value) or not 0.0 < value <= 10.0:
-        raise argparse.ArgumentTypeError(f"must be in (0, 10] s, got {text}")
+    parse_lookahead(text)  # checked here; handed on to the sim process as typed
     return text
 
 

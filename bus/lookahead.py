@@ -1,4 +1,8 @@
-"""Parsing of the ``--lookahead`` option (kept apart so argument parsing needs no heavy import)."""
+"""The lock-step lookahead's bounds, for a ``--lookahead`` option (docs/protocol.md section 10).
+
+Kept apart from :mod:`bus.lockstep`, which imports Zenoh, so that a command line parses without
+it; the sim and ``cell sim`` both check the option with :func:`parse_lookahead`.
+"""
 
 from __future__ import annotations
 
