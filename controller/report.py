@@ -41,6 +41,7 @@ import classifiers
 from classifiers.dataset import Dataset, load_dataset
 from classifiers.spec import split_feature
 from classifiers.training import evaluate_dataset, train
+from controller.cli.argtypes import positive_int
 
 ALGORITHMS = ("threshold", "random_forest", "decision_tree", "knn", "mlp", "dnn")
 ALGORITHM_NAMES = {
@@ -527,26 +528,16 @@ def _tables(text: str) -> tuple[int, ...]:
     return tables
 
 
-def _positive(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return v
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m controller.report``: measure and write ``docs/results.md``."""
     p = argparse.ArgumentParser(prog="python -m controller.report", description=__doc__.splitlines()[0])
     p.add_argument("--cells", default=",".join(DEFAULT_CELLS), help="comma-separated cell names under cells/")
-    p.add_argument("--train-samples", type=_positive, default=Scale.train_samples)
-    p.add_argument("--centering-samples", type=_positive, default=Scale.centering_samples)
+    p.add_argument("--train-samples", type=positive_int, default=Scale.train_samples)
+    p.add_argument("--centering-samples", type=positive_int, default=Scale.centering_samples)
     p.add_argument("--validation-samples", type=_sizes, default=VALIDATION_SIZES,
                    help="comma-separated validation set sizes (default: the paper's 159,130,240,120,35)")
-    p.add_argument("--cycles", type=_positive, default=Scale.cycles, help="assembly cycles per Table 6 row")
-    p.add_argument("--epochs", type=_positive, default=Scale.epochs)
+    p.add_argument("--cycles", type=positive_int, default=Scale.cycles, help="assembly cycles per Table 6 row")
+    p.add_argument("--epochs", type=positive_int, default=Scale.epochs)
     p.add_argument("--data", type=Path, default=Path("data/report"))
     p.add_argument("--out", type=Path, default=Path("docs/results.md"))
     p.add_argument("--json", type=Path, help="also write the raw results as JSON")

@@ -9,7 +9,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from controller.cli.commands.run import _non_negative, _one_line, _positive
+from controller.cli.argtypes import non_negative_int, positive_int
+from controller.cli.commands.run import _one_line
 from controller.cli.errors import CliError
 
 TASKS = ("orientation", "centering")  # controller.campaign.TASKS, without importing it here
@@ -35,8 +36,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--task", choices=TASKS, default="orientation",
                    help="orientation: the 8 error positions (default); centering: Table 1's contact states")
     p.add_argument("--out", type=Path, required=True, help="dataset directory (created, or resumed)")
-    p.add_argument("--samples", type=_positive, default=2000, help="samples to collect (default 2000)")
-    p.add_argument("--seed", type=_non_negative, default=0, help="campaign seed (default 0)")
+    p.add_argument("--samples", type=positive_int, default=2000, help="samples to collect (default 2000)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="campaign seed (default 0)")
     p.add_argument("--endpoint", help="the cell's Zenoh endpoint (default: bus.endpoint)")
     p.add_argument("--runs", type=Path, help="directory for run logs (default: run.runs_dir)")
     p.add_argument("--record", action="store_true",

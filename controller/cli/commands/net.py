@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from controller.cli.argtypes import positive_int
 from controller.cli.errors import CliError
 from controller.cli.netrender import register_render
 
@@ -36,16 +37,6 @@ def load_net(path: str) -> Any:
         raise CliError(f"{path}: cannot read: {exc.strerror or exc}") from None
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
 def _register_analyze(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "analyze",
@@ -59,7 +50,7 @@ def _register_analyze(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument(
         "--max-states",
-        type=_positive_int,
+        type=positive_int,
         default=DEFAULT_MAX_STATES,
         metavar="N",
         help=f"stop after N states (default: {DEFAULT_MAX_STATES:,}); unbounded nets are usually detected sooner",

@@ -10,6 +10,7 @@ from collections import Counter
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from controller.cli.argtypes import non_negative_int, positive_int
 from controller.cli.errors import CliError
 
 if TYPE_CHECKING:  # the heavy imports wait for the handler: `cell --help` stays instant
@@ -31,31 +32,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("cell", type=Path, metavar="CELL.yaml")
-    p.add_argument("--cycles", type=_positive, help="number of cycles (default: run.cycles)")
-    p.add_argument("--seed", type=_non_negative, help="seed of the injected errors (default: run.seed)")
+    p.add_argument("--cycles", type=positive_int, help="number of cycles (default: run.cycles)")
+    p.add_argument("--seed", type=non_negative_int, help="seed of the injected errors (default: run.seed)")
     p.add_argument("--endpoint", help="the cell's Zenoh endpoint, e.g. tcp/127.0.0.1:7447 (default: bus.endpoint)")
     p.add_argument("--runs", type=Path, help="directory for run logs (default: run.runs_dir)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-record", action="store_true",
                    help="no MCAP recording (runs/<run-id>/run.mcap) of the run's streams")
     p.set_defaults(func=handler)
-
-
-def _positive(text: str) -> int:
-    value = _non_negative(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
-    return value
-
-
-def _non_negative(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must not be negative, got {text}")
-    return value
 
 
 def _one_line(problems: list[str]) -> str:
