@@ -33,9 +33,13 @@ def batch(seq: int, n: int = 10) -> WrenchBatch:
     return WrenchBatch(seq=seq, t=t, wrench=w)
 
 
+def rows_of(b: WrenchBatch) -> list[dict]:
+    return [json.loads(text) for text in topics.ft_json(b)]
+
+
 def test_ft_rows_round_trip_to_the_bus_batch() -> None:
     b = batch(7)
-    rows = topics.ft_rows(b)
+    rows = rows_of(b)
     assert len(rows) == 10 and rows[0]["seq"] == 7
     assert rows[3]["force_norm"] == pytest.approx(float(np.linalg.norm(b.wrench[3, :3])), abs=1e-5)
     back = topics.batch_of(rows)
@@ -43,14 +47,13 @@ def test_ft_rows_round_trip_to_the_bus_batch() -> None:
     assert np.allclose(back.t, b.t, atol=1e-6) and np.allclose(back.wrench, b.wrench, atol=1e-5)
 
 
-def test_ft_json_is_the_rows_as_json() -> None:
+def test_ft_json_rows_hold_the_batch_values() -> None:
     b = batch(3)
-    for text, row in zip(topics.ft_json(b), topics.ft_rows(b), strict=True):
-        got = json.loads(text)
-        assert got.keys() == row.keys() and got["seq"] == 3
-        for k in ("force", "torque"):
-            assert got[k] == pytest.approx(row[k], abs=1e-5)
-        assert got["t"] == pytest.approx(row["t"], abs=1e-6)
+    for got, t, w in zip(rows_of(b), b.t, b.wrench, strict=True):
+        assert got.keys() == {"t", "seq", "force", "torque", "force_norm"} and got["seq"] == 3
+        for k, v in (("force", w[:3]), ("torque", w[3:])):
+            assert [got[k][a] for a in "xyz"] == pytest.approx(v.tolist(), abs=1e-5)
+        assert got["t"] == pytest.approx(float(t), abs=1e-6)
 
 
 def test_decision_rows_carry_label_and_confidence() -> None:
@@ -201,8 +204,8 @@ def test_a_recording_cut_short_reads_up_to_the_cut(tmp_path: Path) -> None:
     ctx = foxglove.Context()
     w = foxglove.open_mcap(path, context=ctx, writer_options=MCAPWriteOptions(chunk_size=2048, compression=None))
     ch = foxglove.Channel("/ft/wrist", schema=topics.FT_SAMPLE, context=ctx)
-    for i, row in enumerate(topics.ft_rows(batch(1, n=500))):
-        ch.log(json.dumps(row).encode(), log_time=1_000_000 * (i + 1))
+    for i, row in enumerate(topics.ft_json(batch(1, n=500))):
+        ch.log(row, log_time=1_000_000 * (i + 1))
     w.close()
     data = path.read_bytes()
     cut = tmp_path / "cut.mcap"

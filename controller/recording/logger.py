@@ -155,7 +155,7 @@ class CellLogger:
 
     def _on_state(self, key: str, msg: ControllerState) -> None:
         self._seen("state", msg.seq)
-        self._log("/ctl/state", topics.CTL_STATE, topics.state_row(msg))
+        self._log("/ctl/state", topics.CTL_STATE, msg.to_dict())
 
     def _on_marking(self, key: str, msg: Marking) -> None:
         self._seen("marking", msg.seq)
@@ -168,7 +168,7 @@ class CellLogger:
     def _on_event(self, key: str, msg: Event) -> None:
         self._seen("events", msg.seq)
         now = self._clock()
-        self._log("/ctl/events", topics.EVENT, topics.event_row(msg), now)
+        self._log("/ctl/events", topics.EVENT, msg.to_dict(), now)
         decision = topics.decision_row(msg)
         if decision is not None:
             self._log("/ctl/decisions", topics.DECISION, decision, now)

@@ -33,7 +33,6 @@ import numpy as np
 from bus.messages import (
     ActiveSkills,
     ArmState,
-    ControllerState,
     Event,
     GroundTruth,
     Marking,
@@ -93,14 +92,6 @@ DECISION = _schema("Decision", "a classifier's decision of a guard", {
     "label": {"type": "string"}, "confidence": {"type": ["number", "null"]},
 })
 
-#: topic (or topic pattern) -> schema
-SCHEMAS: dict[str, dict[str, Any]] = {
-    "/ft/<sensor>": FT_SAMPLE, "/arm/<arm>/state": ARM_STATE, "/sim/truth": TRUTH,
-    "/ctl/state": CTL_STATE, "/ctl/marking": MARKING, "/ctl/skills": SKILLS,
-    "/ctl/events": EVENT, "/ctl/decisions": DECISION,
-}
-
-
 def ft_topic(sensor: str) -> str:
     """The topic of one F/T sensor."""
     return f"/ft/{sensor}"
@@ -120,28 +111,16 @@ def _pose(p: Any) -> dict[str, Any]:
             "orientation": {"x": float(p[3]), "y": float(p[4]), "z": float(p[5]), "w": float(p[6])}}
 
 
-def ft_rows(msg: WrenchBatch) -> list[dict[str, Any]]:
-    """One row per sample of a batch."""
-    # 0.1 mN / 0.01 mNm / 1 us: far below the sensor's noise, and short rows compress well
-    w = np.round(msg.wrench, 5)
-    norms = np.round(np.sqrt(np.einsum("ij,ij->i", msg.wrench[:, :3], msg.wrench[:, :3])), 5)
-    rows = []
-    for t, s, n in zip(np.round(msg.t, 6).tolist(), w.tolist(), norms.tolist(), strict=True):
-        rows.append({"t": t, "seq": msg.seq,
-                     "force": {"x": s[0], "y": s[1], "z": s[2]},
-                     "torque": {"x": s[3], "y": s[4], "z": s[5]}, "force_norm": n})
-    return rows
-
-
 _FT_ROW = ('{"t":%.6f,"seq":%d,"force":{"x":%.5f,"y":%.5f,"z":%.5f},'
            '"torque":{"x":%.5f,"y":%.5f,"z":%.5f},"force_norm":%.5f}')
 
 
 def ft_json(msg: WrenchBatch) -> list[bytes]:
-    """:func:`ft_rows` already encoded as JSON: the recorder's hot path (a format string per
-    sample is several times cheaper than building and dumping a dict, and plain floats beat
-    numpy for the few rows of a batch). The bus has checked every value finite, so the text is
-    always valid JSON."""
+    """One ``/ft/<sensor>`` message (JSON) per sample of a batch: the recorder's hot path (a
+    format string per sample is several times cheaper than building and dumping a dict, and
+    plain floats beat numpy for the few rows of a batch). 0.01 mN, 0.01 mNm and 1 us: far below
+    the sensor's noise, and short rows compress well. The bus has checked every value finite,
+    so the text is always valid JSON."""
     seq = msg.seq
     sqrt = math.sqrt
     return [(_FT_ROW % (t, seq, fx, fy, fz, tx, ty, tz, sqrt(fx * fx + fy * fy + fz * fz))).encode()
@@ -149,7 +128,7 @@ def ft_json(msg: WrenchBatch) -> list[bytes]:
 
 
 def batch_of(rows: list[dict[str, Any]]) -> WrenchBatch:
-    """The bus batch of rows that :func:`ft_rows` made of one (for replay)."""
+    """The bus batch of the decoded rows :func:`ft_json` made of one (for replay)."""
     t = np.array([r["t"] for r in rows], dtype=float)
     w = np.array([[r["force"]["x"], r["force"]["y"], r["force"]["z"],
                    r["torque"]["x"], r["torque"]["y"], r["torque"]["z"]] for r in rows], dtype=float)
@@ -170,11 +149,6 @@ def truth_row(msg: GroundTruth) -> dict[str, Any]:
     return d
 
 
-def state_row(msg: ControllerState) -> dict[str, Any]:
-    """The row of a lifecycle change."""
-    return msg.to_dict()
-
-
 def marking_row(msg: Marking) -> dict[str, Any]:
     """The row of a marking, with its marked places as one string."""
     d = msg.to_dict()
@@ -187,11 +161,6 @@ def skills_row(msg: ActiveSkills) -> dict[str, Any]:
     d = msg.to_dict()
     d["active"] = ",".join(f"{s['place']}:{s['skill']}" for s in d["skills"])
     return d
-
-
-def event_row(msg: Event) -> dict[str, Any]:
-    """The row of a controller event."""
-    return msg.to_dict()
 
 
 def decision_row(msg: Event) -> dict[str, Any] | None:
