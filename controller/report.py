@@ -428,13 +428,12 @@ ALL_TABLES = (3, 4, 6)
 
 
 def build(cells: Sequence[str], scale: Scale, data: Path, *, cells_dir: Path = Path("cells"),
-          log: Callable[[str], None] = print, table6: bool = True,
-          tables: Sequence[int] = ALL_TABLES) -> dict[str, Any]:
+          log: Callable[[str], None] = print, tables: Sequence[int] = ALL_TABLES) -> dict[str, Any]:
     """Collect, train, evaluate and run everything in ``tables``; the results to :func:`render`.
 
     Table 4 without Table 3 and Table 6 use the orientation DNNs an earlier Table 3 trained
     (``data/<cell>/models``)."""
-    wanted = set(tables) if table6 else set(tables) - {6}
+    wanted = set(tables)
     results: dict[str, Any] = {"scale": dataclasses.asdict(scale), "cells": {}}
     for cell in cells:
         cell_file = cells_dir / f"{cell}.yaml"

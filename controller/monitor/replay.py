@@ -112,8 +112,10 @@ def _data(rec: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def recording_steps(path: Path, events: Sequence[Mapping[str, Any]] = ()) -> Iterator[Step]:
-    """The skills and F/T steps of the recording ``path`` in log-time order; each F/T step is
-    one bus batch as the driver sent it. ``events`` (the run log) gives each step its cycle."""
+    """The skills and F/T steps of the recording ``path``, each sensor's in log-time order (a
+    batch's step is made when its last sample is read: sort by ``wall`` to interleave sensors
+    exactly); each F/T step is one bus batch as the driver sent it. ``events`` (the run log)
+    gives each step its cycle."""
     from controller.recording.reader import read_messages
 
     starts = [(float(r.get("wall", 0.0) or 0.0), int(r.get("cycle", 0))) for r in events if r.get("type") == "cycle"]

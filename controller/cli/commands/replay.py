@@ -101,7 +101,9 @@ def handler(args: argparse.Namespace) -> int:
     recording = args.run / FILENAME
     if recording.is_file() and not args.no_streams:
         try:
-            steps = list(merge(steps, recording_steps(recording, events)))
+            # a batch's step is made when its last sample is read, so two sensors' steps can
+            # come a batch apart: sorted (stably, each sensor's order kept) before the merge
+            steps = list(merge(steps, sorted(recording_steps(recording, events), key=lambda st: st.wall)))
         except RecordingError as exc:
             raise CliError(f"replay: {exc}") from None
     sensors = sorted({s.payload["sensor"] for s in steps if s.kind == "ft"})
