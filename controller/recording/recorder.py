@@ -36,7 +36,8 @@ from foxglove.mcap import MCAPWriteOptions
 from controller.recording.logger import CellLogger
 
 FILENAME = "run.mcap"
-#: how long the F/T streams must be silent before a stopped recorder closes its file (s)
+#: how long the F/T streams must be silent before a recorder stopped without the controller's
+#: last seqs (``cell record``, a signal) closes its file (s)
 QUIET_S = 0.2
 #: the longest a stopped recorder waits for them to go silent and the last state to arrive (s)
 DRAIN_MAX_S = 5.0
@@ -90,9 +91,13 @@ def record(session: zenoh.Session, cell_id: str, path: Path, stop: threading.Eve
             if ready is not None:
                 ready()
             stop.wait()
+            # with the controller's last seqs, exactly those; without, until the F/T streams go
+            # quiet (a driver keeps streaming after a run: that alone would wait DRAIN_MAX_S)
+            def drained() -> bool:
+                return logger.has_seen(expect) if expect else logger.quiet_for() >= QUIET_S
+
             deadline = time.monotonic() + DRAIN_MAX_S
-            while time.monotonic() < deadline and not (
-                    logger.quiet_for() >= QUIET_S and logger.has_seen(expect or {})):
+            while time.monotonic() < deadline and not drained():
                 time.sleep(0.05)
         finally:
             logger.close()
