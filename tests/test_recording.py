@@ -330,3 +330,17 @@ def test_cell_run_no_record_leaves_no_recording(tmp_path: Path) -> None:
     run_dir = Path(json.loads(p.stdout)["run_dir"])
     assert (run_dir / "events.jsonl").is_file()
     assert not (run_dir / "run.mcap").exists() and not (run_dir / "recorder.log").exists()
+
+
+def test_cell_record_stops_on_sigint_before_its_duration(tmp_path: Path) -> None:
+    import signal
+
+    with loopback_pair() as (_cell, _tool, port):
+        out = tmp_path / "r.mcap"
+        proc = subprocess.Popen([sys.executable, "-m", "controller.cli.main", "record", CELL, "-o", str(out),
+                                 "--connect", f"tcp/127.0.0.1:{port}", "--duration", "600"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        assert "recording cell" in proc.stderr.readline()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(30) == 0
+    assert reader.metadata(out)["cell"] == CELL  # closed properly

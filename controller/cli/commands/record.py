@@ -59,7 +59,9 @@ def handler(args: argparse.Namespace) -> int:
     session, endpoint = tool_session("record", args.connect)
     stop = stop_on_signals()
     if args.duration is not None:
-        threading.Timer(args.duration, stop.set).start()
+        timer = threading.Timer(args.duration, stop.set)
+        timer.daemon = True  # Ctrl-C before the duration ends must not wait for it
+        timer.start()
 
     def ready() -> None:
         print(f"recording cell {args.cell} from {endpoint} into {args.out} (Ctrl-C stops)", file=sys.stderr, flush=True)
