@@ -282,8 +282,10 @@ def test_a_cell_run_is_recorded_and_replays_its_skills_and_ft_streams(tmp_path: 
     streams = reader.ft_streams(mcap)
     assert sorted(streams) == ["fixture", "wrist"]
     for s in streams.values():
-        steps = np.diff(s.seq)
-        # within the run no batch is missing: the sim's counter only restarts at a reset
+        # within the run (from the first cycle's reset, when the driver clock restarts) no batch
+        # is missing: the sim's counter only restarts at a reset
+        first_reset = int(np.argmax(np.diff(s.t) < 0)) + 1
+        steps = np.diff(s.seq[first_reset:])
         assert set(steps[steps >= 0].tolist()) <= {0, 1}, s.sensor
     skills = [m.data["skills"] for m in reader.read_messages(mcap, ["/ctl/skills"])]
     assert any(skills)

@@ -39,6 +39,8 @@ FILENAME = "run.mcap"
 #: how long the F/T streams must be silent before a recorder stopped without the controller's
 #: last seqs (``cell record``, a signal) closes its file (s)
 QUIET_S = 0.2
+#: how long a recorder waits after its first F/T sample before it says it is ready (s)
+SETTLE_S = 0.3
 #: the longest a stopped recorder waits for them to go silent and the last state to arrive (s)
 DRAIN_MAX_S = 5.0
 
@@ -88,6 +90,10 @@ def record(session: zenoh.Session, cell_id: str, path: Path, stop: threading.Eve
             deadline = time.monotonic() + first_sample_s
             while logger.quiet_for() == float("inf") and time.monotonic() < deadline and not stop.is_set():
                 time.sleep(0.01)
+            if first_sample_s and logger.quiet_for() != float("inf"):
+                # the links Zenoh is still meshing can drop a sample in the first moments (seen
+                # once under load: one batch lost right after the first); let them settle
+                time.sleep(SETTLE_S)
             if ready is not None:
                 ready()
             stop.wait()
