@@ -65,7 +65,7 @@ models: setup
 	  cp data/$$cell/centering/manifest.json models/$$cell/dnn_centering/data_manifest.json; \
 	done
 
-# Seed 002's Tables 3, 4 and 6 on the sim -> docs/results.md (controller/report.py). Datasets go
+# Seed 002's Tables 3, 4 and 6 on the sim -> docs/results.md (experiments/report.py). Datasets go
 # to data/report (cell collect, resumable: a re-run reuses them). The paper's scale by default,
 # which takes over an hour here; smaller: make report REPORT_TRAIN=320 REPORT_CYCLES=24 ...
 REPORT_CELLS ?= pih_single_arm,pih_dual_arm
@@ -77,7 +77,7 @@ REPORT_CYCLES ?= 40
 # from data/report/results.json
 REPORT_TABLES ?= 3,4,6
 report: setup
-	$(BIN)/python -m controller.report --cells $(REPORT_CELLS) --train-samples $(REPORT_TRAIN) \
+	$(BIN)/python -m experiments.report --cells $(REPORT_CELLS) --train-samples $(REPORT_TRAIN) \
 	  --centering-samples $(REPORT_CENTERING) --validation-samples $(REPORT_VALIDATION) \
 	  --cycles $(REPORT_CYCLES) --tables $(REPORT_TABLES) --json data/report/results.json --out docs/results.md
 

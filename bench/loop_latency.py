@@ -115,7 +115,7 @@ def recorder_pid(pid: int) -> int | None:
     """The recorder process among ``cell run``'s children, if any."""
     for c in children(pid):
         try:
-            if b"controller.recording" in Path(f"/proc/{c}/cmdline").read_bytes():
+            if b"controller.observe.recording" in Path(f"/proc/{c}/cmdline").read_bytes():
                 return c
         except OSError:
             continue

@@ -18,7 +18,7 @@ from bus.keys import CellKeys
 from bus.messages import Marking, WrenchBatch
 from bus.pubsub import Publisher, StatePublisher
 from bus.testing import free_port, loopback_pair
-from controller.recording.bridge import Bridge, BridgeError
+from controller.observe.recording.bridge import Bridge, BridgeError
 
 CELL = "fox_cell"
 KEYS = CellKeys(CELL)

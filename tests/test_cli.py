@@ -50,7 +50,7 @@ def test_main_returns_code_without_exiting(capsys) -> None:
 
 def test_collect_lists_the_campaign_tasks() -> None:
     """``cell collect`` names the tasks without importing the campaign (fast --help)."""
-    from controller import campaign
     from controller.cli.commands import collect
+    from experiments import campaign
 
     assert collect.TASKS == campaign.TASKS

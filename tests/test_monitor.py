@@ -22,10 +22,10 @@ from bus.pubsub import subscribe_state
 from bus.session import open_session
 from controller.cellfile import load_cell
 from controller.controller import Controller
-from controller.monitor.feed import MonitorFeed
-from controller.monitor.replay import replay_steps
-from controller.monitor.view import render_text
-from controller.netpicture import marking_at
+from controller.observe.monitor.feed import MonitorFeed
+from controller.observe.monitor.replay import replay_steps
+from controller.observe.monitor.view import render_text
+from controller.observe.netpicture import marking_at
 from controller.runlog import read_events
 from controller.validate import check_loaded
 

@@ -7,8 +7,8 @@ import json
 import numpy as np
 
 from bus.messages import ActiveSkills, ControllerState, Event, Marking, SkillInfo
-from controller.monitor import MonitorModel
-from controller.monitor.view import render_text, sparkline
+from controller.observe.monitor import MonitorModel
+from controller.observe.monitor.view import render_text, sparkline
 
 
 def _fed() -> MonitorModel:

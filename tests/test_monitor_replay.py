@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import petri
-from controller.monitor.replay import Step, pace, replay_steps
+from controller.observe.monitor.replay import Step, pace, replay_steps
 
 ROOT = Path(__file__).resolve().parents[1]
 NET = ROOT / "cells" / "nets" / "pih_insert.yaml"

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from controller.runplot import collect, sensor_order
+from controller.observe.plot import collect, sensor_order
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,4 +1,4 @@
-"""Recording a cell into MCAP (controller.recording) over real Zenoh on loopback: topics, the
+"""Recording a cell into MCAP (controller.observe.recording) over real Zenoh on loopback: topics, the
 in-process recorder, the recorder process, ``cell record``, the reader's bad-input cases."""
 
 from __future__ import annotations
@@ -18,10 +18,10 @@ from bus.keys import CellKeys
 from bus.messages import ControllerState, Event, Marking, WrenchBatch
 from bus.pubsub import EVENTS_HISTORY, Publisher, StatePublisher
 from bus.testing import loopback_pair
-from controller.recording import reader, topics
-from controller.recording.process import RecorderProcess
-from controller.recording.reader import RecordingError
-from controller.recording.recorder import record
+from controller.observe.recording import reader, topics
+from controller.observe.recording.process import RecorderProcess
+from controller.observe.recording.reader import RecordingError
+from controller.observe.recording.recorder import record
 
 CELL = "rec_cell"
 KEYS = CellKeys(CELL)
@@ -167,7 +167,7 @@ def test_reader_names_the_file_of_bad_input(tmp_path: Path) -> None:
 
 
 def _recorder_cli(port: int, out: Path, *extra: str) -> subprocess.Popen[bytes]:
-    return subprocess.Popen([sys.executable, "-m", "controller.recording", "--connect", f"tcp/127.0.0.1:{port}",
+    return subprocess.Popen([sys.executable, "-m", "controller.observe.recording", "--connect", f"tcp/127.0.0.1:{port}",
                              "--cell-id", CELL, "--out", str(out), *extra],
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
@@ -217,11 +217,11 @@ def test_a_recording_cut_short_reads_up_to_the_cut(tmp_path: Path) -> None:
 def test_recorder_process_bad_arguments_exit_2_with_one_line(tmp_path: Path) -> None:
     out = tmp_path / "x.mcap"
     out.write_bytes(b"keep")
-    p = subprocess.run([sys.executable, "-m", "controller.recording", "--connect", "tcp/127.0.0.1:1",
+    p = subprocess.run([sys.executable, "-m", "controller.observe.recording", "--connect", "tcp/127.0.0.1:1",
                         "--cell-id", CELL, "--out", str(out)], capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "never overwrites" in p.stderr and len(p.stderr.strip().splitlines()) == 1
     assert out.read_bytes() == b"keep"
-    p = subprocess.run([sys.executable, "-m", "controller.recording", "--connect", "tcp/127.0.0.1:1",
+    p = subprocess.run([sys.executable, "-m", "controller.observe.recording", "--connect", "tcp/127.0.0.1:1",
                         "--cell-id", CELL, "--out", str(tmp_path / "y.mcap"), "--meta", "novalue"],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "KEY=VALUE" in p.stderr
@@ -261,8 +261,8 @@ def test_a_cell_run_is_recorded_and_replays_its_skills_and_ft_streams(tmp_path: 
     from bus.messages import ActiveSkills
     from bus.pubsub import subscribe, subscribe_state
     from bus.testing import free_port
-    from controller.monitor.replay import replay_steps
-    from controller.netpicture import load_net_or_cell
+    from controller.observe.monitor.replay import replay_steps
+    from controller.observe.netpicture import load_net_or_cell
     from controller.runlog import read_events
 
     root = Path(__file__).resolve().parents[1]

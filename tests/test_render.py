@@ -1,4 +1,4 @@
-"""``cell net render`` and the marking replay from a run log (:mod:`controller.netpicture`,
+"""``cell net render`` and the marking replay from a run log (:mod:`controller.observe.netpicture`,
 :mod:`petri.render`). The replay is checked against a live run in tests/test_monitor.py."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 import petri
-from controller.netpicture import ReplayError, marking_at
+from controller.observe.netpicture import ReplayError, marking_at
 from petri.render import layout, render_svg
 
 ROOT = Path(__file__).resolve().parents[1]

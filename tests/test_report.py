@@ -1,4 +1,4 @@
-"""The results report (controller.report): its tables on small real datasets, and docs/results.md."""
+"""The results report (experiments.report): its tables on small real datasets, and docs/results.md."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ import pytest
 import classifiers
 from classifiers.dataset import create_dataset, load_dataset
 from classifiers.synthetic import error_position_wrenches
-from controller import report
 from controller.cellfile import load_cell
 from controller.validate import check_cell
+from experiments import report
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -101,7 +101,7 @@ def test_results_md_has_the_three_tables_beside_the_paper(trained: tuple[list[di
     rows, _, _ = trained
     results = {
         "scale": {"train_samples": 120, "centering_samples": 10, "validation": [32], "cycles": 3, "epochs": 40},
-        "generated": "now", "commit": "abc", "wall_s": 1.0, "command": "python -m controller.report --x",
+        "generated": "now", "commit": "abc", "wall_s": 1.0, "command": "python -m experiments.report --x",
         "cells": {"pih_single_arm": {
             "table3": rows,
             "table4": [{"samples": 32, "seeds": [7], "one": 0.5, "two": 0.75}],
@@ -112,7 +112,7 @@ def test_results_md_has_the_three_tables_beside_the_paper(trained: tuple[list[di
     out = tmp_path / "docs" / "results.md"
     report.write_results(results, out)
     text = out.read_text()
-    assert "## pih_single_arm" in text and "`python -m controller.report --x`" in text
+    assert "## pih_single_arm" in text and "`python -m experiments.report --x`" in text
     for title in ("### Table 3", "### Table 4", "### Table 6"):
         assert title in text
     forest = next(r for r in rows if r["algorithm"] == "random_forest")

@@ -1,4 +1,4 @@
-"""Argument types shared by the ``cell`` subcommands (and ``python -m controller.report``):
+"""Argument types shared by the ``cell`` subcommands (and ``python -m experiments.report``):
 each turns bad text into an ``argparse`` error naming the value, so a typo is one line."""
 
 from __future__ import annotations

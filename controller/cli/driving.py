@@ -4,7 +4,7 @@
 :func:`driver` makes sure the cell's driver is there while a controller runs: for a simulated
 cell it starts ``python -m sim`` (its output in the run directory) and stops it afterwards,
 otherwise it waits for the driver's liveliness token. :func:`recorder` records the run into
-``run.mcap`` beside its log (:mod:`controller.recording`), in a process of its own.
+``run.mcap`` beside its log (:mod:`controller.observe.recording`), in a process of its own.
 """
 
 from __future__ import annotations
@@ -79,8 +79,8 @@ def recorder(ctl: Any, bus: dict[str, Any], *, enabled: bool = True) -> Iterator
     if not enabled:
         yield
         return
-    from controller.recording.process import RecorderError, RecorderProcess
-    from controller.recording.recorder import FILENAME
+    from controller.observe.recording.process import RecorderError, RecorderProcess
+    from controller.observe.recording.recorder import FILENAME
 
     run_dir = ctl.log.run_dir
     rec = RecorderProcess(tool_endpoint(bus), ctl.spec.cell, run_dir / FILENAME, log_path=run_dir / "recorder.log",
@@ -101,7 +101,7 @@ def tool_session(command: str, connect: str | None) -> tuple[Any, str]:
     """A tool's session joined to ``connect`` (default: the shipped cells' endpoint) and that
     endpoint; a bad endpoint is a one-line :class:`CliError` naming ``command``."""
     from bus.errors import BusError
-    from controller.monitor.connect import DEFAULT_ENDPOINT, open_tool_session
+    from controller.observe.monitor.connect import DEFAULT_ENDPOINT, open_tool_session
 
     endpoint = connect or DEFAULT_ENDPOINT
     try:

@@ -35,7 +35,12 @@ def register_render(sub: argparse._SubParsersAction) -> None:
 def render(args: argparse.Namespace) -> int:
     """Write the picture."""
     from controller.cellfile import CellError
-    from controller.netpicture import ReplayError, load_net_or_cell, marking_at, write_picture
+    from controller.observe.netpicture import (
+        ReplayError,
+        load_net_or_cell,
+        marking_at,
+        write_picture,
+    )
     from controller.runlog import read_events
     from petri.errors import NetError
 

@@ -13,7 +13,7 @@ from controller.cli.argtypes import non_negative_int, positive_int
 from controller.cli.commands.run import _one_line
 from controller.cli.errors import CliError
 
-TASKS = ("orientation", "centering")  # controller.campaign.TASKS, without importing it here
+TASKS = ("orientation", "centering")  # experiments.campaign.TASKS, without importing it here
 
 ORDER = 30
 CAMPAIGNS = ("seed002",)
@@ -49,11 +49,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def handler(args: argparse.Namespace) -> int:
     import petri
     from classifiers.errors import DatasetError
-    from controller import campaign
     from controller.cellfile import CellError, load_cell
     from controller.cli.driving import bus_session, driver, recorder
     from controller.controller import Controller
     from controller.environment import build_environment
+    from experiments import campaign
 
     try:
         cell = load_cell(args.cell)

@@ -43,7 +43,11 @@ def handler(args: argparse.Namespace) -> int:
     from bus.keys import CellKeys
     from bus.messages import ControllerCommand
     from bus.rpc import CommandClient
-    from controller.monitor.connect import DEFAULT_ENDPOINT, open_tool_session, wait_for_queryable
+    from controller.observe.monitor.connect import (
+        DEFAULT_ENDPOINT,
+        open_tool_session,
+        wait_for_queryable,
+    )
 
     where = f"ctl {args.command}"
     if args.command == "swap":

@@ -2,7 +2,7 @@
 
 The live view refreshes about 10 times a second; ``--once`` prints one snapshot and exits
 (``--json``: ``{lifecycle, marking, active_skills, last_events, ...}``). The logic lives in
-:mod:`controller.monitor`; this module only wires arguments to it.
+:mod:`controller.observe.monitor`; this module only wires arguments to it.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def handler(args: argparse.Namespace) -> int:
     """Run the monitor."""
     from bus.errors import BusError
     from controller.cli.driving import tool_session
-    from controller.monitor.feed import ALL, MonitorFeed
+    from controller.observe.monitor.feed import ALL, MonitorFeed
 
     if args.json and not args.once:
         raise CliError("monitor: --json needs --once")
@@ -73,7 +73,7 @@ def handler(args: argparse.Namespace) -> int:
 
 
 def _once(feed: object, args: argparse.Namespace, endpoint: str, all_cells: str) -> int:
-    from controller.monitor.view import render_text
+    from controller.observe.monitor.view import render_text
 
     ok = feed.wait_for_any(args.timeout) if args.cell == all_cells else feed.wait_for_controller(args.cell, args.timeout)
     if not ok:
@@ -96,7 +96,7 @@ def _live(feed: object, cell: str) -> int:
 
     from rich.live import Live
 
-    from controller.monitor.view import render
+    from controller.observe.monitor.view import render
 
     def _stop(_sig: int, _frame: object) -> None:
         raise KeyboardInterrupt
@@ -120,7 +120,7 @@ def _foxglove(args: argparse.Namespace) -> int:
     from bus.errors import BusError
     from bus.keys import validate_name
     from controller.cli.driving import stop_on_signals, tool_session
-    from controller.recording.bridge import DEFAULT_PORT, BridgeError, serve
+    from controller.observe.recording.bridge import DEFAULT_PORT, BridgeError, serve
 
     if args.once:
         raise CliError("monitor: --foxglove serves until stopped; it does not go with --once")

@@ -28,7 +28,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def handler(args: argparse.Namespace) -> int:
     """Write the plot."""
-    from controller.runplot import plot_run
+    from controller.observe.plot import plot_run
 
     if args.output.suffix.lower() not in (".png", ".svg", ".pdf"):
         raise CliError(f"plot: {args.output}: the output must end in .png, .svg or .pdf")

@@ -2,7 +2,7 @@
 
 What ``cell run`` does for its own runs (``runs/<run-id>/run.mcap``), for any cell on the Zenoh
 network, from any machine: F/T samples, arm states, the sim's ground truth and the controller's
-state, marking, skills, events and decisions, on the topics of :mod:`controller.recording.topics`.
+state, marking, skills, events and decisions, on the topics of :mod:`controller.observe.recording.topics`.
 Stops on Ctrl-C (or after ``--duration``) and closes the file so Foxglove can open it.
 """
 
@@ -42,7 +42,7 @@ def handler(args: argparse.Namespace) -> int:
     from bus.errors import BusError
     from bus.keys import validate_name
     from controller.cli.driving import stop_on_signals, tool_session
-    from controller.recording.recorder import record
+    from controller.observe.recording.recorder import record
 
     try:
         validate_name(args.cell, "cell id")

@@ -53,7 +53,7 @@ def _run_net(args: argparse.Namespace) -> tuple[object, str]:
     import yaml
 
     from controller.cellfile import CellError
-    from controller.netpicture import load_net_or_cell
+    from controller.observe.netpicture import load_net_or_cell
     from petri.errors import NetError
 
     cell_id = ""
@@ -81,9 +81,15 @@ def handler(args: argparse.Namespace) -> int:
     import time
 
     from bus.errors import BusError
-    from controller.monitor.replay import Publisher, merge, pace, recording_steps, replay_steps
-    from controller.recording.reader import RecordingError
-    from controller.recording.recorder import FILENAME
+    from controller.observe.monitor.replay import (
+        Publisher,
+        merge,
+        pace,
+        recording_steps,
+        replay_steps,
+    )
+    from controller.observe.recording.reader import RecordingError
+    from controller.observe.recording.recorder import FILENAME
     from controller.runlog import read_events
 
     if not (args.run / "events.jsonl").is_file():
@@ -115,7 +121,7 @@ def handler(args: argparse.Namespace) -> int:
     if not args.publish:
         pace(steps, args.speed, show)
         return 0
-    from controller.monitor.connect import DEFAULT_ENDPOINT, open_tool_session
+    from controller.observe.monitor.connect import DEFAULT_ENDPOINT, open_tool_session
 
     replay_id = args.cell_id or f"{cell_id or 'run'}-replay"[:64]
     from bus.session import open_session

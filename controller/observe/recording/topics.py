@@ -1,7 +1,7 @@
 """The Foxglove topics of a cell: their JSON schemas, and bus messages turned into their rows.
 
-One topic per stream, the same for an MCAP recording (:mod:`controller.recording.recorder`) and
-the live Foxglove bridge (:mod:`controller.recording.bridge`), so a layout made on a recording
+One topic per stream, the same for an MCAP recording (:mod:`controller.observe.recording.recorder`) and
+the live Foxglove bridge (:mod:`controller.observe.recording.bridge`), so a layout made on a recording
 works on a live cell:
 
 ==============================  ===========================================  ============

@@ -1,6 +1,6 @@
 """``cell plot``: the F/T force norms of a recorded run with every firing marked.
 
-Two sources: ``run.mcap``, the run's recording (:mod:`controller.recording`: every F/T sample,
+Two sources: ``run.mcap``, the run's recording (:mod:`controller.observe.recording`: every F/T sample,
 drawn here as the mean of each 10 ms), drawn as lines; and the run log's contact-skill results,
 whose ``ft`` is every sensor's newest wrench (concatenated in the cell's sensor order) when the
 skill ended, drawn as dots (the only source for a run recorded with ``--no-record``). Cycles
@@ -104,8 +104,8 @@ def recorded_rows(run_dir: Path, every: int = 10) -> list[dict[str, Any]]:
     """The run recording's F/T samples as the mean of each ``every`` samples: rows of ``wall``
     (s), ``t`` (driver clock, s), ``sensor`` and ``mean`` (fx, fy, fz, tx, ty, tz); [] if the
     run has no recording."""
-    from controller.recording.reader import ft_streams
-    from controller.recording.recorder import FILENAME
+    from controller.observe.recording.reader import ft_streams
+    from controller.observe.recording.recorder import FILENAME
 
     path = Path(run_dir) / FILENAME
     if not path.is_file():

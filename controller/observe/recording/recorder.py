@@ -1,14 +1,14 @@
 """Recording a cell into an MCAP file (Foxglove's format) from the bus.
 
-:func:`record` logs a cell's streams (:class:`~controller.recording.logger.CellLogger`) into
+:func:`record` logs a cell's streams (:class:`~controller.observe.recording.logger.CellLogger`) into
 ``run.mcap`` until told to stop, then waits for the streams to go quiet and closes the file
 (its summary and index written: Foxglove opens it and seeks in it). The recorder is a reader
 of the bus like the monitor, so it runs beside the controller, not in it: ``cell run`` starts
-it as its own process (:class:`~controller.recording.process.RecorderProcess`), and the
+it as its own process (:class:`~controller.observe.recording.process.RecorderProcess`), and the
 control loop shares neither its interpreter lock nor its disk writes. ``cell record`` runs it
 from any machine that reaches the cell's Zenoh network.
 
-``python -m controller.recording --connect EP --cell-id ID --out FILE.mcap`` prints ``ready``
+``python -m controller.observe.recording --connect EP --cell-id ID --out FILE.mcap`` prints ``ready``
 once subscribed, and stops on SIGINT/SIGTERM; with ``--stdin-control`` also on a line
 ``stop {"marking": 12, ...}`` (the last seq the controller published per ctl key: it waits
 for those first) and when its standard input closes (its parent died), so a recording is
@@ -33,7 +33,7 @@ import foxglove
 import zenoh
 from foxglove.mcap import MCAPWriteOptions
 
-from controller.recording.logger import CellLogger
+from controller.observe.recording.logger import CellLogger
 
 FILENAME = "run.mcap"
 #: how long the F/T streams must be silent before a recorder stopped without the controller's
@@ -116,7 +116,7 @@ def record(session: zenoh.Session, cell_id: str, path: Path, stop: threading.Eve
 
 
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m controller.recording",
+    p = argparse.ArgumentParser(prog="python -m controller.observe.recording",
                                 description="record a cell's bus streams into an MCAP file")
     p.add_argument("--connect", required=True, metavar="ENDPOINT", help="the cell's Zenoh endpoint")
     p.add_argument("--cell-id", required=True)
@@ -137,7 +137,7 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
 def main(argv: Sequence[str] | None = None) -> int:
     """The recorder process: see the module docstring. Exit 2 with one line on bad input."""
     from bus.errors import BusConfigError, BusKeyError
-    from controller.monitor.connect import open_tool_session
+    from controller.observe.monitor.connect import open_tool_session
 
     args = _parse(argv)
     meta = {}

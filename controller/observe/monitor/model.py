@@ -3,7 +3,7 @@
 :class:`CellModel` holds what one cell's controller last said (lifecycle, marking, active
 skills, recent events, classifier decisions), whether its controller and drivers hold their
 liveliness tokens, and a decimated force-norm history per F/T sensor. :class:`MonitorModel`
-holds one per cell id seen. The feed (:mod:`controller.monitor.feed`) calls the ``on_*``
+holds one per cell id seen. The feed (:mod:`controller.observe.monitor.feed`) calls the ``on_*``
 methods from Zenoh threads; the renderer and ``--once --json`` read :meth:`CellModel.snapshot`.
 """
 

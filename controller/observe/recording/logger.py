@@ -3,9 +3,9 @@
 :class:`CellLogger` subscribes to one cell's F/T streams, arm states, sim ground truth and the
 controller's state, marking, skills and events (the latest-state keys with history, so a
 logger that joins late starts from the current state) and logs each message on its topic of
-:mod:`controller.recording.topics` in a ``foxglove.Context``. Whatever sinks the context has
-get them: an MCAP file (:mod:`~controller.recording.recorder`) or a WebSocket server for the
-Foxglove app (:mod:`~controller.recording.bridge`). It only reads the bus.
+:mod:`controller.observe.recording.topics` in a ``foxglove.Context``. Whatever sinks the context has
+get them: an MCAP file (:mod:`~controller.observe.recording.recorder`) or a WebSocket server for the
+Foxglove app (:mod:`~controller.observe.recording.bridge`). It only reads the bus.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from bus.messages import (
     WrenchBatch,
 )
 from bus.pubsub import EVENTS_HISTORY, Subscription, subscribe, subscribe_state
-from controller.recording import topics
+from controller.observe.recording import topics
 
 #: a sample's spacing in log time when batches come slower than real time (1 kHz sensors)
 SAMPLE_NS = 1_000_000

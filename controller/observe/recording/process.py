@@ -1,4 +1,4 @@
-"""The recorder as a child process of ``cell run`` (``python -m controller.recording``).
+"""The recorder as a child process of ``cell run`` (``python -m controller.observe.recording``).
 
 It is started once the driver is up and before the first cycle, and waited for until it has
 subscribed (it prints ``ready``), so the recording holds the whole run; at the end it is
@@ -34,7 +34,7 @@ class RecorderProcess:
     def __init__(self, endpoint: str, cell_id: str, out: Path, *, log_path: Path | None = None,
                  metadata: dict[str, str] | None = None) -> None:
         self.out = Path(out)
-        self.args = [sys.executable, "-m", "controller.recording", "--connect", endpoint,
+        self.args = [sys.executable, "-m", "controller.observe.recording", "--connect", endpoint,
                      "--cell-id", cell_id, "--out", str(self.out), "--stdin-control", "--nice", str(NICE)]
         for k, v in (metadata or {}).items():
             self.args += ["--meta", f"{k}={v}"]

@@ -16,7 +16,7 @@ from rich.panel import Panel
 from rich.table import Table
 from rich.text import Text
 
-from controller.monitor.model import FT_POINTS, CellModel, MonitorModel
+from controller.observe.monitor.model import FT_POINTS, CellModel, MonitorModel
 
 BARS = "▁▂▃▄▅▆▇█"
 SPARK_WIDTH = 60

@@ -61,7 +61,7 @@ class _Marking:
         self.records.append(rec)
 
     def current(self) -> dict[str, list[Any]]:
-        from controller.netpicture import marking_at
+        from controller.observe.netpicture import marking_at
 
         return marking_at(self.net, self.records, 0, None, final_tokens=False)[0]
 
@@ -116,7 +116,7 @@ def recording_steps(path: Path, events: Sequence[Mapping[str, Any]] = ()) -> Ite
     batch's step is made when its last sample is read: sort by ``wall`` to interleave sensors
     exactly); each F/T step is one bus batch as the driver sent it. ``events`` (the run log)
     gives each step its cycle."""
-    from controller.recording.reader import read_messages
+    from controller.observe.recording.reader import read_messages
 
     starts = [(float(r.get("wall", 0.0) or 0.0), int(r.get("cycle", 0))) for r in events if r.get("type") == "cycle"]
     walls = [w for w, _ in starts]
@@ -185,7 +185,7 @@ class Publisher:
         elif step.kind == "skills":
             self._skills.put(ActiveSkills.from_dict({"t": step.t, "seq": seq, "skills": step.payload["skills"]}))
         elif step.kind == "ft":
-            from controller.recording.topics import batch_of
+            from controller.observe.recording.topics import batch_of
 
             sensor = step.payload["sensor"]
             pub = self._ft.get(sensor)

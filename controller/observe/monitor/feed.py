@@ -18,7 +18,7 @@ from bus.keys import PREFIX, CellKeys, cell_of, parse_alive_key
 from bus.liveliness import LivelinessWatcher
 from bus.messages import ActiveSkills, ControllerState, Event, Marking, WrenchBatch
 from bus.pubsub import EVENTS_HISTORY, Subscription, subscribe, subscribe_state
-from controller.monitor.model import MonitorModel
+from controller.observe.monitor.model import MonitorModel
 
 ALL = "*"
 

@@ -1,6 +1,6 @@
 """A live cell in the Foxglove app: ``cell monitor CELL_ID --foxglove [--port P]``.
 
-A Foxglove WebSocket server (foxglove-sdk) fed by a :class:`~controller.recording.logger.CellLogger`:
+A Foxglove WebSocket server (foxglove-sdk) fed by a :class:`~controller.observe.recording.logger.CellLogger`:
 the same topics and schemas as a recording, so a layout (Plot of ``/ft/wrist.force_norm``,
 State Transitions of ``/ctl/marking.active`` and ``/ctl/state.lifecycle``) works live and on
 ``run.mcap`` alike. Connect the app to ``ws://HOST:PORT``. Read-only, like the monitor: the
@@ -15,7 +15,7 @@ from collections.abc import Callable
 import foxglove
 import zenoh
 
-from controller.recording.logger import CellLogger
+from controller.observe.recording.logger import CellLogger
 
 DEFAULT_PORT = 8765
 
