@@ -19,6 +19,7 @@ from bus.messages import Marking, WrenchBatch
 from bus.pubsub import Publisher, StatePublisher
 from bus.testing import free_port, loopback_pair
 from controller.observe.recording.bridge import Bridge, BridgeError
+from waiting import subscriber_known
 
 CELL = "fox_cell"
 KEYS = CellKeys(CELL)
@@ -57,12 +58,26 @@ def _message_data(ws, sub_id: int, timeout: float = 10.0) -> tuple[int, dict]:
     raise AssertionError("no message data")
 
 
+def _message_once_subscribed(ws, sub_id: int, put, timeout: float = 10.0) -> tuple[int, dict]:
+    """The first message of subscription ``sub_id``, ``put`` again until one arrives: the server
+    handles a subscribe at a moment the client cannot see, and a message put before is not sent."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        put()
+        try:
+            return _message_data(ws, sub_id, timeout=0.2)
+        except (AssertionError, TimeoutError):
+            continue
+    raise AssertionError(f"no message data on subscription {sub_id} within {timeout} s")
+
+
 def test_foxglove_client_sees_the_cells_marking_and_ft_live() -> None:
     with loopback_pair() as (cell, tool, _port), Bridge(tool, CELL, port=0) as bridge:
         marking = StatePublisher(cell, KEYS.ctl_marking, Marking)
         ft = Publisher(cell, KEYS.ft("wrist"), WrenchBatch)
         try:
-            time.sleep(0.5)
+            subscriber_known(cell, KEYS.ctl_marking)
+            subscriber_known(cell, KEYS.ft("wrist"))
             marking.put(Marking(t=1.0, seq=1, places={"s1_approach": ({},)}))
             with connect(bridge.url, subprotocols=[SUBPROTOCOL], open_timeout=10) as ws:
                 info = _recv_json(ws, "serverInfo")
@@ -71,18 +86,16 @@ def test_foxglove_client_sees_the_cells_marking_and_ft_live() -> None:
                 assert ch["encoding"] == "json" and ch["schemaName"] == "petricell.Marking"
                 assert json.loads(ch["schema"])["properties"]["active"]["type"] == "string"
                 ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": ch["id"]}]}))
-                time.sleep(0.3)
-                marking.put(Marking(t=2.0, seq=2, places={"s2_settle": ({"adj": 1},)}))
-                _log, data = _message_data(ws, 7)
+                _log, data = _message_once_subscribed(
+                    ws, 7, lambda: marking.put(Marking(t=2.0, seq=2, places={"s2_settle": ({"adj": 1},)})))
                 assert data["active"] == "s2_settle" and data["places"] == {"s2_settle": [{"adj": 1}]}
                 # F/T: a channel per sensor, one message per sample, for the Plot panel
                 t = np.arange(10) * 0.001
                 ft.put(WrenchBatch(seq=1, t=t, wrench=np.tile([0.0, 0.0, -5.0, 0, 0, 0], (10, 1))))
                 fch = _advertised(ws, "/ft/wrist")
                 ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 8, "channelId": fch["id"]}]}))
-                time.sleep(0.3)
-                ft.put(WrenchBatch(seq=2, t=t + 0.01, wrench=np.tile([3.0, 4.0, 0.0, 0, 0, 0], (10, 1))))
-                _log, sample = _message_data(ws, 8)
+                _log, sample = _message_once_subscribed(
+                    ws, 8, lambda: ft.put(WrenchBatch(seq=2, t=t + 0.01, wrench=np.tile([3.0, 4.0, 0.0, 0, 0, 0], (10, 1)))))
                 assert sample["force_norm"] == pytest.approx(5.0) and sample["seq"] == 2
         finally:
             marking.close()

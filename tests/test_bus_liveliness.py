@@ -22,7 +22,7 @@ from bus.session import open_session
 s = open_session({"connect": [sys.argv[1]]})
 tok = declare_token(s, sys.argv[2])
 print("ready", flush=True)
-time.sleep(60)
+time.sleep(60)  # holds the token until the test SIGKILLs it (60 s: it never outlives a lost test)
 """
 
 

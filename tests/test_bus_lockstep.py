@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import itertools
 import threading
-import time
 
 from bus.keys import CellKeys
 from bus.lockstep import HeartbeatSender, LockstepGate, Watchdog
 from bus.messages import Heartbeat
 from bus.pubsub import subscribe
 from bus.testing import loopback_pair
+from waiting import subscriber_known, wait_until
 
 KEYS = CellKeys("lockstep")
 
@@ -52,27 +52,33 @@ def test_gate_limits_to_ack_plus_lookahead() -> None:
     assert gate.limit() is None
 
 
+def _blocked(gate: LockstepGate) -> bool:
+    # a thread inside Condition.wait is on its waiter list, and notify takes it off: so "on the
+    # list again after a notify" means it woke, looked, and went back to waiting (no fixed sleep)
+    return bool(gate._cond._waiters)  # type: ignore[attr-defined]
+
+
 def test_gate_wakes_the_sim_on_heartbeat_and_on_controller_loss() -> None:
     gate = LockstepGate(0.02)
     gate.controller_present(True, now=0.0)
     assert gate.wait_for(0.02, timeout=0)
     woke: list[bool] = []
-    t = threading.Thread(target=lambda: woke.append(gate.wait_for(0.05, timeout=2)))
+    t = threading.Thread(target=lambda: woke.append(gate.wait_for(0.05, timeout=10)))
     t.start()
-    time.sleep(0.05)
+    wait_until(lambda: _blocked(gate), 5, "the sim blocked in wait_for(0.05)")
     assert not woke
     gate.on_heartbeat(Heartbeat(seq=1, t_ack=0.02, wall=0.0))
-    time.sleep(0.02)
+    wait_until(lambda: _blocked(gate) or woke, 5, "the sim to wake on the heartbeat and wait again")
     assert not woke  # 0.05 > 0.02 + 0.02 still
     assert gate.wait_for(0.04, timeout=0)
     gate.on_heartbeat(Heartbeat(seq=2, t_ack=0.04, wall=0.0))
-    t.join(2)
+    t.join(5)
     assert woke == [True]
-    t = threading.Thread(target=lambda: woke.append(gate.wait_for(1.0, timeout=2)))
+    t = threading.Thread(target=lambda: woke.append(gate.wait_for(1.0, timeout=10)))
     t.start()
-    time.sleep(0.02)
+    wait_until(lambda: _blocked(gate), 5, "the sim blocked in wait_for(1.0)")
     gate.controller_present(False, now=0.05)
-    t.join(2)
+    t.join(5)
     assert woke == [True, True]
 
 
@@ -81,25 +87,21 @@ def test_heartbeat_sender_over_zenoh() -> None:
         got: list[Heartbeat] = []
         sub = subscribe(a, KEYS.ctl_heartbeat, Heartbeat, lambda k, m: got.append(m))
         with HeartbeatSender(b, KEYS, period_s=0.01, resend_s=0.05) as hb:
-            deadline = time.monotonic() + 2
-            while not got and time.monotonic() < deadline:
-                hb.beat()
-                time.sleep(0.02)
-            assert got
+            subscriber_known(b, KEYS.ctl_heartbeat)
+            hb.beat()
+            wait_until(lambda: got, 5, "the first heartbeat")
             got.clear()
             for i in range(1, 21):  # 20 ms of sim time processed in 1 ms steps -> 2 beats
                 hb.processed(i * 0.001)
-            deadline = time.monotonic() + 2
-            while len(got) < 2 and time.monotonic() < deadline:
-                time.sleep(0.01)
+            wait_until(lambda: len(got) >= 2, 5, "two heartbeats for 20 ms of processed time")
             acks = [round(h.t_ack, 9) for h in got]
             assert acks[:2] == [0.01, 0.02], acks  # one beat per 10 ms of processed time
             assert all(x.seq < y.seq for x, y in itertools.pairwise(got))
             # no progress: the wall-clock resend keeps the watchdog fed with the same t_ack
             hb.start()
             got.clear()
-            time.sleep(0.2)
-            assert len(got) >= 2 and {h.t_ack for h in got} == {hb.t_ack}
+            wait_until(lambda: len(got) >= 2, 5, "two wall-clock resends")
+            assert {h.t_ack for h in got} == {hb.t_ack}
         sub.close()
 
 

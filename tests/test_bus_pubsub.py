@@ -3,6 +3,7 @@ late joiners get the latest state at once."""
 
 from __future__ import annotations
 
+import inspect
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -15,6 +16,7 @@ from bus.keys import CellKeys
 from bus.messages import ArmState, ControllerState, Event, WrenchBatch
 from bus.pubsub import EVENTS_HISTORY, Publisher, StatePublisher, subscribe, subscribe_state
 from bus.testing import loopback_pair, sample_messages
+from waiting import subscriber_known, wait_until
 
 KEYS = CellKeys("pubsub")
 
@@ -26,16 +28,17 @@ def pair() -> Iterator[tuple[zenoh.Session, zenoh.Session]]:
 
 
 def _until(
-    cond: Callable[[], bool], timeout: float = 2.0, every: Callable[[], None] | None = None
+    cond: Callable[[], bool], timeout: float = 5.0, every: Callable[[], None] | None = None
 ) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
+    """``cond`` within ``timeout`` s (``every`` called before each look, e.g. to publish again
+    until a subscriber's declaration has arrived); fails naming the condition's source."""
+
+    def look() -> bool:
         if every is not None:
             every()
-        if cond():
-            return True
-        time.sleep(0.01)
-    return cond()
+        return cond()
+
+    return wait_until(look, timeout, f"`{inspect.getsource(cond).strip()}`")
 
 
 def test_stream_round_trip_with_wildcard(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
@@ -83,11 +86,16 @@ def test_malformed_samples_go_to_on_error(pair: tuple[zenoh.Session, zenoh.Sessi
 def test_late_joiner_gets_the_current_state(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
     a, b = pair
     pub = StatePublisher(a, KEYS.ctl_state, ControllerState)
+    # late means after those went out: on a loaded machine the puts can still be queued when a
+    # subscriber declared at once is learnt, and it then receives them live; a plain subscriber
+    # on b that has seen the last one says they went out
+    went_out: list[int] = []
+    watch = subscribe(b, KEYS.ctl_state, ControllerState, lambda k, m: went_out.append(m.seq))
+    subscriber_known(a, KEYS.ctl_state)
     for seq, life in enumerate(("idle", "starting", "running"), start=1):
         pub.put(ControllerState(t=0.1 * seq, seq=seq, lifecycle=life, net="peg"))
-    # late means after those went out: on a loaded machine the puts can still be queued when a
-    # subscriber declared at once is learnt, and it then receives them live
-    time.sleep(0.5)
+    wait_until(lambda: 3 in went_out, 5, "the three states to reach b")
+    watch.close()
     got: list[ControllerState] = []
     t0 = time.monotonic()
     sub = subscribe_state(b, KEYS.ctl_state, ControllerState, lambda k, m: got.append(m))

@@ -26,6 +26,7 @@ from bus.messages import (
 )
 from bus.rpc import CommandClient, CommandServer
 from bus.testing import loopback_pair, sample_messages
+from waiting import queryable_known, wait_until
 
 KEYS = CellKeys("rpc")
 ARM = KEYS.arm_cmd("left")
@@ -38,14 +39,14 @@ def pair() -> Iterator[tuple[zenoh.Session, zenoh.Session]]:
 
 
 def _wait_for_queryable(client: CommandClient) -> None:
-    deadline = time.monotonic() + 2
-    while time.monotonic() < deadline:
+    def answers() -> bool:
         try:
             client.call(Stop(id=0), timeout=0.2)
-            return
+            return True
         except BusTimeout:
-            time.sleep(0.02)
-    raise AssertionError("queryable never became reachable")
+            return False
+
+    wait_until(answers, 10, f"the queryable on {client.key} to answer")
 
 
 def test_ack_for_every_arm_command(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
@@ -143,13 +144,8 @@ def test_typed_replies(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
 
     with CommandServer(a, KEYS.sim_reset, (ResetRequest, InjectRequest), handle):
         client = CommandClient(b, KEYS.sim_reset)
-        deadline = time.monotonic() + 2
-        while True:
-            try:
-                done = client.call(ResetRequest(id=0, seed=3), timeout=0.2)
-                break
-            except BusTimeout:
-                assert time.monotonic() < deadline
+        queryable_known(b, KEYS.sim_reset)
+        done = client.call(ResetRequest(id=0, seed=3))
         assert isinstance(done, ResetDone) and done.injection == inj
         assert client.call(InjectRequest(id=0, seed=3)) == inj
         client.close()
@@ -193,7 +189,9 @@ def test_send_is_non_blocking_and_reports_once(pair: tuple[zenoh.Session, zenoh.
 
         cid = client.send(Stop(id=0), on_reply=on_reply)
         assert done.wait(2)
-        time.sleep(0.05)
+        # a negative, so time passing is the test: past the client's 0.5 s timeout, a second
+        # report (a timeout after the ack) would have come
+        time.sleep(0.6)
         assert len(results) == 1 and isinstance(results[0], Ack) and results[0].id == cid
         client.close()
     lost = CommandClient(b, KEYS.arm_cmd("nobody"), timeout=0.2)
@@ -235,13 +233,8 @@ def test_full_size_camera_snapshot_through_a_query(
     key = KEYS.camera("top")
     with CommandServer(a, key, (CameraRequest,), snap):
         client = CommandClient(b, key, timeout=5.0)
-        deadline = time.monotonic() + 2
-        while True:
-            try:
-                got = client.call(CameraRequest(id=0, depth=True), timeout=5.0)
-                break
-            except BusTimeout:
-                assert time.monotonic() < deadline
+        queryable_known(b, key)
+        got = client.call(CameraRequest(id=0, depth=True))
         assert isinstance(got, CameraSnapshot)
         assert got.rgb.shape == (h, w, 3) and got.depth is not None and got.depth.shape == (h, w)
         assert int(got.part_mask("peg").sum()) == 100 * 100

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import json
-import time
 
 import pytest
 
 from bus.errors import BusConfigError
 from bus.session import open_session, session_config
 from bus.testing import bus_block, free_port, loopback_pair
+from waiting import wait_until
 
 
 def _get(cfg: object, key: str) -> object:
@@ -76,12 +76,10 @@ def test_two_sessions_talk_over_loopback() -> None:
     with loopback_pair() as (a, b, _port):
         got: list[bytes] = []
         sub = b.declare_subscriber("petricell/test/x", lambda s: got.append(s.payload.to_bytes()))
-        deadline = time.monotonic() + 2
-        while not got and time.monotonic() < deadline:
-            a.put("petricell/test/x", b"hello")
-            time.sleep(0.02)
+        # published again until b's subscriber is known to a: then the first one arrives
+        wait_until(lambda: a.put("petricell/test/x", b"hello") or got, 5, "hello on b")
         sub.undeclare()
-        assert got and got[0] == b"hello"
+        assert got[0] == b"hello"
 
 
 def test_two_connectors_reach_each_other_through_gossip() -> None:
@@ -90,12 +88,9 @@ def test_two_connectors_reach_each_other_through_gossip() -> None:
         try:
             got: list[int] = []
             sub = b.declare_subscriber("petricell/test/z", lambda s: got.append(1))
-            deadline = time.monotonic() + 3
-            while not got and time.monotonic() < deadline:
-                c.put("petricell/test/z", b"1")
-                time.sleep(0.02)
+            # controller and monitor must hear each other via the mesh
+            wait_until(lambda: c.put("petricell/test/z", b"1") or got, 5, "c's sample on b, via gossip")
             sub.undeclare()
-            assert got, "controller and monitor must hear each other via the mesh"
         finally:
             c.close()
 
@@ -108,12 +103,9 @@ def test_connector_started_before_listener_connects_later() -> None:
         try:
             got: list[int] = []
             sub = b.declare_subscriber("petricell/test/y", lambda s: got.append(1))
-            deadline = time.monotonic() + 3
-            while not got and time.monotonic() < deadline:
-                a.put("petricell/test/y", b"1")
-                time.sleep(0.05)
+            wait_until(lambda: a.put("petricell/test/y", b"1") or got, 10,
+                       "a's sample on b, once b's retry connected")
             sub.undeclare()
-            assert got
         finally:
             a.close()
     finally:
