@@ -23,7 +23,7 @@ from petri.model import Arc, ArcKind, Net, Place, Transition
 from petri.pnml import load_pnml, save_pnml
 
 ROOT = Path(__file__).resolve().parents[1]
-MODELS = ROOT.parent / "shared" / "conformance" / "mcc" / "models"
+MODELS = ROOT / "tests" / "data" / "mcc" / "models"
 
 Spec = dict[str, object]
 

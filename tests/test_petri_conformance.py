@@ -1,7 +1,8 @@
-"""MCC conformance: every row of ``shared/conformance/mcc/expected.tsv`` reproduced exactly.
+"""MCC conformance: every row of ``tests/data/mcc/expected.tsv`` reproduced exactly.
 
 The figures are the Model Checking Contest's reference state-space results (states, edges,
-largest count in a place and in a marking). Rows above 100,000 states are marked slow.
+largest count in a place and in a marking); ``tests/data/mcc/README.md`` says where they
+come from. Rows above 100,000 states are marked slow.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import pytest
 from petri.analysis import reachability
 from petri.pnml import load_pnml
 
-MCC = Path(__file__).resolve().parents[1].parent / "shared" / "conformance" / "mcc"
+MCC = Path(__file__).resolve().parent / "data" / "mcc"  # see its README.md
 BIG = 100_000
 
 

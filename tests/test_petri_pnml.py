@@ -13,7 +13,7 @@ from petri.errors import NetError
 from petri.model import Arc, ArcKind, Net, Place, Transition
 from petri.pnml import dump_pnml, load_pnml, loads_pnml, save_pnml
 
-MODELS = Path(__file__).resolve().parents[1].parent / "shared" / "conformance" / "mcc" / "models"
+MODELS = Path(__file__).resolve().parent / "data" / "mcc" / "models"
 
 SMALL = """<?xml version="1.0"?>
 <pnml xmlns="http://www.pnml.org/version-2009/grammar/pnml">
