@@ -40,7 +40,7 @@ def build_environment(
     env = petri.Environment()
     for name, doc in EVENTS.items():
         env.event(name, doc)
-    env.function("classify", classify)
+    env.function("classify", classify, context=True)
     for s in spec.sensor_names():
         env.variable(s, sensor(s) if sensor is not None else _refuse)
     env.variable("cycle", cycle)

@@ -1,11 +1,12 @@
 """Classifiers as guards: the ``classify`` function nets call, bound per transition.
 
-A net names a classifier instance in its guards and bindings (``classify('orient')``). Before
-the net is compiled, each call is tagged with its transition (``classify('orient@t1')``) so
-that the classifier a transition uses can be swapped on its own, atomically between two
-firings (the ``swap`` command, or ``bindings:`` in the cell file). Inputs come from the
-sensors (the mean over the classifier's window, taken once per snapshot) or from an argument:
-a feature vector, or ``{sensor: wrench}`` such as a skill's ``event.wrench``.
+A net names a classifier instance in its guards and bindings (``classify('orient')``). The
+function is registered as a *contextual* function of the net's environment: the engine hands it
+the evaluation context, whose ``transition`` says which transition is asking, so the classifier
+a transition uses can be swapped on its own, atomically between two firings (the ``swap``
+command, or ``bindings:`` in the cell file). Inputs come from the sensors (the mean over the
+classifier's window, taken once per snapshot) or from an argument: a feature vector, or
+``{sensor: wrench}`` such as a skill's ``event.wrench``.
 
 Every classifier is called at most once per snapshot for the same input; a classifier that
 cannot classify (bad input, unknown sensor) makes the guard fail safe: the call raises, the
@@ -15,7 +16,6 @@ engine treats the guard as false and reports a fault, and a ``classifier.error``
 from __future__ import annotations
 
 import ast
-import copy
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -28,7 +28,6 @@ from petri.model import Net
 from skills.readings import Readings
 
 FUNCTION = "classify"
-SEP = "@"
 
 
 @dataclass(frozen=True)
@@ -95,33 +94,6 @@ def _all_nets(net: Net) -> list[Net]:
         seen[id(n)] = n
         stack += list(n.subnets.values())
     return list(seen.values())
-
-
-def _tag(source: str, transition: str) -> str:
-    """``source`` with each ``classify('x'`` turned into ``classify('x@transition'``."""
-    lines = source.splitlines(keepends=True)
-    offsets = [0]
-    for line in lines:
-        offsets.append(offsets[-1] + len(line))
-    edits = []
-    for _call, const in _calls(source):
-        start = offsets[const.lineno - 1] + const.col_offset
-        end = offsets[const.end_lineno - 1] + const.end_col_offset  # type: ignore[operator]
-        edits.append((start, end, repr(f"{const.value}{SEP}{transition}")))
-    for start, end, text in sorted(edits, reverse=True):
-        source = source[:start] + text + source[end:]
-    return source
-
-
-def tagged(net: Net) -> Net:
-    """A copy of ``net`` whose classify calls carry their transition (see module doc)."""
-    net = copy.deepcopy(net)
-    for n in _all_nets(net):
-        for t in n.transitions.values():
-            if t.guard:
-                t.guard = _tag(t.guard, t.id)
-            t.bindings = {k: _tag(v, t.id) for k, v in t.bindings.items()}
-    return net
 
 
 class GuardBank:
@@ -222,9 +194,10 @@ class GuardBank:
         if self._memo:
             self._memo.clear()
 
-    def classify(self, tagged_name: str, data: Any = None) -> Any:
-        """The ``classify`` function of the nets (see module doc); returns the label."""
-        default, _, transition = tagged_name.partition(SEP)
+    def classify(self, ctx: Any, default: str, data: Any = None) -> Any:
+        """The ``classify`` function of the nets (see module doc), called by the engine with
+        its evaluation context ``ctx`` first; returns the label."""
+        transition = getattr(ctx, "transition", None) or ""
         name = self.bindings.get(transition, default)
         model = self.models.get(name)
         if model is None:

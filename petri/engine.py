@@ -37,6 +37,7 @@ from petri.env import Environment
 from petri.expr import EvalContext
 from petri.model import Net
 from petri.observers import Fault, Firing, Observer
+from petri.records import ActionRun, Event
 
 #: data of black tokens; shared, never mutated (token data is immutable once made)
 EMPTY: dict[str, Any] = {}
@@ -50,83 +51,6 @@ class Token:
     def __init__(self, data: dict[str, Any]) -> None:
         self.data = data
         self.activity: ActionRun | _Instance | None = None
-
-
-class Event:
-    """An event in the queue: a type and a payload (``event`` in expressions)."""
-
-    __slots__ = ("_target", "data", "time", "type")
-
-    def __init__(
-        self,
-        type: str,
-        data: dict[str, Any] | None = None,
-        time: float = 0.0,
-        target: tuple[_Instance, int, Token] | None = None,
-    ) -> None:
-        self.type = type
-        self.data = data if data is not None else {}
-        self.time = time
-        self._target = target
-
-    @property
-    def place(self) -> str | None:
-        """The place a targeted event (action or subnet completion) is for."""
-        if self._target is None:
-            return None
-        inst, p, _tok = self._target
-        return inst.cnet.place_ids[p]
-
-    @property
-    def path(self) -> str | None:
-        """The instance path a targeted event is for."""
-        return self._target[0].path if self._target is not None else None
-
-    def __repr__(self) -> str:
-        where = f" -> {self.path}:{self.place}" if self._target else ""
-        return f"Event({self.type!r}, {self.data!r}{where})"
-
-
-class ActionRun:
-    """One running action: what the host's ``start`` receives and later finishes.
-
-    The host calls :meth:`finish` (from any thread) when the activity completes; this posts a
-    targeted event of type ``event_type`` that only transitions consuming (or reading) this
-    place react to. After a cancel, ``finish`` does nothing and returns False.
-    """
-
-    __slots__ = ("_engine", "_target", "action", "active", "handle", "params", "path", "place", "started", "token")
-
-    def __init__(
-        self,
-        engine: Engine,
-        target: tuple[_Instance, int, Token],
-        action: str,
-        params: dict[str, Any],
-        started: float,
-    ) -> None:
-        inst, p, tok = target
-        self._engine = engine
-        self._target = target
-        self.path = inst.path  #: instance path of the net the place belongs to
-        self.place = inst.cnet.place_ids[p]  #: place id
-        self.action = action  #: action name
-        self.params = params  #: parameters, ``=expr`` ones evaluated against the token
-        self.token = tok.data  #: the arriving token's data
-        self.started = started  #: clock time it started
-        self.active = True  #: False once finished or cancelled
-        #: free for the host to keep its own handle (a thread, a Zenoh query...)
-        self.handle: Any = None
-
-    def finish(self, event_type: str, data: dict[str, Any] | None = None) -> bool:
-        """Report completion as event ``event_type`` with ``data``; thread-safe."""
-        if not self.active:
-            return False
-        self.active = False
-        return self._engine._post_event(Event(event_type, data, target=self._target))
-
-    def __repr__(self) -> str:
-        return f"ActionRun({self.action!r} at {self.path}:{self.place}, active={self.active})"
 
 
 class _Instance:
@@ -188,7 +112,7 @@ class Engine:
         self._observers: list[Observer] = list(observers)
         self._wants: frozenset[str] = frozenset()
         self._update_wants()
-        self._ctx = EvalContext(self.env.functions, self.env.variables)
+        self._ctx = EvalContext(self.env.functions, self.env.variables, self.env.contextual)
         self._cond = threading.Condition()
         self._inbox: deque[Event] = deque()
         self._timers: list[tuple[float, int, _Instance, int, int]] = []
@@ -239,9 +163,31 @@ class Engine:
         self._started = True
         self._populate(self._root, None)
 
-    def post(self, type: str, data: dict[str, Any] | None = None) -> bool:
-        """Queue an external event; thread-safe. Returns False once the run has ended."""
-        return self._post_event(Event(type, data))
+    def post(self, type: str, data: dict[str, Any] | None = None) -> int:
+        """Queue an external event; thread-safe.
+
+        Returns how many transitions could react to it in the current marking (enabled, with
+        ``on: type``), so a host knows at once whether the net handles it; 0 once the run has
+        ended (the event is then dropped) and before the run has started (no transition is
+        enabled yet). The event is still queued when no transition can react now: the marking
+        may change before it is taken.
+        """
+        with self._cond:
+            if self.outcome is not None:
+                return 0
+            receptive = self.receptive(type)
+        self._post_event(Event(type, data))
+        return receptive
+
+    def receptive(self, type: str) -> int:
+        """How many transitions, in every running instance, are enabled and react to events
+        of ``type`` in the current marking."""
+        n = 0
+        for inst in self._instances:
+            if inst.active:
+                enabled = inst.enabled
+                n += sum(1 for r in inst.cnet.by_event.get(type, ()) if enabled[r])
+        return n
 
     def stop(self) -> None:
         """Make a running :meth:`run` return after the current firing; thread-safe."""
@@ -546,6 +492,8 @@ class Engine:
         ctx = self._ctx
         ctx.token = data
         ctx.event = event.data if event is not None else None
+        ctx.transition = ct.id
+        ctx.path = inst.path
         if ct.needs_tokens:
             ids = inst.cnet.place_ids
             view = {ids[p]: m[p][0].data for p, _w in ct.reads if m[p]}

@@ -13,11 +13,10 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from petri.expr import BUILTINS, CONTEXT_NAMES
+from petri.model import KINDS
 
 if TYPE_CHECKING:
-    from petri.engine import ActionRun
-
-KINDS = ("events", "functions", "variables", "actions")
+    from petri.records import ActionRun
 
 
 @dataclass
@@ -39,18 +38,30 @@ class Environment:
     #: name -> value, or a zero-argument callable read once per firing step
     variables: dict[str, Any] = field(default_factory=dict)
     actions: dict[str, ActionImpl] = field(default_factory=dict)
+    #: functions called with the :class:`~petri.expr.EvalContext` first (see :meth:`function`)
+    contextual: set[str] = field(default_factory=set)
 
     def event(self, type_: str, doc: str = "") -> Environment:
         """Declare an event type the host may post; returns ``self`` for chaining."""
         self.events[type_] = doc
         return self
 
-    def function(self, name: str, fn: Callable[..., Any] | None = None) -> Any:
-        """Register a function for guards; usable as a decorator (``@env.function("f")``)."""
+    def function(self, name: str, fn: Callable[..., Any] | None = None, *, context: bool = False) -> Any:
+        """Register a function for guards; usable as a decorator (``@env.function("f")``).
+
+        With ``context=True`` the function is called as ``fn(ctx, *args)``, ``ctx`` being the
+        :class:`~petri.expr.EvalContext` of the evaluation: ``ctx.transition`` and ``ctx.path``
+        say which transition (of which net instance) is asking. Its answers are memoised per
+        transition within a firing step.
+        """
         _check_name(name)
 
         def register(f: Callable[..., Any]) -> Callable[..., Any]:
             self.functions[name] = f
+            if context:
+                self.contextual.add(name)
+            else:
+                self.contextual.discard(name)
             return f
 
         return register(fn) if fn is not None else register
@@ -69,7 +80,7 @@ class Environment:
         doc: str = "",
     ) -> Environment:
         """Register an action. Without ``start`` it is declared only: it runs until someone
-        calls ``run.finish(...)`` on the :class:`~petri.engine.ActionRun` observers receive."""
+        calls ``run.finish(...)`` on the :class:`~petri.records.ActionRun` observers receive."""
         self.actions[name] = ActionImpl(start, cancel, doc)
         return self
 

@@ -99,14 +99,22 @@ class EvalContext:
     of the host's state and each function is called at most once per argument list.
     """
 
-    __slots__ = ("_cache", "_dirty", "event", "functions", "now", "token", "tokens", "variables")
+    __slots__ = ("_cache", "_dirty", "contextual", "event", "functions", "now", "path", "token", "tokens",
+                 "transition", "variables")
 
     def __init__(
         self,
         functions: Mapping[str, Callable[..., Any]] | None = None,
         variables: Mapping[str, Any] | None = None,
+        contextual: frozenset[str] | set[str] = frozenset(),
     ) -> None:
         self.functions: Mapping[str, Callable[..., Any]] = functions or {}
+        #: functions that take this context as their first argument (they need to know which
+        #: transition is asking, e.g. a classifier bound per transition)
+        self.contextual: frozenset[str] = frozenset(contextual)
+        #: the transition (its id) and net instance (its path) being evaluated, if any
+        self.transition: str | None = None
+        self.path: str | None = None
         #: a variable is a value, or a zero-argument callable read once per step
         self.variables: Mapping[str, Any] = variables or {}
         self.event: Any = None
@@ -143,14 +151,16 @@ class EvalContext:
             fn = self.functions[name]
         except KeyError:
             raise EvalError(f"unknown function '{name}'") from None
-        key = ("f", name, args, kwargs)
+        contextual = name in self.contextual
+        # a contextual function may answer differently per transition: memoise per transition
+        key = ("f", name, args, kwargs, self.path, self.transition) if contextual else ("f", name, args, kwargs)
         try:
             if key in self._cache:
                 return self._cache[key]
             hashable = True
         except TypeError:  # unhashable arguments: call without memo
             hashable = False
-        value = fn(*args, **dict(kwargs))
+        value = fn(self, *args, **dict(kwargs)) if contextual else fn(*args, **dict(kwargs))
         if hashable:
             self._cache[key] = value
             self._dirty = True

@@ -49,7 +49,7 @@ def make_controller(session, tmp_path: Path, **overrides) -> Controller:
     models, problems = check_loaded(cell)
     assert problems == []
     ctl = Controller(cell, session, models, runs_root=tmp_path)
-    assert ctl._driver.wait(ctl._driver_key, alive=True, timeout=30)
+    assert ctl.wait_for_driver(30)
     return ctl
 
 
@@ -70,7 +70,7 @@ def wait_for(pred, timeout: float = 30.0, every: float = 0.01) -> bool:
 
 
 def active(ctl: Controller) -> list[str]:
-    with ctl._lock:
+    with ctl.runtime.lock:
         return [a.skill.name for a in ctl.host.active]
 
 
@@ -106,7 +106,7 @@ def test_pause_holds_the_marking_and_resume_continues_the_skill(session, tmp_pat
         assert wait_for(lambda: active(ctl) == ["approach"] and ctl.t > 0.5)
         client.call(ControllerCommand(id=0, command="pause"))
         assert ctl.lifecycle.state is State.PAUSED
-        with ctl._lock:
+        with ctl.runtime.lock:
             skill = ctl.host.active[0].skill
             marking = ctl.marking_snapshot()
         t_pause = ctl.t
@@ -120,7 +120,7 @@ def test_pause_holds_the_marking_and_resume_continues_the_skill(session, tmp_pat
             client.call(ControllerCommand(id=0, command="pause"))
         client.call(ControllerCommand(id=0, command="resume"))
         assert ctl.lifecycle.state is State.RUNNING
-        with ctl._lock:
+        with ctl.runtime.lock:
             assert ctl.host.active and ctl.host.active[0].skill is skill  # the same skill continues
         th.join(timeout=120)
         assert results and results[0].outcome in ("success", "failed")
@@ -139,7 +139,7 @@ def test_step_fires_one_transition_while_paused(session, tmp_path: Path) -> None
             client.call(ControllerCommand(id=0, command="step"))
         assert wait_for(lambda: active(ctl) == ["settle"])
         client.call(ControllerCommand(id=0, command="pause"))
-        with ctl._lock:
+        with ctl.runtime.lock:
             ctl.host.active[0].run.finish("skill.done", {"wrench": {"wrist": [0.0] * 6, "fixture": [0.0] * 6}})
         ack = client.call(ControllerCommand(id=0, command="step"))
         assert ack.detail["fired"] == "t1_classified"

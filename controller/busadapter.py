@@ -1,0 +1,251 @@
+"""The bus adapter: connects a :class:`~controller.runtime.CellRuntime` to Zenoh.
+
+It is the runtime's :class:`~controller.ports.Outputs` (``ctl`` publishers, one command
+client per arm) and feeds the runtime's inputs from one ordered subscription to the cell's
+streams (F/T batches, arm states, and a simulator's clock), the ``ctl/cmd`` queryable and the
+driver's liveliness token. It also owns what keeps a simulator in lock-step with the
+controller (the heartbeat) and the filter that drops stream samples of an earlier clock epoch.
+Nothing here decides anything about the cell: that is the runtime's job.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+from bus import keys as bus_keys
+from bus.errors import BusError
+from bus.liveliness import LivelinessWatcher, declare_token
+from bus.lockstep import HeartbeatSender
+from bus.messages import (
+    ActiveSkills,
+    ArmState,
+    ControllerCommand,
+    ControllerState,
+    Event,
+    FtTare,
+    GroundTruth,
+    Marking,
+    SimClock,
+    WrenchBatch,
+)
+from bus.pubsub import StatePublisher, subscribe_ordered
+from bus.rpc import CommandClient, CommandServer
+from controller.runtime import CellRuntime
+
+log = logging.getLogger(__name__)
+
+#: a stream sample this far (s) past the newest one seen is from an earlier clock epoch
+EPOCH_GAP_S = 0.25
+#: ... unless this many come in a row: then the driver clock really jumped
+RESYNC = 1000
+
+
+class EpochFilter:
+    """Tells whether a stream sample belongs to the driver clock's current epoch.
+
+    The streams arrive in order, a batch period apart, so a time far past the newest one seen
+    is a sample from before a reset that Zenoh delivered after the reset's reply
+    (acknowledging it would let the sim run that far ahead, or deadlock its lock-step). A
+    driver clock that really jumped is followed after :data:`RESYNC` such samples.
+    """
+
+    def __init__(self) -> None:
+        self.seen: float | None = None  #: newest driver time of the epoch (None: none yet)
+        self._rejected = 0
+        self.live = threading.Event()  #: a clock tick of the current epoch arrived
+
+    def restart(self, t: float) -> None:
+        """A new epoch begins at driver time ``t``."""
+        self.seen = t
+        self._rejected = 0
+        self.live.clear()
+
+    def fresh(self, t: float, advance: bool = False) -> bool:
+        """Whether ``t`` is of the current epoch; ``advance`` makes it the newest time seen."""
+        if self.seen is None:  # the first sample this controller sees starts its epoch
+            self.seen = t
+        if t <= self.seen + EPOCH_GAP_S:
+            if advance and t > self.seen:
+                self.seen = t
+            self._rejected = 0
+            return True
+        self._rejected += 1
+        if self._rejected > RESYNC:
+            self.seen, self._rejected = t, 0
+            return True
+        return False
+
+
+_CHANNEL_TYPES = {"state": ControllerState, "marking": Marking, "skills": ActiveSkills, "events": Event}
+
+
+class BusOutputs:
+    """The runtime's outputs on Zenoh: ``ctl`` state publishers and one command client per
+    arm. Built before the runtime (which asks for its arm ports while it is built)."""
+
+    def __init__(self, session: zenoh.Session, keys: bus_keys.CellKeys) -> None:
+        self.session = session
+        self.keys = keys
+        self._closed = False
+        self._pubs = {
+            "state": StatePublisher(session, keys.ctl_state, ControllerState),
+            "marking": StatePublisher(session, keys.ctl_marking, Marking),
+            "skills": StatePublisher(session, keys.ctl_skills, ActiveSkills),
+            "events": StatePublisher(session, keys.ctl_events, Event, history=256),
+        }
+        self._clients: dict[str, CommandClient] = {}
+        self._lock = threading.Lock()
+
+    def arm(self, name: str) -> CommandClient:
+        if name not in self._clients:
+            self._clients[name] = CommandClient(self.session, self.keys.arm_cmd(name))
+        return self._clients[name]
+
+    def publish(self, channel: str, msg: Any) -> None:
+        # one thread at a time per publisher, and never one that is being undeclared
+        with self._lock:
+            if self._closed:
+                return
+            try:
+                self._pubs[channel].put(msg)
+            except (BusError, ValueError) as exc:
+                log.warning("%s not published: %s", channel, exc)
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            for pub in self._pubs.values():
+                pub.close()
+            for c in self._clients.values():
+                c.close()
+
+
+class BusAdapter:
+    """Feeds ``runtime`` from the bus (see the module doc); :meth:`close` undeclares it all.
+
+    ``on_truth(msg)`` receives a simulator's ground truth (the sim episode keeps it).
+    """
+
+    def __init__(
+        self,
+        runtime: CellRuntime,
+        session: zenoh.Session,
+        outputs: BusOutputs,
+        *,
+        simulated: bool,
+        on_truth: Callable[[GroundTruth], None] | None = None,
+    ) -> None:
+        self.runtime = runtime
+        self.session = session
+        self.outputs = outputs
+        self.keys = outputs.keys
+        self.simulated = simulated
+        self._on_truth = on_truth
+        self.epoch = EpochFilter()
+        self._closing = False
+        spec = runtime.spec
+        self.heartbeat = HeartbeatSender(session, self.keys)
+        # One ordered subscription for the streams: the sim publishes a batch's samples before
+        # the clock tick that covers them, and separate subscribers would race on threads.
+        routes: dict[str, Any] = {self.keys.ft(s): (WrenchBatch, self._wrench_handler(s)) for s in runtime.sensors}
+        routes.update({self.keys.arm_state(a): (ArmState, self._arm_handler(a)) for a in runtime.links})
+        if simulated:
+            routes[self.keys.sim_clock] = (SimClock, self._on_sim_clock)
+            routes[self.keys.sim_truth] = (GroundTruth, self._on_truth_msg)
+        self._subs = [subscribe_ordered(session, self.keys.prefix + "/**", routes)]
+        self._tare_clients = {s: CommandClient(session, self.keys.ft_cmd(s), timeout=5.0) for s in runtime.sensors}
+        self.driver_key = self.keys.alive_driver(spec.hardware.driver)
+        self._driver = LivelinessWatcher(session, self.driver_key, self._on_liveliness)
+        self._commands = CommandServer(session, self.keys.ctl_cmd, (ControllerCommand,), runtime.on_command,
+                                       clock=lambda: runtime.t)
+        self._token = declare_token(session, self.keys.alive_controller)
+        self.heartbeat.start()
+
+    def close(self) -> None:
+        """Undeclare inputs first, then (under the runtime's lock, so no input is half-way
+        through) the outputs: a Zenoh object must not be used by two threads while it is
+        undeclared."""
+        with self.runtime.lock:
+            self._closing = True  # no input handler acknowledges (beats) from here on
+        self.heartbeat.close()
+        for sub in self._subs:
+            sub.close()
+        self._commands.close()
+        self._driver.close()
+        with self.runtime.lock:
+            self._token.undeclare()
+            for c in self._tare_clients.values():
+                c.close()
+            self.outputs.close()
+
+    # -- services the cycle sequencer uses ---------------------------------------------------
+
+    def wait_for_driver(self, timeout: float) -> bool:
+        """Whether the cell's driver is on the bus (its liveliness token), waiting up to
+        ``timeout`` s."""
+        return self._driver.wait(self.driver_key, alive=True, timeout=timeout)
+
+    def tare(self) -> None:
+        """Zero every F/T sensor (a failed tare is logged; the cycle goes on)."""
+        for s, client in self._tare_clients.items():
+            try:
+                client.call(FtTare(id=0, duration_s=0.02))
+            except BusError as exc:
+                log.warning("tare of %s failed: %s", s, exc)
+
+    def restart_epoch(self, t: float) -> None:
+        """The driver clock restarts at ``t``: acknowledge from ``t`` (call under the
+        runtime's lock, before asking a simulator for the reset, so a heartbeat still carrying
+        the old epoch's time cannot let the reset sim run that far ahead)."""
+        self.epoch.restart(t)
+        self.heartbeat.restart(t)
+        self.heartbeat.beat()
+
+    def acknowledge(self, t: float) -> None:
+        """Everything up to driver time ``t`` is processed (call under the runtime's lock)."""
+        self.epoch.seen = max(self.epoch.seen or 0.0, t)
+        self.heartbeat.processed(t)
+        self.heartbeat.beat()
+
+    # -- inputs (Zenoh threads) ----------------------------------------------------------------
+
+    def _wrench_handler(self, sensor: str) -> Callable[[str, WrenchBatch], None]:
+        rt = self.runtime
+
+        def on_batch(_key: str, msg: WrenchBatch) -> None:
+            # without a sim clock the F/T samples are the clock
+            if self.epoch.fresh(float(msg.t[-1]), advance=not self.simulated):
+                rt.on_wrench(sensor, msg.t, msg.wrench)
+        return on_batch
+
+    def _arm_handler(self, arm: str) -> Callable[[str, ArmState], None]:
+        rt = self.runtime
+
+        def on_state(_key: str, msg: ArmState) -> None:
+            rt.on_arm_state(arm, msg)
+        return on_state
+
+    def _on_sim_clock(self, _key: str, msg: SimClock) -> None:
+        t = float(msg.t)
+        # checked, processed and acknowledged under the lock, so that a reset (which restarts
+        # the acknowledgement under the same lock) never sees an old epoch's time acknowledged
+        with self.runtime.lock:
+            if self._closing or not self.epoch.fresh(t, advance=True):
+                return
+            self.epoch.live.set()
+            self.runtime.on_clock(t)
+            self.heartbeat.processed(t)
+
+    def _on_truth_msg(self, _key: str, msg: GroundTruth) -> None:
+        if self.epoch.fresh(float(msg.t)) and self._on_truth is not None:
+            self._on_truth(msg)
+
+    def _on_liveliness(self, key: str, alive: bool) -> None:
+        self.runtime.emit("log", "liveliness", {"key": key, "alive": alive})
+        if not alive and key == self.driver_key:
+            self.runtime.on_driver_lost(self.runtime.spec.hardware.driver)

@@ -1,0 +1,115 @@
+"""A simulated cell's episode: reset, error injection and the judgement of success.
+
+Only a simulator has these: before each cycle :meth:`SimEpisode.prepare` draws the cycle's
+position error from the cell's ``run.errors``, injects it and resets the sim; during the cycle
+it keeps the sim's ground truth; :meth:`judge` says whether the peg really went in (the
+simulator knows, where a real cell has only its net's outcome).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from bus.errors import BusError
+from bus.messages import GroundTruth, InjectRequest, ResetDone, ResetRequest
+from bus.rpc import CommandClient
+from controller.busadapter import BusAdapter
+from controller.cellfile import CellSpec
+from controller.runtime import CellRuntime, as_dict
+
+log = logging.getLogger(__name__)
+
+#: how long (s) a reset sim may stay silent before it is reset again
+LIVE_AFTER_RESET_S = 1.0
+RESET_ATTEMPTS = 3
+
+
+class EpisodeError(RuntimeError):
+    """The simulator could not be reset."""
+
+
+def draw_offset(spec: CellSpec, index: int, seed: int) -> tuple[float, float]:
+    """Cycle ``index``'s hole offset (m) from the cell's ``run.errors``: none, a fixed one, or
+    seed 002's ring (direction ``index mod directions``, radius with seeded jitter)."""
+    err = spec.run.errors
+    if err.pattern == "none":
+        return (0.0, 0.0)
+    if err.pattern == "fixed":
+        return (float(err.offset_m[0]), float(err.offset_m[1]))
+    rng = np.random.default_rng(seed)
+    angle = 2 * math.pi * (index % err.directions) / err.directions
+    r = err.radius_m + (rng.uniform(-err.jitter_m, err.jitter_m) if err.jitter_m else 0.0)
+    return (float(r * math.cos(angle)), float(r * math.sin(angle)))
+
+
+class SimEpisode:
+    """Reset, injection and ground truth of a simulated cell's cycles."""
+
+    def __init__(self, runtime: CellRuntime, session: zenoh.Session, adapter: BusAdapter) -> None:
+        self.runtime = runtime
+        self.adapter = adapter
+        keys = adapter.keys
+        self._reset = CommandClient(session, keys.sim_reset, timeout=30.0)
+        self._inject = CommandClient(session, keys.sim_inject, timeout=5.0)
+        self._truth: GroundTruth | None = None
+        self._lock = threading.Lock()
+
+    def close(self) -> None:
+        self._reset.close()
+        self._inject.close()
+
+    def on_truth(self, msg: GroundTruth) -> None:
+        """The sim's newest ground truth (the adapter calls this)."""
+        with self._lock:
+            self._truth = msg
+
+    def truth(self) -> dict[str, Any]:
+        """The newest ground truth of this cycle, as a dict (``{}`` before any)."""
+        with self._lock:
+            return as_dict(self._truth)
+
+    def prepare(self, index: int, seed: int, offset: tuple[float, float] | None = None) -> dict[str, Any]:
+        """Inject cycle ``index``'s error (``offset``, or drawn from ``run.errors``) and reset
+        the sim; returns the injection as the sim reports it. Raises :class:`EpisodeError`."""
+        spec = self.runtime.spec
+        drawn = offset is None
+        if offset is None:
+            offset = draw_offset(spec, index, seed)
+        rt, adapter = self.runtime, self.adapter
+        done: ResetDone | None = None
+        for attempt in range(RESET_ATTEMPTS):
+            with rt.lock:
+                rt.new_epoch(0.0)
+                adapter.restart_epoch(0.0)
+            with self._lock:
+                self._truth = None
+            try:
+                self._inject.call(InjectRequest(id=0, seed=int(seed), hole_offset_m=offset))
+                done = self._reset.call(ResetRequest(id=0, seed=int(seed)))
+            except BusError as exc:
+                raise EpisodeError(f"sim reset failed: {exc}") from None
+            with rt.lock:
+                rt.t = max(rt.t, float(done.t))
+                adapter.acknowledge(rt.t)
+            # The new epoch must be ticking before the cycle starts; a sim that stays silent
+            # (a lock-step handshake lost in the reset) gets the reset again.
+            if adapter.epoch.live.wait(timeout=LIVE_AFTER_RESET_S):
+                break
+            log.warning("no sim clock after reset (attempt %d): resetting again", attempt + 1)
+            rt.emit("log", "reset.retry", {"attempt": attempt + 1})
+        inj = as_dict(done.injection) if done is not None else {}
+        if spec.run.errors.pattern == "ring" and drawn:
+            inj["error_class"] = index % spec.run.errors.directions
+        return inj
+
+    @staticmethod
+    def judge(outcome: str, truth: Mapping[str, Any]) -> bool:
+        """Success: the sim says the peg is inserted (the net's word when there is no truth)."""
+        return bool(truth.get("inserted")) if truth else outcome == "success"
