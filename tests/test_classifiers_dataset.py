@@ -9,7 +9,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import numpy as np
@@ -230,8 +229,7 @@ def test_killed_writer_leaves_a_consistent_resumable_dataset(tmp_path: Path) -> 
         # Let it commit a few dozen appends, then kill it without warning, mid-write or not.
         for _ in range(30):
             assert proc.stdout is not None and proc.stdout.readline()
-        time.sleep(0.05)
-        proc.send_signal(signal.SIGKILL)
+        proc.send_signal(signal.SIGKILL)  # it is inside a later append by now, or between two
     finally:
         proc.kill()
         proc.wait(timeout=30)

@@ -16,12 +16,13 @@ import pytest
 
 from bus.keys import CellKeys
 from bus.messages import ControllerState, Event, Marking, WrenchBatch
-from bus.pubsub import EVENTS_HISTORY, Publisher, StatePublisher
+from bus.pubsub import EVENTS_HISTORY, Publisher, StatePublisher, subscribe
 from bus.testing import loopback_pair
 from controller.observe.recording import reader, topics
 from controller.observe.recording.process import RecorderProcess
 from controller.observe.recording.reader import RecordingError
 from controller.observe.recording.recorder import record
+from waiting import subscriber_known, wait_until
 
 CELL = "rec_cell"
 KEYS = CellKeys(CELL)
@@ -71,9 +72,38 @@ def _publish_cell(session, stop: threading.Event, batches: int = 40) -> None:
         for seq in range(1, batches + 1):
             wrist.put(batch(seq))
             fixture.put(batch(seq))
-            time.sleep(0.002)
+            time.sleep(0.002)  # a sensor's pace (500 batches/s), not a synchronisation
         # a malformed sample on an F/T key: dropped and counted, never recorded
         session.put(KEYS.ft("wrist"), b"\x00garbage")
+
+
+class _Seen:
+    """What reached a session, per key: the last seq and the samples that did not decode.
+
+    Its plain subscribers cover the keys a recorder in the same session subscribes to, and
+    are known to the cell's session before the recorder is declared: Zenoh then sends the
+    session every sample on those keys, and hands each to all the session's subscribers, so
+    what this has seen a recorder declared since was handed too."""
+
+    def __init__(self, session, cell, routes: dict[str, type]) -> None:
+        self.last: dict[str, int] = {}
+        self.rejected = 0
+        self._subs = [subscribe(session, key, t, self._on, on_error=self._bad) for key, t in routes.items()]
+        for key in routes:
+            subscriber_known(cell, key)
+
+    def _on(self, key: str, msg) -> None:
+        self.last[key] = max(self.last.get(key, 0), msg.seq)
+
+    def _bad(self, _key: str, _err: object) -> None:
+        self.rejected += 1
+
+    def has(self, want: dict[str, int]) -> bool:
+        return all(self.last.get(k, 0) >= v for k, v in want.items())
+
+    def close(self) -> None:
+        for sub in self._subs:
+            sub.close()
 
 
 def test_record_takes_every_sample_the_late_state_and_the_decisions(tmp_path: Path) -> None:
@@ -82,25 +112,30 @@ def test_record_takes_every_sample_the_late_state_and_the_decisions(tmp_path: Pa
         state = StatePublisher(cell, KEYS.ctl_state, ControllerState)
         marking = StatePublisher(cell, KEYS.ctl_marking, Marking)
         events = StatePublisher(cell, KEYS.ctl_events, Event, history=EVENTS_HISTORY)
+        seen = _Seen(tool, cell, {KEYS.all_ft: WrenchBatch, KEYS.ctl_state: ControllerState,
+                                  KEYS.ctl_marking: Marking, KEYS.ctl_events: Event})
         # published before the recorder exists: a late recorder still gets the current state
         state.put(ControllerState(t=0.5, seq=1, lifecycle="running", net="pih_insert", cycle=0))
         marking.put(Marking(t=0.5, seq=1, places={"s1_approach": ({},)}))
-        time.sleep(0.3)
+        wait_until(lambda: seen.has({KEYS.ctl_state: 1, KEYS.ctl_marking: 1}), 10,
+                   "the first state and marking to reach the tool's session")
         stop = threading.Event()
         ready = threading.Event()
         result: list = []
         th = threading.Thread(target=lambda: result.append(
             record(tool, CELL, out, stop, ready=ready.set, metadata={"run": "r1"})))
         th.start()
-        assert ready.wait(10)
-        time.sleep(0.5)  # the subscribers' declarations reach the cell's session
+        assert ready.wait(10)  # subscribed in the tool's session, which gets the cell's samples
         _publish_cell(cell, stop)
         marking.put(Marking(t=1.0, seq=2, places={"s2_settle": ({"adj": 0},)}))
         events.put(Event(t=1.0, seq=1, kind="decision", name="t1_classified",
                          data={"classifier": "orientation", "label": "2", "confidence": 0.8}))
-        time.sleep(0.5)
+        wait_until(lambda: seen.rejected >= 1 and seen.has({KEYS.ft("wrist"): 40, KEYS.ft("fixture"): 40,
+                                                            KEYS.ctl_marking: 2, KEYS.ctl_events: 1}),
+                   10, "every batch, the garbage sample, the marking and the decision at the tool")
         stop.set()
         th.join(15)
+        seen.close()
         for p in (state, marking, events):
             p.close()
     (stats,) = result
@@ -138,10 +173,11 @@ def test_a_stopped_recorder_waits_for_the_controllers_last_messages(tmp_path: Pa
                               kwargs={"ready": ready.set, "expect": {"marking": 2}})
         th.start()
         assert ready.wait(10)
-        time.sleep(0.3)
+        subscriber_known(cell, KEYS.ctl_marking)
         marking.put(Marking(t=1.0, seq=1, places={"a": ({},)}))
         stop.set()  # ... before the controller's last marking went out
-        time.sleep(1.0)
+        th.join(1.0)  # the last marking comes late: time passing is the test
+        assert th.is_alive(), "the recorder closed before the controller's last marking"
         marking.put(Marking(t=2.0, seq=2, places={}))
         th.join(15)
         marking.close()
@@ -172,25 +208,59 @@ def _recorder_cli(port: int, out: Path, *extra: str) -> subprocess.Popen[bytes]:
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
+class _Stream:
+    """A sensor streaming batches 1, 2, ... on both F/T keys until stopped (every 2 ms: a pace,
+    not a synchronisation): a recorder started while it runs says ready only once it has
+    received a sample, so the test knows it records without guessing how long that takes."""
+
+    def __init__(self, session) -> None:
+        self.last = 0
+        self._stop = threading.Event()
+        self._pubs = [Publisher(session, KEYS.ft(s), WrenchBatch) for s in ("wrist", "fixture")]
+        self._th = threading.Thread(target=self._run, daemon=True)
+        self._th.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.002):
+            seq = self.last + 1
+            for p in self._pubs:
+                p.put(batch(seq))
+            self.last = seq
+
+    def stop(self) -> int:
+        """Stop it; the seq of the last batch sent."""
+        self._stop.set()
+        self._th.join(10)
+        for p in self._pubs:
+            p.close()
+        return self.last
+
+
+def _recorded_up_to(path: Path, sensor: str, last: int) -> None:
+    """The recording holds ``sensor``'s batches without a gap, up to the last one sent."""
+    s = reader.ft_streams(path)[sensor]
+    seqs = sorted(set(s.seq.tolist()))
+    assert seqs and seqs[-1] == last and seqs == list(range(seqs[0], last + 1)), (seqs[:3], seqs[-3:], last)
+    assert len(s.t) == 10 * len(seqs)
+
+
 @pytest.mark.slow
 def test_the_recorder_process_closes_its_file_on_sigterm_and_when_its_parent_dies(tmp_path: Path) -> None:
     with loopback_pair() as (cell, _tool, port):
+        stream = _Stream(cell)
         rec = RecorderProcess(f"tcp/127.0.0.1:{port}", CELL, tmp_path / "a.mcap", log_path=tmp_path / "a.log").start()
-        time.sleep(0.5)
-        _publish_cell(cell, threading.Event(), batches=20)
-        time.sleep(0.3)
-        assert rec.stop() == 0
-        assert len(reader.ft_streams(tmp_path / "a.mcap")["wrist"].t) == 200
+        last = stream.stop()
+        assert rec.stop() == 0  # stopped without the controller's seqs: drains until F/T is quiet
+        _recorded_up_to(tmp_path / "a.mcap", "wrist", last)
         assert "recorded" in (tmp_path / "a.log").read_text()
         # the parent's pipe closes (cell run killed): the recorder still closes its file
+        stream = _Stream(cell)
         proc = _recorder_cli(port, tmp_path / "b.mcap", "--stdin-control")
         assert proc.stdout.readline().strip() == b"ready"
-        time.sleep(0.5)
-        _publish_cell(cell, threading.Event(), batches=5)
-        time.sleep(0.3)
+        last = stream.stop()
         proc.stdin.close()
         assert proc.wait(15) == 0
-        assert len(reader.ft_streams(tmp_path / "b.mcap")["fixture"].t) == 50
+        _recorded_up_to(tmp_path / "b.mcap", "fixture", last)
         from mcap.reader import make_reader
         with open(tmp_path / "b.mcap", "rb") as f:
             assert make_reader(f).get_summary() is not None  # closed properly: summary and index
@@ -234,6 +304,7 @@ def _cell(*args: str) -> subprocess.CompletedProcess[str]:
 def test_cell_record_records_for_a_duration_and_checks_its_arguments(tmp_path: Path) -> None:
     with loopback_pair() as (cell, _tool, port):
         stop = threading.Event()
+        # traffic through the whole --duration: bursts of 10 batches every 0.2 s (a pace)
         th = threading.Thread(target=lambda: [(_publish_cell(cell, stop, batches=10), time.sleep(0.2))
                                               for _ in range(15)], daemon=True)
         th.start()

@@ -7,12 +7,12 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import pytest
 
 from controller.runlog import RunLog, read_events, sha256_of
+from waiting import wait_until
 
 
 def test_records_are_numbered_and_readable(tmp_path: Path) -> None:
@@ -61,7 +61,10 @@ def test_kill_9_loses_at_most_the_line_being_written(tmp_path: Path) -> None:
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
-        time.sleep(0.2)
+        # kill it deep in a stream of writes: once the log has grown by another 64 KiB
+        log_file = next(run_dir.glob("*.jsonl"))
+        size = log_file.stat().st_size
+        wait_until(lambda: log_file.stat().st_size > size + 65536, 30, f"{log_file.name} to grow by 64 KiB")
     finally:
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=10)

@@ -50,7 +50,7 @@ def test_stale_sensor_trips_within_its_timeout() -> None:
         deadline = t0 + 2.0
         while time.monotonic() < deadline and not trips:
             s.check("wrist", np.zeros((1, 6)))  # the wrist keeps publishing, the fixture is silent
-            time.sleep(0.002)
+            time.sleep(0.002)  # the wrist's pace, not a synchronisation
         elapsed = time.monotonic() - t0
         assert trips and trips[0][1]["sensor"] == "fixture"
         assert 0.05 <= elapsed < 0.5
@@ -62,7 +62,7 @@ def test_no_stale_trip_while_not_watching() -> None:
     trips: list = []
     s = make(trips).start()
     try:
-        time.sleep(0.15)
+        time.sleep(0.15)  # a negative: three stale timeouts pass, and nothing may trip
         assert trips == []
     finally:
         s.close()

@@ -101,6 +101,7 @@ def test_the_sim_dies_with_its_parent() -> None:
     p, session, watch, key = _start("clitest2")
     kids = _children(p.pid)
     try:
+        assert kids, "cell sim must run the simulator as a child process"
         p.kill()  # SIGKILL: no chance to forward anything
         p.wait(10)
         assert watch.wait(key, alive=False, timeout=15)
