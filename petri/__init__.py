@@ -10,17 +10,18 @@ Knows nothing of robots and imports nothing else of petricell. The public API::
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 from petri.clock import VirtualClock, WallClock
 from petri.compiled import CompiledNet, compile_net
-from petri.engine import ActionRun, Engine, Event
+from petri.engine import Engine
 from petri.env import Environment
 from petri.errors import NetError
+from petri.files import load, validate
 from petri.model import Action, Arc, ArcKind, Net, Place, SourcePos, Transition
 from petri.observers import Fault, Firing, Observer, Recorder
-from petri.validate import check_net, validate
+from petri.records import ActionRun, Event
+from petri.validate import check_net
 from petri.yaml_io import dump_yaml, load_yaml, loads_yaml
 
 __all__ = [
@@ -52,19 +53,6 @@ __all__ = [
     "reachability",
     "validate",
 ]
-
-
-def load(path: str | Path) -> Net:
-    """Read a net file, by extension: ``.yaml``/``.yml`` (petricell's format) or
-    ``.pnml``/``.pnml.gz`` (ISO/IEC 15909-2 P/T nets). Raises :class:`NetError`."""
-    name = str(path).lower()
-    if name.endswith((".yaml", ".yml")):
-        return load_yaml(path)
-    if name.endswith((".pnml", ".pnml.gz")):
-        from petri.pnml import load_pnml  # the PNML reader is optional at import time
-
-        return load_pnml(path)
-    raise NetError("unknown net file type: expected .yaml, .yml, .pnml or .pnml.gz", file=str(path))
 
 
 def __getattr__(name: str) -> Any:

@@ -12,6 +12,10 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
 
+#: the kinds of host names a net may rely on (``Net.uses``), which an
+#: :class:`~petri.env.Environment` provides
+KINDS = ("events", "functions", "variables", "actions")
+
 
 @dataclass(frozen=True)
 class SourcePos:
@@ -118,8 +122,8 @@ class Net:
     transitions: dict[str, Transition] = field(default_factory=dict)
     #: nets this one may run from its places (``Place.subnet``), by id
     subnets: dict[str, Net] = field(default_factory=dict)
-    #: names of host things the net relies on, by kind (``events``, ``functions``,
-    #: ``variables``, ``actions``); validation accepts these besides the host's own
+    #: names of host things the net relies on, by kind (one of :data:`KINDS`);
+    #: validation accepts these besides the host's own
     uses: dict[str, list[str]] = field(default_factory=dict)
     source: str | None = field(default=None, compare=False)  #: the file it was loaded from
     pos: SourcePos | None = field(default=None, compare=False)

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from petri.engine import ActionRun, Event
+    from petri.records import ActionRun, Event
 
 
 @dataclass(frozen=True)

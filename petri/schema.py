@@ -13,7 +13,7 @@ import json
 import sys
 from typing import Any
 
-from petri.env import KINDS
+from petri.model import KINDS
 
 SCHEMA_ID = "https://petricell.dev/schema/net.json"
 

@@ -1,7 +1,7 @@
-"""Validation: every problem with a net, each located ``FILE:LINE:COL``.
+"""Validation: every problem with a net's meaning, each located ``FILE:LINE:COL``.
 
-:func:`validate` reads a file (collecting the format problems of the YAML reader, or the PNML
-reader's error) and then checks the meaning with :func:`check_net`: unknown places in arcs,
+:func:`check_net` checks a net already read (:func:`petri.files.validate` reads a file first,
+collecting the format problems of its reader, then calls it): unknown places in arcs,
 bad weights, ids used twice, unknown event types, functions, variables and actions,
 expression syntax, subnets that are unknown or run themselves, places no transition
 touches, transitions that would fire forever. It returns the problems instead of raising, so
@@ -16,49 +16,25 @@ from __future__ import annotations
 
 import difflib
 from collections.abc import Iterable
-from pathlib import Path
 
-from petri.env import KINDS, Environment
+from petri.env import Environment
 from petri.errors import NetError
 from petri.expr import ExprError, NameUse, parse
-from petri.model import Net, SourcePos
+from petri.model import KINDS, Net, SourcePos
 
 #: event types the engine itself posts
 BUILTIN_EVENTS = ("action.error",)
-
-
-def validate(source: str | Path | Net, env: Environment | None = None) -> list[NetError]:
-    """Every problem with the net at ``source`` (a path or a :class:`Net`), sorted by
-    position; an empty list means it is valid."""
-    if isinstance(source, Net):
-        return check_net(source, env)
-    path = Path(source)
-    problems: list[NetError] = []
-    net: Net | None = None
-    if path.name.endswith((".yaml", ".yml")):
-        from petri.yaml_io import read_yaml_file
-
-        net, problems = read_yaml_file(path)
-    else:
-        from petri import load  # PNML and whatever else petri.load reads
-
-        try:
-            net = load(path)
-        except NetError as exc:
-            problems = list(exc.problems)
-    if net is not None:
-        problems.extend(check_net(net, env))
-    return _unique_sorted(problems)
 
 
 def check_net(net: Net, env: Environment | None = None) -> list[NetError]:
     """Every semantic problem of ``net`` (already read), sorted by position."""
     checker = _Checker(env)
     checker.net(net, scope_uses={k: set() for k in KINDS}, scope_subnets={}, chain=())
-    return _unique_sorted(checker.problems)
+    return unique_sorted(checker.problems)
 
 
-def _unique_sorted(problems: Iterable[NetError]) -> list[NetError]:
+def unique_sorted(problems: Iterable[NetError]) -> list[NetError]:
+    """``problems`` without repeats, in :meth:`NetError.sort_key` order."""
     return sorted(set(problems), key=NetError.sort_key)
 
 

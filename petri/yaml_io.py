@@ -18,9 +18,8 @@ from typing import Any
 
 import yaml
 
-from petri.env import KINDS
 from petri.errors import NetError
-from petri.model import Action, Arc, ArcKind, Net, Place, SourcePos, Transition
+from petri.model import KINDS, Action, Arc, ArcKind, Net, Place, SourcePos, Transition
 from petri.schema import (
     ACTION_KEYS,
     NET_KEYS,
