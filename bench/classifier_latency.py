@@ -101,7 +101,7 @@ def main() -> int:
         X, y, features = error_position_wrenches(2056 // len(labels), labels=labels, seed=0)
         n_train = int(0.7 * len(X))
         params = {"epochs": 5} if "dnn" in name else {}
-        model = classifiers.make(name, features=features, **params).fit(X[:n_train], y[:n_train])
+        model = classifiers.create(name, features=features, **params).fit(X[:n_train], y[:n_train])
         rows = X[n_train:]
         peer_name, peer = peer_for(name, model, X[:n_train], y[:n_train])
         # Repeats alternate ours and the peer; each side reports its least-disturbed repeat

@@ -1,12 +1,13 @@
 """Classifiers used as transition guards: scikit-learn estimators with a fast guard path.
 
     import classifiers
-    clf = classifiers.make("dnn", epochs=50).fit(X, y)      # X: (n, 12) dual F/T vectors
+    clf = classifiers.create("dnn", epochs=50).fit(X, y)    # X: (n, 12) dual F/T vectors
     classifiers.save(clf, "models/dual_ft")
     guard = classifiers.load("models/dual_ft")
     label, confidence = guard.predict_one(x)                 # x: (12,)
 
-See ``docs/classifiers.md``. This package imports nothing else of petricell.
+See ``docs/classifiers.md``. This package imports nothing else of petricell but the generic
+:mod:`petri.registry`.
 """
 
 from classifiers.base import GuardClassifier
@@ -18,12 +19,12 @@ from classifiers.errors import (
     ModelFormatError,
     UnknownClassifierError,
 )
-from classifiers.registry import ENTRY_POINT_GROUP, available, get, make, register
+from classifiers.registry import CLASSIFIERS, create, get, names, register, schema
 from classifiers.spec import WRENCH_CHANNELS, InputSpec, default_features, wrench_features
 from classifiers.storage import load, save
 
 __all__ = [
-    "ENTRY_POINT_GROUP",
+    "CLASSIFIERS",
     "WRENCH_CHANNELS",
     "ClassifierError",
     "ClassifierInputError",
@@ -33,13 +34,14 @@ __all__ = [
     "InputSpec",
     "ModelFormatError",
     "UnknownClassifierError",
-    "available",
     "check_binding",
+    "create",
     "default_features",
     "get",
     "load",
-    "make",
+    "names",
     "register",
     "save",
+    "schema",
     "wrench_features",
 ]

@@ -9,6 +9,7 @@ predicts exactly as the fitted one did, and without pickle.
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
@@ -23,13 +24,15 @@ from classifiers.spec import InputSpec, default_features, split_feature
 Label = Any  # str, int, float or bool: whatever the training labels were
 
 
-class GuardClassifier(ClassifierMixin, BaseEstimator):
+class GuardClassifier(ClassifierMixin, BaseEstimator, ABC):
     """Common behaviour of all classifiers in :mod:`classifiers`.
 
     Subclasses define ``__init__`` with explicit keyword parameters (scikit-learn reads them
     from the signature), one of which is ``features``: the names ``sensor.channel`` of the
     input columns, or ``None`` for the names of a DataFrame's columns, else
-    :func:`classifiers.spec.default_features`.
+    :func:`classifiers.spec.default_features`. They implement the four abstract hooks
+    :meth:`_fit`, :meth:`_proba`, :meth:`_weights` and :meth:`_set_weights`; a class missing one
+    cannot be instantiated.
     """
 
     #: Registry name, written to ``model.json`` as ``type``.
@@ -118,13 +121,13 @@ class GuardClassifier(ClassifierMixin, BaseEstimator):
 
     # -- what subclasses implement ---------------------------------------------------------
 
+    @abstractmethod
     def _fit(self, X: np.ndarray, y: np.ndarray, **fit_params: Any) -> None:
         """Train on finite float64 ``X`` and class indices ``y``; set the weight attributes."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _proba(self, X: np.ndarray) -> np.ndarray:
         """Probabilities for validated float64 rows, from the weight arrays only."""
-        raise NotImplementedError
 
     def _proba_one(self, row: np.ndarray) -> np.ndarray:
         """Probabilities of one validated row (override for speed)."""
@@ -136,13 +139,13 @@ class GuardClassifier(ClassifierMixin, BaseEstimator):
         i = int(proba.argmax())
         return i, float(proba[i])
 
+    @abstractmethod
     def _weights(self) -> dict[str, np.ndarray]:
         """The arrays that fully determine predictions (saved as the weights file)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _set_weights(self, arrays: Mapping[str, np.ndarray]) -> None:
         """Restore from :meth:`_weights` output; raise ``ModelFormatError`` on wrong shapes."""
-        raise NotImplementedError
 
     def _scaling(self) -> dict[str, list[float]] | None:
         """Feature scaling applied before the model (stored in ``model.json``), if any."""

@@ -30,7 +30,7 @@ class DatasetError(ClassifierError):
 
 
 class UnknownClassifierError(ClassifierError, KeyError):
-    """``classifiers.make`` was asked for a name that no classifier registered."""
+    """``classifiers.create`` (or ``get``) was asked for a name that no classifier registered."""
 
     def __str__(self) -> str:  # KeyError quotes its message; ours is a sentence
         return str(self.args[0]) if self.args else ""

@@ -1,27 +1,28 @@
-"""Named classifier types: ``classifiers.make("dnn", epochs=20)``.
+"""Named classifier types: ``classifiers.create("dnn", epochs=20)``.
 
-Built-in types are imported only when first asked for (``dnn`` pulls in torch, which a
-threshold guard should not pay for). Third-party packages add types through the entry-point
-group ``petricell.classifiers``; an entry point's name is the type name and its object a
-subclass of :class:`classifiers.base.GuardClassifier`::
+:data:`CLASSIFIERS` is a :class:`petri.registry.Registry` (the same class, and so the same
+verbs, as :data:`skills.registry.SKILLS`). Built-in types are imported only when first asked
+for (``dnn`` pulls in torch, which a threshold guard should not pay for). Third-party packages
+add types through the entry-point group ``petricell.classifiers``; an entry point's name is the
+type name and its object a subclass of :class:`classifiers.base.GuardClassifier`::
 
     [project.entry-points."petricell.classifiers"]
     my_svm = "my_package.svm:SVMClassifier"
+
+:func:`schema` gives the JSON Schema of every type's constructor parameters.
 """
 
 from __future__ import annotations
 
-import importlib
 import inspect
-from importlib.metadata import entry_points
+import typing
 from typing import Any
 
 from classifiers.base import GuardClassifier
 from classifiers.errors import ClassifierError, UnknownClassifierError
+from petri.registry import Registry
 
-ENTRY_POINT_GROUP = "petricell.classifiers"
-
-_BUILTIN: dict[str, str] = {
+BUILTIN: dict[str, str] = {
     "threshold": "classifiers.threshold:ThresholdClassifier",
     "dnn": "classifiers.dnn:DNNClassifier",
     "centering_dnn": "classifiers.dnn:CenteringDNNClassifier",
@@ -31,67 +32,34 @@ _BUILTIN: dict[str, str] = {
     "mlp": "classifiers.mlp:MLPClassifier",
 }
 
-_registered: dict[str, type[GuardClassifier]] = {}
-_entry_points: dict[str, Any] | None = None
+
+def _describe(cls: type[GuardClassifier]) -> dict[str, Any]:
+    """JSON Schema of ``cls``'s constructor parameters (from its signature and type hints)."""
+    from pydantic import ConfigDict, create_model  # only the schema needs pydantic
+
+    hints = typing.get_type_hints(cls.__init__)
+    fields: dict[str, Any] = {}
+    for p in inspect.signature(cls).parameters.values():
+        if p.kind in (inspect.Parameter.VAR_POSITIONAL, inspect.Parameter.VAR_KEYWORD):
+            continue
+        default = ... if p.default is inspect.Parameter.empty else p.default
+        fields[p.name] = (hints.get(p.name, Any), default)
+    model = create_model(cls.__name__, __config__=ConfigDict(extra="forbid"), **fields)
+    doc = (cls.__doc__ or "").strip()
+    return {"description": doc.splitlines()[0] if doc else "", **model.model_json_schema()}
 
 
-def register(name: str, cls: type[GuardClassifier]) -> type[GuardClassifier]:
-    """Register ``cls`` under ``name`` (sets ``cls.kind`` if unset); returns ``cls``."""
-    if not (inspect.isclass(cls) and issubclass(cls, GuardClassifier)):
-        raise ClassifierError(f"classifier {name!r}: {cls!r} is not a GuardClassifier subclass")
-    if name in _BUILTIN or (name in _registered and _registered[name] is not cls):
-        raise ClassifierError(f"classifier name {name!r} is already taken")
-    if cls.kind and cls.kind != name:
-        raise ClassifierError(f"classifier {name!r}: class {cls.__name__} declares kind {cls.kind!r}")
-    cls.kind = name
-    _registered[name] = cls
-    return cls
+#: Every classifier type, by ``kind``.
+CLASSIFIERS: Registry[GuardClassifier] = Registry(
+    "classifier", GuardClassifier, group="petricell.classifiers", builtins=BUILTIN,
+    error=ClassifierError, unknown=UnknownClassifierError, duplicate=ClassifierError,
+    describe=_describe,
+)
 
-
-def _discovered() -> dict[str, Any]:
-    global _entry_points
-    if _entry_points is None:
-        _entry_points = {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
-    return _entry_points
-
-
-def refresh() -> None:
-    """Forget discovered entry points (after installing a plugin in a running process)."""
-    global _entry_points
-    _entry_points = None
-    for name in [n for n, c in _registered.items() if getattr(c, "_from_entry_point", False)]:
-        del _registered[name]
-
-
-def available() -> list[str]:
-    """Names of every known type: built-in, registered, and from entry points."""
-    return sorted({*_BUILTIN, *_registered, *_discovered()})
-
-
-def get(name: str) -> type[GuardClassifier]:
-    """The class registered as ``name``; :class:`UnknownClassifierError` if none."""
-    if name in _BUILTIN:
-        module, _, attr = _BUILTIN[name].partition(":")
-        return getattr(importlib.import_module(module), attr)
-    if name in _registered:
-        return _registered[name]
-    ep = _discovered().get(name)
-    if ep is None:
-        raise UnknownClassifierError(f"unknown classifier type {name!r} (known: {', '.join(available())})")
-    try:
-        cls = ep.load()
-    except Exception as exc:
-        raise ClassifierError(f"classifier {name!r} (entry point {ep.value}) failed to load: {exc}") from exc
-    register(name, cls)
-    cls._from_entry_point = True  # type: ignore[attr-defined]
-    return cls
-
-
-def make(name: str, **params: Any) -> GuardClassifier:
-    """A new, unfitted classifier of type ``name`` with ``params``."""
-    cls = get(name)
-    valid = cls._get_param_names()
-    unknown = sorted(set(params) - set(valid))
-    if unknown:
-        raise ClassifierError(f"{name}: unknown parameter(s) {unknown}; parameters are {valid}")
-    return cls(**params)
+# The registry's verbs, as the package's functions.
+register = CLASSIFIERS.register
+get = CLASSIFIERS.get
+names = CLASSIFIERS.names
+create = CLASSIFIERS.create
+schema = CLASSIFIERS.schema
+refresh = CLASSIFIERS.refresh

@@ -214,7 +214,7 @@ def load(directory: str | os.PathLike[str]) -> GuardClassifier:
     meta = read_meta(directory)
     meta_path = directory / MODEL_FILE
     try:
-        cls = registry.get(meta["type"])
+        cls = registry.CLASSIFIERS.get(meta["type"])
     except ClassifierError as exc:
         raise ModelFormatError(f"{meta_path}: key 'type': {exc}") from None
     if meta["type_version"] != cls.type_version:

@@ -90,7 +90,7 @@ def train(
             raise DatasetError(f"{dataset.path}: cannot split {len(y)} samples {test_fraction:.0%} for testing: {exc}") from None
     else:
         X_tr, y_tr, X_te, y_te = X, y, None, None
-    model = registry.make(model_name, features=features, **params)
+    model = registry.CLASSIFIERS.create(model_name, features=features, **params)
     fit_params: dict[str, Any] = {}
     if getattr(model, "accepts_eval_set", False) and X_te is not None:
         fit_params["eval_set"] = (X_te, y_te)

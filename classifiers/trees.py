@@ -11,6 +11,7 @@ roots lands every tree on its leaf without per-tree branching.
 
 from __future__ import annotations
 
+from abc import abstractmethod
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -65,8 +66,9 @@ class _FlatTrees(GuardClassifier):
         trees = getattr(estimator, "estimators_", [estimator])
         self._set_weights(flatten_trees(trees, len(self.classes_)))
 
+    @abstractmethod
     def _sklearn_estimator(self) -> Any:
-        raise NotImplementedError
+        """The unfitted scikit-learn tree or forest this type trains."""
 
     def _weights(self) -> dict[str, np.ndarray]:
         return dict(self.tree_arrays_)

@@ -138,7 +138,7 @@ def _check_actions(cell: Cell, net: petri.Net) -> list[str]:
             exprs = {k for k in action.params if k not in literal}
             params = {**inst.params, **literal}
             try:
-                params_model = skills.skill_class(inst.type).Params
+                params_model = skills.get(inst.type).Params
                 if exprs:
                     # values computed from tokens are checked when the place runs; here the
                     # keys they set must at least exist

@@ -1,21 +1,22 @@
 """Motion primitives and learned strategies; they reach arms only through the bus.
 
-Every skill registers with :mod:`skills.registry`; importing this package registers the
-built-in ones::
+Every skill registers with :data:`skills.registry.SKILLS`; importing this package registers
+the built-in ones::
 
     import skills
-    skill = skills.build("move_max", name="approach", arm="panda", params={"f_max": 10})
+    skill = skills.create("move_max", name="approach", arm="panda", params={"f_max": 10})
 """
 
 from skills import contact, motion  # noqa: F401  (registers the built-in skills)
 from skills.arm import ArmLink
-from skills.base import DONE, FAILED, Outcome, Phase, Skill, SkillContext, SkillParams
+from skills.base import DONE, FAILED, Outcome, Phase, Skill, SkillContext, SkillError, SkillParams
 from skills.readings import Readings
-from skills.registry import SkillError, build, check_params, kinds, register, schema, skill_class
+from skills.registry import SKILLS, build, check_params, create, get, names, register, schema
 
 __all__ = [
     "DONE",
     "FAILED",
+    "SKILLS",
     "ArmLink",
     "Outcome",
     "Phase",
@@ -26,8 +27,9 @@ __all__ = [
     "SkillParams",
     "build",
     "check_params",
-    "kinds",
+    "create",
+    "get",
+    "names",
     "register",
     "schema",
-    "skill_class",
 ]

@@ -20,17 +20,32 @@ A skill reaches the arm only through the bus, via :class:`skills.arm.ArmLink`.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any, ClassVar, Protocol
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, ValidationError
 
 from skills.arm import ArmLink
 from skills.readings import Readings
 
 DONE = "skill.done"
 FAILED = "skill.failed"
+
+
+class SkillError(ValueError):
+    """A skill that does not exist, or parameters it refuses; ``key`` names the parameter."""
+
+    def __init__(self, message: str, key: tuple[str | int, ...] = (), kind: str = "") -> None:
+        super().__init__(message)
+        self.key = key
+        self.kind = kind  #: pydantic's error type (``missing``, ``extra_forbidden``, ...)
+
+    @property
+    def incomplete(self) -> bool:
+        """Only a required value is missing (a net may still supply it)."""
+        return self.kind == "missing" or (self.kind == "value_error" and not self.key)
 
 
 class SkillParams(BaseModel):
@@ -79,19 +94,32 @@ class Phase(StrEnum):
 class Skill(ABC):
     """A motion primitive. Subclasses set ``kind`` and ``Params`` and implement the hooks.
 
-    ``name`` is the skill instance's name in the cell file; ``arm`` the arm it commands.
+    ``name`` is the skill instance's name in the cell file; ``arm`` the arm it commands;
+    ``params`` its parameters, as a ``Params`` or as a mapping checked by :meth:`check_params`.
     """
 
     kind: ClassVar[str]
     Params: ClassVar[type[SkillParams]]
 
-    def __init__(self, name: str, arm: str, params: SkillParams) -> None:
+    def __init__(self, name: str, arm: str, params: SkillParams | Mapping[str, Any]) -> None:
         self.name = name
         self.arm_name = arm
-        self.params = params
+        self.params = params if isinstance(params, self.Params) else self.check_params(params)
         self.phase = Phase.NEW
         self.started_at: float | None = None
         self.outcome: Outcome | None = None
+
+    @classmethod
+    def check_params(cls, params: SkillParams | Mapping[str, Any]) -> SkillParams:
+        """``params`` validated as this skill's ``Params``; :class:`SkillError` names the key."""
+        raw = params.model_dump() if isinstance(params, SkillParams) else dict(params)
+        try:
+            return cls.Params.model_validate(raw)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            loc = tuple(err.get("loc", ()))
+            where = ".".join(str(p) for p in loc) or "params"
+            raise SkillError(f"{cls.kind}: {where}: {err['msg']}", loc, err.get("type", "")) from None
 
     # -- the controller calls these -----------------------------------------------------------
 

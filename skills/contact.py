@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+from abc import abstractmethod
 from typing import Any, Literal
 
 import numpy as np
@@ -12,7 +13,7 @@ from pydantic import Field, model_validator
 from skills import geometry
 from skills.base import Outcome, Skill, SkillContext, SkillParams
 from skills.params import DAMPING, STIFFNESS, Direction, FrameParams, Gains, Primitive
-from skills.registry import register
+from skills.registry import SKILLS
 
 
 def wrenches(ctx: SkillContext) -> dict[str, Any]:
@@ -59,8 +60,9 @@ class _Guarded(Skill):
 
     guard = "max"
 
-    def limit(self) -> float:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def limit(self) -> float:
+        """The force the driver's guard compares against (N)."""
 
     def on_start(self, ctx: SkillContext) -> None:
         self._origin = ctx.arm(self.arm_name).pose[:3].copy()
@@ -121,7 +123,7 @@ class _Guarded(Skill):
         self._issue(ctx)  # the rest of the distance and time, from the current pose
 
 
-@register
+@SKILLS.register
 class MoveMax(_Guarded):
     """Move while |f| < f_max (seed 002, eq. 4): the approach to first contact."""
 
@@ -161,7 +163,7 @@ class MoveMax(_Guarded):
                                "force": _force(ctx, self.params.sensor, self.arm_name)})
 
 
-@register
+@SKILLS.register
 class MoveMin(_Guarded):
     """Move while |f| > f_min (seed 002, eq. 5): back off until the contact is released."""
 
@@ -188,7 +190,7 @@ class InsertParams(FrameParams):
     damping: Gains | None = None
 
 
-@register
+@SKILLS.register
 class Insert(_Guarded):
     """Compliant insertion along the approach axis to a depth; stops at the jam force
     (seed 002, S5)."""
@@ -247,11 +249,13 @@ class _Streaming(Skill):
 
     period_s = 0.01  # how often the target is re-sent
 
-    def path_length(self) -> float:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def path_length(self) -> float:
+        """Length of the whole search path (m)."""
 
-    def offset(self, s: float) -> np.ndarray:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def offset(self, s: float) -> np.ndarray:
+        """Displacement in the error plane after path length ``s`` (m)."""
 
     def on_start(self, ctx: SkillContext) -> None:
         link = ctx.arm(self.arm_name)
@@ -352,7 +356,7 @@ class LateralParams(FrameParams):
         return self
 
 
-@register
+@SKILLS.register
 class LateralSearch(_Streaming):
     """Slide toward the hole while pressing, until the peg drops in or hits the hole's wall
     (seed 002, Fig. 1c)."""
@@ -387,7 +391,7 @@ class SpiralParams(FrameParams):
     damping: Gains | None = None
 
 
-@register
+@SKILLS.register
 class SpiralSearch(_Streaming):
     """An Archimedean spiral in the error plane while pressing, until the peg drops in."""
 
@@ -427,7 +431,7 @@ class CenterParams(FrameParams):
     timeout_s: float = Field(default=3.0, gt=0.0, description="for the step (the back-off has its own)")
 
 
-@register
+@SKILLS.register
 class Center(Skill):
     """One step of the centering rule: unload, lift slightly and move one step in the chosen
     direction; ``insert`` only unloads (Table 1's pattern 5: continue inserting)."""
@@ -502,7 +506,7 @@ class WaitStableParams(SkillParams):
     sensors: list[str] | None = Field(default=None, description="None: every sensor")
 
 
-@register
+@SKILLS.register
 class WaitStable(Skill):
     """Hold still until the contact force settles; report the mean wrench of each sensor
     over the window (the classifier's input, seed 002 §4.2)."""

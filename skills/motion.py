@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from abc import abstractmethod
 from typing import Literal
 
 import numpy as np
@@ -11,14 +12,15 @@ from pydantic import Field, model_validator
 from skills import geometry
 from skills.base import Outcome, Skill, SkillContext, SkillParams
 from skills.params import DAMPING, STIFFNESS, FrameParams, Gains, Primitive
-from skills.registry import register
+from skills.registry import SKILLS
 
 
 class _PoseMotion(Skill):
     """Ramps the impedance target to a goal pose, then waits until the arm is there."""
 
-    def goal(self, ctx: SkillContext) -> np.ndarray:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def goal(self, ctx: SkillContext) -> np.ndarray:
+        """The pose to reach, computed when the skill starts."""
 
     def on_start(self, ctx: SkillContext) -> None:
         self._goal = self.goal(ctx)
@@ -81,7 +83,7 @@ class MoveToParams(SkillParams):
         return self
 
 
-@register
+@SKILLS.register
 class MoveTo(_PoseMotion):
     """Move the TCP to a pose (or by an offset) with impedance control, ramping the target."""
 
@@ -109,7 +111,7 @@ class RetractParams(FrameParams):
     primitive: Literal["extraction", "free_air"] = "extraction"
 
 
-@register
+@SKILLS.register
 class Retract(_PoseMotion):
     """Move back against the insertion axis by a distance."""
 
@@ -150,7 +152,7 @@ class OrientParams(FrameParams):
         return math.radians(self.toward_deg or 0.0)
 
 
-@register
+@SKILLS.register
 class Orient(_PoseMotion):
     """Tilt the tool toward a direction (seed 002, Fig. 1b), or align it with the approach
     axis again (tilt 0, Fig. 1d)."""
@@ -183,7 +185,7 @@ class GripperParams(SkillParams):
     timeout_s: float = Field(default=3.0, gt=0.0)
 
 
-@register
+@SKILLS.register
 class GripperSkill(Skill):
     """Open or close the gripper and wait until it has."""
 

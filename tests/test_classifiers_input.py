@@ -19,7 +19,7 @@ def models():
         labels = ("+x", "-x", "-y", "+y", "insert") if name == "centering_dnn" else tuple(range(8))
         X, y, features = error_position_wrenches(10, labels=labels, moment_noise_nm=0.005)
         params = {"epochs": 5} if "dnn" in name else {}
-        out[name] = (classifiers.make(name, features=features, **params).fit(X, y), X)
+        out[name] = (classifiers.create(name, features=features, **params).fit(X, y), X)
     return out
 
 
@@ -111,7 +111,7 @@ def test_guard_protocol_attributes(models) -> None:
     assert model.input_spec.width == 12
     assert model.input_spec.to_json()["sensors"]["fixture"] == list(classifiers.WRENCH_CHANNELS)
     with pytest.raises(Exception, match="not fitted"):
-        _ = classifiers.make("dnn").labels
+        _ = classifiers.create("dnn").labels
 
 
 def test_check_binding_against_the_cell(models) -> None:

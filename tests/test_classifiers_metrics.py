@@ -20,7 +20,7 @@ def test_exact_match_ratio_is_the_fraction_of_exact_predictions() -> None:
 
 def test_evaluate_reports_confusion_and_per_class() -> None:
     X = np.array([[0.0], [0.1], [1.0], [1.1], [0.9]])
-    model = classifiers.make("knn", n_neighbors=1, standardize=False).fit(X, ["a", "a", "b", "b", "b"])
+    model = classifiers.create("knn", n_neighbors=1, standardize=False).fit(X, ["a", "a", "b", "b", "b"])
     report = evaluate(model, np.array([[0.0], [1.0], [0.05], [1.05]]), ["a", "b", "b", "c"])
     assert report["accuracy"] == 0.5 and report["exact_match_ratio"] == 0.5
     assert report["confusion"]["labels"] == ["a", "b", "c"]  # an unknown label gets its own row

@@ -1,7 +1,8 @@
-"""classifiers.make and the registry: built-in names, errors, and a third-party entry point."""
+"""The classifier registry: built-in names, errors, abstract hooks, schema, a third-party entry point."""
 
 from __future__ import annotations
 
+import subprocess
 import sys
 import textwrap
 from pathlib import Path
@@ -10,8 +11,11 @@ import numpy as np
 import pytest
 
 import classifiers
-from classifiers import registry
+from classifiers import CLASSIFIERS
+from classifiers.base import check_shape
 from classifiers.synthetic import error_position_wrenches
+
+ROOT = Path(__file__).resolve().parents[1]
 
 BUILTIN = ["centering_dnn", "decision_tree", "dnn", "knn", "mlp", "random_forest", "threshold"]
 
@@ -55,35 +59,66 @@ def plugin(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
         "broken = petricell_demo_plugin:DoesNotExist\n"
     )
     monkeypatch.syspath_prepend(str(site))
-    registry.refresh()
+    CLASSIFIERS.refresh()
     yield
-    registry.refresh()
+    CLASSIFIERS.refresh()
     sys.modules.pop("petricell_demo_plugin", None)
 
 
 def test_builtin_names() -> None:
-    assert set(BUILTIN) <= set(classifiers.available())
+    assert set(BUILTIN) <= set(classifiers.names())
     for name in BUILTIN:
-        model = classifiers.make(name)
+        model = classifiers.create(name)
         assert model.kind == name
         assert isinstance(model, classifiers.GuardClassifier)
 
 
-def test_make_passes_parameters() -> None:
-    assert classifiers.make("dnn", epochs=3).get_params()["epochs"] == 3
+def test_create_passes_parameters() -> None:
+    assert classifiers.create("dnn", epochs=3).get_params()["epochs"] == 3
 
 
 def test_unknown_name_and_parameter() -> None:
     with pytest.raises(classifiers.UnknownClassifierError, match=r"unknown classifier type 'svm'.*threshold"):
-        classifiers.make("svm")
+        classifiers.create("svm")
     with pytest.raises(classifiers.ClassifierError, match=r"unknown parameter\(s\) \['epoch'\]"):
-        classifiers.make("dnn", epoch=3)
+        classifiers.create("dnn", epoch=3)
+    with pytest.raises(classifiers.UnknownClassifierError, match=r"did you mean 'knn'\?"):
+        classifiers.create("kmn")
+    with pytest.raises(classifiers.ClassifierError, match=r"did you mean 'epochs'\?"):
+        classifiers.create("dnn", epoch=3)
+
+
+def test_threshold_does_not_import_torch() -> None:
+    """A threshold guard must not pay for torch: built-ins are imported on first use only."""
+    code = ("import sys, classifiers; assert 'dnn' in classifiers.names(); "
+            "classifiers.create('threshold'); assert 'torch' not in sys.modules, 'torch imported'")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=120)
+
+
+def test_hooks_are_abstract() -> None:
+    class Half(classifiers.GuardClassifier):
+        def __init__(self, features=None):
+            self.features = features
+
+        def _fit(self, X, y):
+            pass
+
+    with pytest.raises(TypeError, match="abstract"):
+        Half()
+
+
+def test_schema_of_every_type() -> None:
+    schema = classifiers.schema()
+    assert set(BUILTIN) <= set(schema)
+    assert schema["dnn"]["properties"]["epochs"]["default"] == 180
+    assert schema["threshold"]["additionalProperties"] is False
+    assert schema["knn"]["description"]
 
 
 def test_entry_point_plugin_trains_saves_and_loads(plugin, tmp_path: Path) -> None:
-    assert "nearest_centroid" in classifiers.available()
+    assert "nearest_centroid" in classifiers.names()
     X, y, features = error_position_wrenches(10, moment_noise_nm=0.005)
-    model = classifiers.make("nearest_centroid", features=features).fit(X, y)
+    model = classifiers.create("nearest_centroid", features=features).fit(X, y)
     assert model.kind == "nearest_centroid"
     assert model.predict(X).shape == y.shape
     loaded = classifiers.load(classifiers.save(model, tmp_path / "m"))
@@ -93,7 +128,7 @@ def test_entry_point_plugin_trains_saves_and_loads(plugin, tmp_path: Path) -> No
 
 def test_broken_entry_point_is_a_clear_error(plugin) -> None:
     with pytest.raises(classifiers.ClassifierError, match=r"'broken' .*failed to load"):
-        classifiers.make("broken")
+        classifiers.create("broken")
 
 
 def test_register_in_process() -> None:
@@ -107,13 +142,21 @@ def test_register_in_process() -> None:
         def _proba(self, X):
             return np.tile(self.p_, (len(X), 1))
 
+        def _weights(self):
+            return {"p": self.p_}
+
+        def _set_weights(self, arrays):
+            self.p_ = check_shape(arrays, "p", (len(self.classes_),))
+
     try:
         classifiers.register("majority_test", Majority)
-        model = classifiers.make("majority_test").fit(np.zeros((4, 2)), [1, 1, 1, 0])
+        assert Majority.kind == "majority_test"
+        model = classifiers.create("majority_test").fit(np.zeros((4, 2)), [1, 1, 1, 0])
         assert model.predict_one(np.zeros(2)) == (1, 0.75)
         with pytest.raises(classifiers.ClassifierError, match="already taken"):
             classifiers.register("dnn", Majority)
         with pytest.raises(classifiers.ClassifierError, match="not a GuardClassifier"):
             classifiers.register("x", object)  # type: ignore[arg-type]
     finally:
-        registry._registered.pop("majority_test", None)
+        CLASSIFIERS.unregister("majority_test")
+    assert "majority_test" not in classifiers.names()

@@ -40,12 +40,12 @@ GRIDS = {
 # DNN class with that one restriction, and the DNN passes the whole suite.
 @parametrize_with_checks(
     [
-        classifiers.make("threshold", channels=None),
-        classifiers.make("dnn", **FAST["dnn"]),
-        classifiers.make("random_forest", **FAST["random_forest"]),
-        classifiers.make("decision_tree"),
-        classifiers.make("knn"),
-        classifiers.make("mlp", **FAST["mlp"]),
+        classifiers.create("threshold", channels=None),
+        classifiers.create("dnn", **FAST["dnn"]),
+        classifiers.create("random_forest", **FAST["random_forest"]),
+        classifiers.create("decision_tree"),
+        classifiers.create("knn"),
+        classifiers.create("mlp", **FAST["mlp"]),
     ]
 )
 def test_sklearn_estimator_checks(estimator, check) -> None:
@@ -63,7 +63,7 @@ def _data(name: str, sensors: tuple[str, ...] = ("wrist", "fixture")):
 @pytest.mark.parametrize("name", sorted(FAST))
 def test_cross_val_score_with_string_labels(name: str) -> None:
     X, y, features = _data(name)
-    scores = cross_val_score(classifiers.make(name, features=features, **FAST[name]), X, y, cv=StratifiedKFold(3))
+    scores = cross_val_score(classifiers.create(name, features=features, **FAST[name]), X, y, cv=StratifiedKFold(3))
     assert scores.shape == (3,)
     assert scores.mean() > 0.5, scores  # chance is 1/8 (1/5 for centering)
 
@@ -71,7 +71,7 @@ def test_cross_val_score_with_string_labels(name: str) -> None:
 @pytest.mark.parametrize("name", sorted(FAST))
 def test_pipeline_and_grid_search(name: str) -> None:
     X, y, features = _data(name)
-    pipe = Pipeline([("identity", FunctionTransformer()), ("clf", classifiers.make(name, features=features, **FAST[name]))])
+    pipe = Pipeline([("identity", FunctionTransformer()), ("clf", classifiers.create(name, features=features, **FAST[name]))])
     grid = {f"clf__{k}": v for k, v in GRIDS[name].items()}
     search = GridSearchCV(pipe, grid, cv=StratifiedKFold(2)).fit(X, y)
     best = search.best_estimator_.named_steps["clf"]
@@ -83,7 +83,7 @@ def test_pipeline_and_grid_search(name: str) -> None:
 @pytest.mark.parametrize("name", ["threshold", "dnn", "random_forest", "knn", "mlp"])
 def test_width_is_taken_from_X(name: str, sensors: tuple[str, ...]) -> None:
     X, y, _ = _data(name, sensors)
-    model = classifiers.make(name, **FAST[name]).fit(X, y)
+    model = classifiers.create(name, **FAST[name]).fit(X, y)
     assert model.n_features_in_ == 6 * len(sensors)
     assert model.input_spec.features == classifiers.wrench_features(*sensors)
     assert model.input_spec.sensors == sensors
@@ -93,18 +93,18 @@ def test_dataframe_columns_name_the_features() -> None:
     pd = pytest.importorskip("pandas")
     X, y, features = _data("knn")
     frame = pd.DataFrame(X[:, :6], columns=[f.replace("wrist", "arm") for f in features[:6]])
-    model = classifiers.make("knn").fit(frame, y)
+    model = classifiers.create("knn").fit(frame, y)
     assert model.input_spec.sensors == ("arm",)
 
 
 def test_centering_dnn_refuses_labels_outside_the_five_actions() -> None:
     X, y, _ = _data("dnn")
     with pytest.raises(ValueError, match="labels must be among"):
-        classifiers.make("centering_dnn", epochs=1).fit(X, y)
+        classifiers.create("centering_dnn", epochs=1).fit(X, y)
 
 
 def test_threshold_needs_moment_channels_or_channels_none() -> None:
     X, y = np.random.default_rng(0).normal(size=(20, 3)), np.repeat([0, 1], 10)
     with pytest.raises(ValueError, match="channels=None"):
-        classifiers.make("threshold").fit(X, y)
-    assert classifiers.make("threshold", channels=None).fit(X, y).columns_.tolist() == [0, 1, 2]
+        classifiers.create("threshold").fit(X, y)
+    assert classifiers.create("threshold", channels=None).fit(X, y).columns_.tolist() == [0, 1, 2]

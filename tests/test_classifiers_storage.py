@@ -31,7 +31,7 @@ def fitted(name: str, labels=tuple(range(8))):
     if name == "centering_dnn":
         labels = CENTERING_ACTIONS
     X, y, features = error_position_wrenches(10, labels=labels, seed=3)
-    return classifiers.make(name, features=features, **PARAMS[name]).fit(X, y), X
+    return classifiers.create(name, features=features, **PARAMS[name]).fit(X, y), X
 
 
 @pytest.mark.parametrize("name", sorted(PARAMS))
@@ -86,7 +86,7 @@ def test_save_replaces_a_model_but_not_other_directories(tmp_path: Path) -> None
 
 def test_unfitted_model_cannot_be_saved(tmp_path: Path) -> None:
     with pytest.raises(classifiers.ClassifierError, match="not fitted"):
-        classifiers.save(classifiers.make("knn"), tmp_path / "m")
+        classifiers.save(classifiers.create("knn"), tmp_path / "m")
 
 
 @pytest.fixture

@@ -51,7 +51,7 @@ def chain(tmp_path: Path, steps: list[tuple[str, str, dict]], session, offset=(0
     net = tmp_path / "chain.yaml"
     net.write_text(yaml.safe_dump({"net": "chain", "places": places, "transitions": transitions}))
     with Controller(cell, session, {}, runs_root=tmp_path / "runs", net=net) as ctl:
-        assert ctl._driver.wait(ctl._driver_key, alive=True, timeout=30)
+        assert ctl.wait_for_driver(30)
         ctl.lifecycle.apply("start")
         result = ctl.run_cycle(0, 11, offset)
     assert result.outcome in ("success", "failed"), result
@@ -62,10 +62,54 @@ APPROACH = ("approach", "move_max", {"speed_mps": 0.02, "f_max": 8.0, "hold_n": 
 
 
 def test_every_builtin_skill_is_registered_with_a_schema() -> None:
-    assert set(skills.kinds()) >= {"move_to", "move_max", "move_min", "orient", "lateral_search", "insert",
+    assert set(skills.names()) >= {"move_to", "move_max", "move_min", "orient", "lateral_search", "insert",
                                    "center", "spiral_search", "retract", "gripper", "wait_stable"}
     schema = skills.schema()
     assert schema["move_max"]["properties"]["f_max"]["default"] == 10.0
+
+
+def test_a_skill_registers_and_is_created_by_name() -> None:
+    class PushParams(skills.SkillParams):
+        force_n: float = 5.0
+
+    @skills.register
+    class Push(skills.Skill):
+        """Press until the wrist reads force_n."""
+
+        kind = "push_test"
+        Params = PushParams
+
+        def on_start(self, ctx):
+            pass
+
+        def on_update(self, ctx):
+            return None
+
+    try:
+        push = skills.create("push_test", name="p", arm="panda", params={"force_n": 2.0})
+        assert isinstance(push, Push) and push.params.force_n == 2.0 and push.arm_name == "panda"
+        assert skills.schema()["push_test"]["description"] == "Press until the wrist reads force_n."
+        with pytest.raises(skills.SkillError, match="push_test: force_m: Extra inputs"):
+            skills.create("push_test", "p", "panda", {"force_m": 2.0})
+        with pytest.raises(skills.SkillError, match="unknown skill type 'push_tset' \\(did you mean 'push_test'\\?"):
+            skills.get("push_tset")
+
+        class Other(Push):
+            kind = "push_test"
+
+        with pytest.raises(skills.SkillError, match="skill name 'push_test' is already taken"):
+            skills.register(Other)
+    finally:
+        skills.SKILLS.unregister("push_test")
+    assert "push_test" not in skills.names()
+
+
+def test_skill_base_classes_cannot_be_instantiated() -> None:
+    from skills import contact, motion
+
+    for base in (contact._Guarded, contact._Streaming, motion._PoseMotion):
+        with pytest.raises(TypeError, match="abstract"):
+            base("x", "panda", {})
 
 
 def test_move_to_and_retract_reach_their_goals(session, tmp_path: Path) -> None:
@@ -156,4 +200,4 @@ def test_gripper_opens(session, tmp_path: Path) -> None:
 
 def test_bad_parameters_fail_the_skill_with_the_key(session, tmp_path: Path) -> None:
     with pytest.raises(skills.SkillError, match="speed_mps"):
-        skills.build("move_to", "x", "arm", {"offset": [0, 0, 0.01], "speed_mps": -1})
+        skills.create("move_to", "x", "arm", {"offset": [0, 0, 0.01], "speed_mps": -1})

@@ -21,7 +21,7 @@ def register(subparsers: Any) -> None:
         "or a plugin) on a stratified split of a dataset; save the model directory with a JSON report "
         "(accuracy, macro F1, exact match ratio, confusion) and PNG plots.",
     )
-    p.add_argument("--model", required=True, help="classifier type (see classifiers.available())")
+    p.add_argument("--model", required=True, help="classifier type (see classifiers.names())")
     p.add_argument("--data", required=True, metavar="DATASET", help="dataset directory (or its manifest.json)")
     p.add_argument("--out", required=True, metavar="DIR", help="model directory to write (replaced if it holds a model)")
     p.add_argument(
