@@ -5,8 +5,9 @@ This process plays the driver (as a real arm driver would: two F/T streams at 1 
 state at 100 Hz, the arm command and tare queryables, a liveliness token); ``cell run`` runs
 the controller in its own process. Every ~100 ms one wrist sample reads 200 N; the time from
 its publication to the arrival of the controller's ``arm.stop`` is one latency sample. The
-peer figure, measured in the same run, is Zenoh's own cross-process round trip (a ping to an
-echo process and back), the floor under any controller.
+peer figure, measured in the same run, is raw Zenoh's own cross-process round trip (a ping
+published to an echo process that publishes it back: pub -> sub twice, the floor under any
+controller); ``ratio_p99_over_zenoh`` is the loop's p99 over it (goal: under 3).
 
     .venv/bin/python bench/loop_latency.py [--seconds 20] [--record off|on|both]
 
@@ -259,6 +260,8 @@ def measure(seconds: float, record: bool) -> dict:
         "zenoh_rtt_p50_ms": round(float(p(rtt, 50)), 3),
         "zenoh_rtt_p99_ms": round(float(p(rtt, 99)), 3),
         "ratio_p50_to_zenoh_rtt": round(float(p(lat, 50) / p(rtt, 50)), 2) if len(lat) else None,
+        # the goal: within 3x of raw Zenoh's own round trip (driver -> controller -> driver)
+        "ratio_p99_over_zenoh": round(float(p(lat, 99) / p(rtt, 99)), 2) if len(lat) else None,
         "streams": "2 x F/T at 1 kHz (1 sample per message), arm state at 100 Hz",
     }
     return result

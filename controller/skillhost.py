@@ -70,7 +70,7 @@ class SkillHost:
         inst = self.instances[run.action]
         params = {**inst.params, **run.params}
         try:
-            skill = skills.build(inst.kind, inst.name, inst.arm, params)
+            skill = skills.create(inst.kind, inst.name, inst.arm, params)
         except skills.SkillError as exc:
             run.finish(skills.FAILED, {"reason": f"{inst.name}: {exc}"})
             return

@@ -11,7 +11,7 @@ from skills import contact, motion  # noqa: F401  (registers the built-in skills
 from skills.arm import ArmLink
 from skills.base import DONE, FAILED, Outcome, Phase, Skill, SkillContext, SkillError, SkillParams
 from skills.readings import Readings
-from skills.registry import SKILLS, build, check_params, create, get, names, register, schema
+from skills.registry import SKILLS, check_params, create, get, names, register, schema
 
 __all__ = [
     "DONE",
@@ -25,7 +25,6 @@ __all__ = [
     "SkillContext",
     "SkillError",
     "SkillParams",
-    "build",
     "check_params",
     "create",
     "get",

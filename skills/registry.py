@@ -35,8 +35,6 @@ get = SKILLS.get
 names = SKILLS.names
 create = SKILLS.create
 schema = SKILLS.schema
-#: Old name of :func:`create`, kept while controller/skillhost.py still calls it.
-build = SKILLS.create
 
 
 def check_params(kind: str, params: dict[str, Any]) -> SkillParams:
