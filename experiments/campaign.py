@@ -9,11 +9,19 @@ and none (``insert``).
 Each sample is one controller cycle with a known injected error. Its id is a function of the
 campaign seed and its index, so a killed campaign resumes where it stopped: ids already in
 the dataset are skipped, and each sample is appended atomically (no loss, no duplicate).
+
+:class:`Campaign` runs one on a cell through :class:`controller.runner.CellRun` (what
+``cell collect`` does):
+
+    c = Campaign.open("cells/pih_single_arm.yaml", task="orientation", samples=80, seed=0,
+                      out=Path("data/orientation"))
+    counts = c.collect(endpoint="tcp/127.0.0.1:7450")   # {"samples": 80, "stored_now": ..., ...}
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +36,11 @@ from classifiers.spec import wrench_features
 TASKS = ("orientation", "centering")
 CENTERING_LABELS = ("+x", "-x", "+y", "-y", "insert")
 NET = "nets/collect_contact.yaml"
+CAMPAIGNS = ("seed002",)
+
+
+class CampaignError(Exception):
+    """A campaign cannot run on this cell or into this dataset; the message is one line."""
 
 
 @dataclass(frozen=True)
@@ -124,3 +137,74 @@ def run(
         if on_sample:
             on_sample(s, True)
     return stored, missed
+
+
+class Campaign:
+    """A campaign planned on a cell and bound to its dataset directory (created, or resumed).
+
+    Use :meth:`open`; :attr:`todo` samples are still to collect, :attr:`stored_before` were
+    stored by an earlier, interrupted collection."""
+
+    def __init__(self, cell: Any, name: str, task: str, seed: int, samples: list[Sample],
+                 writer: DatasetWriter, out: Path) -> None:
+        self.cell = cell
+        self.name = name
+        self.task = task
+        self.seed = seed
+        self.samples = samples
+        self.writer = writer
+        self.out = out
+        self.sensors = cell.spec.sensor_names()
+        self.todo = sum(1 for _ in pending(samples, writer))
+        self.stored_before = len(samples) - self.todo
+
+    @classmethod
+    def open(cls, cell: str | Path | Any, *, task: str, samples: int, seed: int, out: Path,
+             name: str = "seed002") -> Campaign:
+        """Plan campaign ``name``'s ``task`` on ``cell`` (a path or a loaded cell) and open
+        ``out``; :class:`CampaignError` if the cell cannot run it or ``out`` holds another
+        dataset, :class:`controller.runner.RunError` if the cell file is bad."""
+        import petri
+        from controller.environment import build_environment
+        from controller.runner import load
+
+        if name not in CAMPAIGNS:
+            raise CampaignError(f"unknown campaign {name!r} (known: {', '.join(CAMPAIGNS)})")
+        if task not in TASKS:
+            raise CampaignError(f"unknown campaign task {task!r} (known: {', '.join(TASKS)})")
+        loaded = load(cell) if isinstance(cell, str | Path) else cell
+        spec = loaded.spec
+        if not spec.hardware.simulated:
+            raise CampaignError(f"{loaded.where('hardware')}: a campaign needs a simulated cell (hardware.sim)")
+        problems = [str(p) for p in petri.validate(loaded.base_dir / NET, build_environment(spec))]
+        if problems:
+            from controller.runner import one_line
+
+            raise CampaignError(one_line(problems))
+        planned = plan(task, samples, seed, radius_m=spec.run.errors.radius_m or 0.004)
+        protocol = {"campaign": name, "task": task, "samples": samples, "seed": seed, "net": NET,
+                    "cell": spec.cell}
+        try:
+            writer = open_dataset(Path(out), task, spec.sensor_names(), seed, protocol)
+        except DatasetError as exc:
+            raise CampaignError(str(exc)) from None
+        return cls(loaded, name, task, seed, planned, writer, Path(out))
+
+    def collect(self, *, endpoint: str | None = None, runs_root: str | Path | None = None,
+                record: bool = False, on_sample: Callable[[Sample, bool], None] | None = None) -> dict[str, Any]:
+        """Run the cell (its simulator started) for every pending sample and store it; what
+        ``cell collect`` prints: ``{"dataset", "samples", "stored_now", "missed", "counts",
+        "wall_s", "run_dir"}``."""
+        from controller.runner import CellRun
+
+        t0 = time.monotonic()
+        with CellRun(self.cell, endpoint=endpoint, runs_root=runs_root, record=record,
+                     net=self.cell.base_dir / NET) as cell_run:
+            def one(index: int, seed: int, offset: tuple[float, float]) -> Any:
+                return cell_run.cycle(index, seed, offset, reason=f"campaign {self.name}/{self.task}")
+
+            stored, missed = run(one, self.samples, self.writer, self.sensors, on_sample)
+            ds = self.writer.load()
+            return {"dataset": str(self.out), "samples": len(ds), "stored_now": stored, "missed": missed,
+                    "counts": ds.manifest["counts"], "wall_s": round(time.monotonic() - t0, 1),
+                    "run_dir": str(cell_run.run_dir)}

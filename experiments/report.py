@@ -1,11 +1,11 @@
 """Seed 002's Tables 3, 4 and 6 measured on the simulated cells, written to ``docs/results.md``.
 
 ``python -m experiments.report`` (``make report``) collects the datasets it needs with
-``cell collect`` (resumable: a second run reuses what is on disk), trains every algorithm of
+:class:`experiments.campaign.Campaign` (resumable: a second run reuses what is on disk), trains every algorithm of
 Table 3 with one and with two F/T sensors on a stratified 70/30 split, evaluates the one- and
 two-sensor DNNs on validation sets recorded with other campaign seeds (Table 4), runs full
-assembly cycles with the DNNs as the guards of the orientation decision and of S8 (Table 6), and
-renders the tables next to the paper's figures. Nothing here adjusts a figure: what the sim
+assembly cycles with the DNNs as the guards of the orientation decision and of S8 (Table 6,
+:func:`controller.runner.run_cell` with the DNNs bound in memory), and renders the tables next to the paper's figures. Nothing here adjusts a figure: what the sim
 measures is what is written.
 
 Datasets and the models trained for the report live under ``--data`` (default
@@ -29,19 +29,19 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 import classifiers
 from classifiers.dataset import Dataset, load_dataset
 from classifiers.spec import split_feature
 from classifiers.training import evaluate_dataset, train
-from controller.cli.argtypes import positive_int
+from controller.runner import RunError, run_cell
+from experiments.campaign import Campaign, CampaignError
 
 ALGORITHMS = ("threshold", "random_forest", "decision_tree", "knn", "mlp", "dnn")
 ALGORITHM_NAMES = {
@@ -125,23 +125,20 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _cell_command() -> list[str]:
-    return [sys.executable, "-m", "controller.cli.main"]
-
-
-def collect(cell: Path, task: str, samples: int, seed: int, out: Path, log: Callable[[str], None]) -> Dataset:
-    """``cell collect`` (resumable) until ``out`` has ``samples`` planned samples; loads it."""
+def collect(cell: Path, task: str, samples: int, seed: int, out: Path, log: Callable[[str], None], *,
+            record: bool = False) -> Dataset:
+    """Campaign seed002 (resumable) until ``out`` has ``samples`` planned samples; loads it.
+    Its run logs go beside ``out`` (``runs/``)."""
     have = 0
     if (out / "manifest.json").exists():
         have = len(load_dataset(out))
     if have < samples:
         log(f"collect {cell.stem} {task} seed {seed}: {have} -> {samples} samples into {out}")
-        cmd = [*_cell_command(), "collect", str(cell), "--campaign", "seed002", "--task", task,
-               "--samples", str(samples), "--seed", str(seed), "--out", str(out),
-               "--endpoint", f"tcp/127.0.0.1:{free_port()}", "--runs", str(out.parent / "runs")]
-        done = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        if done.returncode != 0:
-            raise ReportError(f"{' '.join(cmd[2:5])} {out}: exit {done.returncode}: {done.stderr.strip()[-300:]}")
+        try:
+            campaign = Campaign.open(cell, task=task, samples=samples, seed=seed, out=out)
+            campaign.collect(endpoint=f"tcp/127.0.0.1:{free_port()}", runs_root=out.parent / "runs", record=record)
+        except (CampaignError, RunError, classifiers.DatasetError) as exc:
+            raise ReportError(f"collect {cell.stem} {task} seed {seed} into {out}: {exc}") from None
     ds = load_dataset(out)
     return first_samples(ds, samples)
 
@@ -187,29 +184,23 @@ def train_centering(ds: Dataset, out: Path, config: str, *, epochs: int = 180) -
     return train("centering_dnn", ds, out, params={"features": features, "epochs": epochs}, test_fraction=0.3)
 
 
-def guard_cell(cell: Path, orientation_model: Path, centering_model: Path, out: Path) -> Path:
-    """A copy of ``cell`` whose orientation decision and S8 use the given DNNs (absolute paths)."""
-    spec = yaml.safe_load(cell.read_text())
-    base = cell.resolve().parent
-    spec["nets"]["main"] = str((base / spec["nets"]["main"]).resolve())
-    for c in spec.get("classifiers", {}).values():
-        c["model"] = str((base / c["model"]).resolve())
-    spec["classifiers"]["report_orientation"] = {"plugin": "dnn", "model": str(orientation_model.resolve())}
-    spec["classifiers"]["report_centering"] = {"plugin": "centering_dnn", "model": str(centering_model.resolve())}
-    spec["bindings"] = {"t1_classified": "report_orientation", "r_classified": "report_centering"}
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(yaml.safe_dump(spec, sort_keys=False))
-    return out
+def guard_models(orientation_model: Path, centering_model: Path) -> tuple[dict[str, Path], dict[str, str]]:
+    """The in-memory override that makes the orientation decision (``t1_classified``) and S8
+    (``r_classified``) use the given DNNs: ``(models, bindings)`` for :func:`run_cycles`."""
+    models = {"report_orientation": orientation_model, "report_centering": centering_model}
+    return models, {"t1_classified": "report_orientation", "r_classified": "report_centering"}
 
 
-def run_cycles(cell: Path, cycles: int, runs: Path) -> dict[str, Any]:
-    """``cell run`` for ``cycles`` cycles; its JSON summary."""
-    cmd = [*_cell_command(), "run", str(cell), "--cycles", str(cycles), "--no-progress",
-           "--endpoint", f"tcp/127.0.0.1:{free_port()}", "--runs", str(runs)]
-    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    if done.returncode != 0:
-        raise ReportError(f"cell run {cell}: exit {done.returncode}: {done.stderr.strip()[-300:]}")
-    return json.loads(done.stdout)
+def run_cycles(cell: Path, cycles: int, runs: Path, *, models: Mapping[str, Path] | None = None,
+               bindings: Mapping[str, str] | None = None, record: bool = True) -> dict[str, Any]:
+    """``cycles`` assembly cycles of ``cell`` with ``models`` bound as ``bindings`` say (the cell
+    file untouched); the run's summary (``cell run``'s JSON)."""
+    try:
+        summary = run_cell(cell, cycles=cycles, endpoint=f"tcp/127.0.0.1:{free_port()}", runs_root=runs,
+                           record=record, models=models, bindings=bindings)
+    except RunError as exc:
+        raise ReportError(f"run {cell}: {exc}") from None
+    return summary.to_dict()
 
 
 def failure_causes(run_dir: Path) -> dict[str, int]:
@@ -428,11 +419,13 @@ ALL_TABLES = (3, 4, 6)
 
 
 def build(cells: Sequence[str], scale: Scale, data: Path, *, cells_dir: Path = Path("cells"),
-          log: Callable[[str], None] = print, tables: Sequence[int] = ALL_TABLES) -> dict[str, Any]:
+          log: Callable[[str], None] = print, tables: Sequence[int] = ALL_TABLES,
+          record: bool = True) -> dict[str, Any]:
     """Collect, train, evaluate and run everything in ``tables``; the results to :func:`render`.
 
     Table 4 without Table 3 and Table 6 use the orientation DNNs an earlier Table 3 trained
-    (``data/<cell>/models``)."""
+    (``data/<cell>/models``). ``record``: the Table 6 runs record their streams (``run.mcap``)
+    as ``cell run`` does."""
     wanted = set(tables)
     results: dict[str, Any] = {"scale": dataclasses.asdict(scale), "cells": {}}
     for cell in cells:
@@ -458,10 +451,10 @@ def build(cells: Sequence[str], scale: Scale, data: Path, *, cells_dir: Path = P
             r["table6"] = {}
             for config in CONFIGS:
                 train_centering(centering, models / f"centering_dnn_{config}", config, epochs=scale.epochs)
-                tmp = guard_cell(cell_file, models / f"dnn_{config}", models / f"centering_dnn_{config}",
-                                 root / f"cell_{config}.yaml")
+                override, bindings = guard_models(models / f"dnn_{config}", models / f"centering_dnn_{config}")
                 log(f"{cell}: Table 6, {config} sensor(s), {scale.cycles} cycles")
-                summary = run_cycles(tmp, scale.cycles, root / "runs")
+                summary = run_cycles(cell_file, scale.cycles, root / "runs", models=override, bindings=bindings,
+                                     record=record)
                 r["table6"][config] = {k: summary[k] for k in ("cycles", "success_ratio", "mean_steps")}
                 r["table6"][config]["run_dir"] = summary.get("run_dir")
         results["cells"][cell] = r
@@ -507,6 +500,16 @@ def _commit() -> str:
     return done.stdout.strip() or "?"
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
+    return value
+
+
 def _sizes(text: str) -> tuple[int, ...]:
     try:
         sizes = tuple(int(v) for v in text.split(","))
@@ -531,12 +534,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``python -m experiments.report``: measure and write ``docs/results.md``."""
     p = argparse.ArgumentParser(prog="python -m experiments.report", description=__doc__.splitlines()[0])
     p.add_argument("--cells", default=",".join(DEFAULT_CELLS), help="comma-separated cell names under cells/")
-    p.add_argument("--train-samples", type=positive_int, default=Scale.train_samples)
-    p.add_argument("--centering-samples", type=positive_int, default=Scale.centering_samples)
+    p.add_argument("--train-samples", type=_positive_int, default=Scale.train_samples)
+    p.add_argument("--centering-samples", type=_positive_int, default=Scale.centering_samples)
     p.add_argument("--validation-samples", type=_sizes, default=VALIDATION_SIZES,
                    help="comma-separated validation set sizes (default: the paper's 159,130,240,120,35)")
-    p.add_argument("--cycles", type=positive_int, default=Scale.cycles, help="assembly cycles per Table 6 row")
-    p.add_argument("--epochs", type=positive_int, default=Scale.epochs)
+    p.add_argument("--cycles", type=_positive_int, default=Scale.cycles, help="assembly cycles per Table 6 row")
+    p.add_argument("--epochs", type=_positive_int, default=Scale.epochs)
     p.add_argument("--data", type=Path, default=Path("data/report"))
     p.add_argument("--out", type=Path, default=Path("docs/results.md"))
     p.add_argument("--json", type=Path, help="also write the raw results as JSON")

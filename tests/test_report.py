@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -11,8 +12,7 @@ import pytest
 import classifiers
 from classifiers.dataset import create_dataset, load_dataset
 from classifiers.synthetic import error_position_wrenches
-from controller.cellfile import load_cell
-from controller.validate import check_cell
+from controller.runner import prepare
 from experiments import report
 
 REPO = Path(__file__).resolve().parent.parent
@@ -88,12 +88,53 @@ def test_centering_dnn_reads_the_moments_of_its_sensors(tmp_path: Path) -> None:
         "wrist.mx", "wrist.my", "fixture.mx", "fixture.my")
 
 
-def test_guard_cell_is_a_valid_cell_binding_the_dnns(tmp_path: Path) -> None:
+def test_guard_models_bind_the_dnns_in_memory() -> None:
     models = REPO / "models" / "pih_single_arm"
-    out = report.guard_cell(REPO / "cells" / "pih_single_arm.yaml", models / "dnn_orientation",
-                            models / "dnn_centering", tmp_path / "deep" / "cell.yaml")
-    assert check_cell(out) == []  # the controller's own checks: nets and models resolve from elsewhere
-    assert load_cell(out).spec.bindings == {"t1_classified": "report_orientation", "r_classified": "report_centering"}
+    override, bindings = report.guard_models(models / "dnn_orientation", models / "dnn_centering")
+    cell, loaded = prepare(REPO / "cells" / "pih_single_arm.yaml", models=override, bindings=bindings)
+    assert cell.spec.bindings == {"t1_classified": "report_orientation", "r_classified": "report_centering"}
+    assert {"report_orientation", "report_centering"} <= set(loaded)  # every check of cell validate passed
+    assert cell.spec.classifiers["report_centering"].type == "centering_dnn"
+
+
+@pytest.mark.slow  # one real 3-sample campaign and two 1-cycle runs of the simulated cell: ~30 s
+def test_a_tiny_report_runs_in_process(trained: tuple[list[dict], Path, Path], tmp_path: Path) -> None:
+    """Tables 4 and 6 at a tiny scale through the public APIs: a real campaign collects a
+    validation set, two real runs use the DNNs bound in memory; no cell file is written."""
+    _, models, _ = trained
+    data = tmp_path / "data"
+    root = data / "pih_single_arm"
+    shutil.copytree(models, root / "models")
+    # the centering set is on disk already (synthetic): the report resumes it instead of collecting
+    labels = ["+x", "-x", "+y", "-y", "insert"]
+    X, y, features = error_position_wrenches(6, labels=labels, seed=2)
+    w = create_dataset(root / "centering", features=features, labels=labels, task="centering",
+                       protocol={"synthetic": True}, seeds=[0], extra_columns={"cycle": "int64"})
+    w.append(X, y, sample_id=np.arange(len(y)), cycle=np.arange(len(y)), seeds=[0])
+    lines: list[str] = []
+    scale = report.Scale(train_samples=1, centering_samples=len(y), validation=(3,), cycles=1, epochs=5)
+    results = report.build(["pih_single_arm"], scale, data, cells_dir=REPO / "cells", tables=(4, 6),
+                           log=lines.append, record=False)
+    r = results["cells"]["pih_single_arm"]
+    assert [ln for ln in lines if ln.startswith("collect")] == [
+        f"collect pih_single_arm orientation seed 1: 0 -> 3 samples into {root / 'validation-seed1'}"]
+    val = load_dataset(root / "validation-seed1")
+    assert len(val) == 3 and val.manifest["protocol"]["campaign"] == "seed002"
+    assert r["table4"][0]["samples"] == 3 and 0.0 <= r["table4"][0]["two"] <= 1.0
+    for config in report.CONFIGS:
+        row = r["table6"][config]
+        assert row["cycles"] == 1 and 0.0 <= row["success_ratio"] <= 1.0 and row["mean_steps"] > 0
+        run_dir = Path(row["run_dir"])
+        assert run_dir.parent == root / "runs"
+        overrides = json.loads((run_dir / "overrides.json").read_text())
+        assert overrides["models"]["report_orientation"] == str(root / "models" / f"dnn_{config}")
+        assert overrides["models"]["report_centering"] == str(root / "models" / f"centering_dnn_{config}")
+    assert sorted(p.name for p in tmp_path.rglob("*.y*ml")) == ["cell.yaml"] * 3  # the run logs' copies
+    # a second report resumes: nothing more to collect
+    lines.clear()
+    assert len(report.collect(REPO / "cells" / "pih_single_arm.yaml", "orientation", 3, 1,
+                              root / "validation-seed1", lines.append)) == 3
+    assert lines == []
 
 
 def test_results_md_has_the_three_tables_beside_the_paper(trained: tuple[list[dict], Path, Path],

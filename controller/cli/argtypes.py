@@ -1,5 +1,5 @@
-"""Argument types shared by the ``cell`` subcommands (and ``python -m experiments.report``):
-each turns bad text into an ``argparse`` error naming the value, so a typo is one line."""
+"""Argument types shared by the ``cell`` subcommands: each turns bad text into an
+``argparse`` error naming the value, so a typo is one line."""
 
 from __future__ import annotations
 

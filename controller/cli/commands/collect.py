@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any
 
 from controller.cli.argtypes import non_negative_int, positive_int
-from controller.cli.commands.run import _one_line
 from controller.cli.errors import CliError
 
 TASKS = ("orientation", "centering")  # experiments.campaign.TASKS, without importing it here
@@ -47,45 +46,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def handler(args: argparse.Namespace) -> int:
-    import petri
-    from classifiers.errors import DatasetError
-    from controller.cellfile import CellError, load_cell
-    from controller.cli.driving import bus_session, driver, recorder
-    from controller.controller import Controller
-    from controller.environment import build_environment
-    from experiments import campaign
+    from controller.runner import RunError
+    from experiments.campaign import Campaign, CampaignError
 
     try:
-        cell = load_cell(args.cell)
-    except CellError as exc:
-        raise CliError(_one_line(exc.problems)) from None
-    spec = cell.spec
-    if not spec.hardware.simulated:
-        raise CliError(f"{cell.where('hardware')}: a campaign needs a simulated cell (hardware.sim)")
-    net_path = cell.base_dir / campaign.NET
-    problems = [str(p) for p in petri.validate(net_path, build_environment(spec))]
-    if problems:
-        raise CliError(_one_line(problems))
-    sensors = spec.sensor_names()
-    samples = campaign.plan(args.task, args.samples, args.seed, radius_m=spec.run.errors.radius_m or 0.004)
-    protocol = {"campaign": args.campaign, "task": args.task, "samples": args.samples, "seed": args.seed,
-                "net": campaign.NET, "cell": spec.cell}
-    try:
-        writer = campaign.open_dataset(args.out, args.task, sensors, args.seed, protocol)
-    except DatasetError as exc:
+        campaign = Campaign.open(args.cell, task=args.task, samples=args.samples, seed=args.seed, out=args.out,
+                                 name=args.campaign)
+        with _Bar(campaign.todo, campaign.stored_before) as bar:
+            counts = campaign.collect(endpoint=args.endpoint, runs_root=args.runs, record=args.record,
+                                      on_sample=bar.update)
+    except (CampaignError, RunError) as exc:
         raise CliError(str(exc)) from None
-    todo = sum(1 for _ in campaign.pending(samples, writer))
-    t0 = time.monotonic()
-    with bus_session(cell, args.endpoint) as (session, bus), \
-            Controller(cell, session, {}, runs_root=args.runs or Path(spec.run.runs_dir),
-                       net=net_path) as ctl, driver(ctl, bus), recorder(ctl, bus, enabled=args.record):
-        ctl.lifecycle.apply("start", f"campaign {args.campaign}/{args.task}")
-        with _Bar(todo, len(samples) - todo) as bar:
-            stored, missed = campaign.run(ctl.run_cycle, samples, writer, sensors, bar.update)
-        ds = writer.load()
-        counts = {"dataset": str(args.out), "samples": len(ds), "stored_now": stored, "missed": missed,
-                  "counts": ds.manifest["counts"], "wall_s": round(time.monotonic() - t0, 1),
-                  "run_dir": str(ctl.log.run_dir)}
     json.dump(counts, sys.stdout, indent=2)
     print()
     return 0

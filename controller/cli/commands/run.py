@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
-from collections import Counter
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -39,68 +37,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-record", action="store_true",
                    help="no MCAP recording (runs/<run-id>/run.mcap) of the run's streams")
+    p.add_argument("--driver", choices=("auto", "external"), default="auto",
+                   help="auto: start the simulator for a simulated cell; external: use the driver "
+                        "already on the bus (e.g. cell replay-driver RUN), also for a simulated cell")
     p.set_defaults(func=handler)
-
-
-def _one_line(problems: list[str]) -> str:
-    more = f" (and {len(problems) - 1} more problems: see cell validate)" if len(problems) > 1 else ""
-    return problems[0] + more
-
-
-def summarise(results: list[CycleResult], wall_s: float, run_dir: Path) -> dict[str, Any]:
-    """The run's JSON summary."""
-    n = len(results)
-    failures: Counter[str] = Counter()
-    for r in results:
-        if not r.success:
-            failures[_error_label(r)] += 1
-    return {
-        "cycles": n,
-        "success_ratio": round(sum(r.success for r in results) / n, 4) if n else 0.0,
-        "mean_steps": round(sum(r.steps for r in results) / n, 3) if n else 0.0,
-        "mean_cycle_s": round(sum(r.sim_s for r in results) / n, 3) if n else 0.0,
-        "wall_s": round(wall_s, 2),
-        "failures": dict(sorted(failures.items())),
-        "outcomes": dict(Counter(r.outcome for r in results)),
-        "run_dir": str(run_dir),
-    }
-
-
-def _error_label(r: CycleResult) -> str:
-    inj = r.injection
-    if "error_class" in inj:
-        return f"class {inj['error_class']}"
-    off = inj.get("hole_offset_m")
-    if off:
-        return "offset " + ",".join(f"{1000 * v:+.1f}" for v in off) + " mm"
-    return r.outcome
 
 
 def handler(args: argparse.Namespace) -> int:
     """Run the cycles and print the summary; exit 0 even when cycles fail (the summary says)."""
-    from controller.cellfile import CellError, load_cell
-    from controller.cli.driving import bus_session, driver, recorder
-    from controller.controller import Controller
-    from controller.validate import check_loaded
+    from controller.runner import CellRun, RunError
 
     try:
-        cell = load_cell(args.cell)
-    except CellError as exc:
-        raise CliError(_one_line(exc.problems)) from None
-    models, problems = check_loaded(cell)
-    if problems:
-        raise CliError(_one_line(problems))
-    spec = cell.spec
-    runs_root = args.runs or Path(spec.run.runs_dir)
-    t0 = time.monotonic()
-    progress = _Progress(args.cycles or spec.run.cycles, enabled=not args.no_progress)
-    with bus_session(cell, args.endpoint) as (session, bus), \
-            Controller(cell, session, models, runs_root=runs_root, progress=progress.update) as ctl, \
-            driver(ctl, bus), recorder(ctl, bus, enabled=not args.no_record), progress:
-        results = ctl.run(args.cycles, args.seed)
-        summary = summarise(results, time.monotonic() - t0, ctl.log.run_dir)
-        ctl.log.keep_json("summary.json", summary)
-    json.dump(summary, sys.stdout, indent=2)
+        run = CellRun(args.cell, endpoint=args.endpoint, runs_root=args.runs, record=not args.no_record,
+                      external_driver=args.driver == "external")
+        progress = _Progress(args.cycles or run.cell.spec.run.cycles, enabled=not args.no_progress)
+        run.progress = progress.update
+        with run, progress:
+            summary = run.run(args.cycles, args.seed)
+    except RunError as exc:
+        raise CliError(str(exc)) from None
+    json.dump(summary.to_dict(), sys.stdout, indent=2)
     print()
     return 0
 

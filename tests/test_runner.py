@@ -1,0 +1,102 @@
+"""controller.runner: running a cell from Python, against the real simulator over real Zenoh,
+with classifier models bound in memory (no YAML written)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from bus.testing import free_port
+from controller import runner
+from controller.runlog import read_events
+
+ROOT = Path(__file__).resolve().parents[1]
+CELL = ROOT / "cells" / "pih_single_arm.yaml"
+MODELS = ROOT / "models" / "pih_single_arm"
+
+
+def _yaml_files(*roots: Path) -> dict[Path, bytes]:
+    return {p: p.read_bytes() for r in roots for p in sorted(r.rglob("*.y*ml"))}
+
+
+@pytest.mark.slow  # one simulated cycle: about 10 s with the simulator's start
+def test_run_cell_binds_a_model_in_memory_and_returns_the_summary(tmp_path: Path) -> None:
+    before = _yaml_files(ROOT / "cells")
+    cell = runner.load(CELL)
+    seen: list[tuple[int, int]] = []
+    summary = runner.run_cell(
+        cell, cycles=1, seed=3, endpoint=f"tcp/127.0.0.1:{free_port()}", runs_root=tmp_path / "runs",
+        record=False, progress=lambda r, rs: seen.append((r.cycle, len(rs))),
+        models={"other_orientation": MODELS / "threshold_orientation"},  # a name the cell does not have
+        bindings={"t1_classified": "other_orientation"},
+    )
+    assert seen == [(0, 1)]
+    assert summary.cycles == 1 and len(summary.results) == 1
+    assert sum(summary.outcomes.values()) == 1
+    assert summary.success_ratio == float(summary.results[0].success)
+    assert summary.mean_steps == summary.results[0].steps > 0
+    run_dir = summary.run_dir
+    assert run_dir.parent == tmp_path / "runs"
+    assert json.loads((run_dir / "summary.json").read_text()) == summary.to_dict()
+    # the run decided with the override, and says so
+    models = json.loads((run_dir / "models.json").read_text())
+    assert models["other_orientation"]["type"] == "threshold"
+    assert models["other_orientation"]["model"] == str(MODELS / "threshold_orientation")
+    assert models["other_orientation"]["sha256"]
+    overrides = json.loads((run_dir / "overrides.json").read_text())
+    assert overrides["bindings"] == {"t1_classified": "other_orientation"}
+    t1 = [e for e in read_events(run_dir) if e.get("type") == "decision" and e.get("name") == "t1_classified"]
+    assert t1 and {e["classifier"] for e in t1} == {"other_orientation"}
+    # no YAML written: the cell files are as they were, the only YAML of the run is the
+    # cell file it kept, byte for byte, and the loaded cell was not changed
+    assert _yaml_files(ROOT / "cells") == before
+    assert _yaml_files(tmp_path) == {run_dir / "cell.yaml": CELL.read_bytes()}
+    assert "other_orientation" not in cell.spec.classifiers
+    assert cell.spec.bindings == runner.load(CELL).spec.bindings
+    assert not (run_dir / "run.mcap").exists()  # record=False
+
+
+def test_with_overrides_copies_the_spec() -> None:
+    cell = runner.load(CELL)
+    out = runner.with_overrides(cell, models={"orientation_dnn": MODELS / "dnn_orientation",
+                                              "new_one": MODELS / "threshold_centering"},
+                                bindings={"r_classified": "new_one"})
+    assert out is not cell and out.path == cell.path
+    assert out.spec.classifiers["new_one"].type == "threshold"
+    assert out.spec.classifiers["new_one"].model == str(MODELS / "threshold_centering")
+    same = out.spec.classifiers["orientation_dnn"]
+    assert same.type == cell.spec.classifiers["orientation_dnn"].type
+    assert same.window_s == cell.spec.classifiers["orientation_dnn"].window_s
+    assert out.spec.bindings == {**cell.spec.bindings, "r_classified": "new_one"}
+    assert "new_one" not in cell.spec.classifiers and cell.spec.bindings["r_classified"] == "centering_dnn"
+    assert runner.with_overrides(cell) is cell
+
+
+def test_bad_overrides_are_one_line_run_errors(tmp_path: Path) -> None:
+    with pytest.raises(runner.RunError, match=r"models\.x: .*nothing: not a model directory") as exc:
+        runner.with_overrides(runner.load(CELL), models={"x": tmp_path / "nothing"})
+    assert "\n" not in str(exc.value)
+    # a binding to a classifier the cell has not: the checks of cell validate, before any run
+    with pytest.raises(runner.RunError, match=r"bindings\.t1_classified: no classifier 'ghost'"):
+        runner.CellRun(CELL, bindings={"t1_classified": "ghost"}, runs_root=tmp_path)
+    assert not (tmp_path / "runs").exists() and list(tmp_path.iterdir()) == []
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("cell: x\n")
+    with pytest.raises(runner.RunError, match=r"bad\.yaml:1:1: hardware: required key is missing"):
+        runner.run_cell(bad)
+
+
+def test_summary_labels_failures_by_injected_error() -> None:
+    from controller.controller import CycleResult
+
+    results = [
+        CycleResult(0, "success", True, 6, 2.0, 1.0),
+        CycleResult(1, "failed", False, 9, 4.0, 1.0, injection={"hole_offset_m": [0.004, 0.0]}),
+        CycleResult(2, "timeout", False, 3, 6.0, 1.0, injection={"error_class": 3}),
+    ]
+    s = runner.summarise(results, 12.345, Path("/r"))
+    assert s.to_dict() == {"cycles": 3, "success_ratio": 0.3333, "mean_steps": 6.0, "mean_cycle_s": 4.0,
+                           "wall_s": 12.35, "failures": {"class 3": 1, "offset +4.0,+0.0 mm": 1},
+                           "outcomes": {"success": 1, "failed": 1, "timeout": 1}, "run_dir": "/r"}
