@@ -39,7 +39,7 @@ from sim.arm import (  # noqa: E402
     TCP_ROT,
     PandaArm,
 )
-from sim.config import CellConfig, load_cell  # noqa: E402
+from sim.config import CellConfig, from_dict  # noqa: E402
 from sim.node import SimNode  # noqa: E402
 from sim.rotations import qmul, qrotate, rotation_error  # noqa: E402
 from sim.world import CellWorld  # noqa: E402
@@ -69,6 +69,14 @@ def _press(world: CellWorld) -> None:
     arm.move_to(tuple(p[i] - travel * z[i] for i in range(3)), q, world.time, 1, speed=0.1)
     world.run(1.5)
     world.ft_out.clear()
+
+
+def load_cell(path: Path) -> CellConfig:
+    """The sim's cell as the controller hands it over (the sim reads no YAML; a bench does
+    not import the controller: ``cell sim --print-config`` gives the validated JSON)."""
+    out = subprocess.run([sys.executable, "-m", "controller.cli.main", "sim", str(path), "--print-config"],
+                         capture_output=True, text=True, check=True)
+    return from_dict(json.loads(out.stdout), str(path))
 
 
 def _cell(name: str) -> CellConfig:

@@ -71,13 +71,13 @@ skills:
   insert: {type: insert, arm: peg_arm, params: {approach: "+y", depth_m: 0.0185, speed_mps: 0.008, f_max: 25.0, stiffness: [400, 2000, 400, 150, 150, 150]}}
   center_step: {type: center, arm: peg_arm, params: {approach: "+y", step_m: 0.0005, lift_m: 0.0003, unload_n: 2.0, speed_mps: 0.01, stiffness: [2000, 2000, 2000, 150, 150, 150]}}
 classifiers:
-  orientation: {plugin: threshold, model: ../models/pih_dual_arm/threshold_orientation}
-  centering: {plugin: threshold, model: ../models/pih_dual_arm/threshold_centering}
+  orientation: {type: threshold, model: ../models/pih_dual_arm/threshold_orientation}
+  centering: {type: threshold, model: ../models/pih_dual_arm/threshold_centering}
   # seed 002's networks, trained on the same data (the centering one on the Mx/My moments only:
   # S8 presses harder than the campaign's contacts); bind them per transition with `bindings:`
   # (e.g. t1_classified: orientation_dnn) or swap them in while the cell runs
-  orientation_dnn: {plugin: dnn, model: ../models/pih_dual_arm/dnn_orientation}
-  centering_dnn: {plugin: centering_dnn, model: ../models/pih_dual_arm/dnn_centering}
+  orientation_dnn: {type: dnn, model: ../models/pih_dual_arm/dnn_orientation}
+  centering_dnn: {type: centering_dnn, model: ../models/pih_dual_arm/dnn_centering}
 # the DNNs guard the orientation decision and S8 (seed 002): runs of seed 0 with these skills,
 # DNNs 74/80 in 11.35 steps (4 x 20 cycles) vs threshold 18/20 in 12.45 (docs/cells.md)
 bindings: {t1_classified: orientation_dnn, r_classified: centering_dnn}

@@ -63,12 +63,12 @@ skills:                           # named skill instances the nets' places run
   # 55/60 cycles this way vs 30/40 with a 1 mm lift and compliant steps (docs/cells.md)
   center_step: {type: center, params: {step_m: 0.0005, lift_m: 0.0003, unload_n: 2.0, speed_mps: 0.01, stiffness: [2000, 2000, 2000, 150, 150, 150]}}
 classifiers:                      # named classifier instances the guards call
-  orientation: {plugin: threshold, model: ../models/pih_single_arm/threshold_orientation}
-  centering: {plugin: threshold, model: ../models/pih_single_arm/threshold_centering}
+  orientation: {type: threshold, model: ../models/pih_single_arm/threshold_orientation}
+  centering: {type: threshold, model: ../models/pih_single_arm/threshold_centering}
   # seed 002's networks, trained on the same data (the centering one on the Mx/My moments only:
   # S8 presses harder than the campaign's contacts)
-  orientation_dnn: {plugin: dnn, model: ../models/pih_single_arm/dnn_orientation}
-  centering_dnn: {plugin: centering_dnn, model: ../models/pih_single_arm/dnn_centering}
+  orientation_dnn: {type: dnn, model: ../models/pih_single_arm/dnn_orientation}
+  centering_dnn: {type: centering_dnn, model: ../models/pih_single_arm/dnn_centering}
 # the DNNs guard the orientation decision and S8 (seed 002): seed 0, threshold 20/20 in 8.15 steps
 # vs DNNs 40/40 in 6.0 (2 x 20); seed 1, DNNs 40/40 in 6.9 (docs/cells.md)
 bindings: {t1_classified: orientation_dnn, r_classified: centering_dnn}

@@ -13,49 +13,26 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from controller.cellschema.bus import BusSpec
+from controller.cellschema.hardware import (
+    NAME_PATTERN,
+    ArmSpec,
+    CameraSpec,
+    HardwareSpec,
+    SensorSpec,
+    SimSpec,
+    sim_problems,
+)
 from controller.yamlpos import Located, YamlError, load_located
 
-NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}$"
+# the hardware and bus blocks live in controller.cellschema; their models are this module's too
+__all__ = ["NAME_PATTERN", "ArmSpec", "BusSpec", "CameraSpec", "Cell", "CellError", "CellSpec", "ClassifierSpec",
+           "ErrorSpec", "HardwareSpec", "NetsSpec", "RunSpec", "SafetySpec", "SensorLimits", "SensorSpec", "SimSpec",
+           "SkillSpec", "is_cell_file", "load_cell"]
 
 
 class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
-
-
-class ArmSpec(BaseModel):
-    """An arm of the cell; the driver (or the sim) reads the rest of the block."""
-
-    model_config = ConfigDict(extra="allow")
-    name: str = Field(pattern=NAME_PATTERN)
-
-
-class SensorSpec(BaseModel):
-    """A 6-axis F/T sensor: ``mount`` is an arm name or ``fixture``."""
-
-    model_config = ConfigDict(extra="allow")
-    name: str = Field(pattern=NAME_PATTERN)
-    mount: str = Field(pattern=NAME_PATTERN)
-
-
-class CameraSpec(BaseModel):
-    model_config = ConfigDict(extra="allow")
-    name: str = Field(pattern=NAME_PATTERN)
-
-
-class HardwareSpec(BaseModel):
-    """What the cell has. With a ``sim:`` block the controller starts the simulator itself;
-    without one it expects a driver named ``driver`` on the bus."""
-
-    model_config = ConfigDict(extra="forbid")
-    arms: list[ArmSpec] = Field(min_length=1)
-    ft_sensors: list[SensorSpec] = Field(default_factory=list)
-    camera: CameraSpec | None = None
-    sim: dict[str, Any] | None = None
-    driver: str = Field(default="sim", pattern=NAME_PATTERN)
-
-    @property
-    def simulated(self) -> bool:
-        return self.sim is not None
 
 
 class SkillSpec(Strict):
@@ -67,11 +44,15 @@ class SkillSpec(Strict):
 
 
 class ClassifierSpec(Strict):
-    """A named classifier instance: a plugin, a trained model directory, its inputs."""
+    """A named classifier instance: a registered classifier type, its trained model directory,
+    its inputs.
 
-    plugin: str
+    There is no ``params:``: a classifier's parameters are the training parameters its model
+    directory was made with (``cell train --param``); none of them changes a trained model's
+    decisions, so a cell file cannot override them."""
+
+    type: str
     model: str | None = Field(default=None, description="model directory, relative to the cell file")
-    params: dict[str, Any] = Field(default_factory=dict)
     #: classifier sensor name -> cell sensor name (e.g. the model's ``fixture`` is this cell's
     #: ``hole_wrist``); unmapped names are taken as they are
     inputs: dict[str, str] = Field(default_factory=dict)
@@ -120,7 +101,7 @@ class CellSpec(Strict):
     """A whole cell."""
 
     cell: str = Field(pattern=NAME_PATTERN)
-    bus: dict[str, Any] = Field(default_factory=dict)
+    bus: BusSpec = Field(default_factory=BusSpec)
     hardware: HardwareSpec
     skills: dict[str, SkillSpec] = Field(default_factory=dict)
     classifiers: dict[str, ClassifierSpec] = Field(default_factory=dict)
@@ -180,17 +161,41 @@ class Cell:
         return self.located.where(tuple(path), key=key)
 
 
+#: keys of earlier cell files -> (where they were, their new name): a located hint, not just
+#: "unknown key" (``*`` is any instance name)
+RENAMED = {("classifiers", "*", "plugin"): "type"}
+REMOVED = {("classifiers", "*", "params"): "a classifier's parameters are fixed when its model is trained "
+           "(cell train --param KEY=VALUE); remove params: here"}
+
+
+def _match(table: dict[tuple[str, ...], str], path: tuple[Any, ...]) -> str | None:
+    for pattern, value in table.items():
+        if len(pattern) == len(path) and all(p in ("*", q) for p, q in zip(pattern, path, strict=True)):
+            return value
+    return None
+
+
 def _pydantic_problems(exc: ValidationError, located: Located) -> list[str]:
     problems = []
-    for err in exc.errors():
+    renamed = set()
+    errors = exc.errors()
+    for err in errors:
+        if err["type"] == "extra_forbidden":
+            data_path = _data_path(err.get("loc", ()), located)
+            if _match(RENAMED, data_path):
+                renamed.add((*data_path[:-1], _match(RENAMED, data_path)))
+    for err in errors:
         loc = tuple(p for p in err.get("loc", ()) if not (isinstance(p, str) and p.startswith("function-")))
         # pydantic puts the union member's type name into loc; drop non-data parts
         data_path = _data_path(loc, located)
-        key = ".".join(str(p) for p in data_path) or "(top level)"
+        key = _path_text(data_path) or "(top level)"
         msg = err["msg"]
         if err["type"] == "extra_forbidden":
-            msg = "unknown key"
+            new, gone = _match(RENAMED, data_path), _match(REMOVED, data_path)
+            msg = f"was renamed {new}:" if new else gone or "unknown key"
         elif err["type"] == "missing":
+            if data_path in renamed:
+                continue  # the old key is reported instead
             msg = "required key is missing"
         problems.append(f"{located.where(data_path, key=err['type'] == 'extra_forbidden')}: {key}: {msg}")
     return problems
@@ -208,6 +213,13 @@ def _data_path(loc: tuple[Any, ...], located: Located) -> tuple[Any, ...]:
     return tuple(path)
 
 
+def _path_text(path: tuple[Any, ...]) -> str:
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out
+
+
 def load_cell(path: str | Path) -> Cell:
     """Read and shape-check a cell file; raise :class:`CellError` with every problem."""
     path = Path(path)
@@ -215,6 +227,8 @@ def load_cell(path: str | Path) -> Cell:
         located = load_located(path)
     except OSError as exc:
         raise CellError([f"{path}: cannot read: {exc.strerror or exc}"]) from None
+    except UnicodeDecodeError:
+        raise CellError([f"{path}: not UTF-8 text"]) from None
     except YamlError as exc:
         raise CellError([str(exc)]) from None
     if not isinstance(located.data, dict):
@@ -223,6 +237,10 @@ def load_cell(path: str | Path) -> Cell:
         spec = CellSpec.model_validate(located.data)
     except ValidationError as exc:
         raise CellError(_pydantic_problems(exc, located)) from None
+    problems = [f"{located.where(p, key=at_key)}: {_path_text(p)}: {msg}"
+                for p, msg, at_key in sim_problems(spec.hardware)]
+    if problems:
+        raise CellError(problems)
     return Cell(path.resolve(), spec, located)
 
 

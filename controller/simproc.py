@@ -1,20 +1,46 @@
 """Starting the simulator as its own process (the controller never imports ``sim``).
 
-``cell run`` on a cell with a ``hardware.sim`` block starts ``python -m sim CELL.yaml``, waits
+``cell run`` on a cell with a ``hardware.sim`` block starts ``python -m sim --config -``, waits
 for the sim's liveliness token, and stops the process when the run ends (also when the run
-fails or is interrupted). The sim's output goes to ``sim.log`` in the run directory.
+fails or is interrupted). The sim does not read the cell file: :func:`sim_config` makes, from
+the cell validated by the one cell schema (:mod:`controller.cellfile`), the JSON the sim
+builds its cell from (its ``hardware:`` block with every default filled in, the cell id and
+the ``bus:`` settings), which is written to the sim's standard input. The sim's output goes
+to ``sim.log`` in the run directory.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from bus.liveliness import LivelinessWatcher
+from controller.cellfile import Cell, CellError, load_cell
+from controller.cellschema.hardware import sim_block
+
+#: the version of the JSON the sim takes (``sim.config.FORMAT``)
+CONFIG_FORMAT = "petricell.sim/1"
+
+
+def sim_config(cell: Cell, *, cell_id: str | None = None, listen: str | None = None) -> dict[str, Any]:
+    """The JSON-ready configuration ``python -m sim --config`` runs ``cell`` from.
+
+    ``listen`` replaces the ``bus.listen`` endpoints only; the rest of the cell's ``bus:``
+    block (mode, ``zenoh:`` settings, ...) stays.
+    """
+    if not cell.spec.hardware.simulated:
+        raise CellError([f"{cell.where('hardware')}: hardware: has no sim: block (no simulated cell to run)"])
+    bus = cell.spec.bus.settings()
+    if listen:
+        bus["listen"] = [listen]
+    return {"format": CONFIG_FORMAT, "cell": cell.spec.cell, "cell_id": cell_id or cell.spec.cell,
+            "source": str(cell.path), "bus": bus, "hardware": sim_block(cell.spec.hardware)}
 
 
 def wait_or_kill(proc: subprocess.Popen[bytes], timeout: float) -> int:
@@ -26,6 +52,17 @@ def wait_or_kill(proc: subprocess.Popen[bytes], timeout: float) -> int:
         return proc.wait(timeout=timeout)
 
 
+def write_config(proc: subprocess.Popen[bytes], config: dict[str, Any]) -> None:
+    """Hand a ``python -m sim --config -`` child (binary pipes) its configuration, then close
+    its stdin."""
+    assert proc.stdin is not None
+    try:
+        proc.stdin.write(json.dumps(config).encode())
+        proc.stdin.close()
+    except BrokenPipeError:  # the child died at once: its status and log say why
+        pass
+
+
 class SimProcessError(RuntimeError):
     """The simulator did not start, or died."""
 
@@ -35,7 +72,7 @@ class SimProcess:
 
     def __init__(
         self,
-        cell_path: Path,
+        cell: Cell | Path,
         *,
         cell_id: str | None = None,
         endpoint: str | None = None,
@@ -43,12 +80,13 @@ class SimProcess:
         gui: bool = False,
         log_path: Path | None = None,
     ) -> None:
-        self.cell_path = Path(cell_path)
-        self.args = [sys.executable, "-m", "sim", str(self.cell_path)]
-        if cell_id:
-            self.args += ["--cell-id", cell_id]
-        if endpoint:
-            self.args += ["--listen", endpoint]
+        """``cell``: a loaded cell, or the path of a cell file (loaded here: a bad one raises
+        :class:`~controller.cellfile.CellError`). ``endpoint``: the sim listens there instead
+        of on the cell's ``bus.listen``/``bus.endpoint``."""
+        self.cell = cell if isinstance(cell, Cell) else load_cell(cell)
+        self.cell_path = self.cell.path
+        self.config = sim_config(self.cell, cell_id=cell_id, listen=endpoint)
+        self.args = [sys.executable, "-m", "sim", "--config", "-"]
         if realtime:
             self.args.append("--realtime")
         if gui:
@@ -59,10 +97,11 @@ class SimProcess:
     def start(self) -> SimProcess:
         out = open(self.log_path, "ab") if self.log_path else subprocess.DEVNULL  # noqa: SIM115
         try:
-            self.proc = subprocess.Popen(self.args, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+            self.proc = subprocess.Popen(self.args, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.PIPE)
         finally:
             if self.log_path:
                 out.close()  # type: ignore[union-attr]
+        write_config(self.proc, self.config)
         return self
 
     def wait_alive(self, watcher: LivelinessWatcher, key: str, timeout: float = 60.0) -> None:

@@ -1,6 +1,7 @@
 """``cell validate CELL.yaml``: everything that can be checked before a cell touches a robot.
 
-Shape (every key known and typed) comes from :mod:`controller.cellfile`; here: skills exist
+Shape (every key known and typed, the ``hardware.sim`` and ``bus`` blocks included) comes
+from :mod:`controller.cellfile`; here: Zenoh accepts the ``bus:`` block, skills exist
 and accept their parameters, arms and sensors exist, the nets validate against the
 controller's environment, every place's action is a skill instance whose merged parameters
 are valid, every classifier loads, and every guard's classifier exists, reads sensors the cell
@@ -26,11 +27,11 @@ def load_models(cell: Cell) -> tuple[dict[str, Any], list[str]]:
     models: dict[str, Any] = {}
     problems: list[str] = []
     for name, c in cell.spec.classifiers.items():
-        where = cell.where("classifiers", name, "plugin")
+        where = cell.where("classifiers", name, "type")
         try:
-            classifiers.get(c.plugin)
+            classifiers.get(c.type)
         except classifiers.ClassifierError as exc:
-            problems.append(f"{where}: classifiers.{name}.plugin: {exc}")
+            problems.append(f"{where}: classifiers.{name}.type: {exc}")
             continue
         if c.model is None:
             problems.append(f"{cell.where('classifiers', name)}: classifiers.{name}: needs a trained "
@@ -42,9 +43,9 @@ def load_models(cell: Cell) -> tuple[dict[str, Any], list[str]]:
         except (classifiers.ClassifierError, OSError, ValueError) as exc:
             problems.append(f"{cell.where('classifiers', name, 'model')}: classifiers.{name}.model: {exc}")
             continue
-        if getattr(model, "kind", c.plugin) != c.plugin:
+        if getattr(model, "kind", c.type) != c.type:
             problems.append(f"{cell.where('classifiers', name, 'model')}: classifiers.{name}: the model "
-                            f"in {c.model} is a {model.kind!r}, not a {c.plugin!r}")
+                            f"in {c.model} is a {model.kind!r}, not a {c.type!r}")
             continue
         models[name] = model
     return models, problems
@@ -62,12 +63,12 @@ def check_cell(path: str | Path) -> list[str]:
 def check_loaded(cell: Cell) -> tuple[dict[str, Any], list[str]]:
     """Semantic checks of a loaded cell; returns the loaded models too."""
     spec = cell.spec
-    problems: list[str] = []
+    problems: list[str] = _check_bus(cell)
     arms = set(spec.arm_names())
     sensors = spec.sensor_names()
-    for s in spec.hardware.ft_sensors:
+    for i, s in enumerate(spec.hardware.ft_sensors):
         if s.mount not in arms and s.mount != "fixture":
-            problems.append(f"{cell.where('hardware', 'ft_sensors')}: sensor {s.name}: mount {s.mount!r} "
+            problems.append(f"{cell.where('hardware', 'ft_sensors', i, 'mount')}: sensor {s.name}: mount {s.mount!r} "
                             f"is neither an arm ({', '.join(sorted(arms))}) nor 'fixture'")
     for name, sk in spec.skills.items():
         if sk.arm is not None and sk.arm not in arms:
@@ -109,6 +110,25 @@ def check_loaded(cell: Cell) -> tuple[dict[str, Any], list[str]]:
                         f"{c.classifier!r}, which the cell file does not define")
     problems += [f"{cell.where('classifiers')}: {p}" for p in bank.check(loaded, sensors)]
     return models, problems
+
+
+def _check_bus(cell: Cell) -> list[str]:
+    """Zenoh takes the ``bus:`` block (its ``zenoh:`` keys are Zenoh's to judge: unknown keys,
+    bad values), as the driver and as any other process of the cell."""
+    from bus.errors import BusConfigError
+    from bus.session import session_config
+
+    problems = []
+    for listen_by_default in (True, False):
+        try:
+            session_config(cell.spec.bus.settings(), listen_by_default=listen_by_default)
+        except BusConfigError as exc:
+            # "bus.zenoh.a/b: message": the nearest written key of that path
+            head, _, message = str(exc).partition(": ")
+            path = head.split(".", 2)[:2] if head.startswith("bus.zenoh.") else head.split(".")
+            problems.append(f"{cell.where(*path)}: {exc}" if message else f"{cell.where('bus')}: {exc}")
+            break
+    return problems
 
 
 def _nets(net: petri.Net) -> list[petri.Net]:

@@ -1,6 +1,9 @@
-"""``python -m sim CELL.yaml [--gui] [--realtime]``: run a simulated cell on the Zenoh bus.
+"""``python -m sim --config FILE.json [--gui] [--realtime]``: run a simulated cell on the Zenoh bus.
 
-Bad arguments or a bad cell file end with one line ``sim: error: ...`` and exit status 2.
+The sim reads no cell file: the controller validates the cell and hands its ``hardware:``
+block, cell id and ``bus:`` settings over as JSON (``--config -``: on standard input); see
+:mod:`sim.config`. Users run ``cell sim CELL.yaml``, which does that. Bad arguments or a bad
+config end with one line ``sim: error: ...`` and exit status 2.
 SIGTERM and SIGINT end the run cleanly (exit 0); so does the death of the parent process.
 """
 
@@ -27,11 +30,12 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``python -m sim``."""
     p = _Parser(prog="python -m sim", description="Run the pybullet assembly cell as a bus driver.")
-    p.add_argument("cell", type=Path, help="cell YAML file (its hardware: block)")
+    p.add_argument("--config", type=Path, required=True, metavar="FILE.json",
+                   help="the validated cell configuration the controller wrote ('-': standard input)")
     p.add_argument("--gui", action="store_true", help="open the pybullet window")
     p.add_argument("--realtime", action="store_true", help="pace to wall time (no lock-step)")
-    p.add_argument("--listen", metavar="ENDPOINT", help="Zenoh endpoint to listen on (overrides the cell's bus: block)")
-    p.add_argument("--cell-id", help="cell id of the keys (default: the file's cell_id, else its stem)")
+    p.add_argument("--listen", metavar="ENDPOINT", help="Zenoh endpoint to listen on (replaces bus.listen only)")
+    p.add_argument("--cell-id", help="cell id of the keys (default: the config's cell_id)")
     p.add_argument("--lookahead", type=parse_lookahead, default=None, metavar="S", help="lock-step lookahead in s (default 0.02)")
     p.add_argument("--log-level", default="warning", choices=("debug", "info", "warning", "error"))
     return p
@@ -69,6 +73,22 @@ def main(argv: list[str] | None = None) -> int:
         print("sim: error: --gui needs a display (DISPLAY is not set)", file=sys.stderr)
         return 2
     logging.basicConfig(level=getattr(logging, args.log_level.upper()), format="sim: %(levelname)s %(name)s: %(message)s")
+    from sim.config import SimConfigError, from_dict, read_config
+
+    src = "<stdin>" if str(args.config) == "-" else str(args.config)
+    try:
+        config = read_config(args.config)
+        cell = from_dict(config, src)
+        cell_id = args.cell_id or config.get("cell_id") or cell.name
+        bus = config.get("bus") or {}
+        if not isinstance(bus, dict):
+            raise SimConfigError(f"{src}: bus: must be a mapping, got {type(bus).__name__}")
+    except SimConfigError as exc:
+        print(f"sim: error: {exc}", file=sys.stderr)
+        return 2
+    if args.listen:
+        # only where to listen changes: mode, connect and the zenoh: settings stay
+        bus = {**bus, "listen": [args.listen]}
     parent = os.getppid()
     _die_with_parent()
     _import_pybullet_quietly()
@@ -76,20 +96,14 @@ def main(argv: list[str] | None = None) -> int:
     from bus.errors import BusError
     from bus.keys import validate_name
     from bus.session import open_session
-    from sim.config import parse_cell
     from sim.node import SimNode
     from sim.world import CellWorld
-    from sim.yamlload import SimConfigError, load_yaml
 
     world = None
     session = None
     node = None
     try:
-        data = load_yaml(args.cell)
-        cell = parse_cell(data, str(args.cell), args.cell)
-        cell_id = args.cell_id or data.get("cell_id") or args.cell.stem
         validate_name(cell_id, "cell_id")
-        bus = {"listen": [args.listen], "connect": []} if args.listen else data.get("bus")
         world = CellWorld(cell, gui=args.gui)
         session = open_session(bus, listen_by_default=True)
         node = SimNode(world, session, cell_id, realtime=args.realtime,

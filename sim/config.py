@@ -1,21 +1,35 @@
-"""The ``hardware:`` block of a cell file (arms, sensors, camera) and its ``sim:`` physics block.
+"""The simulated cell's configuration: dataclasses built from the controller's validated JSON.
 
-Every value is checked when the file is read; a bad one is reported as
-``FILE:LINE: hardware.sim.peg.size: <reason>`` (:class:`~sim.yamlload.SimConfigError`).
-Lengths are in metres, angles in degrees in the file and radians in memory.
+The cell file is read and checked by the controller's schema (``controller.cellschema``, with
+``FILE:LINE:COL`` errors); the controller hands the simulator the result as JSON::
+
+    {"format": "petricell.sim/1", "cell": NAME, "cell_id": ID, "source": CELL.yaml,
+     "bus": {...the cell's bus: block...},
+     "hardware": {"arms": [...], "ft_sensors": [...], "camera": {...}, "sim": {...}}}
+
+with every default filled in (``cell sim CELL.yaml --print-config`` shows it). This module only
+builds dataclasses from it, checking lightly that each key is there with the right kind of
+value; a bad one is one line ``FILE: hardware.sim.peg.size: message``
+(:class:`SimConfigError`). Lengths are in metres, angles in degrees in the file and radians
+in memory.
 """
 
 from __future__ import annotations
 
+import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from sim.yamlload import LineDict, SimConfigError, load_yaml
-
+FORMAT = "petricell.sim/1"
 PEG_SHAPES = ("square", "round")
 BAD_PARTS = ("none", "oversize", "bent")
+
+
+class SimConfigError(ValueError):
+    """A bad simulator configuration: one line naming the file and the key."""
 
 
 @dataclass(frozen=True)
@@ -176,272 +190,196 @@ class CellConfig:
         return replace(self, sim=replace(self.sim, errors=errors))
 
 
-class _Node:
-    """A located view on one YAML mapping, for reading typed values with one-line errors."""
+class _Reader:
+    """Typed reads from one mapping of the JSON config, each failure one located line."""
 
-    def __init__(self, data: Any, where: str, src: str, line: int | None) -> None:
-        self.where, self.src, self.line = where, src, line
-        if not isinstance(data, dict):
-            self.fail(self.where, f"must be a mapping, got {type(data).__name__}")
+    def __init__(self, data: Any, where: str, src: str) -> None:
+        self.where, self.src = where, src
+        if not isinstance(data, Mapping):
+            self.fail("", f"must be a mapping, got {type(data).__name__}")
         self.data = data
-        self.used: set[str] = set()
 
-    def fail(self, key: str, message: str, line: int | None = None) -> None:
-        ln = line if line is not None else self.line
-        loc = f"{self.src}:{ln}" if ln is not None else self.src
-        raise SimConfigError(f"{loc}: {key}: {message}")
+    def fail(self, key: str, message: str) -> None:
+        raise SimConfigError(f"{self.src}: {self.path(key) or '(top level)'}: {message}")
 
-    def key_line(self, key: str) -> int | None:
-        lines = getattr(self.data, "lines", None) if isinstance(self.data, LineDict) else None
-        return (lines or {}).get(key, self.line)
+    def path(self, key: str | int) -> str:
+        if isinstance(key, int):
+            return f"{self.where}[{key}]"
+        return f"{self.where}.{key}" if self.where and key else self.where or key
 
-    def path(self, key: str) -> str:
-        return f"{self.where}.{key}" if self.where else key
-
-    def has(self, key: str) -> bool:
-        return key in self.data
-
-    def raw(self, key: str, default: Any = ..., required: bool = False) -> Any:
-        self.used.add(key)
+    def raw(self, key: str) -> Any:
         if key not in self.data:
-            if required or default is ...:
-                self.fail(self.path(key), "missing")
-            return default
+            self.fail(key, "missing")
         return self.data[key]
 
-    def child(self, key: str, default: Any = ...) -> _Node:
-        value = self.raw(key, default)
-        return _Node(value if value is not None else {}, self.path(key), self.src, self.key_line(key))
+    def child(self, key: str) -> _Reader:
+        return _Reader(self.raw(key), self.path(key), self.src)
 
-    def number(self, key: str, default: Any = ..., lo: float = -math.inf, hi: float = math.inf) -> float:
-        value = self.raw(key, default)
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            self.fail(self.path(key), f"must be a number, got {value!r}", self.key_line(key))
-        if not lo <= value <= hi:
-            self.fail(self.path(key), f"must be in [{lo}, {hi}], got {value}", self.key_line(key))
+    def items(self, key: str) -> list[_Reader]:
+        value = self.raw(key)
+        if not isinstance(value, list):
+            self.fail(key, f"must be a list, got {type(value).__name__}")
+        return [_Reader(v, f"{self.path(key)}[{i}]", self.src) for i, v in enumerate(value)]
+
+    def number(self, key: str) -> float:
+        value = self.raw(key)
+        if not _is_number(value):
+            self.fail(key, f"must be a finite number, got {value!r}")
         return float(value)
 
-    def integer(self, key: str, default: Any = ..., lo: int = -(2**63), hi: int = 2**63 - 1) -> int:
-        value = self.raw(key, default)
-        if isinstance(value, bool) or not isinstance(value, int):
-            self.fail(self.path(key), f"must be an integer, got {value!r}", self.key_line(key))
-        if not lo <= value <= hi:
-            self.fail(self.path(key), f"must be in [{lo}, {hi}], got {value}", self.key_line(key))
-        return int(value)
-
-    def vector(self, key: str, n: int, default: Any = ..., lo: float = -math.inf, hi: float = math.inf) -> tuple[float, ...]:
-        value = self.raw(key, default)
-        ok = isinstance(value, list | tuple) and len(value) == n and all(
-            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and lo <= v <= hi
-            for v in value
-        )
-        if not ok:
-            self.fail(self.path(key), f"must be a list of {n} numbers in [{lo}, {hi}], got {value!r}", self.key_line(key))
-        return tuple(float(v) for v in value)
-
-    def choice(self, key: str, options: tuple[str, ...], default: Any = ...) -> str:
-        value = self.raw(key, default)
-        if value not in options:
-            self.fail(self.path(key), f"must be one of {', '.join(options)}, got {value!r}", self.key_line(key))
-        return str(value)
-
-    def name(self, key: str, default: Any = ...) -> str:
-        value = self.raw(key, default)
-        if not isinstance(value, str) or not value.isidentifier():
-            self.fail(self.path(key), f"must be a name of letters, digits and _, got {value!r}", self.key_line(key))
+    def positive(self, key: str) -> float:
+        value = self.number(key)
+        if value <= 0:
+            self.fail(key, f"must be positive, got {value}")
         return value
 
-    def range_(self, key: str, lo: float, hi: float) -> tuple[float, float] | None:
-        if self.raw(key, None) is None:
+    def integer(self, key: str, lo: int = 0) -> int:
+        value = self.raw(key)
+        if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+            self.fail(key, f"must be an integer >= {lo}, got {value!r}")
+        return int(value)
+
+    def vector(self, key: str, n: int) -> tuple[float, ...]:
+        value = self.raw(key)
+        if not (isinstance(value, list | tuple) and len(value) == n and all(_is_number(v) for v in value)):
+            self.fail(key, f"must be a list of {n} finite numbers, got {value!r}")
+        return tuple(float(v) for v in value)
+
+    def range_(self, key: str) -> tuple[float, float] | None:
+        if self.raw(key) is None:
             return None
-        a, b = self.vector(key, 2, lo=lo, hi=hi)
-        if a > b:
-            self.fail(self.path(key), f"range must be [low, high], got [{a}, {b}]", self.key_line(key))
-        return (a, b)
+        return self.vector(key, 2)  # type: ignore[return-value]
 
-    def done(self) -> None:
-        extra = [k for k in self.data if k not in self.used]
-        if extra:
-            k = str(extra[0])
-            self.fail(self.path(k), "unknown key", self.key_line(k))
+    def choice(self, key: str, options: tuple[str, ...]) -> str:
+        value = self.raw(key)
+        if value not in options:
+            self.fail(key, f"must be one of {', '.join(options)}, got {value!r}")
+        return str(value)
 
-
-def _unit(node: _Node, key: str) -> tuple[float, float, float]:
-    v = node.vector(key, 3, lo=-1.0, hi=1.0)
-    norm = math.sqrt(sum(c * c for c in v))
-    if abs(norm - 1.0) > 1e-3:
-        node.fail(node.path(key), f"must be a unit vector, got length {norm:.4f}", node.key_line(key))
-    return v  # type: ignore[return-value]
+    def text(self, key: str) -> str:
+        value = self.raw(key)
+        if not isinstance(value, str) or not value:
+            self.fail(key, f"must be a non-empty string, got {value!r}")
+        return value
 
 
-def parse_errors(node: _Node) -> ErrorConfig:
-    """Read an ``errors:`` mapping of a cell file."""
-    rnd = node.child("randomize", {})
-    randomize = Randomize(
-        hole_offset_m=rnd.range_("hole_offset_m", -0.05, 0.05),
-        friction=rnd.range_("friction", 0.0, 5.0),
-        clearance_m=rnd.range_("clearance_m", 0.0, 0.002),
-        sensor_bias_force_std=rnd.number("sensor_bias_force_std", 0.0, 0.0, 50.0),
-        sensor_bias_torque_std=rnd.number("sensor_bias_torque_std", 0.0, 0.0, 5.0),
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _errors(r: _Reader) -> ErrorConfig:
+    rnd = r.child("randomize")
+    pos = r.raw("error_position")
+    return ErrorConfig(
+        hole_offset_m=r.vector("hole_offset_m", 2),  # type: ignore[arg-type]
+        error_position=None if pos is None else r.integer("error_position"),
+        error_radius_m=r.number("error_radius_m"),
+        grasp_offset_m=r.vector("grasp_offset_m", 3),  # type: ignore[arg-type]
+        grasp_angle_offset_rad=tuple(math.radians(a) for a in r.vector("grasp_angle_offset_deg", 3)),  # type: ignore[arg-type]
+        bad_part=r.choice("bad_part", BAD_PARTS),
+        bad_part_amount_m=r.number("bad_part_amount_m"),
+        randomize=Randomize(
+            hole_offset_m=rnd.range_("hole_offset_m"),
+            friction=rnd.range_("friction"),
+            clearance_m=rnd.range_("clearance_m"),
+            sensor_bias_force_std=rnd.number("sensor_bias_force_std"),
+            sensor_bias_torque_std=rnd.number("sensor_bias_torque_std"),
+        ),
     )
-    rnd.done()
-    pos = node.raw("error_position", None)
-    if pos is not None:
-        pos = node.integer("error_position", lo=0, hi=7)
-    angle = node.vector("grasp_angle_offset_deg", 3, (0.0, 0.0, 0.0), lo=-28.0, hi=28.0)
-    out = ErrorConfig(
-        hole_offset_m=node.vector("hole_offset_m", 2, (0.0, 0.0), lo=-0.05, hi=0.05),  # type: ignore[arg-type]
-        error_position=pos,
-        error_radius_m=node.number("error_radius_m", 0.004, 0.0, 0.035),
-        grasp_offset_m=node.vector("grasp_offset_m", 3, (0.0, 0.0, 0.0), lo=-0.02, hi=0.02),  # type: ignore[arg-type]
-        grasp_angle_offset_rad=tuple(math.radians(a) for a in angle),  # type: ignore[arg-type]
-        bad_part=node.choice("bad_part", BAD_PARTS, "none"),
-        bad_part_amount_m=node.number("bad_part_amount_m", 0.0, 0.0, 0.02),
-        randomize=randomize,
-    )
-    node.done()
-    return out
 
 
-def _parse_sim(node: _Node, arm_names: set[str]) -> SimConfig:
-    peg_n = node.child("peg")
-    peg = PegConfig(
-        shape=peg_n.choice("shape", PEG_SHAPES, "square"),
-        size=peg_n.number("size", 0.03, 0.005, 0.08),
-        length=peg_n.number("length", 0.06, 0.02, 0.15),
-        mass=peg_n.number("mass", 0.1, 0.001, 2.0),
-        grasp_from_top=peg_n.number("grasp_from_top", 0.015, 0.0, 0.1),
+def _sim(r: _Reader) -> SimConfig:
+    peg, hole, part, noise = r.child("peg"), r.child("hole"), r.child("hole_part"), r.child("noise")
+    return SimConfig(
+        timestep=r.positive("timestep"),
+        solver_iterations=r.integer("solver_iterations", 1),
+        gravity=r.number("gravity"),
+        seed=r.integer("seed"),
+        friction=r.number("friction"),
+        peg=PegConfig(shape=peg.choice("shape", PEG_SHAPES), size=peg.positive("size"),
+                      length=peg.positive("length"), mass=peg.positive("mass"),
+                      grasp_from_top=peg.number("grasp_from_top")),
+        hole=HoleConfig(clearance=hole.number("clearance"), chamfer=hole.number("chamfer"),
+                        depth=hole.positive("depth")),
+        hole_part=HolePartConfig(mount=part.text("mount"), size=part.vector("size", 2),  # type: ignore[arg-type]
+                                 thickness=part.positive("thickness"), mass=part.positive("mass"),
+                                 position=part.vector("position", 3),  # type: ignore[arg-type]
+                                 standoff=part.number("standoff")),
+        noise=NoiseConfig(force_std=noise.number("force_std"), torque_std=noise.number("torque_std")),
+        sensor_batch=r.integer("sensor_batch", 1),
+        state_rate=r.positive("state_rate_hz"),
+        max_speed=r.positive("max_speed"),
+        max_angular_speed=math.radians(r.positive("max_angular_speed_deg")),
+        errors=_errors(r.child("errors")),
     )
-    peg_n.done()
-    if peg.grasp_from_top >= peg.length:
-        peg_n.fail(peg_n.path("grasp_from_top"), "must be less than the peg length", peg_n.key_line("grasp_from_top"))
-    hole_n = node.child("hole")
-    hole = HoleConfig(
-        clearance=hole_n.number("clearance", 0.0003, 0.0, 0.002),
-        chamfer=hole_n.number("chamfer", 0.0015, 0.0, 0.005),
-        depth=hole_n.number("depth", 0.02, 0.005, 0.1),
-    )
-    hole_n.done()
-    part_n = node.child("hole_part")
-    mount = part_n.name("mount", "fixture")
-    if mount != "fixture" and mount not in arm_names:
-        part_n.fail(part_n.path("mount"), f"must be 'fixture' or an arm name ({', '.join(sorted(arm_names))})", part_n.key_line("mount"))
-    part = HolePartConfig(
-        mount=mount,
-        size=part_n.vector("size", 2, (0.2, 0.2), lo=0.02, hi=1.0),  # type: ignore[arg-type]
-        thickness=part_n.number("thickness", 0.03, 0.006, 0.2),
-        mass=part_n.number("mass", 2.0, 0.01, 50.0),
-        position=part_n.vector("position", 3, (0.5, 0.0, 0.0), lo=-3.0, hi=3.0),  # type: ignore[arg-type]
-        standoff=part_n.number("standoff", 0.01, 0.0, 0.2),
-    )
-    part_n.done()
-    if hole.depth > part.thickness - 0.002:
-        hole_n.fail(hole_n.path("depth"), f"must leave a 2 mm floor in the {part.thickness} m thick part", hole_n.key_line("depth"))
-    opening = peg.size + hole.clearance + 2 * hole.chamfer
-    if opening > min(part.size) - 0.01:
-        part_n.fail(part_n.path("size"), "too small for the hole (5 mm of wall needed)", part_n.key_line("size"))
-    noise_n = node.child("noise", {})
-    noise = NoiseConfig(
-        force_std=noise_n.number("force_std", 0.4, 0.0, 50.0),
-        torque_std=noise_n.number("torque_std", 0.0067, 0.0, 5.0),
-    )
-    noise_n.done()
-    errors = parse_errors(node.child("errors", {}))
-    out = SimConfig(
-        timestep=node.number("timestep", 0.001, 1e-4, 0.01),
-        solver_iterations=node.integer("solver_iterations", 30, 1, 500),
-        gravity=node.number("gravity", 9.81, 0.0, 20.0),
-        seed=node.integer("seed", 0, 0, 2**32 - 1),
-        friction=node.number("friction", 0.5, 0.0, 2.0),
-        peg=peg,
-        hole=hole,
-        hole_part=part,
-        noise=noise,
-        sensor_batch=node.integer("sensor_batch", 10, 1, 1000),
-        state_rate=node.number("state_rate_hz", 100.0, 1.0, 1000.0),
-        max_speed=node.number("max_speed", 0.1, 0.001, 1.0),
-        max_angular_speed=math.radians(node.number("max_angular_speed_deg", 45.0, 1.0, 360.0)),
-        errors=errors,
-    )
-    node.done()
-    return out
 
 
-def parse_cell(data: Any, src: str, path: Path | None = None) -> CellConfig:
-    """Build a :class:`CellConfig` from the loaded YAML of a cell file (only ``hardware:`` is read)."""
-    top = _Node(data, "", src, 1)
-    if not top.has("hardware"):
-        top.fail("hardware", "missing")
-    name = Path(src).stem
+def from_dict(data: Any, src: str = "<config>") -> CellConfig:
+    """Build a :class:`CellConfig` from the controller's validated JSON (see the module doc)."""
+    top = _Reader(data, "", src)
+    fmt = top.raw("format")
+    if fmt != FORMAT:
+        top.fail("format", f"must be {FORMAT!r} (a config from another petricell version?), got {fmt!r}")
     hw = top.child("hardware")
-    arms_raw = hw.raw("arms")
-    if not isinstance(arms_raw, list) or not 1 <= len(arms_raw) <= 2:
-        hw.fail(hw.path("arms"), "must be a list of one or two arms", hw.key_line("arms"))
     arms = []
-    for i, a in enumerate(arms_raw):
-        an = _Node(a, f"hardware.arms[{i}]", src, hw.key_line("arms"))
-        home_n = an.child("home")
-        home = HomePose(
-            position=home_n.vector("position", 3, lo=-3.0, hi=3.0),  # type: ignore[arg-type]
-            z_axis=_unit(home_n, "z_axis"),
-            x_axis=_unit(home_n, "x_axis"),
-        )
-        if abs(sum(p * q for p, q in zip(home.z_axis, home.x_axis, strict=True))) > 1e-3:
-            home_n.fail(home_n.path("x_axis"), "must be orthogonal to z_axis", home_n.key_line("x_axis"))
-        home_n.done()
-        arms.append(
-            ArmConfig(
-                name=an.name("name"),
-                base_position=an.vector("base_position", 3, (0.0, 0.0, 0.0), lo=-3.0, hi=3.0),  # type: ignore[arg-type]
-                base_yaw=math.radians(an.number("base_yaw_deg", 0.0, -360.0, 360.0)),
-                holds=an.choice("holds", ("peg", "hole_part")),
-                home=home,
-            )
-        )
-        an.done()
-    names = [a.name for a in arms]
-    if len(set(names)) != len(names):
-        hw.fail(hw.path("arms"), "arm names must be unique", hw.key_line("arms"))
-    if sum(a.holds == "peg" for a in arms) != 1:
-        hw.fail(hw.path("arms"), "exactly one arm must hold the peg", hw.key_line("arms"))
-    sensors_raw = hw.raw("ft_sensors")
-    if not isinstance(sensors_raw, list) or not sensors_raw:
-        hw.fail(hw.path("ft_sensors"), "must be a non-empty list", hw.key_line("ft_sensors"))
+    for a in hw.items("arms"):
+        home = a.child("home")
+        arms.append(ArmConfig(
+            name=a.text("name"),
+            base_position=a.vector("base_position", 3),  # type: ignore[arg-type]
+            base_yaw=math.radians(a.number("base_yaw_deg")),
+            holds=a.choice("holds", ("peg", "hole_part")),
+            home=HomePose(position=home.vector("position", 3), z_axis=home.vector("z_axis", 3),  # type: ignore[arg-type]
+                          x_axis=home.vector("x_axis", 3)),  # type: ignore[arg-type]
+        ))
+    if not arms:
+        hw.fail("arms", "must not be empty")
+    names = {a.name for a in arms}
     sensors = []
-    for i, s in enumerate(sensors_raw):
-        sn = _Node(s, f"hardware.ft_sensors[{i}]", src, hw.key_line("ft_sensors"))
-        mount = sn.name("mount")
+    for s in hw.items("ft_sensors"):
+        mount = s.text("mount")
         if mount != "fixture" and mount not in names:
-            sn.fail(sn.path("mount"), f"must be 'fixture' or an arm name ({', '.join(names)})")
-        sensors.append(SensorConfig(name=sn.name("name"), arm=None if mount == "fixture" else mount))
-        sn.done()
-    if len({s.name for s in sensors}) != len(sensors):
-        hw.fail(hw.path("ft_sensors"), "sensor names must be unique", hw.key_line("ft_sensors"))
-    cam_n = hw.child("camera")
+            s.fail("mount", f"must be 'fixture' or an arm name, got {mount!r}")
+        sensors.append(SensorConfig(name=s.text("name"), arm=None if mount == "fixture" else mount))
+    cam = hw.child("camera")
     camera = CameraConfig(
-        name=cam_n.name("name", "camera"),
-        width=cam_n.integer("width", 320, 16, 1920),
-        height=cam_n.integer("height", 240, 16, 1080),
-        fov=math.radians(cam_n.number("fov_deg", 45.0, 5.0, 150.0)),
-        eye=cam_n.vector("eye", 3, lo=-5.0, hi=5.0),  # type: ignore[arg-type]
-        target=cam_n.vector("target", 3, lo=-5.0, hi=5.0),  # type: ignore[arg-type]
-        up=cam_n.vector("up", 3, (0.0, 0.0, 1.0), lo=-1.0, hi=1.0),  # type: ignore[arg-type]
+        name=cam.text("name"),
+        width=cam.integer("width", 1),
+        height=cam.integer("height", 1),
+        fov=math.radians(cam.positive("fov_deg")),
+        eye=cam.vector("eye", 3),  # type: ignore[arg-type]
+        target=cam.vector("target", 3),  # type: ignore[arg-type]
+        up=cam.vector("up", 3),  # type: ignore[arg-type]
     )
-    cam_n.done()
-    sim = _parse_sim(hw.child("sim"), set(names))
-    fixture_sensors = [s for s in sensors if s.arm is None]
-    if fixture_sensors and sim.hole_part.mount != "fixture":
-        hw.fail(hw.path("ft_sensors"), "a fixture sensor needs hardware.sim.hole_part.mount: fixture", hw.key_line("ft_sensors"))
-    holders = [a for a in arms if a.holds == "hole_part"]
-    if sim.hole_part.mount == "fixture" and holders:
-        hw.fail(hw.path("arms"), "an arm holds the hole part but hole_part.mount is fixture", hw.key_line("arms"))
-    if sim.hole_part.mount != "fixture" and (not holders or holders[0].name != sim.hole_part.mount):
-        hw.fail(hw.path("arms"), f"arm {sim.hole_part.mount} must have holds: hole_part", hw.key_line("arms"))
-    hw.done()
-    return CellConfig(name=name, path=path, arms=tuple(arms), sensors=tuple(sensors), camera=camera, sim=sim)
+    source = data.get("source")
+    return CellConfig(name=top.text("cell"), path=Path(source) if isinstance(source, str) else None,
+                      arms=tuple(arms), sensors=tuple(sensors), camera=camera, sim=_sim(hw.child("sim")))
 
 
-def load_cell(path: str | Path) -> CellConfig:
-    """Read a cell file; a bad file raises one-line :class:`SimConfigError` naming file, line, key."""
-    path = Path(path)
-    return parse_cell(load_yaml(path), str(path), path)
+def read_config(path: str | Path) -> dict[str, Any]:
+    """The JSON config at ``path`` (``-``: standard input) as a mapping; one-line errors."""
+    src = "<stdin>" if str(path) == "-" else str(path)
+    try:
+        if str(path) == "-":
+            import sys
+
+            text = sys.stdin.read()
+        else:
+            text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise SimConfigError(f"{src}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise SimConfigError(f"{src}: not UTF-8 text") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SimConfigError(f"{src}: invalid JSON at line {exc.lineno}: {exc.msg}") from None
+    if not isinstance(data, dict):
+        raise SimConfigError(f"{src}: (top level): must be a mapping, got {type(data).__name__}")
+    return data
+
+
+def load_config(path: str | Path) -> CellConfig:
+    """Read a JSON config file (see the module doc) into a :class:`CellConfig`."""
+    src = "<stdin>" if str(path) == "-" else str(path)
+    return from_dict(read_config(path), src)

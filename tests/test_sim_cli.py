@@ -50,7 +50,7 @@ def _gone(pid: int, timeout: float = 15.0) -> bool:
 
 @pytest.mark.parametrize(
     ("content", "expect"),
-    [("hardware: [1, 2\n", "invalid YAML"), ("hardware:\n  arms: []\n", "hardware.arms")],
+    [("hardware: [1, 2\n", "expected ','"), ("cell: c\nhardware:\n  arms: []\nnets: {main: n.yaml}\n", "hardware.arms")],
 )
 def test_bad_cell_file_gives_one_line_and_status_2(tmp_path: Path, content: str, expect: str) -> None:
     bad = tmp_path / "cell.yaml"
@@ -116,7 +116,7 @@ def test_the_sim_dies_with_its_parent() -> None:
 
 def test_gui_without_a_display_is_a_one_line_error() -> None:
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    p = subprocess.run([sys.executable, "-m", "sim", str(CELL), "--gui"], cwd=ROOT, env=env,
+    p = subprocess.run([sys.executable, "-m", "controller.cli.main", "sim", str(CELL), "--gui"], cwd=ROOT, env=env,
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2
     assert p.stderr.strip().splitlines() == ["sim: error: --gui needs a display (DISPLAY is not set)"]

@@ -8,12 +8,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from controller.cellfile import load_cell as load_cell_file
+from controller.simproc import sim_config
 from sim.arm import Guard
-from sim.config import CellConfig, load_cell
+from sim.config import CellConfig, from_dict
 from sim.rotations import qrotate
 from sim.world import CellWorld
 
 CELLS = Path(__file__).resolve().parent.parent / "cells"
+
+
+def load_cell(path: Path) -> CellConfig:
+    """The sim's cell as ``cell run`` hands it over: validated by the cell schema, as a dict."""
+    return from_dict(sim_config(load_cell_file(path)))
 
 
 def _cell(name: str = "pih_single_arm", **errors: object) -> CellConfig:

@@ -39,10 +39,19 @@ def broken_copy(tmp_path: Path, old: str, new: str) -> Path:
 @pytest.mark.parametrize(
     ("old", "new", "words"),
     [
-        ("type: move_max", "type: move_maxx", "unknown skill type 'move_maxx' (did you mean 'move_max'?)"),
+        ("type: move_max", "type: move_maxx", "unknown skill type 'move_maxx' (did you mean 'move_max'?"),
         ("f_max: 8.0", "f_max: -8.0", "f_max: Input should be greater than 0"),
-        ("plugin: threshold, model: ../models/pih_single_arm/threshold_orientation",
-         "plugin: threshold, model: ../models/nowhere", "not a model directory"),
+        ("type: threshold, model: ../models/pih_single_arm/threshold_orientation",
+         "type: threshold, model: ../models/nowhere", "not a model directory"),
+        ("orientation: {type: threshold", "orientation: {type: thresh", "classifiers.orientation.type"),
+        ("orientation: {type: threshold", "orientation: {plugin: threshold", "classifiers.orientation.plugin: was renamed type:"),
+        ("timestep: 0.001 ", "timestep: -0.001 ", "hardware.sim.timestep: Input should be greater than or equal to 0.0001"),
+        ("    seed: 0\n", "    seed: 0\n    sead: 1\n", "hardware.sim.sead: unknown key"),
+        ("  endpoint: tcp/127.0.0.1:7447", "  mode: mesh\n  endpoint: tcp/127.0.0.1:7447",
+         "bus.mode: Input should be 'peer', 'client' or 'router'"),
+        ("  endpoint: tcp/127.0.0.1:7447", "  endpoint: tcp/127.0.0.1:port", "bus.endpoint: Value error, 'tcp/127.0.0.1:port': port"),
+        ("  endpoint: tcp/127.0.0.1:7447", "  endpoint: tcp/127.0.0.1:7447\n  zenoh: {no_such_section: {key: 1}}",
+         "bus.zenoh.no_such_section/key: unknown Zenoh config key"),
         ("- {name: fixture, mount: fixture}", "- {name: fixture, mount: table}", "mount 'table'"),
     ],
 )
@@ -52,7 +61,11 @@ def test_problems_are_located(tmp_path: Path, old: str, new: str, words: str) ->
     assert problems, "expected a problem"
     hit = [p for p in problems if words in p]
     assert hit, problems
-    assert hit[0].startswith(f"{path}:") and hit[0].split(":")[1].isdigit()
+    assert hit[0].startswith(f"{path}:") and hit[0].split(":")[1].isdigit() and hit[0].split(":")[2].isdigit()
+    # the line is the one edited (or, for a key spread over lines, the one it starts on)
+    line = path.read_text().splitlines()[int(hit[0].split(":")[1]) - 1]
+    edited = new.replace("../models/", str(ROOT / "models") + "/")
+    assert any(part.strip() and part.strip() in line for part in edited.splitlines()), (hit[0], line)
 
 
 def test_cli_prints_every_problem_and_exits_2(tmp_path: Path) -> None:
@@ -61,7 +74,8 @@ def test_cli_prints_every_problem_and_exits_2(tmp_path: Path) -> None:
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     lines = proc.stdout.strip().splitlines()
-    assert lines[0].startswith(f"{path}:52:")  # the skill instance in the cell file...
+    approach = next(i for i, ln in enumerate(path.read_text().splitlines(), 1) if "bogus: 1" in ln)
+    assert lines[0].startswith(f"{path}:{approach}:")  # the skill instance in the cell file...
     assert any("pih_insert.yaml:" in line and "s1_approach" in line for line in lines)  # ...and the place
     assert all(line.split(":")[1].isdigit() for line in lines)
     assert "Traceback" not in proc.stderr
@@ -75,3 +89,24 @@ def test_guard_label_the_classifier_cannot_give_is_reported(tmp_path: Path) -> N
     path = broken_copy(tmp_path, "main: nets/pih_insert.yaml", f"main: {tmp_path / 'net.yaml'}")
     problems = check_cell(path)
     assert any("t1_contact" in p and "9" in p and "labels" in p for p in problems), problems
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "words"),
+    [
+        ("timestep: 0.001 ", "timestep: 0 ", "hardware.sim.timestep"),
+        ("    seed: 0\n", "    seed: 0\n    sead: 1\n", "hardware.sim.sead: unknown key"),
+        ("  endpoint: tcp/127.0.0.1:7447", "  mode: mesh", "bus.mode"),
+        ("  endpoint: tcp/127.0.0.1:7447", "  endpoint: 127.0.0.1:7447", "bus.endpoint"),
+    ],
+)
+def test_cli_rejects_bad_sim_and_bus_blocks_with_positions(tmp_path: Path, old: str, new: str, words: str) -> None:
+    path = broken_copy(tmp_path, old, new)
+    proc = subprocess.run([sys.executable, "-m", "controller.cli.main", "validate", str(path)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stdout
+    (line,) = [ln for ln in proc.stdout.splitlines() if words in ln]
+    file, row, col, _ = line.split(":", 3)
+    assert file == str(path) and row.isdigit() and col.isdigit()
+    written = path.read_text().splitlines()[int(row) - 1]
+    assert any(part.strip() and part.strip() in written for part in new.splitlines()), (line, written)

@@ -1,13 +1,17 @@
 """``cell sim CELL.yaml [--gui] [--realtime]``: run the simulated cell as its own process.
 
-The simulator is started as ``python -m sim`` (never imported: the controller and the sim only
-share the bus). SIGINT and SIGTERM are passed on to it and its exit status is returned; the
-sim itself exits when this process dies.
+The cell file is validated here with the one cell schema (``FILE:LINE:COL`` errors, exit 2);
+the simulator is started as ``python -m sim --config -`` and gets the validated configuration
+on its standard input (:func:`controller.simproc.sim_config`; never imported: the controller
+and the sim only share the bus). SIGINT and SIGTERM are passed on to it and its exit status
+is returned; the sim itself exits when this process dies. ``--print-config`` prints that
+configuration instead.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import subprocess
 import sys
@@ -38,20 +42,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("cell", type=Path, metavar="CELL.yaml", help="the cell file")
     p.add_argument("--gui", action="store_true", help="open the pybullet window")
     p.add_argument("--realtime", action="store_true", help="pace the simulation to wall time")
-    p.add_argument("--listen", metavar="ENDPOINT", help="Zenoh endpoint to listen on (default: the cell's bus: block)")
-    p.add_argument("--cell-id", metavar="ID", help="cell id in the bus keys (default: the file's cell_id or its stem)")
+    p.add_argument("--listen", metavar="ENDPOINT",
+                   help="Zenoh endpoint to listen on (replaces bus.listen; the rest of the bus: block stays)")
+    p.add_argument("--cell-id", metavar="ID", help="cell id in the bus keys (default: the file's cell:)")
     p.add_argument("--lookahead", type=_lookahead, metavar="S", help="lock-step lookahead in seconds (default 0.02)")
+    p.add_argument("--print-config", action="store_true",
+                   help="print the JSON configuration the simulator would get, and exit")
     p.set_defaults(func=handle)
 
 
 def command_line(args: argparse.Namespace) -> list[str]:
-    """The ``python -m sim`` command line for ``args``."""
-    cmd = [sys.executable, "-m", "sim", str(args.cell)]
+    """The ``python -m sim`` command line for ``args`` (its configuration comes on stdin)."""
+    cmd = [sys.executable, "-m", "sim", "--config", "-"]
     if args.gui:
         cmd.append("--gui")
     if args.realtime:
         cmd.append("--realtime")
-    for flag, value in (("--listen", args.listen), ("--cell-id", args.cell_id), ("--lookahead", args.lookahead)):
+    for flag, value in (("--lookahead", args.lookahead),):
         if value is not None:
             cmd += [flag, value]
     cmd += ["--log-level", getattr(args, "log_level", "warning")]
@@ -60,12 +67,31 @@ def command_line(args: argparse.Namespace) -> list[str]:
 
 def handle(args: argparse.Namespace) -> int:
     """Start the sim, pass signals on, return its exit status."""
+    from controller.cellfile import CellError, load_cell
+    from controller.simproc import sim_config, write_config
+
     if not args.cell.is_file():
         raise CliError(f"{args.cell}: no such cell file")
     try:
-        proc = subprocess.Popen(command_line(args))
+        config = sim_config(load_cell(args.cell), cell_id=args.cell_id, listen=args.listen)
+    except CellError as exc:
+        more = f" (and {len(exc.problems) - 1} more problems: see cell validate)" if len(exc.problems) > 1 else ""
+        raise CliError(exc.problems[0] + more) from None
+    if args.cell_id:
+        from bus.keys import validate_name
+
+        try:
+            validate_name(args.cell_id, "--cell-id")
+        except ValueError as exc:
+            raise CliError(str(exc)) from None
+    if args.print_config:
+        print(json.dumps(config, indent=2))
+        return 0
+    try:
+        proc = subprocess.Popen(command_line(args), stdin=subprocess.PIPE)
     except OSError as exc:
         raise CliError(f"cannot start the simulator: {exc.strerror or exc}") from None
+    write_config(proc, config)
 
     def forward(sig: int, _frame: FrameType | None) -> None:
         if proc.poll() is None:

@@ -60,12 +60,12 @@ skills:                           # named skill instances the nets' places run
   insert: {type: insert, params: {goal_along_m: -0.0255, tolerance_m: 0.0005, speed_mps: 0.008, f_max: 25.0}}   # TCP z 25.5 mm: peg 19.5 mm in
   center_step: {type: center, params: {step_m: 0.0005, lift_m: 0.001}}
 classifiers:                      # named classifier instances the guards call
-  orientation: {plugin: threshold, model: ../models/pih_single_arm/threshold_orientation}
-  centering: {plugin: threshold, model: ../models/pih_single_arm/threshold_centering}
+  orientation: {type: threshold, model: ../models/pih_single_arm/threshold_orientation}
+  centering: {type: threshold, model: ../models/pih_single_arm/threshold_centering}
   # seed 002's networks, trained on the same data (the centering one on the Mx/My moments only:
   # S8 presses harder than the campaign's contacts)
-  orientation_dnn: {plugin: dnn, model: ../models/pih_single_arm/dnn_orientation}
-  centering_dnn: {plugin: centering_dnn, model: ../models/pih_single_arm/dnn_centering}
+  orientation_dnn: {type: dnn, model: ../models/pih_single_arm/dnn_orientation}
+  centering_dnn: {type: centering_dnn, model: ../models/pih_single_arm/dnn_centering}
 # the DNNs guard the orientation decision and S8 (seed 002): paired runs of seed 0, 2 x 20 cycles
 # each, threshold 39/40 in 7.6 steps vs DNNs 40/40 in 6.05 steps (docs/benchmarks.md)
 bindings: {t1_classified: orientation_dnn, r_classified: centering_dnn}
