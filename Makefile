@@ -1,5 +1,20 @@
 # Two commands do everything on a fresh machine: `make demo` and `make test`.
-PYTHON ?= python3
+# pybullet 3.2.7 publishes Linux wheels for CPython 3.11 only (elsewhere pip compiles it from
+# source: a C++ compiler and many minutes), so a python3.11 on PATH is preferred; PYTHON=... wins.
+ifeq ($(origin PYTHON),undefined)
+  ifneq ($(shell command -v python3.11 2>/dev/null),)
+    PYTHON := python3.11
+    PYTHON_WHY := pybullet 3.2.7 publishes Linux wheels for Python 3.11 only
+  else
+    PYTHON := python3
+    PYTHON_WHY := no python3.11 on PATH, so pip may compile pybullet 3.2.7 from source: a C++ compiler and minutes
+  endif
+else
+  PYTHON_WHY := PYTHON given
+endif
+# e.g. https://download.pytorch.org/whl/cpu: torch from that index first (the public index's
+# Linux build pulls CUDA libraries, several GB); the pin of requirements.txt is kept
+TORCH_INDEX ?=
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.petricell-installed
@@ -10,8 +25,11 @@ setup: $(STAMP)
 
 # Rebuilt only when the pins or the project metadata change, so `make test` stays fast.
 $(STAMP): requirements.txt pyproject.toml
-	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	@test -x $(BIN)/python || { echo "setup: creating $(VENV) with $(PYTHON) ($(PYTHON_WHY))" && \
+	  $(PYTHON) -m venv $(VENV); }
 	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(if $(TORCH_INDEX),$(BIN)/python -m pip install --quiet --index-url $(TORCH_INDEX) \
+	  "$$(grep '^torch==' requirements.txt)")
 	$(BIN)/python -m pip install --quiet -r requirements.txt
 	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	@touch $(STAMP)
