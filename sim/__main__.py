@@ -23,6 +23,8 @@ from bus.lookahead import parse_lookahead
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
+        if "--config" in message or "unrecognized arguments" in message:
+            message += " (the sim reads no cell file: run 'cell sim CELL.yaml')"
         print(f"sim: error: {message}", file=sys.stderr)
         raise SystemExit(2)
 

@@ -15,7 +15,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Check net files: format (unknown or duplicate keys, types), references (places in "
             "arcs, subnets, cycles), expressions, event types and host names. A cell file (with "
-            "a top-level 'cell:' key) is checked whole: skills and their parameters, arms and "
+            "a top-level 'cell:' key) is checked whole: every block's keys, types and ranges (the "
+            "bus: block's mode and endpoints, and Zenoh's acceptance of its settings; the "
+            "hardware: block and its sim: physics), skills and their parameters, arms and "
             "sensors, classifiers and the labels guards compare them with, and its nets against "
             "the controller's environment. Prints every problem as FILE:LINE:COL: message; "
             "exits 2 if any is found, 0 otherwise."
