@@ -110,6 +110,17 @@ def with_overrides(
     return out
 
 
+def check_net(cell: Cell, net: str | Path) -> None:
+    """That ``net`` (a campaign's own main net) validates against ``cell``'s skills and
+    sensors; :class:`RunError` with the first problem."""
+    import petri
+    from controller.environment import build_environment
+
+    problems = [str(p) for p in petri.validate(Path(net), build_environment(cell.spec))]
+    if problems:
+        raise RunError(one_line(problems))
+
+
 def prepare(cell: str | Path | Cell, *, models: Mapping[str, str | Path] | None = None,
             bindings: Mapping[str, str] | None = None) -> tuple[Cell, dict[str, Any]]:
     """The cell (loaded if a path, with the overrides) and its loaded classifier models, after
@@ -215,7 +226,7 @@ def driver(ctl: Controller, cell: Cell, bus: dict[str, Any], *, external: bool =
         yield
         return
     log_path = ctl.log.run_dir / "sim.log"
-    sim = SimProcess(cell.path, cell_id=spec.cell, endpoint=bus.get("endpoint"), log_path=log_path).start()
+    sim = SimProcess(cell, cell_id=spec.cell, endpoint=bus.get("endpoint"), log_path=log_path).start()
     try:
         deadline = time.monotonic() + SIM_START_S
         while not ctl.wait_for_driver(timeout=0.2):
@@ -289,7 +300,7 @@ class CellRun:
             summary = run.run()
 
     ``models`` and ``bindings`` are :func:`with_overrides`'s. ``net`` runs another main net,
-    for a campaign (no guard checks: its nets call no classifier). ``progress`` is called after
+    for a campaign (checked by :func:`check_net`; it calls no classifier). ``progress`` is called after
     every cycle of :meth:`run` with the result and the results so far.
     """
 
@@ -309,8 +320,9 @@ class CellRun:
         self.external_driver = external_driver  # a driver already on the bus, even for a sim cell
         if net is None:
             self.cell, self._models = prepare(cell, models=models, bindings=bindings)
-        else:  # a campaign's own net: checked by the caller (it depends on the campaign)
+        else:  # a campaign's own net, which calls no classifier
             base = load(cell) if isinstance(cell, str | Path) else cell
+            check_net(base, net)
             self.cell, self._models = with_overrides(base, models=models, bindings=bindings, net=net), {}
         self._overrides = {k: v for k, v in {
             "models": {n: str(Path(p).resolve()) for n, p in (models or {}).items()} or None,

@@ -163,10 +163,9 @@ class Campaign:
              name: str = "seed002") -> Campaign:
         """Plan campaign ``name``'s ``task`` on ``cell`` (a path or a loaded cell) and open
         ``out``; :class:`CampaignError` if the cell cannot run it or ``out`` holds another
-        dataset, :class:`controller.runner.RunError` if the cell file is bad."""
-        import petri
-        from controller.environment import build_environment
-        from controller.runner import load
+        dataset, :class:`controller.runner.RunError` if the cell file or the campaign's net
+        is bad."""
+        from controller.runner import check_net, load
 
         if name not in CAMPAIGNS:
             raise CampaignError(f"unknown campaign {name!r} (known: {', '.join(CAMPAIGNS)})")
@@ -176,11 +175,7 @@ class Campaign:
         spec = loaded.spec
         if not spec.hardware.simulated:
             raise CampaignError(f"{loaded.where('hardware')}: a campaign needs a simulated cell (hardware.sim)")
-        problems = [str(p) for p in petri.validate(loaded.base_dir / NET, build_environment(spec))]
-        if problems:
-            from controller.runner import one_line
-
-            raise CampaignError(one_line(problems))
+        check_net(loaded, loaded.base_dir / NET)
         planned = plan(task, samples, seed, radius_m=spec.run.errors.radius_m or 0.004)
         protocol = {"campaign": name, "task": task, "samples": samples, "seed": seed, "net": NET,
                     "cell": spec.cell}

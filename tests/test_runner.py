@@ -100,3 +100,35 @@ def test_summary_labels_failures_by_injected_error() -> None:
     assert s.to_dict() == {"cycles": 3, "success_ratio": 0.3333, "mean_steps": 6.0, "mean_cycle_s": 4.0,
                            "wall_s": 12.35, "failures": {"class 3": 1, "offset +4.0,+0.0 mm": 1},
                            "outcomes": {"success": 1, "failed": 1, "timeout": 1}, "run_dir": "/r"}
+
+
+def test_experiments_use_the_public_run_api_only() -> None:
+    """experiments/ reaches the controller through controller.runner alone: no CLI, no cell
+    subprocess, no YAML editing."""
+    import ast
+
+    for path in sorted((ROOT / "experiments").glob("*.py")):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                names = [node.module or ""]
+            else:
+                continue
+            for name in names:
+                assert not name.startswith("controller") or name == "controller.runner", (path.name, name)
+                assert name != "yaml", path.name
+        assert "controller.cli" not in path.read_text(), path.name
+
+
+def test_cli_collect_into_another_dataset_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from controller.cli.main import main
+    from experiments.campaign import Campaign
+
+    Campaign.open(CELL, task="centering", samples=2, seed=0, out=tmp_path / "ds")  # creates it
+    code = main(["collect", str(CELL), "--campaign", "seed002", "--task", "orientation", "--samples", "2",
+                 "--out", str(tmp_path / "ds")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "not a orientation dataset" in err
+    assert not (tmp_path / "runs").exists()  # refused before any run began
