@@ -54,7 +54,9 @@ def chain(tmp_path: Path, steps: list[tuple[str, str, dict]], session, offset=(0
         assert ctl.wait_for_driver(30)
         ctl.lifecycle.apply("start")
         result = ctl.run_cycle(0, 11, offset)
-    assert result.outcome in ("success", "failed"), result
+    # every chain here runs each skill to skill.done (the net's end place): anything else,
+    # a failed skill or a timeout, is a failure of the skill under test
+    assert result.outcome == "success", result
     return result.skills
 
 
