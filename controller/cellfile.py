@@ -23,7 +23,7 @@ from controller.cellschema.hardware import (
     SimSpec,
     sim_problems,
 )
-from controller.yamlpos import Located, YamlError, load_located
+from petri.yamlpos import Located, YamlError, load_located
 
 # the hardware and bus blocks live in controller.cellschema; their models are this module's too
 __all__ = ["NAME_PATTERN", "ArmSpec", "BusSpec", "CameraSpec", "Cell", "CellError", "CellSpec", "ClassifierSpec",

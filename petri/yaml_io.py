@@ -1,10 +1,12 @@
 """Reading and writing nets in petricell's YAML format (see ``docs/petri.md``).
 
-Reading composes the YAML node graph with a ``yaml.SafeLoader`` subclass and walks the nodes
-itself, so that every element and every key keeps its line and column, duplicate keys are
-errors (a plain ``safe_load`` silently keeps the last one), YAML 1.1 surprises do not apply to
-keys (``on:`` stays the string ``on``, not ``True``), and every problem is collected and
-reported at once rather than only the first. Only safe YAML tags are constructed.
+Reading composes the YAML node graph with petricell's one position-tracking loader
+(:mod:`petri.yamlpos`: ``yaml.SafeLoader``-level, only plain data tags, merge keys resolved,
+recursive aliases and alias bombs refused) and walks the nodes itself, so that every element
+and every key keeps its line and column, duplicate keys are errors (a plain ``safe_load``
+silently keeps the last one), YAML 1.1 surprises do not apply to keys (``on:`` stays the
+string ``on``, not ``True``), and every problem is collected and reported at once rather than
+only the first.
 
 This module checks the *format*; :mod:`petri.validate` checks the *meaning* (unknown places,
 expressions, events, cycles...).
@@ -19,7 +21,7 @@ from typing import Any
 import yaml
 
 from petri.errors import NetError
-from petri.model import KINDS, Action, Arc, ArcKind, Net, Place, SourcePos, Transition
+from petri.model import KINDS, Action, Arc, ArcKind, Net, Place, Transition
 from petri.schema import (
     ACTION_KEYS,
     NET_KEYS,
@@ -28,22 +30,19 @@ from petri.schema import (
     TRANSITION_KEYS,
     USES_KEYS,
 )
-
-_STR = "tag:yaml.org,2002:str"
-_INT = "tag:yaml.org,2002:int"
-_FLOAT = "tag:yaml.org,2002:float"
-_NULL = "tag:yaml.org,2002:null"
-
-#: the only tags accepted: plain YAML data (anything else, e.g. ``!!python/...``, is refused)
-SAFE_TAGS = frozenset(
-    f"tag:yaml.org,2002:{t}" for t in ("str", "int", "float", "bool", "null", "seq", "map", "timestamp")
+from petri.yamlpos import (
+    FLOAT_TAG,
+    INT_TAG,
+    NULL_TAG,
+    SAFE_TAGS,
+    STR_TAG,
+    YamlDocument,
+    YamlError,
+    compose,
+    describe,
 )
 
 ARC_KEYS = {"in": ArcKind.NORMAL, "out": ArcKind.NORMAL, "inhibit": ArcKind.INHIBITOR, "read": ArcKind.READ}
-
-
-class LocatingLoader(yaml.SafeLoader):
-    """A SafeLoader whose nodes we walk ourselves; kept as a class so the policy is named."""
 
 
 def loads_yaml(text: str, source: str = "<string>", base_dir: str | Path | None = None) -> Net:
@@ -86,52 +85,28 @@ def read_yaml(
     """Read a net from YAML text, returning the net (None if unusable) and every problem."""
     if base_dir is None:
         base_dir = Path(source).parent if source and not source.startswith("<") else Path.cwd()
-    reader = _Reader(source, Path(base_dir), _stack)
-    reader.lines = text.splitlines()
-    loader = LocatingLoader(text)
     try:
-        node = loader.get_single_node()
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        pos = SourcePos(source, mark.line + 1, mark.column + 1) if mark else None
-        return None, [NetError(f"YAML syntax error: {exc.problem or exc.context}", pos, source)]
-    except yaml.YAMLError as exc:
-        return None, [NetError(f"YAML error: {exc}", file=source)]
-    finally:
-        loader.dispose()
-    if node is None:
+        doc = compose(text, source)
+    except YamlError as exc:
+        return None, [exc]
+    if doc.root is None:
         return None, [NetError("empty file: expected a net (a mapping with 'net' and 'places')", file=source)]
-    reader.loader = loader
-    net = reader.net(node, top=True)
+    reader = _Reader(doc, Path(base_dir), _stack)
+    net = reader.net(doc.root, top=True)
     return net, sorted(reader.problems, key=NetError.sort_key)
 
 
 class _Reader:
-    def __init__(self, file: str, base_dir: Path, stack: tuple[Path, ...]) -> None:
-        self.file = file
+    def __init__(self, doc: YamlDocument, base_dir: Path, stack: tuple[Path, ...]) -> None:
+        self.doc = doc
+        self.file = doc.file
         self.base_dir = base_dir
         self.stack = stack
         self.problems: list[NetError] = []
-        self.loader: LocatingLoader | None = None
-        self.lines: list[str] = []
+        self.pos = doc.pos
+        self.text_pos = doc.text_pos
 
     # -- helpers -------------------------------------------------------------------------
-
-    def pos(self, node: yaml.Node) -> SourcePos:
-        return SourcePos(self.file, node.start_mark.line + 1, node.start_mark.column + 1)
-
-    def text_pos(self, node: yaml.Node) -> SourcePos:
-        """Where a scalar's text starts (after its opening quote)."""
-        pos = self.pos(node)
-        if isinstance(node, yaml.ScalarNode) and node.style in ("'", '"'):
-            return SourcePos(pos.file, pos.line, pos.col + 1)
-        if isinstance(node, yaml.ScalarNode) and node.style in ("|", ">"):
-            # block scalar: the text starts on the first non-blank line after the indicator
-            for row in range(node.start_mark.line + 1, len(self.lines)):
-                line = self.lines[row]
-                if line.strip():
-                    return SourcePos(pos.file, row + 1, len(line) - len(line.lstrip()) + 1)
-        return pos
 
     def problem(self, node: yaml.Node | None, message: str) -> None:
         self.problems.append(NetError(message, self.pos(node) if node is not None else None, self.file))
@@ -141,20 +116,23 @@ class _Reader:
     ) -> dict[str, tuple[yaml.Node, yaml.Node]] | None:
         """The entries of a mapping node by key text; reports non-mappings, non-string and
         duplicate keys, and (when ``keys`` is given) unknown keys with a suggestion."""
-        if isinstance(node, yaml.ScalarNode) and node.tag == _NULL:
+        if isinstance(node, yaml.ScalarNode) and node.tag == NULL_TAG:
             return {}
         if not isinstance(node, yaml.MappingNode):
-            self.problem(node, f"{what} must be a mapping, not {_kind(node)}")
+            self.problem(node, f"{what} must be a mapping, not {describe(node)}")
             return None
         if node.tag not in SAFE_TAGS:
             self.problem(node, f"{what}: tag {node.tag} is not allowed (plain YAML data only)")
             return None
-        assert self.loader is not None
-        self.loader.flatten_mapping(node)  # resolve '<<' merge keys
+        try:
+            pairs = self.doc.pairs(node)  # '<<' merge keys resolved
+        except YamlError as exc:
+            self.problems.append(exc)
+            return None
         out: dict[str, tuple[yaml.Node, yaml.Node]] = {}
-        for key_node, value_node in node.value:
-            if not isinstance(key_node, yaml.ScalarNode) or key_node.tag == _NULL:
-                self.problem(key_node, f"keys of {what} must be names, not {_kind(key_node)}")
+        for key_node, value_node in pairs:
+            if not isinstance(key_node, yaml.ScalarNode) or key_node.tag == NULL_TAG:
+                self.problem(key_node, f"keys of {what} must be names, not {describe(key_node)}")
                 continue
             key = key_node.value
             if key in out:
@@ -170,8 +148,8 @@ class _Reader:
         return out
 
     def string(self, node: yaml.Node, what: str) -> str | None:
-        if not isinstance(node, yaml.ScalarNode) or (node.tag == _NULL and node.style is None):
-            self.problem(node, f"{what} must be a string, not {_kind(node)}")
+        if not isinstance(node, yaml.ScalarNode) or (node.tag == NULL_TAG and node.style is None):
+            self.problem(node, f"{what} must be a string, not {describe(node)}")
             return None
         return str(node.value)
 
@@ -185,17 +163,16 @@ class _Reader:
             return {k: self.data(v, f"{what}.{k}") for k, (_kn, v) in entries.items()}
         if isinstance(node, yaml.SequenceNode):
             return [self.data(item, f"{what}[{i}]") for i, item in enumerate(node.value)]
-        assert self.loader is not None
         try:
-            return self.loader.construct_object(node, deep=True)
-        except yaml.constructor.ConstructorError as exc:
-            self.problem(node, f"{what}: {exc.problem}")
+            return self.doc.value(node)
+        except YamlError as exc:
+            self.problem(node, f"{what}: {exc.message}")
             return None
 
     def integer(self, node: yaml.Node, what: str, minimum: int | None = None) -> int | None:
         value = self.data(node, what) if isinstance(node, yaml.ScalarNode) else None
-        if not isinstance(node, yaml.ScalarNode) or node.tag != _INT or not isinstance(value, int):
-            self.problem(node, f"{what} must be an integer, not {_kind(node)}")
+        if not isinstance(node, yaml.ScalarNode) or node.tag != INT_TAG or not isinstance(value, int):
+            self.problem(node, f"{what} must be an integer, not {describe(node)}")
             return None
         if minimum is not None and value < minimum:
             self.problem(node, f"{what} must be at least {minimum}, not {value}")
@@ -240,7 +217,7 @@ class _Reader:
     def uses(self, net: Net, node: yaml.Node) -> None:
         for kind, (_k, value) in (self.mapping(node, "'uses'", USES_KEYS) or {}).items():
             if not isinstance(value, yaml.SequenceNode):
-                self.problem(value, f"uses.{kind} must be a list of names, not {_kind(value)}")
+                self.problem(value, f"uses.{kind} must be a list of names, not {describe(value)}")
                 continue
             names = [self.string(item, f"uses.{kind} items") for item in value.value]
             net.uses[kind] = [n for n in names if n is not None]
@@ -274,12 +251,12 @@ class _Reader:
         if isinstance(node, yaml.SequenceNode):
             out: list[dict[str, Any]] = []
             for i, item in enumerate(node.value):
-                if isinstance(item, yaml.ScalarNode) and item.tag == _NULL:
+                if isinstance(item, yaml.ScalarNode) and item.tag == NULL_TAG:
                     out.append({})
                 elif isinstance(item, yaml.MappingNode):
                     out.append(self.data(item, f"{what}: tokens[{i}]"))
                 else:
-                    self.problem(item, f"{what}: tokens[{i}] must be a mapping of token data, not {_kind(item)}")
+                    self.problem(item, f"{what}: tokens[{i}] must be a mapping of token data, not {describe(item)}")
             return out
         self.problem(node, f"{what}: tokens must be a count or a list of token-data mappings")
         return []
@@ -299,11 +276,11 @@ class _Reader:
         if "params" in entries:
             pnode = entries["params"][1]
             if isinstance(pnode, yaml.MappingNode) or (
-                isinstance(pnode, yaml.ScalarNode) and pnode.tag == _NULL
+                isinstance(pnode, yaml.ScalarNode) and pnode.tag == NULL_TAG
             ):
                 params = self.data(pnode, f"{what}: action params") or {}
             else:
-                self.problem(pnode, f"{what}: action params must be a mapping, not {_kind(pnode)}")
+                self.problem(pnode, f"{what}: action params must be a mapping, not {describe(pnode)}")
         return Action(name, params, pos=self.pos(node)) if name else None
 
     def transition(self, tid: str, key_node: yaml.Node, node: yaml.Node) -> Transition | None:
@@ -327,7 +304,7 @@ class _Reader:
                 number = self.data(value, f"{what}: after") if isinstance(value, yaml.ScalarNode) else None
                 if (
                     not isinstance(value, yaml.ScalarNode)
-                    or value.tag not in (_INT, _FLOAT)
+                    or value.tag not in (INT_TAG, FLOAT_TAG)
                     or not isinstance(number, int | float)
                     or number < 0
                     or number != number
@@ -341,7 +318,7 @@ class _Reader:
             elif key == "set":
                 for field_name, (_fk, fv) in (self.mapping(value, f"{what}: set", None) or {}).items():
                     if not isinstance(fv, yaml.ScalarNode):
-                        self.problem(fv, f"{what}: set.{field_name} must be an expression, not {_kind(fv)}")
+                        self.problem(fv, f"{what}: set.{field_name} must be an expression, not {describe(fv)}")
                         continue
                     t.bindings[field_name] = str(fv.value)
                     t.key_pos[f"set.{field_name}"] = self.text_pos(fv)
@@ -365,9 +342,9 @@ class _Reader:
                 weight = self.integer(wnode, f"{what}: weight of '{pid}'", minimum=1)
                 if weight is not None:
                     arcs.append(Arc(pid, weight, kind, self.pos(key_node)))
-        elif isinstance(node, yaml.ScalarNode) and node.tag == _STR:
+        elif isinstance(node, yaml.ScalarNode) and node.tag == STR_TAG:
             arcs.append(Arc(node.value, 1, kind, self.pos(node)))
-        elif not (isinstance(node, yaml.ScalarNode) and node.tag == _NULL):
+        elif not (isinstance(node, yaml.ScalarNode) and node.tag == NULL_TAG):
             self.problem(node, f"{what} must be a list of place ids or a mapping id -> weight")
         return arcs
 
@@ -394,15 +371,6 @@ class _Reader:
             return sub
         return self.net(node, default_id=sid)
 
-
-def _kind(node: yaml.Node) -> str:
-    if isinstance(node, yaml.MappingNode):
-        return "a mapping"
-    if isinstance(node, yaml.SequenceNode):
-        return "a list"
-    if node.tag == _NULL:
-        return "null"
-    return f"the scalar {node.value!r}"
 
 
 # -- writing ---------------------------------------------------------------------------------

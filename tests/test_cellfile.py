@@ -8,7 +8,6 @@ import pytest
 
 from controller.cellfile import CellError, is_cell_file, load_cell
 from controller.cellschema.bus import parse_endpoint
-from controller.yamlpos import YamlError, loads_located
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -75,15 +74,7 @@ def test_duplicate_keys_and_bad_yaml(tmp_path: Path) -> None:
     with pytest.raises(CellError, match="cannot read"):
         load_cell(tmp_path / "missing.yaml")
 
-
-def test_yaml_keys_stay_strings() -> None:
-    located = loads_located("on: 1\nyes: 2\n")
-    assert located.data == {"on": 1, "yes": 2}
-
-
-def test_unsafe_tags_are_refused() -> None:
-    with pytest.raises(YamlError, match="1:"):
-        loads_located("x: !!python/object/apply:os.system ['true']\n")
+# the loader's own tests (keys stay strings, unsafe tags, merges...): tests/test_petri_yamlpos.py
 
 
 def test_bus_block_is_typed(tmp_path: Path) -> None:
