@@ -24,8 +24,9 @@ from typing import Any
 import zenoh
 
 from bus.codec import Message, decode_any, incompatible
+from bus.driver import needed_messages as driver_messages
 from bus.errors import BusError, CommandError, MessageError
-from bus.keys import CellKeys, parse_alive_key
+from bus.keys import PROTOCOL_VERSION, CellKeys, parse_alive_key
 from bus.liveliness import LivelinessWatcher
 from bus.messages import (
     ArmState,
@@ -130,25 +131,9 @@ class Probe:
         return out
 
 
-DRIVER_MESSAGES = (
-    "ack", "error", "heartbeat", "hw.info", "hw.info_request",
-    "arm.impedance", "arm.guarded_move", "arm.stop", "arm.gripper", "arm.state",
-    "ft.wrench", "ft.tare",
-)  # fmt: skip
-CAMERA_MESSAGES = ("camera.request", "camera.snapshot")
-SIM_MESSAGES = (
-    "sim.clock", "sim.truth", "sim.inject", "sim.injection", "sim.reset", "sim.reset_done",
-)  # fmt: skip
-
-
 def needed_messages(info: DriverInfo) -> tuple[str, ...]:
     """The message types a driver with this description must speak."""
-    needed = DRIVER_MESSAGES
-    if info.cameras:
-        needed += CAMERA_MESSAGES
-    if info.kind == "sim":
-        needed += SIM_MESSAGES
-    return needed
+    return driver_messages(info.kind, bool(info.cameras))
 
 
 def check_malformed_refused(session: zenoh.Session, key: str) -> str | None:
@@ -195,8 +180,8 @@ def run(
     probe = Probe(session, keys)
     for info in infos:
         probe.expect(info)
-        if info.protocol != 1:
-            problems.append(f"{keys.hw_info(info.driver)}: protocol {info.protocol}, expected 1")
+        if info.protocol != PROTOCOL_VERSION:
+            problems.append(f"{keys.hw_info(info.driver)}: protocol {info.protocol}, expected {PROTOCOL_VERSION}")
         problems += [
             f"{keys.hw_info(info.driver)}: messages: {p}"
             for p in incompatible(info.messages, needed_messages(info))

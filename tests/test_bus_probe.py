@@ -128,3 +128,20 @@ def test_bad_arguments_are_one_line(capsys: object) -> None:
         assert exc.value.code == 2
         err = capsys.readouterr().err  # type: ignore[attr-defined]
         assert err.count("\n") == 1 and err.startswith("bus.probe: error: ") and error in err, err
+
+
+def test_the_probe_passes_the_simulator(endpoint: str) -> None:
+    """The real sim (``python -m sim``, a :class:`bus.driver.DriverNode`); the replay driver's
+    probe test is in tests/test_replay_driver.py."""
+    from bus.session import open_session
+
+    cell = CellKeys("pih_single_arm")
+    session = open_session({"connect": [endpoint]})
+    try:
+        report, _ = run(session, "pih_single_arm", seconds=1.0, wait=60.0)
+    finally:
+        session.close()
+    assert report["drivers"] == ["sim"]
+    assert [p for p in report["problems"] if "/s, advertised" not in p] == []
+    for key in (cell.sim_clock, cell.sim_truth, cell.ft("wrist"), cell.arm_state("arm")):
+        assert report["keys"][key]["messages"] > 10 and report["keys"][key]["decode_errors"] == []

@@ -12,8 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bus.codec import spoken
+from bus.driver import needed_messages
 from bus.errors import CommandError
-from bus.keys import CellKeys
+from bus.keys import PROTOCOL_VERSION, CellKeys
 from bus.liveliness import LivelinessWatcher, declare_token
 from bus.lockstep import HeartbeatSender
 from bus.messages import (
@@ -36,6 +38,8 @@ from bus.pubsub import Publisher, subscribe
 from bus.rpc import CommandClient
 from bus.session import loopback, open_session
 from bus.testing import free_port
+from controller.cellfile import load_cell
+from controller.simproc import sim_config, write_config
 
 ROOT = Path(__file__).resolve().parent.parent
 CELL_ID = "simtest"
@@ -47,11 +51,14 @@ class Sim:
 
     def __init__(self, cell: str, *extra: str) -> None:
         self.port = free_port()
+        # the sim reads no cell file: it gets the validated hardware block as JSON on stdin
+        config = sim_config(load_cell(ROOT / "cells" / cell))
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "sim", str(ROOT / "cells" / cell), "--listen", f"tcp/127.0.0.1:{self.port}",
+            [sys.executable, "-m", "sim", "--config", "-", "--listen", f"tcp/127.0.0.1:{self.port}",
              "--cell-id", CELL_ID, *extra],
-            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+            cwd=ROOT, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         )
+        write_config(self.proc, config)
         self.session = open_session(loopback(self.port, listen=False))
         self.watch = LivelinessWatcher(self.session, KEYS.alive_driver("sim"))
         if not self.watch.wait(KEYS.alive_driver("sim"), timeout=60):
@@ -118,6 +125,9 @@ def _wait_for(pred, timeout: float = 10.0) -> bool:
 def test_streams_and_info(sim: Sim) -> None:
     info = sim.client(KEYS.hw_info("sim")).call(InfoRequest(id=0))
     assert info.kind == "sim" and [a.name for a in info.arms] == ["arm"]
+    # versions from the codec (bus.driver), not typed by hand
+    assert info.protocol == PROTOCOL_VERSION
+    assert info.messages == {m: spoken()[m] for m in needed_messages("sim", cameras=True)}
     assert {s.name: s.frame for s in info.sensors} == {"wrist": "tcp", "fixture": "world"}
     batches: list[WrenchBatch] = []
     sub = subscribe(sim.session, KEYS.ft("fixture"), WrenchBatch, lambda _k, m: batches.append(m))
@@ -257,15 +267,6 @@ def test_sigterm_exits_cleanly() -> None:
         assert s.proc.wait(15) == 0
     finally:
         s.close()
-
-
-def test_bad_cell_file_is_one_line_error(tmp_path: Path) -> None:
-    bad = tmp_path / "bad.yaml"
-    bad.write_text("hardware:\n  arms: 3\n", encoding="utf-8")
-    r = subprocess.run([sys.executable, "-m", "sim", str(bad)], cwd=ROOT, capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("sim: error:") and "bad.yaml:2" in lines[0] and "hardware.arms" in lines[0]
 
 
 def test_tare_zeroes_the_current_reading(sim: Sim) -> None:
