@@ -1,6 +1,6 @@
 """Reachability-graph benchmark: petricell against pm4py and SNAKES on MCC nets, in one run.
 
-Every tool explores the same PNML nets from ``shared/conformance/mcc/models`` (P/T nets, no
+Every tool explores the same PNML nets from ``tests/data/mcc/models`` (P/T nets, no
 guards); the state and edge counts must agree (the run fails otherwise), and the JSON gives
 each tool's seconds and the ratio to petricell. Peers run only on nets up to
 ``--peer-max-states`` states (SNAKES needs about a second per thousand states); a peer that
@@ -38,7 +38,7 @@ from petri.analysis import reachability  # noqa: E402
 from petri.model import Net  # noqa: E402
 from petri.pnml import load_pnml  # noqa: E402
 
-MODELS = ROOT.parent / "shared" / "conformance" / "mcc" / "models"
+MODELS = ROOT / "tests" / "data" / "mcc" / "models"  # in the repository (tests/data/mcc/README.md)
 
 #: peers run on the small ones; the large ones measure petricell's edges per second
 DEFAULT_MODELS = [
