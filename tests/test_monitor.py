@@ -3,6 +3,7 @@ late joining, ``--once --json`` equal to the controller's marking, two cells, go
 
 from __future__ import annotations
 
+import inspect
 import json
 import os
 import signal
@@ -10,7 +11,6 @@ import subprocess
 import sys
 import textwrap
 import threading
-import time
 from pathlib import Path
 
 import pytest
@@ -28,6 +28,7 @@ from controller.observe.monitor.view import render_text
 from controller.observe.netpicture import marking_at
 from controller.runlog import read_events
 from controller.validate import check_loaded
+from waiting import wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "cells" / "pih_single_arm.yaml"
@@ -57,12 +58,9 @@ def make_controller(session, tmp_path: Path, cell_path: Path = CELL) -> Controll
 
 
 def wait_for(pred, timeout: float = 15.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.02)
-    return False
+    """``pred`` within ``timeout`` s, or an AssertionError naming the condition."""
+    wait_until(pred, timeout, f"`{inspect.getsource(pred).strip()}`")
+    return True
 
 
 def monitor_cli(*args: str) -> subprocess.CompletedProcess[str]:
@@ -110,7 +108,9 @@ def test_late_monitor_once_json_matches_the_controllers_marking(
         text = monitor_cli("pih_single_arm", "--once", "--connect", endpoint)
         assert text.returncode == 0 and "cell pih_single_arm" in text.stdout
         assert "done" in text.stdout
-    assert result.outcome in ("success", "failed")
+    # seed 5's error is one the shipped cell recovers from (the lock-stepped sim is
+    # deterministic in the seed): anything but success is a regression
+    assert result.outcome == "success", result
 
 
 @pytest.mark.slow
@@ -129,7 +129,7 @@ def test_monitor_follows_a_running_cycle_and_ctl_pauses_it(session, endpoint: st
                 p = subprocess.run([*ctl_cli, "pause", "--connect", endpoint], capture_output=True, text=True, timeout=60)
                 assert p.returncode == 0 and json.loads(p.stdout) == {"lifecycle": "paused"}, p.stderr
                 assert wait_for(lambda: cell.snapshot()["lifecycle"] == "paused")
-                with ctl._lock:
+                with ctl.runtime.lock:
                     want = ctl.marking_snapshot()
                 assert wait_for(lambda: cell.snapshot()["marking"] == json.loads(json.dumps(want)), 5)
                 p = subprocess.run([*ctl_cli, "resume", "--connect", endpoint], capture_output=True, text=True, timeout=60)
@@ -156,7 +156,7 @@ CONTROLLER_PROCESS = textwrap.dedent("""
     s = open_session({"endpoint": sys.argv[2]})
     ctl = Controller(cell, s, models, runs_root=Path(sys.argv[3]))
     print("up", flush=True)
-    time.sleep(600)
+    time.sleep(600)  # stays up until the test SIGKILLs it (a lost test's child still ends)
 """)
 
 
@@ -202,15 +202,22 @@ def test_two_cells_a_killed_controller_is_gone_and_one_that_returns_is_back(
 @pytest.mark.slow
 def test_live_view_runs_until_interrupted(session, endpoint: str, tmp_path: Path) -> None:
     with make_controller(session, tmp_path):
+        # as in a terminal (rich redraws only there), so the test sees the view while it runs
+        env = {**os.environ, "TTY_INTERACTIVE": "1", "TTY_COMPATIBLE": "1", "NO_COLOR": "1", "COLUMNS": "120"}
         proc = subprocess.Popen([sys.executable, "-m", "controller.cli.main", "monitor", "pih_single_arm",
-                                 "--connect", endpoint], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                 "--connect", endpoint], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, env=env)
+        out: list[str] = []
+        reader = threading.Thread(target=lambda: out.extend(iter(lambda: proc.stdout.read(1), "")), daemon=True)
+        reader.start()
         try:
-            time.sleep(4.0)
+            assert wait_for(lambda: "cell pih_single_arm" in "".join(out) and "idle" in "".join(out), 60)
             proc.send_signal(signal.SIGINT)
-            out, err = proc.communicate(timeout=20)
+            assert proc.wait(20) == 0, proc.stderr.read()
+            reader.join(10)
         finally:
             if proc.poll() is None:
                 proc.kill()
                 proc.wait(10)
-    assert proc.returncode == 0, err
-    assert "cell pih_single_arm" in out and "idle" in out, out[-2000:]
+            proc.stdout.close()
+            proc.stderr.close()
