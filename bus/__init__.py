@@ -7,6 +7,7 @@ Modules: :mod:`bus.keys` (key expressions), :mod:`bus.messages` (typed messages)
 :mod:`bus.codec` and :mod:`bus.schema` (encoding and validation), :mod:`bus.session`
 (opening a session from a ``bus:`` block), :mod:`bus.rpc` (command server/client),
 :mod:`bus.pubsub` (typed streams and latest-state keys), :mod:`bus.liveliness`,
-:mod:`bus.lockstep` (watchdog, lock-step, heartbeat), :mod:`bus.qos`, :mod:`bus.testing`
+:mod:`bus.lockstep` (watchdog, lock-step, heartbeat), :mod:`bus.driver` (a driver in one
+class: :class:`~bus.driver.DriverNode`), :mod:`bus.qos`, :mod:`bus.testing`
 (loopback sessions for tests), :mod:`bus.errors`.
 """
