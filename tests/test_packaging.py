@@ -82,7 +82,7 @@ def test_tests_and_benchmarks_import_only_dependencies_and_their_extras() -> Non
     extras = PYPROJECT["project"]["optional-dependencies"]
     declared = _names(PYPROJECT["project"]["dependencies"]) | _names(extras["dev"]) | _names(extras["bench"])
     # their own helper modules (tests/waiting.py, conftest, a benchmark's sibling module)
-    local = {f.stem for d in ("tests", "bench") for f in (ROOT / d).rglob("*.py")}
+    local = {"tests", "bench"} | {f.stem for d in ("tests", "bench") for f in (ROOT / d).rglob("*.py")}
     assert _undeclared([ROOT / "tests", ROOT / "bench"], declared, local) == []
 
 
