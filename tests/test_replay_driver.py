@@ -186,3 +186,25 @@ def test_a_run_without_a_recording_is_a_one_line_error(tmp_path: Path) -> None:
     p = _cell("replay-driver", str(tmp_path), timeout=60)
     assert p.returncode != 0
     assert p.stderr.count("\n") == 1 and p.stderr.startswith("cell: error: ") and "run.mcap" in p.stderr, p.stderr
+
+
+def test_the_command_gate_holds_the_replay_until_the_recorded_command_comes(recorded: Path) -> None:
+    """No batch after the time the run log says the first command was sent goes out before
+    that command; a controller that never sends it is reported as diverged."""
+    import time
+
+    with loopback_pair() as (a, b, _port), serving(recorded, a, gate_timeout_s=0.5) as node:
+        first = node.rec.cycles[0].commands["arm"][0]
+        clocks: list[tuple[float, float]] = []
+        sub = subscribe(b, KEYS.sim_clock, SimClock, lambda _k, m: clocks.append((time.monotonic(), m.t)))
+        subscriber_known(a, KEYS.sim_clock)
+        CommandClient(b, KEYS.sim_reset, timeout=5.0).call(ResetRequest(id=0, seed=0))
+        wait_until(lambda: node.diverged, 10.0, "the gate to time out")
+        # (the clocks before the reset are those of the run's first epoch, many seconds on)
+        wait_until(lambda: any(first.t + 0.05 < t < 1.0 for _w, t in clocks), 10.0, "the replay to go on")
+        sub.close()
+    after_reset = [(w, t) for w, t in clocks if t < 1.0]
+    held = next(w for w, t in after_reset if t == pytest.approx(first.t))
+    released = next(w for w, t in after_reset if t > first.t + 1e-9)
+    assert released - held >= 0.4  # the gate's 0.5 s, less the wall pacing's batch
+    assert "diverged from the recording" in node.diverged[0]
