@@ -92,6 +92,7 @@ def compose(text: str, file: str = "<string>") -> YamlDocument:
     finally:
         if loader is not None:
             loader.dispose()
+    assert loader is not None
     doc = YamlDocument(file, root, text, loader)
     if root is not None:
         doc.check_graph()
@@ -104,7 +105,8 @@ def read_text(path: str | Path) -> str:
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        line, col = _line_col(data[: exc.start].decode("utf-8", "replace"), exc.start)
+        before = data[: exc.start].decode("utf-8")  # valid up to the first bad byte
+        line, col = _line_col(before, len(before))
         raise YamlError(str(path), line, col, f"not UTF-8 text (byte 0x{data[exc.start]:02x})") from None
 
 

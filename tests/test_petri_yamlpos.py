@@ -131,9 +131,9 @@ def test_files(tmp_path: Path) -> None:
     path.write_text(DOC)
     got = load_located(path)
     assert got.file == str(path) and got.data["cell"] == "c1"
-    path.write_bytes(b"a: 1\nb: caf\xe9\n")
-    with pytest.raises(YamlError, match=r"c\.yaml:2:\d+: not UTF-8 text \(byte 0xe9\)"):
-        load_located(path)
+    path.write_bytes("a: 1\nb: é".encode() + b" caf\xe9\n")
+    with pytest.raises(YamlError, match=r"c\.yaml:2:9: not UTF-8 text \(byte 0xe9\)"):
+        load_located(path)  # the column counts characters, not bytes
     with pytest.raises(OSError):
         load_located(tmp_path / "missing.yaml")
 
