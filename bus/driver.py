@@ -200,6 +200,11 @@ class DriverNode(abc.ABC):
         cycle's pending commands."""
         raise CommandRejected("sim.reset: not a simulator", code="unsupported")
 
+    def on_controller(self, alive: bool) -> None:
+        """Optional: the controller's token appeared (``alive``) or went (Zenoh thread); the
+        base has already told the lock-step gate."""
+        return None  # most drivers need nothing: the watchdog covers a controller that went
+
     def step(self) -> None:
         """One batch for :meth:`run`: advance ``batch_s`` of driver time and publish what it
         produced (F/T, arm states, then, for a simulator, truth and the clock last)."""
@@ -405,6 +410,7 @@ class DriverNode(abc.ABC):
 
     def _on_controller(self, _key: str, alive: bool) -> None:
         self.gate.controller_present(alive, self.clock())
+        self.on_controller(alive)
         self._wake.set()
 
     def wake(self) -> None:

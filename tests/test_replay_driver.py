@@ -18,6 +18,7 @@ import pytest
 
 from bus.errors import CommandError
 from bus.keys import CellKeys
+from bus.liveliness import declare_token
 from bus.messages import (
     ArmState,
     FtTare,
@@ -147,7 +148,7 @@ def test_commands_and_sim_keys_are_answered_per_the_protocol(recorded: Path) -> 
         inject = CommandClient(b, KEYS.sim_inject, timeout=2.0)
         with pytest.raises(CommandError) as err:
             inject.call(InjectRequest(id=0, seed=7))
-        assert err.value.code == "rejected" and "seeds left: 0, 1" in err.value.reason
+        assert err.value.code == "rejected" and "the run recorded seeds 0, 1; 0 played" in err.value.reason
         with pytest.raises(CommandError) as err:
             inject.call(InjectRequest(id=0, seed=0, hole_offset_m=(0.0, 0.0)))
         assert err.value.code == "rejected" and err.value.reason.startswith("hole_offset_m:")
@@ -178,6 +179,13 @@ def test_commands_and_sim_keys_are_answered_per_the_protocol(recorded: Path) -> 
         with pytest.raises(CommandError) as err:
             reset.call(ResetRequest(id=0, seed=None))
         assert err.value.code == "rejected" and "all 2 recorded cycles" in err.value.reason
+        # a new controller replays the recording from its first cycle
+        token = declare_token(b, KEYS.alive_controller)
+        try:
+            wait_until(lambda: node.gate.active, 5.0, "the replay to see the controller")
+            assert reset.call(ResetRequest(id=0, seed=None)).cycle == 1
+        finally:
+            token.undeclare()
 
 
 def test_a_run_without_a_recording_is_a_one_line_error(tmp_path: Path) -> None:

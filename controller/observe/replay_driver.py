@@ -474,11 +474,19 @@ class ReplayDriver(DriverNode):
             if self._current + 1 < len(cycles):
                 return self._current + 1
             raise CommandRejected(f"all {len(cycles)} recorded cycles have been played")
+        # from the cycle playing: a controller that retries a reset gets the same cycle again
         for i in range(max(self._current, 0), len(cycles)):
             if cycles[i].seed == seed:
                 return i
-        have = ", ".join(str(c.seed) for c in cycles[max(self._current, 0):]) or "none"
-        raise CommandRejected(f"seed: no recorded cycle with seed {seed} left to play (seeds left: {have})")
+        seeds = ", ".join(str(c.seed) for c in cycles)
+        raise CommandRejected(f"seed: no recorded cycle with seed {seed} to play next (the run recorded "
+                              f"seeds {seeds}; {self._current + 1} played)")
+
+    def on_controller(self, alive: bool) -> None:
+        """A new controller replays the recording from its first cycle."""
+        if alive:
+            with self._rlock:
+                self._current, self._pending = -1, None
 
     def on_inject(self, cmd: InjectRequest) -> Injection:
         """The injection of the recorded cycle with this seed; other overrides are refused."""
