@@ -33,7 +33,13 @@ from bus.probe import run as probe
 from bus.pubsub import subscribe
 from bus.rpc import CommandClient
 from bus.testing import free_port, loopback_pair
-from controller.observe.replay_driver import ReplayDriver, ReplayError, load_run
+from controller.observe.replay_driver import (
+    RecordedCommand,
+    ReplayDriver,
+    ReplayError,
+    infer_ids,
+    load_run,
+)
 from tests.waiting import subscriber_known, wait_until
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -86,6 +92,11 @@ def test_the_recording_reads_as_cycles(recorded: Path) -> None:
         rids = {x.rid for x in c.commands["arm"]}
         shown = {row["cmd_id"] for b in c.batches for _, row in b.states if row["cmd_id"]}
         assert shown and shown <= rids
+        # a log without ids (older runs) gets them from the states; they agree with the logged ones
+        cmds = c.commands["arm"]
+        bare = [RecordedCommand(x.t, x.arm, x.msg) for x in cmds]
+        infer_ids(bare, sorted(shown), "test")
+        assert [x.rid for x in bare] == [x.rid for x in cmds]
 
 
 def test_cell_run_against_the_replay_follows_the_recorded_markings(recorded: Path, tmp_path: Path) -> None:

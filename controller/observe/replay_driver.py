@@ -240,10 +240,13 @@ def _median_rate(times: list[float], default: float) -> float:
     return float(1.0 / np.median(d)) if d.size else default
 
 
-def _infer_ids(cmds: list[RecordedCommand], observed: list[int], where: str) -> None:
+def infer_ids(cmds: list[RecordedCommand], observed: list[int], where: str) -> None:
     """Give the recorded commands of one cycle their ids. The controller numbers commands
     from one counter, so one cycle's arm commands have consecutive ids; the ids the arm states
-    show (motion commands: a gripper command sets none) fix where the run starts."""
+    show (motion commands: a gripper command sets none) fix where the run starts. A log that
+    kept every id needs none of this."""
+    if all(c.rid is not None for c in cmds):
+        return
     motion = [j for j, c in enumerate(cmds) if c.msg != "arm.gripper"]
     if not observed or not motion:
         return
@@ -330,7 +333,10 @@ def _cycles(path: Path, rec: Recording, truth_epochs: list[list[dict[str, Any]]]
             parts = name.split("/")
             if len(parts) >= 3 and parts[-3] == "arm" and parts[-1] == "cmd":
                 idx = r["cycle"] if isinstance(r.get("cycle"), int) else starts[-1]["cycle"]
-                commands.setdefault(idx, []).append(RecordedCommand(float(r.get("t") or 0.0), parts[-2], str(r.get("msg"))))
+                cid = r.get("id")  # the id sent, in logs that keep it (0: before the client set it)
+                rid = cid if isinstance(cid, int) and not isinstance(cid, bool) and cid > 0 else None
+                commands.setdefault(idx, []).append(
+                    RecordedCommand(float(r.get("t") or 0.0), parts[-2], str(r.get("msg")), rid))
     sim_cycles = [int(e[0]["cycle"]) for e in truth_epochs]
     cycles = []
     for k, s in enumerate(starts):
@@ -345,7 +351,7 @@ def _cycles(path: Path, rec: Recording, truth_epochs: list[list[dict[str, Any]]]
             continue
         cmds = commands.get(idx, [])
         observed = sorted({int(row["cmd_id"]) for b in rec.epochs[e] for _, row in b.states if row["cmd_id"]})
-        _infer_ids(cmds, observed, f"{path}: cycle {idx}")
+        infer_ids(cmds, observed, f"{path}: cycle {idx}")
         inj = truth_epochs[e][0]["injection"] if truth_epochs else s.get("injection")
         if isinstance(inj, dict):
             inj = {k2: v for k2, v in inj.items() if k2 != "error_class"}
