@@ -8,9 +8,10 @@
       listen: [tcp/127.0.0.1:7447]    # explicit listen endpoints (override ``endpoint``)
       connect: []                     # explicit connect endpoints (override ``endpoint``)
       multicast_scouting: false       # off by default: no discovery beyond the endpoints
+      security: {keys: KEYDIR}        # mutual TLS + the cell's ACL (docs/security.md §3)
+      max_message_size: 1048576       # bytes; larger messages are dropped by Zenoh itself
       zenoh:                          # any other Zenoh config key, passed through as is
-        transport/auth/usrpwd/user: alice
-        transport/link/tls: {root_ca_certificate: /etc/ca.pem}
+        transport/link/tx/lease: 10000
 
 Without ``listen``/``connect``, the driver side (``listen_by_default=True``) listens on
 ``endpoint`` and every other process connects to it. A peer without an explicit ``listen``
@@ -18,13 +19,22 @@ also listens on an ephemeral loopback port (``tcp/127.0.0.1:0``): peers do not r
 other, so this is how the controller and a monitor, both connected to the driver, reach each
 other (Zenoh gossip tells them the port). Timestamping is always enabled (the latest-state
 keys need it).
+
+With ``security``, the process opens its session as one identity of the key directory
+(``identity=``: driver, controller, recorder, router, viewer, operator, engineer or a person
+added with ``cell keys add-operator``): every ``tcp/`` endpoint becomes ``tls/``, the link
+requires mutual TLS against the directory's ``ca.pem`` with ``IDENTITY.pem``/``IDENTITY.key``,
+and the directory's ``acl.json5`` is the session's ``access_control``. The key directory's
+files are those :mod:`controller.security.keys` writes; this module only reads them.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import re
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import zenoh
@@ -34,10 +44,14 @@ from bus.errors import BusConfigError
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 EPHEMERAL_ENDPOINT = "tcp/127.0.0.1:0"
 MODES = ("peer", "client", "router")
-KNOWN_KEYS = ("mode", "endpoint", "listen", "connect", "multicast_scouting", "zenoh")
+KNOWN_KEYS = ("mode", "endpoint", "listen", "connect", "multicast_scouting", "security",
+              "max_message_size", "zenoh")
+#: the largest message a session accepts by default (camera snapshots are well below it)
+DEFAULT_MAX_MESSAGE_SIZE = 4 * 1024 * 1024
 _ENDPOINT = re.compile(r"[a-z][a-z0-9\-]*/\S+")
 # Keys our own options set: passing them through ``zenoh:`` would silently fight them.
-_OWNED = ("mode", "listen/endpoints", "connect/endpoints", "scouting/multicast/enabled")
+_OWNED = ("mode", "listen/endpoints", "connect/endpoints", "scouting/multicast/enabled",
+          "access_control", "transport/link/tls", "transport/link/rx/max_message_size")
 
 
 def _one_line(exc: BaseException) -> str:
@@ -71,10 +85,57 @@ def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
         out[prefix] = value
 
 
+def secure_settings(keydir: str | os.PathLike[str], identity: str) -> dict[str, Any]:
+    """The Zenoh settings that put a session on mutual TLS as ``identity`` with the ACL of
+    ``keydir``; :class:`BusConfigError` if a file is missing or unreadable."""
+    root = Path(keydir)
+    where = "bus.security.keys"
+    index = root / "identities.json"
+    try:
+        ids = json.loads(index.read_text(encoding="utf-8"))["identities"]
+        acl = json.loads((root / "acl.json5").read_text(encoding="utf-8"))
+    except FileNotFoundError as exc:
+        raise BusConfigError(f"{where}: {root}: not a key directory ({Path(exc.filename).name} "
+                             "missing; run cell keys init)") from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise BusConfigError(f"{where}: {root}: cannot read: {exc}") from None
+    if identity not in ids:
+        raise BusConfigError(f"{where}: {root} has no identity {identity!r} "
+                             f"(known: {', '.join(sorted(ids))})")
+    files = {"root_ca_certificate": root / "ca.pem",
+             "listen_certificate": root / f"{identity}.pem",
+             "listen_private_key": root / f"{identity}.key"}
+    for path in files.values():
+        if not path.is_file():
+            raise BusConfigError(f"{where}: {path}: missing")
+    tls = {k: str(v) for k, v in files.items()}
+    tls["connect_certificate"] = tls["listen_certificate"]
+    tls["connect_private_key"] = tls["listen_private_key"]
+    # The identity is the CA-signed certificate's common name, checked by the ACL; the host
+    # name is not (cells are addressed by IP across hosts, and peers learn each other's
+    # addresses by gossip).
+    tls["enable_mtls"] = True
+    tls["verify_name_on_connect"] = False
+    return {"transport/link/tls": tls, "access_control": acl}
+
+
+def _secure_endpoint(ep: str) -> str:
+    if ep.startswith("tcp/"):
+        return "tls/" + ep[4:]
+    if ep.startswith("tls/"):
+        return ep
+    raise BusConfigError(f"bus.security: endpoint {ep!r} cannot carry TLS (use tcp/ or tls/)")
+
+
 def session_config(
-    bus: Mapping[str, Any] | None = None, *, listen_by_default: bool = False
+    bus: Mapping[str, Any] | None = None, *, listen_by_default: bool = False,
+    identity: str | None = None,
 ) -> zenoh.Config:
-    """Build a :class:`zenoh.Config` from a ``bus:`` block; raise :class:`BusConfigError`."""
+    """Build a :class:`zenoh.Config` from a ``bus:`` block; raise :class:`BusConfigError`.
+
+    ``identity``: who this process is in ``bus.security``'s key directory (ignored without
+    ``security``; required with it).
+    """
     bus = {} if bus is None else bus
     if not isinstance(bus, Mapping):
         raise BusConfigError(f"bus: must be a mapping, got {type(bus).__name__}")
@@ -101,6 +162,20 @@ def session_config(
     scouting = bus.get("multicast_scouting", False)
     if not isinstance(scouting, bool):
         raise BusConfigError(f"bus.multicast_scouting: must be true or false, got {scouting!r}")
+    security = bus.get("security")
+    secure: dict[str, Any] = {}
+    if security is not None:
+        if not isinstance(security, Mapping) or not isinstance(security.get("keys"), str | os.PathLike):
+            raise BusConfigError("bus.security: must be {keys: KEYDIR}")
+        if identity is None:
+            raise BusConfigError("bus.security: this process was given no identity to open "
+                                 "the session as (--role)")
+        secure = secure_settings(security["keys"], identity)
+        listen = [_secure_endpoint(e) for e in listen or []]
+        connect = [_secure_endpoint(e) for e in connect or []]
+    max_size = bus.get("max_message_size", DEFAULT_MAX_MESSAGE_SIZE)
+    if isinstance(max_size, bool) or not isinstance(max_size, int) or max_size < 1024:
+        raise BusConfigError(f"bus.max_message_size: must be an integer >= 1024, got {max_size!r}")
     extra: dict[str, Any] = {}
     raw = bus.get("zenoh", {})
     if raw is None:
@@ -115,7 +190,11 @@ def session_config(
         ("connect/endpoints", connect or [], "bus.connect"),
         ("scouting/multicast/enabled", scouting, "bus.multicast_scouting"),
         ("timestamping/enabled", True, "timestamping"),
+        ("transport/link/rx/max_message_size", max_size, "bus.max_message_size"),
     ]
+    flat: dict[str, Any] = {}
+    _flatten("", secure, flat)
+    settings += [(k, v, f"bus.security ({k})") for k, v in flat.items()]
     for key, value in extra.items():
         if key.strip("/") in _OWNED:
             raise BusConfigError(f"bus.zenoh.{key}: set it with the bus option instead")
@@ -129,14 +208,15 @@ def session_config(
 
 
 def open_session(
-    bus: Mapping[str, Any] | None = None, *, listen_by_default: bool = False
+    bus: Mapping[str, Any] | None = None, *, listen_by_default: bool = False,
+    identity: str | None = None,
 ) -> zenoh.Session:
     """Open a Zenoh session for a ``bus:`` block; one-line :class:`BusConfigError` on failure.
 
     The caller owns the session: close it (``with open_session(...) as s:`` works); a process
     that exits with sessions still open can hang at interpreter shutdown.
     """
-    cfg = session_config(bus, listen_by_default=listen_by_default)
+    cfg = session_config(bus, listen_by_default=listen_by_default, identity=identity)
     try:
         return zenoh.open(cfg)
     except zenoh.ZError as exc:
