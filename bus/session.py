@@ -9,7 +9,7 @@
       connect: []                     # explicit connect endpoints (override ``endpoint``)
       multicast_scouting: false       # off by default: no discovery beyond the endpoints
       security: {keys: KEYDIR}        # mutual TLS + the cell's ACL (docs/security.md §3)
-      max_message_size: 1048576       # bytes; larger messages are dropped by Zenoh itself
+      max_message_size: 16777216      # bytes (default); larger messages are dropped by Zenoh
       zenoh:                          # any other Zenoh config key, passed through as is
         transport/link/tx/lease: 10000
 
@@ -46,8 +46,9 @@ EPHEMERAL_ENDPOINT = "tcp/127.0.0.1:0"
 MODES = ("peer", "client", "router")
 KNOWN_KEYS = ("mode", "endpoint", "listen", "connect", "multicast_scouting", "security",
               "max_message_size", "zenoh")
-#: the largest message a session accepts by default (camera snapshots are well below it)
-DEFAULT_MAX_MESSAGE_SIZE = 4 * 1024 * 1024
+#: the largest message a session accepts by default: a 1920x1080 camera snapshot (RGB + mask,
+#: about 8.3 MB) fits; Zenoh's own default is 1 GiB
+DEFAULT_MAX_MESSAGE_SIZE = 16 * 1024 * 1024
 _ENDPOINT = re.compile(r"[a-z][a-z0-9\-]*/\S+")
 # Keys our own options set: passing them through ``zenoh:`` would silently fight them.
 _OWNED = ("mode", "listen/endpoints", "connect/endpoints", "scouting/multicast/enabled",

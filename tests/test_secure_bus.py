@@ -94,7 +94,7 @@ def test_bad_security_settings_are_one_line(keydir: Path, block: dict | None, id
 
 def test_message_size_cap_is_zenohs_own() -> None:
     assert '"max_message_size":65536' in str(session_config({"max_message_size": 65536}))
-    assert '"max_message_size":4194304' in str(session_config({}))
+    assert '"max_message_size":16777216' in str(session_config({}))
 
 
 def test_identities_meet_over_mutual_tls(cell: Cell) -> None:
@@ -180,3 +180,18 @@ def test_only_the_driver_may_serve_arm_commands(cell: Cell) -> None:
     wait_until(lambda: ctl_probe.matching_status.matching, 10, "the driver's queryable")
     replies = [bytes(r.ok.payload.to_bytes()) for r in ctl.get(KEYS.arm_cmd("arm"), timeout=2.0) if r.ok]
     assert replies == [b"driver"]
+
+
+def test_an_oversize_message_is_dropped_by_zenoh_itself() -> None:
+    port = free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    with open_session({"listen": [ep], "connect": [], "max_message_size": 65536}) as rx, \
+            open_session({"connect": [ep]}) as tx:
+        got: list[int] = []
+        rx.declare_subscriber(KEYS.ft("wrist"), lambda s: got.append(len(s.payload.to_bytes())))
+        pub = tx.declare_publisher(KEYS.ft("wrist"))
+        wait_until(lambda: pub.matching_status.matching, 10, "the subscriber")
+        pub.put(b"x" * 200_000)
+        pub.put(b"y" * 1000)
+        wait_until(lambda: 1000 in got, 10, "the small message after the big one")
+        assert got == [1000]
