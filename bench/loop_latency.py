@@ -4,7 +4,8 @@ controller sends back, cross-process over real Zenoh on loopback.
 This process plays the driver (as a real arm driver would: two F/T streams at 1 kHz, arm
 state at 100 Hz, the arm command and tare queryables, a liveliness token); ``cell run`` runs
 the controller in its own process. Every ~100 ms one wrist sample reads 200 N; the time from
-its publication to the arrival of the controller's ``arm.stop`` is one latency sample. The
+its publication to the arrival of the controller's ``arm.stop`` (on the halt publication or
+the command queryable, whichever comes first) is one latency sample. The
 peer figure, measured in the same run, is raw Zenoh's own cross-process round trip (a ping
 published to an echo process that publishes it back: pub -> sub twice, the floor under any
 controller); ``ratio_p99_over_zenoh`` is the loop's p99 over it (goal: under 3).
@@ -41,7 +42,7 @@ sys.path.insert(0, str(ROOT))
 from bus.keys import CellKeys  # noqa: E402
 from bus.liveliness import declare_token  # noqa: E402
 from bus.messages import ARM_COMMANDS, ArmState, ControllerState, FtTare, Stop, WrenchBatch  # noqa: E402
-from bus.pubsub import Publisher, subscribe_state  # noqa: E402
+from bus.pubsub import Publisher, subscribe, subscribe_state  # noqa: E402
 from bus.rpc import CommandServer  # noqa: E402
 from bus.session import open_session  # noqa: E402
 from bus.testing import free_port  # noqa: E402
@@ -159,6 +160,8 @@ def measure(seconds: float, record: bool) -> dict:
         return None
 
     servers = [CommandServer(session, keys.arm_cmd("arm"), ARM_COMMANDS, on_arm)]
+    # a driver also holds on the controller's halt publication (the safety stop's fast path)
+    halt_sub = subscribe(session, keys.arm_halt("arm"), Stop, lambda _k, cmd: on_arm(cmd))
     servers += [CommandServer(session, keys.ft_cmd(s), (FtTare,), lambda _c: None) for s in ("wrist", "fixture")]
     token = declare_token(session, keys.alive_driver("bench"))
     ft = {s: Publisher(session, keys.ft(s), WrenchBatch) for s in ("wrist", "fixture")}
@@ -240,6 +243,7 @@ def measure(seconds: float, record: bool) -> dict:
             ctl.kill()
             ctl.wait()
     state_sub.close()
+    halt_sub.close()
     rtt = zenoh_rtt(session, endpoint)
     token.undeclare()
     session.close()

@@ -286,6 +286,8 @@ class DriverNode(abc.ABC):
             self.servers.append(CommandServer(s, k.sim_inject, (InjectRequest,), self.on_inject, clock=now))
             self.servers.append(CommandServer(s, k.sim_reset, (ResetRequest,), self._reset_handler, clock=now))
         self.hb_sub = subscribe(s, k.ctl_heartbeat, Heartbeat, self._on_heartbeat)
+        # the halt publication: a safety stop that does not wait for query routing
+        self.halt_subs = [subscribe(s, k.arm_halt(a.name), Stop, self._halt_handler(a.name)) for a in info.arms]
         self.ctl_watch = LivelinessWatcher(s, k.alive_controller, self._on_controller)
         self.token = declare_token(s, k.alive_driver(self.driver))  # last: everything is served
 
@@ -293,6 +295,7 @@ class DriverNode(abc.ABC):
         """Withdraw the token first (the controller sees the driver go), then everything else."""
         pubs = [*self.ft_pubs.values(), *self.state_pubs.values(), self.truth_pub, self.clock_pub]
         for closer in (self.token.undeclare, self.ctl_watch.close, self.hb_sub.close,
+                       *(sub.close for sub in getattr(self, "halt_subs", ())),
                        *(srv.close for srv in self.servers), *(p.close for p in pubs if p is not None)):
             try:
                 closer()
@@ -367,6 +370,28 @@ class DriverNode(abc.ABC):
                 self._wd_armed = True
 
             self.schedule(applied)
+
+        return handle
+
+    def _halt_handler(self, arm: str) -> Callable[[str, Stop], None]:
+        """A halt publication: :meth:`on_stop`, applied at the next batch boundary (not at the
+        lock-step limit: a safety stop does not wait for determinism). No reply: the same stop
+        also arrives as a command, which replies."""
+
+        def handle(_key: str, cmd: Stop) -> None:
+            try:
+                apply = self.on_stop(arm, cmd)
+            except CommandRejected as exc:
+                log.warning("halt of %s refused: %s", arm, exc)
+                return
+
+            def applied() -> None:
+                if apply is not None:
+                    apply()
+                self.watchdog.feed(self._wd_now())
+                self._wd_armed = True
+
+            self.schedule(applied, immediate=True)
 
         return handle
 

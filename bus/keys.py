@@ -63,6 +63,11 @@ class CellKeys:
         """Queryable of the driver: motion and gripper commands for ``arm`` (JSON)."""
         return self._k("hw", "arm", validate_name(arm, "arm"), "cmd")
 
+    def arm_halt(self, arm: str) -> str:
+        """Publication of the controller: stop ``arm`` now (an ``arm.stop``, JSON). The fast path
+        of a safety stop: a publication does not wait for query routing (docs/protocol.md 6.1)."""
+        return self._k("hw", "arm", validate_name(arm, "arm"), "halt")
+
     def arm_state(self, arm: str) -> str:
         """Stream from the driver: TCP pose/twist, joints, motion status of ``arm`` (binary)."""
         return self._k("hw", "arm", validate_name(arm, "arm"), "state")

@@ -17,6 +17,8 @@ COMMAND: dict[str, Any] = {
     "priority": zenoh.Priority.REAL_TIME,
     "express": True,
 }
+#: the halt publication (a safety stop's fast path): as a command, never dropped, never batched
+HALT: dict[str, Any] = COMMAND
 HEARTBEAT: dict[str, Any] = {
     "congestion_control": zenoh.CongestionControl.BLOCK,
     "priority": zenoh.Priority.REAL_TIME,

@@ -197,6 +197,11 @@ class CommandClient:
             cmd = replace(cmd, id=cid)
         return cmd, cid
 
+    def with_id(self, cmd: JsonMessage) -> JsonMessage:
+        """``cmd`` with a fresh id if it has ``id=0`` (as :meth:`send` would give it), so the
+        same command can also travel another way (a halt publication) under the same id."""
+        return self._prepare(cmd)[0]
+
     @staticmethod
     def _reply_type(cmd: JsonMessage) -> type[Message]:
         return getattr(type(cmd), "REPLY", None) or Ack

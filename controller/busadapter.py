@@ -18,6 +18,7 @@ from typing import Any
 import zenoh
 
 from bus import keys as bus_keys
+from bus import qos
 from bus.errors import BusError
 from bus.liveliness import LivelinessWatcher, declare_token
 from bus.lockstep import HeartbeatSender
@@ -31,9 +32,10 @@ from bus.messages import (
     GroundTruth,
     Marking,
     SimClock,
+    Stop,
     WrenchBatch,
 )
-from bus.pubsub import StatePublisher, subscribe_ordered
+from bus.pubsub import Publisher, StatePublisher, subscribe_ordered
 from bus.rpc import CommandClient, CommandServer
 from controller.runtime import CellRuntime
 
@@ -81,7 +83,30 @@ class EpochFilter:
         return False
 
 
-_CHANNEL_TYPES = {"state": ControllerState, "marking": Marking, "skills": ActiveSkills, "events": Event}
+class ArmChannel:
+    """One arm's port on the bus: its command client, and its halt publisher."""
+
+    def __init__(self, session: zenoh.Session, keys: bus_keys.CellKeys, arm: str) -> None:
+        self.client = CommandClient(session, keys.arm_cmd(arm))
+        self._halt = Publisher(session, keys.arm_halt(arm), Stop, qos_profile=qos.HALT)
+
+    def send(self, cmd: Any, on_reply: Callable[[Any], None] | None = None) -> int:
+        return self.client.send(cmd, on_reply)
+
+    def halt(self, cmd: Any) -> Any:
+        """Publish the stop on the halt key (the driver holds at once) and return it with its
+        id; the caller sends it as a command next (the reply, and drivers that do not
+        subscribe to halt)."""
+        cmd = self.client.with_id(cmd)
+        try:
+            self._halt.put(cmd)
+        except Exception as exc:  # the command still goes
+            log.warning("halt not published: %s", exc)
+        return cmd
+
+    def close(self) -> None:
+        self.client.close()
+        self._halt.close()
 
 
 class BusOutputs:
@@ -98,12 +123,12 @@ class BusOutputs:
             "skills": StatePublisher(session, keys.ctl_skills, ActiveSkills),
             "events": StatePublisher(session, keys.ctl_events, Event, history=256),
         }
-        self._clients: dict[str, CommandClient] = {}
+        self._clients: dict[str, ArmChannel] = {}
         self._lock = threading.Lock()
 
-    def arm(self, name: str) -> CommandClient:
+    def arm(self, name: str) -> ArmChannel:
         if name not in self._clients:
-            self._clients[name] = CommandClient(self.session, self.keys.arm_cmd(name))
+            self._clients[name] = ArmChannel(self.session, self.keys, name)
         return self._clients[name]
 
     def publish(self, channel: str, msg: Any) -> None:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import itertools
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Protocol
 
 from bus.messages import Command
@@ -24,9 +24,13 @@ CHANNELS = ("state", "marking", "skills", "events")
 class ArmPort(Protocol):
     """Where one arm's commands go: ``send`` returns at once with the command's id and
     reports the driver's reply (a value, or a ``CommandError``/``BusTimeout``) to
-    ``on_reply`` later, on any thread. :class:`bus.rpc.CommandClient` is one."""
+    ``on_reply`` later, on any thread; a command that already has an id keeps it. ``halt``
+    sends a stop the fastest way the port has (on the bus: a publication, no reply) and returns
+    it with its id; the caller then also ``send``s it, for the reply."""
 
     def send(self, cmd: Command, on_reply: Callable[[Any], None] | None = None) -> int: ...
+
+    def halt(self, cmd: Command) -> Command: ...
 
 
 class Outputs(Protocol):
@@ -48,6 +52,7 @@ class SentCommand:
     arm: str
     id: int
     cmd: Command
+    halt: bool = False  #: sent as a halt (a safety stop's fast path)
 
 
 class LocalArm:
@@ -66,8 +71,15 @@ class LocalArm:
         self._on_send = on_send
 
     def send(self, cmd: Command, on_reply: Callable[[Any], None] | None = None) -> int:
-        cid = next(self._ids)
-        sent = SentCommand(self.name, cid, cmd)
+        return self._record(cmd, halt=False)
+
+    def halt(self, cmd: Command) -> Command:
+        cid = self._record(cmd, halt=True)
+        return replace(cmd, id=cid)
+
+    def _record(self, cmd: Command, *, halt: bool) -> int:
+        cid = getattr(cmd, "id", 0) or next(self._ids)
+        sent = SentCommand(self.name, cid, cmd, halt)
         with self._lock:
             self._log.append(sent)
         if self._on_send is not None:

@@ -300,13 +300,16 @@ class CellRuntime:
         if self.lifecycle.state not in (State.IDLE, State.DONE):
             self.safety.driver_lost(driver)
 
-    def on_command(self, cmd: ControllerCommand, sender: str | None = None) -> dict[str, Any]:
-        """An operator command (already decoded and validated as a message); returns the
+    def on_command(self, cmd: ControllerCommand, sender: str | None = None,
+                   role: str | None = None) -> dict[str, Any]:
+        """An operator command (already decoded and validated as a message) from ``sender``
+        with ``role`` (the authenticated identity, when the cell is secure); returns the
         reply's detail or raises :class:`~bus.errors.CommandRejected` with the reason."""
         with self.lock:
             self.emit("command", cmd.command, {"id": cmd.id, "transition": cmd.transition,
                                                "classifier": cmd.classifier, "reason": cmd.reason,
-                                               **({"sender": sender} if sender else {})})
+                                               **({"sender": sender} if sender else {}),
+                                               **({"role": role} if role else {})})
             handler = getattr(self, f"_cmd_{cmd.command}", None)
             if handler is None:
                 raise CommandRejected(f"{cmd.command}: unknown command")
@@ -346,11 +349,17 @@ class CellRuntime:
     # -- safety -----------------------------------------------------------------------------
 
     def _on_trip(self, reason: str, detail: dict[str, Any]) -> None:
-        for link in self.links.values():  # stop first: no lock, no logging before this
-            link.stop()
+        self._halt_all()  # first: no lock, no logging before this
         # The rest (logging with fsync, the net's fault handling) runs on its own thread: the
         # input thread that tripped must return at once so the stop leaves without delay.
         threading.Thread(target=self._handle_trip, args=(reason, detail), name="fault", daemon=True).start()
+
+    def _halt_all(self) -> None:
+        """Every arm holds: each halt published first, then each confirmed by its command (a
+        command's query costs the thread ~0.3 ms, which the next arm's halt must not wait)."""
+        stops = [(link, link.halt()) for link in self.links.values()]
+        for link, stop in stops:
+            link.send(stop)
 
     def _handle_trip(self, reason: str, detail: dict[str, Any]) -> None:
         with self.lock:
@@ -420,8 +429,7 @@ class CellRuntime:
         return {"aborted": True}
 
     def _cmd_estop(self, cmd: ControllerCommand) -> dict[str, Any]:
-        for link in self.links.values():
-            link.stop()
+        self._halt_all()
         self.stop_requested = True
         self.host.cancel_all()
         self.lifecycle.apply("fault", f"estop: {cmd.reason or 'operator'}")

@@ -132,6 +132,13 @@ class ArmLink:
         """Hold the current pose now."""
         return self.send(Stop(id=0))
 
+    def halt(self) -> Stop:
+        """Hold the current pose now, the fastest way the port has (a safety stop's first
+        half; a port without ``halt`` sends nothing here). Returns the stop with its id: send
+        it next with :meth:`send`, for the reply (several arms: halt them all, then send)."""
+        halt = getattr(self._client, "halt", None)
+        return halt(Stop(id=0)) if halt is not None else Stop(id=0)
+
     def gripper(self, action: str, width_m: float | None = None, force_n: float | None = None) -> int:
         """Open or close the gripper."""
         return self.send(Gripper(id=0, action=action, width_m=width_m, force_n=force_n))

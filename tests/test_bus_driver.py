@@ -153,3 +153,21 @@ def test_needed_messages_follow_the_kind_and_the_cameras() -> None:
     sim = needed_messages("sim", True)
     assert {"sim.clock", "sim.reset_done", "camera.request"} <= set(sim)
     assert set(sim) <= set(spoken())
+
+
+def test_a_halt_publication_stops_the_arm_without_a_command(repo_root: Path, tmp_path: Path) -> None:
+    """The safety stop's fast path: an ``arm.stop`` published on ``hw/arm/<arm>/halt`` is applied
+    like the command, with no query (no reply either: the controller also sends the command)."""
+    toy = _toy_class(repo_root, tmp_path)
+    with loopback_pair() as (a, b, _port), running(toy, a):
+        states = _States(b)
+        wait_until(lambda: states.last is not None, 5.0, "a first arm state")
+        halt = Publisher(b, KEYS.arm_halt("arm"), Stop)
+        try:
+            # published until seen: the driver's subscription may not have reached b yet
+            wait_until(lambda: halt.put(Stop(id=77)) or (states.last is not None and states.last.cmd_id == 77),
+                       5.0, "the halt to be applied", every=0.05)
+            assert states.last.status == "stopped"
+        finally:
+            halt.close()
+            states.sub.close()

@@ -123,8 +123,12 @@ def test_a_force_over_the_limit_stops_the_arm_and_faults(runtime, recording: Rec
     t = rt.t + 0.001 * np.arange(1, 11)
     w = np.zeros((10, 6))
     w[:, 2] = -3 * limit
+    before = len(ports.commands)
     rt.on_wrench(rt.sensors[0], t, w)
-    assert ports.commands[-1].cmd.TYPE == "arm.stop"  # at once, on the input's own thread
+    # at once, on the input's own thread: the halt first, then the same stop as a command
+    # (the fault's handling, on its own thread, may add more after them)
+    halt, stop = ports.commands[before:before + 2]
+    assert halt.halt and halt.cmd.TYPE == "arm.stop" and not stop.halt and stop.id == halt.id
     wait_until(lambda: ports.events("error"), 5.0, "the safety error event")
     err = ports.events("error")[0]
     assert err.name == "safety" and "force" in err.data["reason"]
@@ -138,8 +142,10 @@ def test_a_force_over_the_limit_stops_the_arm_and_faults(runtime, recording: Rec
 def test_estop_ends_the_cycle_and_asks_the_run_to_stop(runtime, recording: RecordedCycle) -> None:
     rt, ports = runtime
     recording.play(rt, ports, until=lambda: len(firings(ports)) >= 2)
+    before = len(ports.commands)
     assert rt.on_command(command("estop", reason="test")) == {"estop": True}
-    assert ports.commands[-1].cmd.TYPE == "arm.stop"
+    halt, stop = ports.commands[before:before + 2]  # then the cancelled skill's own stop
+    assert halt.halt and stop.cmd.TYPE == "arm.stop" and stop.id == halt.id
     assert rt.cycle_over and rt.stop_requested and rt.lifecycle.state is State.FAULTED
     assert rt.finish_cycle(time.monotonic()).outcome == "estop"
     rt.finish_run()
