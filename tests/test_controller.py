@@ -82,7 +82,8 @@ def test_full_cycle_reaches_an_outcome_and_logs_everything(session, tmp_path: Pa
         run_dir = ctl.log.run_dir
     sub.close()
     (r,) = results
-    assert r.outcome in ("success", "failed")
+    # the shipped cell and its DNNs insert seed 3's 4 mm error (lock-step: the same every run)
+    assert r.outcome == "success" and r.success, r.reason
     assert r.steps >= 5  # contact, classified, oriented, lateral, ... at least
     assert r.truth["cycle"] >= 0 and "inserted" in r.truth
     events = list(read_events(run_dir))
@@ -123,7 +124,8 @@ def test_pause_holds_the_marking_and_resume_continues_the_skill(session, tmp_pat
         with ctl.runtime.lock:
             assert ctl.host.active and ctl.host.active[0].skill is skill  # the same skill continues
         th.join(timeout=120)
-        assert results and results[0].outcome in ("success", "failed")
+        # a paused and resumed approach goes on to the same insertion
+        assert results and results[0].outcome == "success", results[0].reason if results else None
         travelled = next(s for s in results[0].skills if s["name"] == "approach")["data"]["travelled_m"]
         assert 0.035 < travelled < 0.05  # one approach, not restarted from scratch
     sub.close()
