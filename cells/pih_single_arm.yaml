@@ -46,6 +46,31 @@ hardware:
       grasp_angle_offset_deg: [0.0, 0.0, 0.0]  # rotation vector, TCP frame
       bad_part: none             # none | oversize | bent
       randomize: {}              # e.g. {friction: [0.2, 0.4], clearance_m: [0.0002, 0.0005]}
+    profiles:                    # cell run/collect --profile NAME; ranges and their sources: docs/sim.md
+      nominal: {}                # nothing drawn: the cell as above
+      realistic:                 # drawn per episode from its seed, uniform in [low, high]
+        friction: [0.2, 0.5]
+        restitution: [0.0, 0.2]
+        clearance_m: [0.0003, 0.0005]
+        fixture_offset_m: [-0.0005, 0.0005]
+        grasp_offset_m: [-0.0005, 0.0005]
+        grasp_angle_deg: [-1.0, 1.0]
+        slip_force_n: [15.0, 30.0]
+        slip_compliance_m_per_n: [0.00001, 0.00005]
+        stiffness_scale: [0.8, 1.2]
+        damping_scale: [0.8, 1.2]
+        ft_bias_force_n: [-1.0, 1.0]
+        ft_bias_torque_nm: [-0.02, 0.02]
+        ft_drift_force_n_per_s: [-0.02, 0.02]
+        ft_drift_torque_nm_per_s: [-0.0004, 0.0004]
+        ft_scale_error: [-0.02, 0.02]
+        ft_colored_force_n: [0.1, 0.4]
+        ft_colored_torque_nm: [0.002, 0.006]
+        ft_colored_tau_s: [0.01, 0.05]
+        ft_latency_s: [0.001, 0.004]
+        ft_jitter_s: [0.0, 0.002]
+        camera_rgb_std: [1.0, 4.0]
+        camera_depth_std_m: [0.0005, 0.002]
 
 # -- the controller's part (docs/cells.md) ------------------------------------------------------
 skills:                           # named skill instances the nets' places run

@@ -43,6 +43,22 @@ def sim_config(cell: Cell, *, cell_id: str | None = None, listen: str | None = N
             "source": str(cell.path), "bus": bus, "hardware": sim_block(cell.spec.hardware)}
 
 
+def with_profile(cell: Cell, name: str | None) -> Cell:
+    """``cell`` running randomisation profile ``name`` (``hardware.sim.profiles``; ``nominal``
+    or None: none drawn, the cell as it is). An unknown name is a :class:`CellError` naming
+    the cell's profiles."""
+    sim = cell.spec.hardware.sim
+    if sim is None or name is None or name == sim.profile:
+        return cell
+    if name != "nominal" and name not in sim.profiles:
+        known = ", ".join(["nominal", *sorted(k for k in sim.profiles if k != "nominal")])
+        where = cell.where("hardware", "sim", "profiles") if sim.profiles else cell.where("hardware", "sim")
+        raise CellError([f"{where}: --profile {name}: no such profile in hardware.sim.profiles (have {known})"])
+    hw = cell.spec.hardware
+    spec = cell.spec.model_copy(update={"hardware": hw.model_copy(update={"sim": sim.model_copy(update={"profile": name})})})
+    return Cell(cell.path, spec, cell.located)
+
+
 def wait_or_kill(proc: subprocess.Popen[bytes], timeout: float) -> int:
     """Wait ``timeout`` s for a child told to stop; SIGKILL it if it hangs. Its exit status."""
     try:

@@ -124,6 +124,9 @@ class PandaArm:
         self._steps = 0
         self.payload_mass = 0.0
         self.payload_com: Vec = (0.0, 0.0, 0.0)  # in the grasp link frame
+        # real / commanded stiffness and damping (a profile's draw): a real arm's impedance
+        # is never exactly the commanded one
+        self.gain_scale: tuple[float, float] = (1.0, 1.0)
         self.gravity = 9.81
         self.tau = [0.0] * 7
         self._null_tau = [0.0] * 7
@@ -235,6 +238,9 @@ class PandaArm:
         """Per-axis stiffness (N/m x3, Nm/rad x3) and damping (None: critical)."""
         self.Kl = tuple(float(k) for k in stiffness)
         self.Dl = tuple(float(d) for d in (damping if damping is not None else critical_damping(tuple(stiffness), self.eff_mass)))
+        ks, ds = self.gain_scale
+        self._Ke = self.Kl if ks == 1.0 else tuple(k * ks for k in self.Kl)
+        self._De = self.Dl if ds == 1.0 else tuple(d * ds for d in self.Dl)
 
     @property
     def wrench_ff(self) -> tuple[float, ...]:
@@ -379,7 +385,7 @@ class PandaArm:
         c, body = self.c, self.body
         sp, x, o, v = self.sp_pos, self.pos, self.orn, self.vel
         eo = rotation_error(self.sp_orn, o)
-        K, D, ff = self.Kl, self.Dl, self.ffl
+        K, D, ff = self._Ke, self._De, self.ffl
         F = [
             K[0] * (sp[0] - x[0]) - D[0] * v[0] + ff[0],
             K[1] * (sp[1] - x[1]) - D[1] * v[1] + ff[1],

@@ -23,6 +23,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from sim.profile import NOMINAL, Profile
+
 FORMAT = "petricell.sim/1"
 PEG_SHAPES = ("square", "round")
 BAD_PARTS = ("none", "oversize", "bent")
@@ -165,6 +167,7 @@ class SimConfig:
     max_speed: float
     max_angular_speed: float
     errors: ErrorConfig
+    profile: Profile = NOMINAL  # the randomisation profile in use (sim/profile.py)
 
 
 @dataclass(frozen=True)
@@ -311,7 +314,25 @@ def _sim(r: _Reader) -> SimConfig:
         max_speed=r.positive("max_speed"),
         max_angular_speed=math.radians(r.positive("max_angular_speed_deg")),
         errors=_errors(r.child("errors")),
+        profile=_profile(r),
     )
+
+
+def _profile(r: _Reader) -> Profile:
+    """The profile named by ``profile`` in ``profiles`` (configs without them: nominal)."""
+    name = r.data.get("profile", "nominal")
+    profiles = r.data.get("profiles") or {}
+    if not isinstance(profiles, Mapping):
+        r.fail("profiles", f"must be a mapping, got {type(profiles).__name__}")
+    if name == "nominal" and name not in profiles:
+        return NOMINAL
+    if name not in profiles:
+        r.fail("profile", f"no profile {name!r} in profiles (have {', '.join(sorted(profiles)) or 'none'})")
+    try:
+        return Profile.from_dict(str(name), profiles[name])
+    except (ValueError, TypeError) as exc:
+        r.fail(f"profiles.{name}", str(exc))
+        raise
 
 
 def from_dict(data: Any, src: str = "<config>") -> CellConfig:

@@ -11,6 +11,8 @@ axis points out of the flange, towards the plate) and Fz = -10 N at the fixture 
 
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 import pybullet as pb
 
@@ -50,6 +52,33 @@ class FTSensor:
         self._batch_noise = np.zeros((batch, 6))
         self.noisy = True
         self._last = 0
+        # a randomisation profile's sensor effects (configure()); all off: the nominal sensor
+        self.k = 0  # samples since the reset's tare
+        self.dt = 0.0
+        self.drift = np.zeros(6)
+        self._colored: tuple[np.ndarray, float] | None = None  # (std, a) of an AR(1) process
+        self._ar = np.zeros(6)
+        self._delay = (0, 0)  # latency steps, jitter steps
+        self._raw_hist: deque[tuple[float, ...]] = deque(maxlen=1)
+        self._fx_rng: np.random.Generator | None = None
+        self._batch_delay = 0
+
+    def configure(self, dt: float, rng: np.random.Generator, *, scale: tuple[float, ...] = (0.0,) * 6,
+                  drift: tuple[float, ...] = (0.0,) * 6, colored_std: tuple[float, ...] = (0.0,) * 6,
+                  colored_tau_s: float = 0.05, latency_s: float = 0.0, jitter_s: float = 0.0) -> None:
+        """A profile's effects: scale error (reading x (1 + e) per axis), bias drift (per s
+        since the tare), first-order low-pass noise of std ``colored_std`` and time constant
+        ``colored_tau_s``, and samples ``latency_s`` old plus up to ``jitter_s`` (per batch)."""
+        self.dt = dt
+        self._fx_rng = rng
+        self._map = self._map * (1.0 + np.asarray(scale, dtype=float))[None, :]
+        self.drift = np.asarray(drift, dtype=float)
+        std = np.asarray(colored_std, dtype=float)
+        if std.any():
+            self._colored = (std, float(np.exp(-dt / max(colored_tau_s, dt))))
+            self._ar = rng.standard_normal(6) * std  # stationary from the start
+        self._delay = (round(latency_s / dt), round(jitter_s / dt))
+        self._raw_hist = deque(maxlen=sum(self._delay) + 1)
 
     def _reading(self, raw: np.ndarray) -> np.ndarray:
         """Environment wrench on the child at the joint origin, from raw reaction rows."""
@@ -60,11 +89,38 @@ class FTSensor:
         if self.n == 0:
             # a batch's noise is drawn up front, so guards see exactly the published samples
             self._batch_noise = self._draw(self.batch) if self.noisy else np.zeros((self.batch, 6))
+            if self._fx_rng is not None:
+                self._profile_batch()
         r = pb.getJointState(self.body, self.joint, physicsClientId=self.c)[2]
+        if self._fx_rng is not None:
+            self._raw_hist.append(r)
+            h = self._raw_hist
+            r = h[max(0, len(h) - 1 - self._batch_delay)]  # the sample as old as the delay
+            self.k += 1
         self.raw[self.n] = r
         self._last = self.n
         self.n += 1
         return r
+
+    def _profile_batch(self) -> None:
+        """Per batch: the jitter's delay, the coloured noise and the drift, into the noise."""
+        rng = self._fx_rng
+        assert rng is not None
+        lat, jit = self._delay
+        self._batch_delay = lat + (int(rng.integers(0, jit + 1)) if jit else 0)
+        extra = np.zeros((self.batch, 6))
+        if self._colored is not None:
+            std, a = self._colored
+            w = rng.standard_normal((self.batch, 6)) * std * np.sqrt(1.0 - a * a)
+            x = self._ar
+            for i in range(self.batch):
+                x = a * x + w[i]
+                extra[i] = x
+            self._ar = x
+        if self.drift.any():
+            t = (self.k + 1 + np.arange(self.batch)) * self.dt  # time since the tare of each sample
+            extra += t[:, None] * self.drift[None, :]
+        self._batch_noise = self._batch_noise + extra
 
     def last_force_norm(self) -> float:
         """Force magnitude of the latest sample as published (tared, bias and noise), for guards."""

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from sim.config import CellConfig, ErrorConfig
+from sim.profile import Draw
 
 
 @dataclass(frozen=True)
@@ -30,6 +31,9 @@ class CycleErrors:
     friction: float
     clearance_m: float
     sensor_bias: dict[str, tuple[float, ...]]
+    #: the randomisation profile's draws (None: nominal); their offsets, friction, clearance
+    #: and bias are already in the fields above
+    draw: Draw | None = None
 
     def injection_fields(self) -> dict[str, Any]:
         """The fields of the protocol's ``sim.injection`` message."""
@@ -42,6 +46,7 @@ class CycleErrors:
             "friction": self.friction,
             "clearance_m": self.clearance_m,
             "sensor_bias": {k: tuple(v) for k, v in self.sensor_bias.items()},
+            "profile": self.draw.flat() if self.draw is not None else {},
         }
 
 
@@ -92,7 +97,33 @@ def resolve(cell: CellConfig, errors: ErrorConfig, seed: int, overrides: dict[st
         if "clearance_m" in ov and ov["clearance_m"] > 0.002:
             raise ValueError(f"clearance_m: at most 0.002 m in this sim, got {ov['clearance_m']}")
         out = replace(out, **ov)
-    return out
+    return _with_profile(cell, out, overrides or {})
+
+
+def _with_profile(cell: CellConfig, e: CycleErrors, overrides: dict[str, Any]) -> CycleErrors:
+    """Add the profile's draws: fixture and grasp pose errors on top of the injected ones (an
+    override states the injected error, the profile's is beyond it), friction and clearance
+    unless overridden, F/T bias on top of the cycle's."""
+    d = cell.sim.profile.draw(e.seed, [s.name for s in cell.sensors])
+    if d.empty:
+        return e
+    fx, g, a = d.vec("fixture_offset_m", 2), d.vec("grasp_offset_m", 3), d.vec("grasp_angle_deg", 3)
+    bias = {}
+    for name, b in e.sensor_bias.items():
+        extra = d.sensor(name, "ft_bias_force_n", 3) + d.sensor(name, "ft_bias_torque_nm", 3)
+        bias[name] = tuple(float(x + y) for x, y in zip(b, extra, strict=True))
+    upd: dict[str, Any] = {
+        "hole_offset_m": (e.hole_offset_m[0] + fx[0], e.hole_offset_m[1] + fx[1]),
+        "grasp_offset_m": tuple(x + y for x, y in zip(e.grasp_offset_m, g, strict=True)),
+        "grasp_angle_offset_rad": tuple(x + math.radians(y) for x, y in zip(e.grasp_angle_offset_rad, a, strict=True)),
+        "sensor_bias": bias,
+        "draw": d,
+    }
+    if "friction" not in overrides and "friction" in d.values:
+        upd["friction"] = d.get("friction")
+    if "clearance_m" not in overrides and "clearance_m" in d.values:
+        upd["clearance_m"] = d.get("clearance_m")
+    return replace(e, **upd)
 
 
 def noise_rng(seed: int) -> np.random.Generator:

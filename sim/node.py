@@ -20,6 +20,7 @@ nothing) and then applied by the main thread at a batch boundary:
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 from collections import deque
@@ -282,6 +283,8 @@ class SimNode(DriverNode):
             seed = cmd.seed if cmd.seed is not None else (pending.seed if pending else self._next_seed())
             errors = self.world.reset(seed, pending)
             self.cycle += 1
+            if errors.draw is not None:  # the profile's draws beyond the injection's fields, in sim.log
+                log.info("cycle %d profile draw: %s", self.cycle, json.dumps(errors.draw.to_dict()))
             self._reset_history()
             return ResetDone(id=cmd.id, t=self.world.time, cycle=self.cycle, injection=self._injection(errors))
 

@@ -25,6 +25,7 @@ from sim.config import CellConfig, ErrorConfig
 from sim.ftsensor import FTSensor
 from sim.injection import CycleErrors, noise_rng, resolve
 from sim.parts import HoleGeometry, PegGeometry, build_hole_part, build_peg
+from sim.profile import SLIP_MAX_M, Draw
 from sim.rotations import Quat, Vec, qconj, qmul, qrotate, quat_from_axes
 
 HAND_LINKS = (8, 9, 10, 11)  # hand, fingers, grasp target
@@ -142,6 +143,8 @@ class CellWorld:
         for a in cell.arms:
             arm = PandaArm(c, a.name, a.base_position, a.base_yaw, 0.0, self.dt, cell.sim.max_speed, cell.sim.max_angular_speed)
             arm.gravity = cell.sim.gravity
+            if e.draw is not None:
+                arm.gain_scale = (e.draw.get("stiffness_scale", 1.0), e.draw.get("damping_scale", 1.0))
             self.arms[a.name] = arm
         self.peg_arm = next(self.arms[a.name] for a in cell.arms if a.holds == "peg")
         holder = next((a for a in cell.arms if a.holds == "hole_part"), None)
@@ -179,6 +182,9 @@ class CellWorld:
             grasp_local = (-com[0], -com[1], -part_cfg.standoff - com[2])
             self.part_held = self._attach(self.hole_arm, self.part_body, (0.0, 0.0, 0.0), (0, 0, 0, 1), grasp_local, part_cfg.mass, FINGER_OPEN * 2)
         pb.changeDynamics(self.part_body, self.part_link, lateralFriction=e.friction, physicsClientId=c)
+        restitution = e.draw.get("restitution") if e.draw is not None else None
+        if restitution is not None:
+            pb.changeDynamics(self.part_body, self.part_link, restitution=restitution, physicsClientId=c)
         # The hand and fingers never reach the part (the peg sticks out 45 mm past the
         # fingertips, the hole is 20 mm deep); skipping their mesh-vs-part tests saves ~20%
         # of a contact step. The arm's links keep colliding with it.
@@ -189,6 +195,8 @@ class CellWorld:
         # an implicit cylinder: by default pybullet makes a 1 mm-inflated hull of a round peg
         self.peg_body = pb.loadURDF(str(self.peg_geo.urdf), (0, 0, 1), flags=pb.URDF_USE_IMPLICIT_CYLINDER, physicsClientId=c)
         pb.changeDynamics(self.peg_body, -1, lateralFriction=1.0, physicsClientId=c)  # bullet multiplies frictions
+        if restitution is not None:
+            pb.changeDynamics(self.peg_body, -1, restitution=1.0, physicsClientId=c)  # bullet multiplies these too
         # grasp errors are given in the TCP frame; the constraint lives in the grasp link frame
         g_link = qrotate(TCP_ROT, e.grasp_offset_m)
         r_link = qrotate(TCP_ROT, e.grasp_angle_offset_rad)
@@ -203,6 +211,7 @@ class CellWorld:
             else:
                 body, joint, axes = self.arms[s.arm].body, HAND_JOINT, WRIST_AXES
             self.sensors[s.name] = FTSensor(c, s.name, body, joint, cell.sim.sensor_batch, cell.sim.noise.force_std, cell.sim.noise.torque_std, self.rng, axes)
+        self._configure_profile(e.draw)
         self.camera = Camera(c, cell.camera, self.gui)
         self.part_names = {self.peg_body: "peg", self.part_body: "plate"}
         for arm in self.arms.values():
@@ -214,6 +223,7 @@ class CellWorld:
             s.tare()
             s.bias = np.array(e.sensor_bias[s.name])
             s.n = 0
+            s.k = 0  # drift counts from the tare
         for arm in self.arms.values():
             arm.stop("holding")
         self.steps = 0
@@ -221,6 +231,46 @@ class CellWorld:
         if self.gui:
             pb.configureDebugVisualizer(pb.COV_ENABLE_RENDERING, 1, physicsClientId=c)
         return self.errors
+
+    def _configure_profile(self, d: Draw | None) -> None:
+        """The profile's sensor effects, grasp slip and camera noise (nothing when nominal)."""
+        self.slip_m = 0.0
+        self._slip: tuple[float, float] | None = None
+        self._slip_sensor: FTSensor | None = None
+        self._cam_noise = (0.0, 0.0)
+        if d is None or d.empty:
+            return
+        for i, (name, s) in enumerate(self.sensors.items()):
+            g = d.sensor
+            s.configure(
+                self.dt, np.random.default_rng([self.seed, 3, i]),
+                scale=g(name, "ft_scale_error", 6),
+                drift=g(name, "ft_drift_force_n_per_s", 3) + g(name, "ft_drift_torque_nm_per_s", 3),
+                colored_std=g(name, "ft_colored_force_n", 1) * 3 + g(name, "ft_colored_torque_nm", 1) * 3,
+                colored_tau_s=g(name, "ft_colored_tau_s", 1, 0.05)[0],
+                latency_s=g(name, "ft_latency_s", 1)[0], jitter_s=g(name, "ft_jitter_s", 1)[0],
+            )
+        if "slip_force_n" in d.values:
+            self._slip = (d.get("slip_force_n") or 0.0, d.get("slip_compliance_m_per_n", 2e-5) or 0.0)
+            wrist = next((s.name for s in self.cell.sensors if s.arm == self.peg_arm.name), None)
+            self._slip_sensor = self.sensors.get(wrist) if wrist else None
+        self._cam_noise = (d.get("camera_rgb_std", 0.0) or 0.0, d.get("camera_depth_std_m", 0.0) or 0.0)
+        self._cam_rng = np.random.default_rng([self.seed, 4])
+
+    def _update_slip(self) -> None:
+        """Grasp slip under load: an axial force on the peg above the drawn threshold pushes it
+        into the hand by compliance x excess (irreversibly, like a real grip that gave way)."""
+        held, s = self.peg_held, self._slip_sensor
+        if held is None or held.constraint is None or s is None or self._slip is None:
+            return
+        thr, compliance = self._slip
+        axial = -float(s.clean_now()[2])  # the wrist's z points along the peg: pressing reads -z
+        want = min(SLIP_MAX_M, max(0.0, axial - thr) * compliance)
+        if want > self.slip_m + 1e-5:
+            self.slip_m = want
+            gl = held.grasp_local
+            pb.changeConstraint(held.constraint, jointChildPivot=(gl[0], gl[1], gl[2] - want), maxForce=1e5,
+                                physicsClientId=self.c)
 
     def _home(self, arm: PandaArm, pos: Vec, orn: Quat, fingers: float) -> None:
         key = (arm.name, tuple(round(x, 6) for x in (*pos, *orn)))
@@ -258,6 +308,8 @@ class CellWorld:
             arm.control(t, self.sensors[g.sensor].last_force_norm() if g is not None else None)
         pb.stepSimulation(physicsClientId=self.c)
         self.steps += 1
+        if self._slip is not None and self.steps % 10 == 0:
+            self._update_slip()
         t_now = self.steps * self.dt
         for s in self.sensors.values():
             s.sample()
@@ -337,7 +389,14 @@ class CellWorld:
 
     def snapshot(self) -> Snapshot:
         """Camera image with instance masks (does not advance time)."""
-        return self.camera.snapshot(self.part_names)
+        snap = self.camera.snapshot(self.part_names)
+        rgb_std, depth_std = self._cam_noise
+        if rgb_std > 0.0:
+            noisy = snap.rgb.astype(np.float64) + self._cam_rng.normal(0.0, rgb_std, snap.rgb.shape)
+            snap.rgb = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+        if depth_std > 0.0:
+            snap.depth = (snap.depth + self._cam_rng.normal(0.0, depth_std, snap.depth.shape)).astype(np.float32)
+        return snap
 
     def truth(self, detail: bool = True) -> dict:
         """Ground truth for evaluation: errors, depth, contact state, peg and hole poses.
@@ -379,4 +438,6 @@ class CellWorld:
         if detail:  # beyond the protocol's message, for tests and tools in this process
             out["contact_normal_force"] = sum(cp[9] for cp in contacts)
             out["true_wrench"] = {n: s.clean_now().tolist() for n, s in self.sensors.items()}
+            out["slip_m"] = self.slip_m
+            out["profile"] = self.errors.draw.to_dict() if self.errors.draw is not None else None
         return out

@@ -51,7 +51,7 @@ def test_round_trip(msg: object) -> None:
 )
 def test_json_carries_type_and_version(msg: object) -> None:
     obj = json.loads(msg.encode())  # type: ignore[attr-defined]
-    assert obj["msg"] == type(msg).TYPE and obj["v"] == 1
+    assert obj["msg"] == type(msg).TYPE and obj["v"] == type(msg).VERSION  # type: ignore[attr-defined]
 
 
 def _impedance(**changes: object) -> bytes:

@@ -15,7 +15,7 @@ from typing import ClassVar, Self
 from bus.codec import BinaryMessage, JsonMessage, register, unpack
 from bus.messages.common import ID, PRIMITIVES, raise_length
 from bus.messages.hw import Command
-from bus.schema import Bool, Enum, Float, Int, Map, Nested, Opt, Pose, Vec, fld
+from bus.schema import Bool, Enum, Float, Int, List, Map, Nested, Opt, Pose, Vec, fld
 
 SEED = Int(0, 2**63 - 1)
 CONTACT_STATES = ("none", "chamfer", "insertion", "full_insertion")
@@ -76,9 +76,11 @@ class Injection(JsonMessage):
     peg orientation error as a rotation vector in the TCP frame. ``bad_part``: the peg does not
     fit (e.g. oversized). ``friction``: peg/hole friction coefficient. ``clearance_m``: hole
     diameter minus peg diameter. ``sensor_bias``: per sensor, a wrench added after tare (drift).
+    ``profile``: the randomisation profile's other draws (``KEY`` or ``SENSOR.KEY`` -> values).
     """
 
     TYPE: ClassVar[str] = "sim.injection"
+    VERSION: ClassVar[int] = 2
     seed: int = fld(SEED)
     hole_offset_m: tuple[float, ...] = fld(OFFSET)
     grasp_offset_m: tuple[float, ...] = fld(GRASP_OFFSET)
@@ -87,6 +89,8 @@ class Injection(JsonMessage):
     friction: float = fld(Float(0.0, 5.0))
     clearance_m: float = fld(Float(0.0, 0.01))
     sensor_bias: dict[str, tuple[float, ...]] = fld(Map(BIAS, 64), default_factory=dict)
+    # schema 2: the randomisation profile's other draws (sim/profile.py); {} for a nominal cell
+    profile: dict[str, tuple[float, ...]] = fld(Map(List(Float(-1e6, 1e6), 6), 128), default_factory=dict)
 
 
 @register

@@ -168,6 +168,35 @@ class SimErrorsSpec(Strict):
     randomize: RandomizeSpec = Field(default_factory=RandomizeSpec)
 
 
+class ProfileSpec(Strict):
+    """A randomisation profile: each key a range ``[low, high]`` drawn uniformly per episode
+    from the episode's seed (vector quantities: each axis on its own); a key left out is not
+    drawn (the nominal value). Ranges and their sources: docs/sim.md "Randomisation profiles"."""
+
+    friction: Range(0.0, 2.0) | None = None
+    restitution: Range(0.0, 1.0) | None = None
+    clearance_m: Range(0.0, 0.002) | None = None
+    fixture_offset_m: Range(-0.005, 0.005) | None = None
+    grasp_offset_m: Range(-0.005, 0.005) | None = None
+    grasp_angle_deg: Range(-5.0, 5.0) | None = None
+    slip_force_n: Range(0.0, 200.0) | None = None
+    slip_compliance_m_per_n: Range(0.0, 0.001) | None = None
+    stiffness_scale: Range(0.2, 5.0) | None = None
+    damping_scale: Range(0.2, 5.0) | None = None
+    ft_bias_force_n: Range(-20.0, 20.0) | None = None
+    ft_bias_torque_nm: Range(-2.0, 2.0) | None = None
+    ft_drift_force_n_per_s: Range(-1.0, 1.0) | None = None
+    ft_drift_torque_nm_per_s: Range(-0.1, 0.1) | None = None
+    ft_scale_error: Range(-0.2, 0.2) | None = None
+    ft_colored_force_n: Range(0.0, 10.0) | None = None
+    ft_colored_torque_nm: Range(0.0, 1.0) | None = None
+    ft_colored_tau_s: Range(0.001, 1.0) | None = None
+    ft_latency_s: Range(0.0, 0.05) | None = None
+    ft_jitter_s: Range(0.0, 0.01) | None = None
+    camera_rgb_std: Range(0.0, 50.0) | None = None
+    camera_depth_std_m: Range(0.0, 0.05) | None = None
+
+
 class SimSpec(Strict):
     """Physics and publishing parameters of the simulated cell."""
 
@@ -185,6 +214,9 @@ class SimSpec(Strict):
     max_speed: Num(0.001, 1.0) = 0.1
     max_angular_speed_deg: Num(1.0, 360.0) = 45.0
     errors: SimErrorsSpec = Field(default_factory=SimErrorsSpec)
+    profiles: dict[Annotated[str, Field(pattern=NAME_PATTERN)], ProfileSpec] = Field(default_factory=dict)
+    profile: str = Field(default="nominal", pattern=NAME_PATTERN,
+                         description="the profile in use (cell run/collect --profile); nominal: none drawn")
 
 
 class HardwareSpec(Strict):
@@ -240,6 +272,9 @@ def sim_problems(hw: HardwareSpec) -> list[Problem]:
             if getattr(hw.camera, key) is None:
                 out.append(((*hp, "camera", key), "required key is missing (the sim needs it)", False))
     sp = (*hp, "sim")
+    if sim.profile != "nominal" and sim.profile not in sim.profiles:
+        known = ", ".join(["nominal", *sorted(k for k in sim.profiles if k != "nominal")])
+        out.append(((*sp, "profile"), f"no profile {sim.profile!r} in hardware.sim.profiles (have {known})", False))
     if sim.peg.grasp_from_top >= sim.peg.length:
         out.append(((*sp, "peg", "grasp_from_top"), "must be less than the peg length", False))
     part = sim.hole_part

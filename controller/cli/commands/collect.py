@@ -39,6 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=non_negative_int, default=0, help="campaign seed (default 0)")
     p.add_argument("--endpoint", help="the cell's Zenoh endpoint (default: bus.endpoint)")
     p.add_argument("--runs", type=Path, help="directory for run logs (default: run.runs_dir)")
+    p.add_argument("--profile", help="the simulator's randomisation profile (hardware.sim.profiles; default nominal)")
     p.add_argument("--record", action="store_true",
                    help="also record the campaign's streams into runs/<run-id>/run.mcap (off: a "
                         "2000-sample campaign is hours of 1 kHz F/T, most of a gigabyte)")
@@ -46,16 +47,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def handler(args: argparse.Namespace) -> int:
-    from controller.runner import RunError
+    from controller.cellfile import CellError
+    from controller.runner import RunError, load
+    from controller.simproc import with_profile
     from experiments.campaign import Campaign, CampaignError
 
     try:
-        campaign = Campaign.open(args.cell, task=args.task, samples=args.samples, seed=args.seed, out=args.out,
+        cell = with_profile(load(args.cell), args.profile) if args.profile else args.cell
+        campaign = Campaign.open(cell, task=args.task, samples=args.samples, seed=args.seed, out=args.out,
                                  name=args.campaign)
         with _Bar(campaign.todo, campaign.stored_before) as bar:
             counts = campaign.collect(endpoint=args.endpoint, runs_root=args.runs, record=args.record,
                                       on_sample=bar.update)
-    except (CampaignError, RunError) as exc:
+    except (CampaignError, RunError, CellError) as exc:
         raise CliError(str(exc)) from None
     json.dump(counts, sys.stdout, indent=2)
     print()

@@ -35,6 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--endpoint", help="the cell's Zenoh endpoint, e.g. tcp/127.0.0.1:7447 (default: bus.endpoint)")
     p.add_argument("--runs", type=Path, help="directory for run logs (default: run.runs_dir)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--profile", help="the simulator's randomisation profile (hardware.sim.profiles; default nominal)")
     p.add_argument("--no-record", action="store_true",
                    help="no MCAP recording (runs/<run-id>/run.mcap) of the run's streams")
     p.add_argument("--driver", choices=("auto", "external"), default="auto",
@@ -48,7 +49,7 @@ def handler(args: argparse.Namespace) -> int:
     from controller.runner import CellRun, RunError
 
     try:
-        run = CellRun(args.cell, endpoint=args.endpoint, runs_root=args.runs, record=not args.no_record,
+        run = CellRun(_with_profile(args), endpoint=args.endpoint, runs_root=args.runs, record=not args.no_record,
                       external_driver=args.driver == "external")
         progress = _Progress(args.cycles or run.cell.spec.run.cycles, enabled=not args.no_progress)
         run.progress = progress.update
@@ -59,6 +60,20 @@ def handler(args: argparse.Namespace) -> int:
     json.dump(summary.to_dict(), sys.stdout, indent=2)
     print()
     return 0
+
+
+def _with_profile(args: argparse.Namespace) -> Any:
+    """The cell to run: its path, or with ``--profile`` the loaded cell running that profile."""
+    if not args.profile:
+        return args.cell
+    from controller.cellfile import CellError
+    from controller.runner import RunError, load
+    from controller.simproc import with_profile
+
+    try:
+        return with_profile(load(args.cell), args.profile)
+    except CellError as exc:
+        raise RunError(str(exc)) from None
 
 
 class _Progress:
