@@ -14,13 +14,16 @@ guards, events, timeouts, actions and token data are not part of PNML and are no
 from __future__ import annotations
 
 import gzip
+import io
 import os
 import re
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from xml.parsers import expat
 from xml.sax.saxutils import escape, quoteattr
 
+from petri import limits
 from petri.errors import NetError
 from petri.model import Arc, ArcKind, Net, Place, SourcePos, Transition
 
@@ -30,8 +33,9 @@ TOOL = "petricell"
 TOOL_VERSION = "1"
 
 _INT = re.compile(r"\s*[+]?\d+\s*")
-#: the model keeps one dict per token, so an initial marking is kept to a sane size
-MAX_INITIAL_TOKENS = 1_000_000
+#: the model keeps one dict per token, so an initial marking is kept to a sane size (the
+#: default of petri.limits' ``TOKENS``, all places together)
+MAX_INITIAL_TOKENS = limits.DEFAULTS["TOKENS"]
 MAX_WEIGHT = 2**31 - 1
 
 
@@ -76,7 +80,11 @@ def _parse_xml(data: bytes, source: str) -> _Element:
     def refuse_entity(*_args: object) -> None:
         raise NetError("entity declarations are not accepted in PNML", here())
 
+    max_depth = limits.limit("PNML_DEPTH")
+
     def start(name: str, attrs: dict[str, str]) -> None:
+        if len(stack) >= max_depth:  # nested pages are walked recursively
+            raise NetError(f"elements nested deeper than {max_depth} levels", here())
         el = _Element(_local(name), {_local(k): v for k, v in attrs.items()}, here())
         if stack:
             stack[-1].children.append(el)
@@ -116,8 +124,9 @@ def _text_of(el: _Element | None) -> str | None:
     return t.text if t is not None else None
 
 
-def _count(el: _Element | None, what: str) -> int:
-    """A non-negative integer label (initial marking), 0 when absent."""
+def _count(el: _Element | None, what: str, budget: list[int]) -> int:
+    """A non-negative integer label (initial marking), 0 when absent; at most ``budget[0]``
+    (the tokens the net may still hold), which it lowers."""
     if el is None:
         return 0
     raw = _text_of(el)
@@ -125,8 +134,11 @@ def _count(el: _Element | None, what: str) -> int:
         return 0
     if not _INT.fullmatch(raw):
         raise NetError(f"{what} must be a non-negative integer, got {raw.strip()!r}", el.pos)
-    if int(raw) > MAX_INITIAL_TOKENS:
-        raise NetError(f"{what} {int(raw)} is above the supported {MAX_INITIAL_TOKENS:,} tokens", el.pos)
+    if int(raw) > budget[0]:
+        total = limits.limit("TOKENS")
+        raise NetError(f"{what} {int(raw)} is above the supported {total:,} tokens (all places together; "
+                       "PETRICELL_LIMIT_TOKENS)", el.pos)
+    budget[0] -= int(raw)
     return int(raw)
 
 
@@ -165,6 +177,7 @@ def _build(root: _Element, source: str) -> Net:
     net = Net(id=net_id, source=source, pos=net_el.pos)
     arcs: list[_Element] = []
     ids: dict[str, SourcePos] = {}
+    budget = [limits.limit("TOKENS")]
 
     def take_id(el: _Element) -> str:
         ident = el.attrs.get("id")
@@ -187,7 +200,7 @@ def _build(root: _Element, source: str) -> Net:
                 net.places[pid] = Place(
                     id=pid,
                     name=_text_of(el.child("name")),
-                    initial=[{} for _ in range(_count(el.child("initialMarking"), "initial marking"))],
+                    initial=[{} for _ in range(_count(el.child("initialMarking"), "initial marking", budget))],
                     capacity=_positive(el, cap, "capacity") if cap is not None else None,
                     final=tool.get("final"),
                     pos=el.pos,
@@ -242,21 +255,29 @@ def loads_pnml(data: str | bytes, source: str = "<pnml>") -> Net:
     return _build(_parse_xml(raw, source), source)
 
 
-def load_pnml(path: str | os.PathLike[str]) -> Net:
+def load_pnml(path: str | os.PathLike[str], explicit: bool = False) -> Net:
     """Load a PNML file (``.pnml``, or gzip-compressed ``.pnml.gz``) into a Net.
 
+    The file, and its content once decompressed, is read up to ``PNML_BYTES``
+    (:mod:`petri.limits`), a regular file unless ``explicit`` (named on the command line).
     Raises :class:`~petri.errors.NetError` naming the file (and line) for unreadable input.
     """
     source = str(path)
+    max_bytes = limits.limit("PNML_BYTES")
     try:
-        data = Path(path).read_bytes()
+        data = limits.read_bounded(path, max_bytes, "the file", explicit)
+    except limits.LimitError as exc:
+        raise NetError(exc.message, None, file=source) from None
     except OSError as exc:
-        raise NetError(f"cannot read: {exc.strerror or exc}", None, file=source) from None
+        raise NetError(f"cannot read: {exc.strerror or type(exc).__name__}", None, file=source) from None
     if data[:2] == b"\x1f\x8b":
         try:
-            data = gzip.decompress(data)
-        except (OSError, EOFError) as exc:
+            with gzip.GzipFile(fileobj=io.BytesIO(data)) as gz:
+                data = gz.read(max_bytes + 1)  # a gzip bomb stops here, not in memory
+        except (OSError, EOFError, zlib.error) as exc:
             raise NetError(f"bad gzip data: {exc}", None, file=source) from None
+        if len(data) > max_bytes:
+            raise NetError(f"decompresses to more than the limit of {max_bytes:,} bytes", None, file=source)
     elif source.endswith(".gz"):
         raise NetError("not gzip data, though the name ends in .gz", None, file=source)
     return loads_pnml(data, source)

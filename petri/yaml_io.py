@@ -10,6 +10,13 @@ only the first.
 
 This module checks the *format*; :mod:`petri.validate` checks the *meaning* (unknown places,
 expressions, events, cycles...).
+
+Hostile files are bounded (:mod:`petri.limits`): a file is read up to ``YAML_BYTES``; a net's
+initial tokens (all places together) up to ``TOKENS``; a subnet ``file:`` resolves relative to
+the file that names it, must be a regular file and must lie inside the *roots* of the load
+(by default the directory of the top-level net file); and a file that is not a net at all
+(its top level is not a mapping, or has neither ``net`` nor ``places``) is reported as such,
+without quoting any of its content.
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ from typing import Any
 
 import yaml
 
+from petri import limits
 from petri.errors import NetError
 from petri.model import KINDS, Action, Arc, ArcKind, Net, Place, Transition
 from petri.schema import (
@@ -33,6 +41,7 @@ from petri.schema import (
 from petri.yamlpos import (
     FLOAT_TAG,
     INT_TAG,
+    MERGE_TAG,
     NULL_TAG,
     SAFE_TAGS,
     STR_TAG,
@@ -40,6 +49,7 @@ from petri.yamlpos import (
     YamlError,
     compose,
     describe,
+    read_text,
 )
 
 ARC_KEYS = {"in": ArcKind.NORMAL, "out": ArcKind.NORMAL, "inhibit": ArcKind.INHIBITOR, "read": ArcKind.READ}
@@ -57,23 +67,36 @@ def loads_yaml(text: str, source: str = "<string>", base_dir: str | Path | None 
     return net
 
 
-def load_yaml(path: str | Path) -> Net:
-    """Read a net from a YAML file."""
-    net, problems = read_yaml_file(path)
+def load_yaml(path: str | Path, roots: tuple[Path, ...] | None = None, explicit: bool = False) -> Net:
+    """Read a net from a YAML file (see :func:`read_yaml_file` for ``roots`` and ``explicit``)."""
+    net, problems = read_yaml_file(path, roots=roots, explicit=explicit)
     if problems or net is None:
         raise NetError.collect(problems or [NetError("no net", file=str(path))])
     return net
 
 
-def read_yaml_file(path: str | Path, _stack: tuple[Path, ...] = ()) -> tuple[Net | None, list[NetError]]:
-    """Read a YAML net file, returning the net (None if unusable) and every problem found."""
+def read_yaml_file(
+    path: str | Path,
+    _stack: tuple[Path, ...] = (),
+    roots: tuple[Path, ...] | None = None,
+    explicit: bool = False,
+    _budget: list[int] | None = None,
+) -> tuple[Net | None, list[NetError]]:
+    """Read a YAML net file, returning the net (None if unusable) and every problem found.
+
+    Subnet files must lie inside ``roots`` (default: the directory of ``path``); ``explicit``
+    says ``path`` was given by the user on the command line (then it may be a FIFO or a
+    device, still read within the size limit)."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        return None, [NetError(f"cannot read: {reason}", file=str(path))]
-    return read_yaml(text, str(path), path.parent, (*_stack, path.resolve()))
+        text = read_text(path, explicit)
+    except YamlError as exc:
+        return None, [exc]
+    except OSError as exc:
+        return None, [NetError(f"cannot read: {exc.strerror or type(exc).__name__}", file=str(path))]
+    if roots is None:
+        roots = (path.resolve().parent,)
+    return read_yaml(text, str(path), path.parent, (*_stack, path.resolve()), roots=roots, _budget=_budget)
 
 
 def read_yaml(
@@ -81,8 +104,11 @@ def read_yaml(
     source: str = "<string>",
     base_dir: str | Path | None = None,
     _stack: tuple[Path, ...] = (),
+    roots: tuple[Path, ...] | None = None,
+    _budget: list[int] | None = None,
 ) -> tuple[Net | None, list[NetError]]:
-    """Read a net from YAML text, returning the net (None if unusable) and every problem."""
+    """Read a net from YAML text, returning the net (None if unusable) and every problem.
+    Subnet files must lie inside ``roots`` (default: ``base_dir``)."""
     if base_dir is None:
         base_dir = Path(source).parent if source and not source.startswith("<") else Path.cwd()
     try:
@@ -91,17 +117,41 @@ def read_yaml(
         return None, [exc]
     if doc.root is None:
         return None, [NetError("empty file: expected a net (a mapping with 'net' and 'places')", file=source)]
-    reader = _Reader(doc, Path(base_dir), _stack)
+    not_a_net = _not_a_net(doc.root)
+    if not_a_net:
+        # say what the file is, never what it says: it may be any file the path reached
+        return None, [NetError(f"not a petricell net ({not_a_net})", doc.pos(doc.root))]
+    budget = _budget if _budget is not None else [limits.limit("TOKENS")]
+    reader = _Reader(doc, Path(base_dir), _stack, roots or (Path(base_dir).resolve(),), budget)
     net = reader.net(doc.root, top=True)
     return net, sorted(reader.problems, key=NetError.sort_key)
 
 
+def _not_a_net(root: yaml.Node) -> str | None:
+    """Why a document is not a net at all, in words that quote none of it; None if it may be one."""
+    if isinstance(root, yaml.SequenceNode):
+        return "top level is a list, not a mapping"
+    if isinstance(root, yaml.ScalarNode):
+        kind = {STR_TAG: "a string", INT_TAG: "a number", FLOAT_TAG: "a number"}.get(root.tag, "a scalar")
+        return f"top level is {kind}, not a mapping"
+    if isinstance(root, yaml.MappingNode) and not any(
+        isinstance(k, yaml.ScalarNode) and (k.value in ("net", "places") or k.tag == MERGE_TAG) for k, _v in root.value
+    ):
+        return "top level has neither 'net' nor 'places'"
+    return None
+
+
 class _Reader:
-    def __init__(self, doc: YamlDocument, base_dir: Path, stack: tuple[Path, ...]) -> None:
+    def __init__(
+        self, doc: YamlDocument, base_dir: Path, stack: tuple[Path, ...], roots: tuple[Path, ...], budget: list[int]
+    ) -> None:
         self.doc = doc
         self.file = doc.file
         self.base_dir = base_dir
         self.stack = stack
+        self.roots = roots
+        #: initial tokens the net may still declare (shared with its subnet files)
+        self.budget = budget
         self.problems: list[NetError] = []
         self.pos = doc.pos
         self.text_pos = doc.text_pos
@@ -244,11 +294,26 @@ class _Reader:
                 place.final = self.string(value, f"{what}: final")
         return place
 
+    def take_tokens(self, node: yaml.Node, count: int, what: str) -> bool:
+        """Whether ``count`` more initial tokens fit the ``TOKENS`` limit (reported if not)."""
+        if count <= self.budget[0]:
+            self.budget[0] -= count
+            return True
+        total = limits.limit("TOKENS")
+        self.problem(node, f"{what}: {count:,} tokens is more than the net may hold "
+                     f"(at most {total:,} initial tokens in all; PETRICELL_LIMIT_TOKENS)")
+        self.budget[0] = 0
+        return False
+
     def tokens(self, node: yaml.Node, what: str) -> list[dict[str, Any]]:
         if isinstance(node, yaml.ScalarNode):
             count = self.integer(node, f"{what}: tokens", minimum=0)
-            return [{} for _ in range(count or 0)]
+            if not count or not self.take_tokens(node, count, what):
+                return []
+            return [{} for _ in range(count)]
         if isinstance(node, yaml.SequenceNode):
+            if not self.take_tokens(node, len(node.value), what):
+                return []
             out: list[dict[str, Any]] = []
             for i, item in enumerate(node.value):
                 if isinstance(item, yaml.ScalarNode) and item.tag == NULL_TAG:
@@ -360,13 +425,20 @@ class _Reader:
             if rel is None:
                 return None
             path = self.base_dir / rel
+            if not limits.within(path, self.roots):
+                self.problem(fnode, f"subnet '{sid}': file {rel} is outside the directories subnet files "
+                             f"may come from ({', '.join(str(r) for r in self.roots)})")
+                return None
             if path.resolve() in self.stack:
                 self.problem(fnode, f"subnet '{sid}': file {rel} includes itself (cycle of subnet files)")
                 return None
-            if not path.is_file():
+            if not path.exists():
                 self.problem(fnode, f"subnet '{sid}': no such file {rel} (relative to {self.base_dir})")
                 return None
-            sub, problems = read_yaml_file(path, self.stack)
+            if not path.is_file():
+                self.problem(fnode, f"subnet '{sid}': {rel} is not a regular file")
+                return None
+            sub, problems = read_yaml_file(path, self.stack, roots=self.roots, _budget=self.budget)
             self.problems.extend(problems)
             return sub
         return self.net(node, default_id=sid)

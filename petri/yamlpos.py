@@ -14,7 +14,12 @@ error rather than a silent surprise:
 * merge keys (``<<: *anchor``) follow the YAML merge rules (the mapping's own keys win, then
   the first merged mapping), and a recursive alias, an alias expansion above
   :data:`MAX_EXPANDED` nodes (a "billion laughs" document) or nesting deeper than
-  :data:`MAX_DEPTH` is refused at load instead of recursing without end.
+  :data:`MAX_DEPTH` is refused at load instead of recursing without end;
+* a file is read with :func:`petri.limits.read_bounded`: at most ``YAML_BYTES`` (4 MiB by
+  default), a regular file unless the path was given explicitly on the command line.
+
+The limits are :mod:`petri.limits`' (``YAML_DEPTH``, ``YAML_ALIAS_NODES``, ``YAML_BYTES``),
+read when a document is loaded, so ``PETRICELL_LIMIT_...`` overrides apply.
 
 Every problem is a :class:`YamlError`: a :class:`~petri.errors.NetError` (petri's one error
 type) and a ``ValueError``, whose ``str()`` is ``FILE:LINE:COL: message``.
@@ -28,6 +33,7 @@ from typing import Any
 
 import yaml
 
+from petri import limits
 from petri.errors import NetError
 from petri.model import SourcePos
 
@@ -43,9 +49,10 @@ SAFE_TAGS = frozenset(
 )
 
 #: nodes a document may stand for once its aliases are expanded, beyond the ones it spells out
-MAX_EXPANDED = 1_000_000
-#: deepest nesting of collections
-MAX_DEPTH = 100
+#: (the default of ``YAML_ALIAS_NODES``)
+MAX_EXPANDED = limits.DEFAULTS["YAML_ALIAS_NODES"]
+#: deepest nesting of collections (the default of ``YAML_DEPTH``)
+MAX_DEPTH = limits.DEFAULTS["YAML_DEPTH"]
 
 Path_ = tuple[str | int, ...]
 
@@ -61,6 +68,26 @@ class YamlError(NetError, ValueError):
 class PosLoader(yaml.SafeLoader):
     """The loader: a ``yaml.SafeLoader`` whose node graph we keep and walk ourselves."""
 
+    max_depth = MAX_DEPTH
+    _depth = 0
+
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node:  # type: ignore[override]
+        # PyYAML composes recursively: stop at the limit, at the collection that passes it,
+        # rather than at Python's recursion limit with no position
+        self._depth += 1
+        try:
+            if self._depth > self.max_depth:
+                event = self.peek_event()
+                raise _TooDeep(event.start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+class _TooDeep(Exception):
+    def __init__(self, mark: yaml.Mark) -> None:
+        self.mark = mark
+
 
 def _pos_of_mark(file: str, mark: yaml.Mark | None) -> tuple[str, int, int]:
     return (file, mark.line + 1, mark.column + 1) if mark is not None else (file, 1, 1)
@@ -74,9 +101,13 @@ def _line_col(text: str, index: int) -> tuple[int, int]:
 def compose(text: str, file: str = "<string>") -> YamlDocument:
     """Parse one YAML document into its node graph; raise :class:`YamlError`."""
     loader: PosLoader | None = None
+    depth = limits.limit("YAML_DEPTH")
     try:
         loader = PosLoader(text)  # the reader checks the characters here
+        loader.max_depth = depth
         root = loader.get_single_node()
+    except _TooDeep as exc:
+        raise YamlError(*_pos_of_mark(file, exc.mark), f"nested deeper than {depth} levels") from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         what = exc.problem or exc.context
@@ -87,8 +118,8 @@ def compose(text: str, file: str = "<string>") -> YamlDocument:
         raise YamlError(file, *_line_col(text, exc.position), f"YAML error: {exc.reason}") from None
     except yaml.YAMLError as exc:
         raise YamlError(file, 1, 1, f"YAML error: {exc}") from None
-    except RecursionError:
-        raise YamlError(file, 1, 1, f"YAML error: nested deeper than {MAX_DEPTH} levels") from None
+    except RecursionError:  # only if YAML_DEPTH was raised above what Python's stack allows
+        raise YamlError(file, 1, 1, f"YAML error: nested deeper than this Python can read (limit {depth})") from None
     finally:
         if loader is not None:
             loader.dispose()
@@ -99,9 +130,14 @@ def compose(text: str, file: str = "<string>") -> YamlDocument:
     return doc
 
 
-def read_text(path: str | Path) -> str:
-    """The text of ``path``; raises ``OSError``, or :class:`YamlError` if it is not UTF-8."""
-    data = Path(path).read_bytes()
+def read_text(path: str | Path, explicit: bool = False) -> str:
+    """The text of ``path``; raises ``OSError``, or :class:`YamlError` if it is not UTF-8,
+    above the ``YAML_BYTES`` limit or (unless ``explicit``: a path given on the command
+    line) not a regular file."""
+    try:
+        data = limits.read_bounded(path, limits.limit("YAML_BYTES"), "the file", explicit)
+    except limits.LimitError as exc:
+        raise YamlError(str(path), 1, 1, exc.message) from None
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -193,6 +229,7 @@ class YamlDocument:
         """Refuse recursive aliases, alias bombs and deep nesting before anyone walks the
         graph (each would make a recursive walker loop or blow up)."""
         assert self.root is not None
+        max_depth, max_expanded = limits.limit("YAML_DEPTH"), limits.limit("YAML_ALIAS_NODES")
         expanded: dict[int, int] = {}  # id(node) -> nodes it stands for
         active: set[int] = set()
         distinct = 0
@@ -206,8 +243,8 @@ class YamlDocument:
                     continue
                 if key in active:
                     raise self.error(node, "this collection contains an alias of itself (recursive alias)")
-                if depth > MAX_DEPTH:
-                    raise self.error(node, f"nested deeper than {MAX_DEPTH} levels")
+                if depth > max_depth:
+                    raise self.error(node, f"nested deeper than {max_depth} levels")
                 children = _children(node)
                 if not children:
                     expanded[key] = 1
@@ -219,8 +256,8 @@ class YamlDocument:
                 stack.extend((child, depth + 1, None) for child in reversed(children))
                 continue
             total = 1 + sum(expanded[id(child)] for child in todo)
-            if total > distinct + MAX_EXPANDED:
-                raise self.error(node, f"aliases expand to more than {MAX_EXPANDED:,} nodes")
+            if total > distinct + max_expanded:
+                raise self.error(node, f"aliases expand to more than {max_expanded:,} nodes")
             expanded[key] = total
             active.discard(key)
 
@@ -282,10 +319,11 @@ def loads_located(text: str, file: str = "<string>") -> Located:
     return out
 
 
-def load_located(path: str | Path) -> Located:
+def load_located(path: str | Path, explicit: bool = False) -> Located:
     """Read ``path`` into :class:`Located` data; raise :class:`YamlError` (with position,
-    also for text that is not UTF-8) or ``OSError``."""
-    return loads_located(read_text(path), str(path))
+    also for text that is not UTF-8; a file above the limits or, unless ``explicit``, not a
+    regular file) or ``OSError``."""
+    return loads_located(read_text(path, explicit), str(path))
 
 
 def _build(doc: YamlDocument, node: yaml.Node, path: Path_, out: Located) -> Any:

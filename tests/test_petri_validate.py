@@ -149,7 +149,7 @@ def test_cli_prints_every_problem_and_exits_2(tmp_path: Path) -> None:
     [
         ("missing.yaml", None, "missing.yaml: cannot read: No such file or directory"),
         ("net.txt", "x", "net.txt: unknown net file type: expected .yaml, .yml, .pnml or .pnml.gz"),
-        ("bin.yaml", b"\xff\xfe\x00", "bin.yaml: cannot read"),
+        ("bin.yaml", b"\xff\xfe\x00", "bin.yaml:1:1: not UTF-8 text"),
         ("broken.pnml", "<pnml><net", "broken.pnml:1:"),
     ],
 )

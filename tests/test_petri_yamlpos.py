@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from petri import NetError
 from petri.model import SourcePos
 from petri.yaml_io import read_yaml
-from petri.yamlpos import MAX_DEPTH, YamlError, compose, load_located, loads_located
+from petri.yamlpos import MAX_DEPTH, MAX_EXPANDED, YamlError, compose, load_located, loads_located
 
 DOC = """\
 cell: c1
@@ -109,7 +109,7 @@ def test_an_alias_bomb_is_refused_quickly() -> None:
         lines.append(f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]")
     start = time.perf_counter()
     e = _error("\n".join(lines) + "\n")
-    assert "aliases expand to more than 1,000,000 nodes" in str(e)
+    assert f"aliases expand to more than {MAX_EXPANDED:,} nodes" in str(e)
     assert time.perf_counter() - start < 10  # not a hang; the figure is generous for a loaded machine
 
 
