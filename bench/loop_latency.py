@@ -8,7 +8,10 @@ its publication to the arrival of the controller's ``arm.stop`` (on the halt pub
 the command queryable, whichever comes first) is one latency sample. The
 peer figure, measured in the same run, is raw Zenoh's own cross-process round trip (a ping
 published to an echo process that publishes it back: pub -> sub twice, the floor under any
-controller); ``ratio_p99_over_zenoh`` is the loop's p99 over it (goal: under 3).
+controller), pinged from this driver process between the spikes while it streams, so that
+both figures carry the same driver-side load; ``ratio_p99_over_zenoh`` is the loop's p99
+over it (goal: under 3). The same round trip idle, after the run, is printed beside it
+(``ratio_p99_over_idle_zenoh``).
 
     .venv/bin/python bench/loop_latency.py [--seconds 20] [--record off|on|both]
 
@@ -178,6 +181,17 @@ def measure(seconds: float, record: bool) -> dict:
          "--runs", str(tmp / "runs"), *([] if record else ["--no-record"])],
         stdout=subprocess.DEVNULL, stderr=open(tmp / "controller.log", "w"), cwd=ROOT,  # noqa: SIM115
     )
+    # raw Zenoh under the same load: a ping from this (streaming) process to an echo process
+    # and back, between the spikes; the floor any controller on this bus works above
+    echo = subprocess.Popen([sys.executable, "-c", ECHO, endpoint, str(args.seconds + 60)],
+                            stdout=subprocess.PIPE, text=True)
+    assert echo.stdout is not None and echo.stdout.readline().strip() == "ready"
+    pongs: list[float] = []
+    pong_sub = session.declare_subscriber("bench/pong", lambda _s: pongs.append(time.perf_counter()))
+    ping_pub = session.declare_publisher("bench/ping")
+    loaded_rtt: list[float] = []
+    ping_at: float | None = None
+    next_ping = t_start_ping = time.perf_counter() + 3.0
     quiet = np.zeros((1, 6))
     spike = np.array([[0.0, 0.0, -200.0, 0.0, 0.0, 0.0]])
     pose = (0.0, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0)
@@ -209,7 +223,8 @@ def measure(seconds: float, record: bool) -> dict:
             seq += 1
             t = time.monotonic()
             since = running["since"]
-            hot = pending is None and now >= next_spike and since is not None and now - since > 0.05
+            hot = (pending is None and ping_at is None and now >= next_spike and since is not None
+                   and now - since > 0.05)
             ft["wrist"].put(WrenchBatch(seq=seq, t=np.array([t]), wrench=spike if hot else quiet))
             if hot:
                 pending = time.perf_counter()
@@ -219,6 +234,16 @@ def measure(seconds: float, record: bool) -> dict:
             if seq % 10 == 0:
                 state.put(ArmState(t=t, seq=seq, cmd_id=0, status="holding", gripper="open", pose=pose,
                                    twist=(0.0,) * 6, target=pose, gripper_width=0.08, q=(), dq=(), tau=()))
+            if pending is None and ping_at is None and now >= next_ping and now > t_start_ping:
+                pongs.clear()
+                ping_at = time.perf_counter()
+                ping_pub.put(b"x" * 100)
+            elif ping_at is not None:
+                if pongs:
+                    loaded_rtt.append((pongs[0] - ping_at) * 1e3)
+                    ping_at, next_ping = None, time.perf_counter() + 0.02
+                elif time.perf_counter() - ping_at > 1.0:
+                    ping_at, next_ping = None, time.perf_counter() + 0.02
             if pending is not None:
                 with lock:
                     first = stops[0] if stops else None
@@ -244,6 +269,10 @@ def measure(seconds: float, record: bool) -> dict:
             ctl.wait()
     state_sub.close()
     halt_sub.close()
+    pong_sub.undeclare()
+    ping_pub.undeclare()
+    echo.kill()
+    echo.wait()
     rtt = zenoh_rtt(session, endpoint)
     token.undeclare()
     session.close()
@@ -261,11 +290,18 @@ def measure(seconds: float, record: bool) -> dict:
         "max_ms": round(float(lat.max()), 3) if len(lat) else None,
         "controller_cpu_percent": round(steady_cpu, 1) if steady_cpu is not None else None,
         "controller_cpu_percent_with_faults": round(100 * (cpu1 - cpu0) / (wall1 - wall0), 1) if cpu0 is not None else None,
+        # raw Zenoh's round trip from this process while it streams, between the spikes
+        "zenoh_rtt_loaded_samples": len(loaded_rtt),
+        "zenoh_rtt_loaded_p50_ms": round(float(p(loaded_rtt, 50)), 3) if loaded_rtt else None,
+        "zenoh_rtt_loaded_p99_ms": round(float(p(loaded_rtt, 99)), 3) if loaded_rtt else None,
+        # ... and idle, after the run (no streams anywhere)
         "zenoh_rtt_p50_ms": round(float(p(rtt, 50)), 3),
         "zenoh_rtt_p99_ms": round(float(p(rtt, 99)), 3),
         "ratio_p50_to_zenoh_rtt": round(float(p(lat, 50) / p(rtt, 50)), 2) if len(lat) else None,
-        # the goal: within 3x of raw Zenoh's own round trip (driver -> controller -> driver)
-        "ratio_p99_over_zenoh": round(float(p(lat, 99) / p(rtt, 99)), 2) if len(lat) else None,
+        # the goal: p99 within 3x of raw Zenoh's round trip under the same load
+        "ratio_p99_over_zenoh": (round(float(p(lat, 99) / p(loaded_rtt, 99)), 2)
+                                 if len(lat) and loaded_rtt else None),
+        "ratio_p99_over_idle_zenoh": round(float(p(lat, 99) / p(rtt, 99)), 2) if len(lat) else None,
         "streams": "2 x F/T at 1 kHz (1 sample per message), arm state at 100 Hz",
     }
     return result
