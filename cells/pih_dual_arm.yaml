@@ -108,6 +108,8 @@ classifiers:
 bindings: {t1_classified: orientation_dnn, r_classified: centering_dnn}
 nets:
   main: nets/pih_insert.yaml
+paths:                            # the trained models live beside cells/ (docs/cells.md, paths)
+  roots: [../models]
 safety:
   force_limit_n: 120.0
   torque_limit_nm: 12.0

@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
+import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from controller.cellschema.bus import BusSpec
@@ -23,11 +24,12 @@ from controller.cellschema.hardware import (
     SimSpec,
     sim_problems,
 )
-from petri.yamlpos import Located, YamlError, load_located
+from petri.limits import within
+from petri.yamlpos import Located, YamlError, compose, load_located, read_text
 
 # the hardware and bus blocks live in controller.cellschema; their models are this module's too
 __all__ = ["NAME_PATTERN", "ArmSpec", "BusSpec", "CameraSpec", "Cell", "CellError", "CellSpec", "ClassifierSpec",
-           "ErrorSpec", "HardwareSpec", "NetsSpec", "RunSpec", "SafetySpec", "SensorLimits", "SensorSpec", "SimSpec",
+           "ErrorSpec", "HardwareSpec", "NetsSpec", "PathsSpec", "RunSpec", "SafetySpec", "SensorLimits", "SensorSpec", "SimSpec",
            "SkillSpec", "is_cell_file", "load_cell"]
 
 
@@ -62,6 +64,12 @@ class ClassifierSpec(Strict):
 
 class NetsSpec(Strict):
     main: str = Field(description="the main net file, relative to the cell file")
+
+
+class PathsSpec(Strict):
+    """Where the files a cell file names may be: its own directory (and below), plus these."""
+
+    roots: list[str] = Field(default_factory=list, description="more directories, relative to the cell file")
 
 
 class SensorLimits(Strict):
@@ -109,6 +117,8 @@ class CellSpec(Strict):
     #: the net names (what the ``swap`` command changes at runtime)
     bindings: dict[str, str] = Field(default_factory=dict)
     nets: NetsSpec
+    #: the directories outside the cell file's own that its paths may reach (docs/cells.md)
+    paths: PathsSpec = Field(default_factory=PathsSpec)
     safety: SafetySpec = Field(default_factory=SafetySpec)
     run: RunSpec = Field(default_factory=RunSpec)
 
@@ -151,6 +161,11 @@ class Cell:
     @property
     def base_dir(self) -> Path:
         return self.path.parent
+
+    @property
+    def roots(self) -> tuple[Path, ...]:
+        """The directories the cell file's paths may lie in: its own, then ``paths.roots``."""
+        return (self.base_dir, *((self.base_dir / r).resolve() for r in self.spec.paths.roots))
 
     def resolve(self, relative: str) -> Path:
         """A path written in the cell file, relative to the file."""
@@ -220,34 +235,62 @@ def _path_text(path: tuple[Any, ...]) -> str:
     return out
 
 
-def load_cell(path: str | Path) -> Cell:
-    """Read and shape-check a cell file; raise :class:`CellError` with every problem."""
+def _path_problems(path: Path, spec: CellSpec, located: Located) -> list[str]:
+    """Every path the cell file names that leaves its directories (its own, ``paths.roots``)."""
+    base = path.resolve().parent
+    roots = (base, *((base / r).resolve() for r in spec.paths.roots))
+    named: list[tuple[tuple[str, ...], str]] = [(("nets", "main"), spec.nets.main)]
+    named += [(("classifiers", n, "model"), c.model) for n, c in spec.classifiers.items() if c.model]
+    problems = []
+    shown = ", ".join(str(r) for r in roots)
+    for key, value in named:
+        if not within(base / value, roots):
+            problems.append(f"{located.where(key)}: {_path_text(key)}: the path leaves the cell's directories "
+                            f"({shown}); name its directory in paths.roots to allow it")
+    return problems
+
+
+def load_cell(path: str | Path, explicit: bool = False) -> Cell:
+    """Read and shape-check a cell file; raise :class:`CellError` with every problem.
+
+    ``explicit``: the user named ``path`` on the command line, so it may be other than a
+    regular file (read within the size limit all the same, :mod:`petri.limits`)."""
     path = Path(path)
     try:
-        located = load_located(path)
+        located = load_located(path, explicit)
     except OSError as exc:
-        raise CellError([f"{path}: cannot read: {exc.strerror or exc}"]) from None
+        raise CellError([f"{path}: cannot read: {exc.strerror or type(exc).__name__}"]) from None
     except UnicodeDecodeError:
         raise CellError([f"{path}: not UTF-8 text"]) from None
     except YamlError as exc:
         raise CellError([str(exc)]) from None
     if not isinstance(located.data, dict):
-        raise CellError([f"{path}:1:1: a cell file is a mapping with keys cell, hardware, nets, ..."])
+        kind = "a list" if isinstance(located.data, list) else "a scalar"
+        raise CellError([f"{path}:1:1: not a cell file (top level is {kind}; a cell file is a mapping "
+                         "with keys cell, hardware, nets, ...)"])
     try:
         spec = CellSpec.model_validate(located.data)
     except ValidationError as exc:
         raise CellError(_pydantic_problems(exc, located)) from None
     problems = [f"{located.where(p, key=at_key)}: {_path_text(p)}: {msg}"
                 for p, msg, at_key in sim_problems(spec.hardware)]
+    problems += _path_problems(path, spec, located)
     if problems:
         raise CellError(problems)
     return Cell(path.resolve(), spec, located)
 
 
-def is_cell_file(path: str | Path) -> bool:
-    """Whether a YAML file is a cell file (has a top-level ``cell:`` key) rather than a net."""
+def is_cell_file(path: str | Path, explicit: bool = False) -> bool:
+    """Whether a YAML file is a cell file (has a top-level ``cell:`` key) rather than a net.
+
+    Decided on the top-level keys as written, before any value is read, so a cell file with
+    a YAML error (a duplicate key, a ``!!python`` tag, a bad merge) is still a cell file and
+    :func:`load_cell` reports its error. A file that cannot even be parsed is not one."""
     try:
-        located = load_located(path)
-    except (OSError, ValueError):  # YamlError, and UnicodeDecodeError of a binary file
+        doc = compose(read_text(path, explicit), str(path))
+    except (OSError, ValueError):  # YamlError, LimitError
         return False
-    return isinstance(located.data, dict) and "cell" in located.data and "net" not in located.data
+    if not isinstance(doc.root, yaml.MappingNode):
+        return False
+    keys = {k.value for k, _v in doc.root.value if isinstance(k, yaml.ScalarNode)}
+    return "cell" in keys and "net" not in keys

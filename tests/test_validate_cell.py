@@ -30,7 +30,7 @@ def broken_copy(tmp_path: Path, old: str, new: str) -> Path:
     text = (ROOT / "cells" / "pih_single_arm.yaml").read_text()
     assert old in text
     text = text.replace(old, new).replace("nets/pih_insert.yaml", str(ROOT / "cells/nets/pih_insert.yaml"))
-    text = text.replace("../models/", str(ROOT / "models") + "/")
+    text = text.replace("../models/", str(ROOT / "models") + "/").replace("roots: [../models]", f"roots: [{ROOT}]")
     path = tmp_path / "cell.yaml"
     path.write_text(text)
     return path
@@ -84,7 +84,8 @@ def test_cli_prints_every_problem_and_exits_2(tmp_path: Path) -> None:
 def test_guard_label_the_classifier_cannot_give_is_reported(tmp_path: Path) -> None:
     net = (ROOT / "cells/nets/pih_insert.yaml").read_text().replace(
         'guard: "event.contact"}', 'guard: "event.contact and classify(\'orientation\', event.ft) == 9"}', 1)
-    net = net.replace("file: pih_recovery.yaml", f"file: {ROOT / 'cells/nets/pih_recovery.yaml'}")
+    # subnet files lie in the main net's directory: the recovery subnet goes beside the copy
+    (tmp_path / "pih_recovery.yaml").write_text((ROOT / "cells/nets/pih_recovery.yaml").read_text())
     (tmp_path / "net.yaml").write_text(net)
     path = broken_copy(tmp_path, "main: nets/pih_insert.yaml", f"main: {tmp_path / 'net.yaml'}")
     problems = check_cell(path)

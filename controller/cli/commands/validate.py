@@ -35,7 +35,7 @@ def handler(args: argparse.Namespace) -> int:
 
     found = 0
     for path in args.files:
-        problems = check_cell(path) if _is_cell(path) else petri.validate(path)
+        problems = check_cell(path) if _is_cell(path) else petri.validate(path, explicit=True)
         for problem in problems:
             print(problem)
         found += len(problems)
@@ -45,13 +45,12 @@ def handler(args: argparse.Namespace) -> int:
 
 
 def _is_cell(path: str) -> bool:
-    """Whether ``path`` is a cell file; anything unreadable as YAML text is left to
-    :func:`petri.validate`, which reports it as ``FILE: message`` (PNML, gzip, bad UTF-8)."""
+    """Whether ``path`` is a cell file: a top-level ``cell:`` key as written, so that a cell
+    file with a YAML error (duplicate key, ``!!python`` tag, bad merge) is reported as the
+    cell file it is. Anything unreadable as YAML is left to :func:`petri.validate`, which
+    reports it as ``FILE: message`` (PNML, gzip, bad UTF-8, above the size limit)."""
     from controller.cellfile import is_cell_file
 
     if not path.lower().endswith((".yaml", ".yml")):
         return False
-    try:
-        return is_cell_file(path)
-    except ValueError:  # UnicodeDecodeError: not text
-        return False
+    return is_cell_file(path, explicit=True)
