@@ -1,8 +1,9 @@
 """Generated URDF models of the peg and of the part with the hole.
 
 The hole part is built from primitive pieces so that pybullet's contact stays exact:
-a floor box, wall boxes (square hole) or a ring of sector prisms (round hole), and a
-chamfer layer of convex prisms at the rim. Its frame has its origin at the centre of the
+a floor box and, around the hole, one convex prism per side (square hole) or per sector (round
+hole, a ring of 32) from the floor up the wall and along the rim chamfer; without a chamfer, wall
+boxes (square) or plain sector prisms (round). Its frame has its origin at the centre of the
 back (bottom) face and z out of the hole's opening; the opening is at ``z = thickness``.
 The peg's frame has its origin at the nominal tip and z along the peg towards its top.
 """
@@ -22,6 +23,13 @@ DEFAULT_BEND = 0.002  # m of lateral tip displacement of a bent peg
 # inflated by it); the mesh pieces are drawn that much smaller so their surfaces end up exact.
 MESH_MARGIN = 0.001
 _SLOPE_SHIFT = MESH_MARGIN * math.sqrt(2.0)  # horizontal shift of a 45 degree face by the margin
+# The margin also rounds every edge of a mesh piece by its radius. A chamfer piece that ended at
+# the chamfer's foot therefore left the wall's top exposed as a ~0.6 mm flat ring (the rounded
+# foot stood 0.4 mm back from the wall), and any sharp box edge near the foot stood out of the
+# rounding and held a peg's edge. So with a chamfer each side of the hole is ONE convex piece
+# from inside the floor to the rim: its inner face goes straight up the wall and then along the
+# chamfer, and the margin rounds only the 135 degree edge at the chamfer's foot (0.08 mm inside
+# the sharp corner).
 
 
 @dataclass(frozen=True)
@@ -67,6 +75,29 @@ def _box(center: tuple[float, float, float], size: tuple[float, float, float], r
 def _mesh(path: Path, vertices: list[tuple[float, float, float]], color: str) -> str:
     """A convex prism given by its 8 vertices, written as an OBJ (pybullet uses its hull)."""
     faces = [(1, 2, 3, 4), (5, 8, 7, 6), (1, 5, 6, 2), (2, 6, 7, 3), (3, 7, 8, 4), (4, 8, 5, 1)]
+    return _obj(path, vertices, faces, color)
+
+
+def _prism(path: Path, front: list[tuple[float, float, float]], back: list[tuple[float, float, float]], color: str) -> str:
+    """A convex prism between two polygons with corresponding vertices (pybullet uses its hull)."""
+    n = len(front)
+    faces = [tuple(range(n, 0, -1)), tuple(range(n + 1, 2 * n + 1))]
+    faces += [(i + 1, (i + 1) % n + 1, (i + 1) % n + n + 1, i + n + 1) for i in range(n)]
+    return _obj(path, front + back, faces, color)
+
+
+def _rim_profile(a: float, z_floor: float, z_foot: float, top: float) -> list[tuple[float, float]]:
+    """The drawn (margin-shrunk) inner edge of a wall piece: ``(distance from the hole's axis,
+    z)`` upwards, for a wall at ``a`` from one margin inside the floor (``z_floor``: the floor's
+    top) to a 45 degree chamfer from ``z_foot`` up to ``top``."""
+    m = MESH_MARGIN
+    # the slope, drawn one margin inside: x = a + sqrt(2) m + (z - z_foot); it meets the skirt's
+    # drawn face x = a + m at z_foot - (sqrt(2) - 1) m
+    knee = z_foot - (_SLOPE_SHIFT - m)
+    return [(a + m, z_floor), (a + m, knee), (a + _SLOPE_SHIFT + (top - m - z_foot), top - m)]
+
+
+def _obj(path: Path, vertices: list[tuple[float, float, float]], faces: list[tuple[int, ...]], color: str) -> str:
     lines = [f"v {x:.7f} {y:.7f} {z:.7f}" for x, y, z in vertices]
     lines += ["f " + " ".join(str(i) for i in f) for f in faces]
     path.write_text("\n".join(lines) + "\n", encoding="ascii")
@@ -85,6 +116,29 @@ def _square_chamfer_piece(side: str, a: float, ch: float, wx: float, wy: float, 
     rot = {"+x": (1, 0, 0, 1), "-x": (-1, 0, 0, -1), "+y": (0, -1, 1, 0), "-y": (0, 1, -1, 0)}[side]
     c, s1, s2, d = rot
     return [(c * x + s1 * y, s2 * x + d * y, z) for x, y, z in pts]
+
+
+def _rotate_side(side: str, pts: list[tuple[float, float, float]]) -> list[tuple[float, float, float]]:
+    """Points built for the +x side of a square hole, turned to ``side``."""
+    c, s1, s2, d = {"+x": (1, 0, 0, 1), "-x": (-1, 0, 0, -1), "+y": (0, -1, 1, 0), "-y": (0, 1, -1, 0)}[side]
+    return [(c * x + s1 * y, s2 * x + d * y, z) for x, y, z in pts]
+
+
+def _sector_rim(k: int, n: int, profile: list[tuple[float, float]], r1: float, top: float) -> tuple[list, list]:
+    """One sector of a round hole's rim: the two end polygons of ``profile`` (apothem, z) and
+    out to the apothem ``r1``."""
+    half = math.pi / n
+    t = math.tan(half)
+    th = 2 * half * k
+    ct, st = math.cos(th), math.sin(th)
+    m = MESH_MARGIN
+    sec = [*profile, (r1, top - m), (r1, profile[0][1])]
+
+    def p(r: float, side: float, z: float) -> tuple[float, float, float]:
+        x, y = r, side * r * t
+        return (ct * x - st * y, st * x + ct * y, z)
+
+    return [p(r, -1, z) for r, z in sec], [p(r, 1, z) for r, z in sec]
 
 
 def _sector_piece(k: int, n: int, r0_bottom: float, r0_top: float, r1: float, z0: float, z1: float) -> list[tuple[float, float, float]]:
@@ -117,28 +171,33 @@ def build_hole_part(
     pieces = [_box((0, 0, (th - depth) / 2), (2 * hw, 2 * hl, th - depth), color=grey)]
     z_wall0, z_wall1 = th - depth, th - ch
     if peg_shape == "square":
-        if z_wall1 > z_wall0:
+        if z_wall1 > z_wall0 and ch <= 0:
             zc, hz = (z_wall0 + z_wall1) / 2, z_wall1 - z_wall0
             pieces.append(_box(((a + hw) / 2, 0, zc), (hw - a, 2 * hl, hz), color=grey))
             pieces.append(_box((-(a + hw) / 2, 0, zc), (hw - a, 2 * hl, hz), color=grey))
             pieces.append(_box((0, (a + hl) / 2, zc), (2 * a, hl - a, hz), color=grey))
             pieces.append(_box((0, -(a + hl) / 2, zc), (2 * a, hl - a, hz), color=grey))
         if ch > 0:
+            prof = _rim_profile(a, z_wall0, z_wall1, th)
+            m = MESH_MARGIN
             for i, (side, wx, wy) in enumerate((("+x", hw, hl), ("-x", hw, hl), ("+y", hl, hw), ("-y", hl, hw))):
-                verts = _square_chamfer_piece(side, a + _SLOPE_SHIFT, ch - MESH_MARGIN, wx - MESH_MARGIN, wy - MESH_MARGIN, z_wall1, th - MESH_MARGIN)
-                pieces.append(_mesh(out_dir / f"chamfer{i}.obj", verts, grey))
+                # inner profile, then out to the part's edge at the top and the bottom
+                sec = [*prof, (wx - m, th - m), (wx - m, prof[0][1])]
+                front = _rotate_side(side, [(x, -(wy - m), z) for x, z in sec])
+                back = _rotate_side(side, [(x, wy - m, z) for x, z in sec])
+                pieces.append(_prism(out_dir / f"chamfer{i}.obj", front, back, grey))
     else:
         n = ROUND_SEGMENTS
         # ring out to r1, then a square frame whose inner corners the ring covers
         r1 = 1.5 * (a + ch) + 0.003
         b = ((a + ch) + r1 / math.sqrt(2)) / 2
         for k in range(n):
-            if z_wall1 > z_wall0:
+            if z_wall1 > z_wall0 and ch <= 0:
                 m = MESH_MARGIN
                 pieces.append(_mesh(out_dir / f"ring{k}.obj", _sector_piece(k, n, a + m, a + m, r1, z_wall0 + m, z_wall1 - m), grey))
             if ch > 0:
-                rim = _sector_piece(k, n, a + _SLOPE_SHIFT, a + ch + _SLOPE_SHIFT - MESH_MARGIN, r1, z_wall1, th - MESH_MARGIN)
-                pieces.append(_mesh(out_dir / f"rim{k}.obj", rim, grey))
+                front, back = _sector_rim(k, n, _rim_profile(a, z_wall0, z_wall1, th), r1, th)
+                pieces.append(_prism(out_dir / f"rim{k}.obj", front, back, grey))
         zc, hz = (z_wall0 + th) / 2, depth
         pieces.append(_box(((b + hw) / 2, 0, zc), (hw - b, 2 * hl, hz), color=grey))
         pieces.append(_box((-(b + hw) / 2, 0, zc), (hw - b, 2 * hl, hz), color=grey))

@@ -1,0 +1,81 @@
+"""The generated hole parts in real pybullet: no flat at the chamfer's foot, round and square."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import pybullet as pb
+import pytest
+
+from controller.cellfile import load_cell
+from controller.simproc import sim_config
+from sim.arm import Guard
+from sim.config import CellConfig, from_dict
+from sim.rotations import qrotate
+from sim.world import CellWorld
+
+CELLS = Path(__file__).resolve().parent.parent / "cells"
+
+
+def _cell(name: str, offset: tuple[float, float], **peg: object) -> CellConfig:
+    cell = from_dict(sim_config(load_cell(CELLS / f"{name}.yaml")))
+    if peg:
+        cell = replace(cell, sim=replace(cell.sim, peg=replace(cell.sim.peg, **peg)))
+    return cell.with_errors(replace(cell.sim.errors, hole_offset_m=offset))
+
+
+def _descend(w: CellWorld, fmax: float = 10.0) -> str:
+    z = qrotate(w.nominal_hole[1], (0.0, 0.0, 1.0))
+    v = 0.02
+    arm = w.peg_arm
+    wrist = next(s.name for s in w.cell.sensors if s.arm == arm.name)
+    arm.move_velocity((-z[0] * v, -z[1] * v, -z[2] * v, 0.0, 0.0, 0.0), w.time, 1, 4.0, Guard(wrist, fmax=fmax))
+    while arm.motion.status == "guarded":
+        w.step()
+    w.run(0.3)
+    return arm.motion.status
+
+
+@pytest.mark.parametrize(("name", "offset"), [
+    ("pih_single_arm", (0.0005, 0.0)),
+    ("pih_single_arm", (0.00035, -0.00035)),  # 0.5 mm off along the diagonal
+    ("pih_dual_arm", (0.0, 0.0005)),
+])
+def test_a_peg_half_a_millimetre_off_centre_slides_over_the_chamfer_foot_and_in(name: str, offset: tuple[float, float]) -> None:
+    w = CellWorld(_cell(name, offset))
+    try:
+        _descend(w)
+        truth = w.truth()
+        assert truth["inserted"], (truth["contact"], truth["insertion_depth_m"])
+    finally:
+        w.close()
+
+
+def test_the_chamfer_surface_is_where_it_is_drawn() -> None:
+    """Probe the part with a small sphere down the chamfer to the wall: every probe touches the
+    surface it should (within 0.15 mm), so no flat and no step anywhere along the foot."""
+    w = CellWorld(_cell("pih_single_arm", (0.0, 0.0)))
+    try:
+        c = w.c
+        g = w.hole_geo
+        top = w.cell.sim.hole_part.position[2] + g.thickness
+        a, ch = g.half_opening, g.chamfer
+        r = 0.0002
+        shape = pb.createCollisionShape(pb.GEOM_SPHERE, radius=r, physicsClientId=c)
+        probe = pb.createMultiBody(0, shape, basePosition=(0, 0, 1), physicsClientId=c)
+        # the ideal surface along x at y = 0: the slope from (a + ch, top) to (a, top - ch), then the wall
+        for depth in [i * 0.0001 for i in range(0, 31)]:
+            z = top - depth
+            x_surface = a + max(0.0, ch - depth)
+            # a probe centred r away from the ideal surface along its normal just touches it
+            if depth < ch:
+                px, pz = x_surface - r * 0.7071, z + r * 0.7071
+            else:
+                px, pz = a - r, z
+            pb.resetBasePositionAndOrientation(probe, (px, 0.0, pz), (0, 0, 0, 1), physicsClientId=c)
+            pts = pb.getClosestPoints(probe, w.part_body, 0.002, linkIndexB=w.part_link, physicsClientId=c)
+            gap = min(p[8] for p in pts) if pts else 1.0
+            assert abs(gap) < 0.00015, (depth, gap)
+    finally:
+        w.close()
