@@ -188,6 +188,10 @@ class InsertParams(FrameParams):
     sensor: str | None = None
     stiffness: Gains | None = None
     damping: Gains | None = None
+    relative_to: str | None = Field(
+        default=None, pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}$",
+        description="the arm holding the part with the hole: depth and goal are measured from its "
+                    "TCP (the hole part's frame), so pushing a compliant hole arm back is no insertion")
 
 
 @SKILLS.register
@@ -211,15 +215,28 @@ class Insert(_Guarded):
     def gains(self) -> tuple[Gains, Gains]:
         return self.params.stiffness or self.params.compliant(), self.params.damping or DAMPING
 
+    def _pos(self, ctx: SkillContext) -> np.ndarray:
+        """The TCP's position, in the hole arm's TCP frame's origin when ``relative_to``."""
+        pos = np.asarray(ctx.arm(self.arm_name).pose[:3], dtype=float)
+        ref = self.params.relative_to
+        return pos if ref is None else pos - np.asarray(ctx.arm(ref).pose[:3], dtype=float)
+
+    def on_start(self, ctx: SkillContext) -> None:
+        self._rel_origin = self._pos(ctx)  # before the move is issued: remaining() needs it
+        super().on_start(ctx)
+
     def _depth(self, ctx: SkillContext) -> float:
-        moved = ctx.arm(self.arm_name).pose[:3] - self._origin
+        if self.params.relative_to is None:
+            moved = ctx.arm(self.arm_name).pose[:3] - self._origin
+        else:
+            moved = self._pos(ctx) - self._rel_origin
         return float(np.dot(moved, self.params.frame().approach))
 
     def _left(self, ctx: SkillContext) -> float:
         p = self.params
         if p.goal_along_m is None:
             return p.depth_m - self._depth(ctx)
-        along = float(np.dot(ctx.arm(self.arm_name).pose[:3], p.frame().approach))
+        along = float(np.dot(self._pos(ctx), p.frame().approach))
         return p.goal_along_m - along + p.tolerance_m  # aim a little past: the tolerance
 
     def result(self, ctx: SkillContext, contact: bool) -> Outcome:
@@ -229,7 +246,7 @@ class Insert(_Guarded):
         if p.goal_along_m is None:
             inserted = depth >= p.depth_m - p.tolerance_m
         else:
-            along = float(np.dot(ctx.arm(self.arm_name).pose[:3], p.frame().approach))
+            along = float(np.dot(self._pos(ctx), p.frame().approach))
             inserted = along >= p.goal_along_m - p.tolerance_m
         return Outcome.done(**out.data, depth_m=depth, inserted=inserted)
 
