@@ -30,6 +30,7 @@ BUILTIN: dict[str, str] = {
     "decision_tree": "classifiers.trees:DecisionTreeClassifier",
     "knn": "classifiers.neighbors:KNeighborsClassifier",
     "mlp": "classifiers.mlp:MLPClassifier",
+    "pct": "classifiers.pct:PCTClassifier",
 }
 
 
