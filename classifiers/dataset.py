@@ -36,7 +36,6 @@ import io
 import json
 import os
 import re
-import tempfile
 import zipfile
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -48,6 +47,7 @@ import numpy as np
 
 from classifiers.errors import DatasetError
 from classifiers.spec import feature_unit, split_feature
+from petri.durable import atomic_write_bytes, fsync_dir
 
 DATASET_FORMAT = "petricell.dataset"
 FORMAT_VERSION = 1
@@ -476,21 +476,10 @@ class DatasetWriter:
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    # petri.durable: a unique ".tmp-" name (the stray sweep in _commit removes leftovers),
+    # fsync, rename, directory fsync
+    atomic_write_bytes(path, data)
 
 
 def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+    fsync_dir(path)

@@ -31,6 +31,7 @@ from classifiers import registry
 from classifiers.base import GuardClassifier
 from classifiers.errors import ClassifierError, ModelFormatError
 from classifiers.spec import InputSpec
+from petri.durable import atomic_write_bytes, fsync_dir
 
 MODEL_FORMAT = "petricell.classifier"
 FORMAT_VERSION = 1
@@ -136,18 +137,12 @@ def save(
 
 
 def _write_synced(path: Path, data: bytes) -> None:
-    with open(path, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
+    # the one durable write of the project (unique temp name, fsync, rename, directory fsync)
+    atomic_write_bytes(path, data)
 
 
 def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+    fsync_dir(path)
 
 
 def read_meta(directory: str | os.PathLike[str]) -> dict[str, Any]:

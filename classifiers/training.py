@@ -22,6 +22,7 @@ from classifiers.errors import ClassifierError, DatasetError
 from classifiers.metrics import evaluate
 from classifiers.plots import plot_confusion, plot_training_curve
 from classifiers.spec import split_feature
+from petri.durable import atomic_write_bytes
 
 
 def select_features(dataset: Dataset, features: Sequence[str]) -> np.ndarray:
@@ -165,6 +166,6 @@ def _json_bytes(data: Any) -> bytes:
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    # a unique temporary name, fsynced, renamed, the directory fsynced (was a fixed
+    # ".<name>.tmp", never fsynced: two evaluations at once wrote into each other)
+    atomic_write_bytes(path, data)

@@ -42,6 +42,7 @@ from classifiers.spec import split_feature
 from classifiers.training import evaluate_dataset, train
 from controller.runner import RunError, run_cell
 from experiments.campaign import Campaign, CampaignError
+from petri.durable import atomic_write_text
 
 ALGORITHMS = ("threshold", "random_forest", "decision_tree", "knn", "mlp", "dnn")
 ALGORITHM_NAMES = {
@@ -489,10 +490,7 @@ def _provenance_of(results: dict[str, Any]) -> dict[str, Any]:
 def write_results(results: dict[str, Any], out: Path) -> Path:
     """Render ``results`` into ``out`` atomically (a reader never sees half a file)."""
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(render(results))
-    tmp.replace(out)
-    return out
+    return atomic_write_text(out, render(results))  # temp file, fsync, rename, directory fsync
 
 
 def _commit() -> str:
@@ -585,7 +583,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     _add_failure_causes(results)
     write_results(results, args.out)
     if args.json:
-        args.json.write_text(json.dumps(results, indent=2, default=str))
+        atomic_write_text(args.json, json.dumps(results, indent=2, default=str))
     print(f"report: wrote {args.out}", file=sys.stderr)
     return 0
 

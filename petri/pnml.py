@@ -19,11 +19,11 @@ import os
 import re
 import zlib
 from dataclasses import dataclass, field
-from pathlib import Path
 from xml.parsers import expat
 from xml.sax.saxutils import escape, quoteattr
 
 from petri import limits
+from petri.durable import atomic_write_bytes
 from petri.errors import NetError
 from petri.model import Arc, ArcKind, Net, Place, SourcePos, Transition
 
@@ -373,4 +373,4 @@ def save_pnml(net: Net, path: str | os.PathLike[str]) -> None:
     text = dump_pnml(net).encode("utf-8")
     if str(path).endswith(".gz"):
         text = gzip.compress(text, mtime=0)
-    Path(path).write_bytes(text)
+    atomic_write_bytes(path, text)  # temp file, fsync, rename: never half a file

@@ -106,18 +106,6 @@ def _obj(path: Path, vertices: list[tuple[float, float, float]], faces: list[tup
     return f"<collision>{geo}</collision><visual>{geo}{color}</visual>"
 
 
-def _square_chamfer_piece(side: str, a: float, ch: float, wx: float, wy: float, z0: float, z1: float) -> list[tuple[float, float, float]]:
-    """The rim piece on one side of a square hole: its inner face slopes from a (z0) to a+ch (z1)."""
-    # Built for the +x side, then rotated to the requested side.
-    pts = [
-        (a, -wy, z0), (wx, -wy, z0), (wx, wy, z0), (a, wy, z0),
-        (a + ch, -wy, z1), (wx, -wy, z1), (wx, wy, z1), (a + ch, wy, z1),
-    ]
-    rot = {"+x": (1, 0, 0, 1), "-x": (-1, 0, 0, -1), "+y": (0, -1, 1, 0), "-y": (0, 1, -1, 0)}[side]
-    c, s1, s2, d = rot
-    return [(c * x + s1 * y, s2 * x + d * y, z) for x, y, z in pts]
-
-
 def _rotate_side(side: str, pts: list[tuple[float, float, float]]) -> list[tuple[float, float, float]]:
     """Points built for the +x side of a square hole, turned to ``side``."""
     c, s1, s2, d = {"+x": (1, 0, 0, 1), "-x": (-1, 0, 0, -1), "+y": (0, -1, 1, 0), "-y": (0, 1, -1, 0)}[side]

@@ -40,7 +40,11 @@ PACKAGES = ("petri", "bus", "controller", "skills", "classifiers", "sim", "exper
 #   another tool can use them without the rest of petricell.
 # - skills command arms over the bus; classifiers are pure models. Neither may know the
 #   controller that hosts them, nor the sim. Both may use the generic plugin registry in petri
-#   (petri.registry) and nothing else of petri.
+#   (petri.registry) and nothing else of petri; classifiers also write their model directories
+#   and datasets with petri's generic durable writes (petri.durable: temp file, fsync, rename),
+#   the one helper every writer of the project shares.
+#   They read model directories and datasets through petri's loading limits (petri.limits:
+#   size limits, regular files only, bounded JSON), the one limit table every loader shares.
 # - sim is its own process speaking the bus protocol; it shares only bus with the controller.
 # - controller is the runtime: it uses petri, bus, skills and classifiers, starts sim as a
 #   process and never imports it, and knows nothing of the CLI or the paper experiments that
@@ -54,7 +58,7 @@ RULES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "petri": (("petri",), ()),
     "bus": (("bus",), ()),
     "skills": (("skills", "bus", "petri.registry"), ()),
-    "classifiers": (("classifiers", "petri.registry"), ()),
+    "classifiers": (("classifiers", "petri.registry", "petri.durable", "petri.limits"), ()),
     "sim": (("sim", "bus"), ()),
     "controller": (("controller", "petri", "bus", "skills", "classifiers"), ("controller.cli",)),
     "controller.cli": (("controller", "petri", "bus", "skills", "classifiers", "experiments"), ()),

@@ -79,3 +79,17 @@ def test_the_chamfer_surface_is_where_it_is_drawn() -> None:
             assert abs(gap) < 0.00015, (depth, gap)
     finally:
         w.close()
+
+
+@pytest.mark.parametrize("shape", ["square", "round"])
+@pytest.mark.parametrize("clearance", [0.00011, 0.00017])  # seed 004's tight and loose pegs
+def test_square_and_round_pegs_insert_at_seed_004s_tight_and_loose_clearances(shape: str, clearance: float) -> None:
+    cell = _cell("pih_single_arm", (0.0003, 0.0), shape=shape)
+    cell = replace(cell, sim=replace(cell.sim, hole=replace(cell.sim.hole, clearance=clearance)))
+    w = CellWorld(cell)
+    try:
+        assert w.hole_geo.half_opening == pytest.approx((0.03 + clearance) / 2)
+        _descend(w)
+        assert w.truth()["inserted"]
+    finally:
+        w.close()

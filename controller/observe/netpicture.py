@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import petri
+from petri.durable import atomic_open, atomic_write_text
 from petri.model import Net
 from petri.render import TH, TW, R, layout, subnet_lines, token_text, tokens_of, transition_label
 
@@ -114,7 +115,7 @@ def write_picture(net: Net, marking: Mapping[str, Any] | None, out: Path, title:
 
     suffix = out.suffix.lower()
     if suffix == ".svg":
-        out.write_text(render_svg(net, marking, title=title), encoding="utf-8")
+        atomic_write_text(out, render_svg(net, marking, title=title))
     elif suffix == ".png":
         _write_png(net, marking, out, title)
     else:
@@ -173,7 +174,8 @@ def _write_png(net: Net, marking: Mapping[str, Any] | None, out: Path, title: st
         for i, line in enumerate([*extra, *([data] if data else []), *sub]):
             ax.text(x, y + R + 13 + 9 * i, line, ha="center", va="top", fontsize=5.5,
                     color="#e65100" if (data and line == data) or line in sub else "#555")
-    fig.savefig(out, dpi=dpi * 2)
+    with atomic_open(out) as fh:  # temp file, fsync, rename: never half a picture
+        fig.savefig(fh, format="png", dpi=dpi * 2)
     plt.close(fig)
 
 

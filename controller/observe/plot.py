@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from petri.durable import atomic_open
+
 
 @dataclass
 class RunSeries:
@@ -153,6 +155,7 @@ def plot_run(run_dir: Path, out: Path) -> RunSeries:
     if any(series.points.values()):
         ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
-    fig.savefig(out)
+    with atomic_open(out) as fh:  # temp file, fsync, rename: never half a picture
+        fig.savefig(fh, format=Path(out).suffix[1:] or None)
     plt.close(fig)
     return series
