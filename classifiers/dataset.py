@@ -36,7 +36,6 @@ import io
 import json
 import os
 import re
-import zipfile
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -45,8 +44,10 @@ from typing import Any
 
 import numpy as np
 
+from classifiers import safeload
 from classifiers.errors import DatasetError
 from classifiers.spec import feature_unit, split_feature
+from petri import limits
 from petri.durable import atomic_write_bytes, fsync_dir
 
 DATASET_FORMAT = "petricell.dataset"
@@ -91,6 +92,16 @@ def feature_entries(names: Sequence[str]) -> list[dict[str, Any]]:
     return out
 
 
+#: what a dataset name may be: it names files (``eval-<name>``), so never a path
+NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}")
+
+
+def valid_name(name: str) -> bool:
+    """Whether ``name`` is a plain dataset name: letters, digits, ``_ - .``, not starting with
+    a dot, at most 128 characters (no ``/``, no ``..``, nothing a path could be made of)."""
+    return bool(NAME.fullmatch(name))
+
+
 # -- loading -------------------------------------------------------------------------------
 
 
@@ -109,15 +120,10 @@ def read_manifest(path: str | os.PathLike[str]) -> tuple[Path, dict[str, Any]]:
     """Parse and check the manifest of the dataset at ``path``; returns (directory, manifest)."""
     root, mpath = _manifest_path(path)
     try:
-        text = mpath.read_text(encoding="utf-8")
+        # bounded, regular files only, located depth and syntax errors (classifiers.safeload)
+        m = safeload.read_json(mpath, DatasetError, MANIFEST_FILE)
     except FileNotFoundError:
         raise DatasetError(f"{mpath}: missing (not a dataset directory)") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DatasetError(f"{mpath}: unreadable: {exc}") from None
-    try:
-        m = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise DatasetError(f"{mpath}:{exc.lineno}:{exc.colno}: invalid JSON: {exc.msg}") from None
     _check_manifest(m, mpath)
     return root, m
 
@@ -141,7 +147,9 @@ def _check_manifest(m: Any, mpath: Path) -> None:
         raise fail("format", f"is {m['format']!r}, expected {DATASET_FORMAT!r}")
     if need("format_version", int) != FORMAT_VERSION:
         raise fail("format_version", f"is {m['format_version']}, this petricell reads {FORMAT_VERSION}")
-    need("name", str)
+    if not valid_name(need("name", str)):
+        raise fail("name", "must be a plain name (letters, digits, '_', '-', '.'; not a path): it names "
+                   "files such as the eval-<name> folder")
     need("task", str)
     need("protocol", dict)
     seeds = need("seeds", list)
@@ -202,20 +210,16 @@ def load_dataset(path: str | os.PathLike[str]) -> Dataset:
     root, m = read_manifest(path)
     mpath = root / MANIFEST_FILE
     dpath = root / m["data"]["file"]
+    max_bytes = limits.limit("DATASET_BYTES")
     try:
-        blob = dpath.read_bytes()
+        blob = safeload.read_blob(dpath, max_bytes, DatasetError, "the samples file")
     except FileNotFoundError:
         raise DatasetError(f"{dpath}: missing (named by {mpath} key 'data.file')") from None
-    except OSError as exc:
-        raise DatasetError(f"{dpath}: unreadable: {exc}") from None
     digest = hashlib.sha256(blob).hexdigest()
     if digest != m["data"]["sha256"]:
         raise DatasetError(f"{dpath}: sha256 does not match {mpath} key 'data.sha256' (corrupted or replaced)")
-    try:
-        with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-    except (ValueError, OSError, zipfile.BadZipFile, EOFError, KeyError) as exc:
-        raise DatasetError(f"{dpath}: not a readable .npz without pickle: {exc}") from None
+    # every array's header checked before it is allocated, no pickle
+    arrays = safeload.read_npz(blob, dpath, max_bytes, DatasetError)
     _check_arrays(arrays, m, dpath, mpath)
     extra = {k: v for k, v in arrays.items() if k not in REQUIRED_ARRAYS}
     return Dataset(root, m, arrays["X"], arrays["y"], arrays["sample_id"], extra)
@@ -294,6 +298,10 @@ def create_dataset(
     root = Path(path)
     if root.exists() and (not root.is_dir() or any(root.iterdir())):
         raise DatasetError(f"{root}: already exists; open it with DatasetWriter.open to append")
+    if name is not None and not valid_name(name):
+        raise DatasetError(f"{root}: dataset name {name!r} is not a plain name (letters, digits, '_', '-', '.')")
+    if name is None and not valid_name(root.name):
+        raise DatasetError(f"{root}: the directory's name is not a plain name; give name=")
     labels = list(labels)
     if not labels or not (all(isinstance(v, str) for v in labels) or all(isinstance(v, int) and not isinstance(v, bool) for v in labels)):
         raise DatasetError(f"{root}: labels must be a non-empty list of all strings or all integers")

@@ -20,17 +20,17 @@ import json
 import os
 import shutil
 import tempfile
-import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from classifiers import registry
+from classifiers import registry, safeload
 from classifiers.base import GuardClassifier
 from classifiers.errors import ClassifierError, ModelFormatError
 from classifiers.spec import InputSpec
+from petri import limits
 from petri.durable import atomic_write_bytes, fsync_dir
 
 MODEL_FORMAT = "petricell.classifier"
@@ -151,17 +151,14 @@ def read_meta(directory: str | os.PathLike[str]) -> dict[str, Any]:
     if not Path(directory).is_dir():
         raise ModelFormatError(f"{directory}: not a model directory (no such directory)")
     try:
-        text = path.read_text(encoding="utf-8")
+        # bounded, regular files only, located depth and syntax errors (classifiers.safeload)
+        meta = safeload.read_json(path, ModelFormatError, MODEL_FILE)
     except FileNotFoundError:
         raise ModelFormatError(f"{path}: missing (not a model directory)") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ModelFormatError(f"{path}: unreadable: {exc}") from None
-    try:
-        meta = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ModelFormatError(f"{path}:{exc.lineno}:{exc.colno}: invalid JSON: {exc.msg}") from None
     if not isinstance(meta, dict):
         raise ModelFormatError(f"{path}: top level must be an object")
+    if not safeload.finite_numbers(meta):
+        raise ModelFormatError(f"{path}: holds NaN or Infinity: every number of a model must be finite")
 
     def need(key: str, kind: type | tuple[type, ...], where: Mapping[str, Any] = meta, prefix: str = "") -> Any:
         if key not in where:
@@ -235,7 +232,7 @@ def load(directory: str | os.PathLike[str]) -> GuardClassifier:
         model.feature_names_in_ = np.asarray(names, dtype=object)
     model.classes_ = np.asarray(meta["labels"])
 
-    arrays = _read_weights(directory, meta)
+    arrays = _read_weights(directory, meta, getattr(cls, "infinite_ok", ()))
     try:
         model._set_scaling(meta.get("scaling"))
     except ModelFormatError as exc:
@@ -245,29 +242,29 @@ def load(directory: str | os.PathLike[str]) -> GuardClassifier:
     except ModelFormatError as exc:
         raise ModelFormatError(f"{directory / meta['weights']['file']}: {exc}") from None
     model._bind()
+    safeload.check_not_constant(model, directory, ModelFormatError)
     return model
 
 
-def _read_weights(directory: Path, meta: Mapping[str, Any]) -> dict[str, np.ndarray]:
+def _read_weights(
+    directory: Path, meta: Mapping[str, Any], infinite_ok: tuple[str, ...] = ()
+) -> dict[str, np.ndarray]:
     spec = meta["weights"]
     path = directory / spec["file"]
+    max_bytes = limits.limit("WEIGHTS_BYTES")
     try:
-        blob = path.read_bytes()
+        blob = safeload.read_blob(path, max_bytes, ModelFormatError, "the weights file")
     except FileNotFoundError:
         raise ModelFormatError(f"{path}: weights file missing") from None
-    except OSError as exc:
-        raise ModelFormatError(f"{path}: unreadable: {exc}") from None
     digest = hashlib.sha256(blob).hexdigest()
     if digest != spec["sha256"]:
         raise ModelFormatError(
             f"{path}: sha256 {digest[:12]}... does not match model.json ({spec['sha256'][:12]}...): "
             "corrupted or replaced weights"
         )
-    try:
-        with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-    except (ValueError, OSError, zipfile.BadZipFile, EOFError, KeyError) as exc:
-        raise ModelFormatError(f"{path}: not a readable .npz: {exc}") from None
+    # every array's header checked before it is allocated, no pickle
+    arrays = safeload.read_npz(blob, path, max_bytes, ModelFormatError)
+    safeload.check_finite(arrays, path, ModelFormatError, infinite_ok)
     declared = spec["arrays"]
     if set(declared) != set(arrays):
         raise ModelFormatError(

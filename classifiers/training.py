@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from sklearn.model_selection import train_test_split
 
-from classifiers import registry, storage
+from classifiers import registry, safeload, storage
 from classifiers.base import GuardClassifier
 from classifiers.dataset import Dataset
 from classifiers.errors import ClassifierError, DatasetError
@@ -123,6 +123,9 @@ def train(
         title=f"{model.kind}: {'test' if report['test'] else 'training'} set, accuracy {shown['accuracy']:.3f}",
     )
     files["train_report.json"] = _json_bytes(report)
+    # a few held-out rows: storage.load refuses the model if it answers them all alike
+    files[safeload.VALIDATION_FILE] = safeload.validation_sample(X_tr if X_te is None else X_te,
+                                                                 y_tr if y_te is None else y_te)
     # Model, report and plots land together or not at all.
     storage.save(model, target, extra_files=files)
     return report

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from abc import abstractmethod
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from sklearn.ensemble import RandomForestClassifier as _SkForest
@@ -57,6 +57,9 @@ def flatten_trees(trees: Sequence[Any], n_classes: int) -> dict[str, np.ndarray]
 
 class _FlatTrees(GuardClassifier):
     """Shared numpy evaluation of flattened trees."""
+
+    #: arrays where +inf is part of the format (a leaf's threshold), for the loader's finite check
+    infinite_ok: ClassVar[tuple[str, ...]] = ("threshold",)
 
     def _fit(self, X: np.ndarray, y: np.ndarray, **fit_params: Any) -> None:
         if fit_params:

@@ -28,6 +28,15 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
+def _default_out(model: Path, name: str) -> Path:
+    """``MODEL/eval-<name>``: the dataset's name is a plain name (the loader checks it), and the
+    folder must lie inside the model directory all the same (a name is never a path)."""
+    out = model / f"eval-{name}"
+    if out.resolve().parent != model.resolve():
+        raise CliError(f"dataset name {name!r} would write outside {model}; give --out")
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     """Handle ``cell eval``."""
     from classifiers import ClassifierError, load
@@ -37,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         model = load(args.model)
         dataset = load_dataset(args.data)
-        out = Path(args.out) if args.out else Path(args.model) / f"eval-{dataset.manifest['name']}"
+        out = Path(args.out) if args.out else _default_out(Path(args.model), dataset.manifest["name"])
         report = evaluate_dataset(model, dataset, out)
     except ClassifierError as exc:
         raise CliError(str(exc)) from None
