@@ -10,6 +10,7 @@ has, and can give the labels the guard compares with. Each problem is ``FILE:LIN
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -117,11 +118,17 @@ def _check_bus(cell: Cell) -> list[str]:
     bad values), as the driver and as any other process of the cell."""
     from bus.errors import BusConfigError
     from bus.session import session_config
+    from controller.security.policy import insecure_listen
 
     problems = []
+    why = insecure_listen(cell.spec.bus.settings())
+    if why:  # cell run refuses it unless --allow-insecure-listen (docs/security.md §3)
+        logging.getLogger("controller.validate").warning("%s: %s", cell.where("bus"), why)
     for listen_by_default in (True, False):
         try:
-            session_config(cell.spec.bus.settings(), listen_by_default=listen_by_default)
+            # as the driver and as the controller: identities of bus.security's keys, if any
+            session_config(cell.spec.bus.settings(), listen_by_default=listen_by_default,
+                           identity="driver" if listen_by_default else "controller")
         except BusConfigError as exc:
             # "bus.zenoh.a/b: message": the nearest written key of that path
             head, _, message = str(exc).partition(": ")

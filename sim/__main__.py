@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         validate_name(cell_id, "cell_id")
         world = CellWorld(cell, gui=args.gui)
-        session = open_session(bus, listen_by_default=True)
+        session = open_session(bus, listen_by_default=True, identity="driver")  # with bus.security only
         node = SimNode(world, session, cell_id, realtime=args.realtime,
                        **({} if args.lookahead is None else {"lookahead_s": args.lookahead}))
 
