@@ -134,6 +134,9 @@ def build_acl(cell_id: str | None, identities: Mapping[str, str]) -> dict[str, A
     watchers = [n for r in ("controller", "recorder", "viewer", "operator", "engineer")
                 for n in by_role[r]]
     allow("watch", [*_SUBSCRIBE, "query"], _streams(p), ["ingress"], watchers)
+    # Every put in a cell is a state, event or sensor stream (commands are queries), so a
+    # subscriber may be as wide as the cell: the controller and the recorder take P/** whole.
+    allow("watch-all", ["declare_subscriber"], _adv([f"{p}/**"]), ["ingress"], watchers)
     # Any tool may hold a token of its own (monitors announce themselves); #1562: tokens are
     # not reliably filtered by Zenoh's ACL, so the controller never trusts one alone.
     allow("tool-token", ["liveliness_token"], [f"{p}/alive/tool/**"], ["ingress"], watchers)

@@ -36,8 +36,9 @@ from bus.messages import (
     WrenchBatch,
 )
 from bus.pubsub import Publisher, StatePublisher, subscribe_ordered
-from bus.rpc import CommandClient, CommandServer
+from bus.rpc import CommandClient
 from controller.runtime import CellRuntime
+from controller.security.gate import AuditedCommandServer, CommandGate
 
 log = logging.getLogger(__name__)
 
@@ -186,8 +187,12 @@ class BusAdapter:
         self._tare_clients = {s: CommandClient(session, self.keys.ft_cmd(s), timeout=5.0) for s in runtime.sensors}
         self.driver_key = self.keys.alive_driver(spec.hardware.driver)
         self._driver = LivelinessWatcher(session, self.driver_key, self._on_liveliness)
-        self._commands = CommandServer(session, self.keys.ctl_cmd, (ControllerCommand,), runtime.on_command,
-                                       clock=lambda: runtime.t)
+        # who sent a command (the ACL-authenticated ctl/cmd/<role>/<name> key when the cell is
+        # secure), may they, not too often, and an audit event for each (controller.security.gate)
+        self.gate = CommandGate(runtime.on_command, runtime.emit, runtime.lock)
+        self._commands = AuditedCommandServer(session, self.keys, (ControllerCommand,), self.gate,
+                                              secure=spec.bus.security is not None,
+                                              clock=lambda: runtime.t)
         self._token = declare_token(session, self.keys.alive_controller)
         self.heartbeat.start()
 

@@ -203,7 +203,7 @@ def bus_session(cell: Cell, endpoint: str | None = None) -> Iterator[tuple[zenoh
         bus.pop("connect", None)
         bus["endpoint"] = endpoint
     try:
-        session = open_session(bus)
+        session = open_session(bus, identity="controller")  # identity: with bus.security only
     except BusConfigError as exc:
         raise RunError(f"{cell.where('bus')}: {exc}") from None
     try:
@@ -275,7 +275,7 @@ def recorder(ctl: Controller, cell: Cell, bus: Mapping[str, Any], *, enabled: bo
 
     run_dir = ctl.log.run_dir
     rec = RecorderProcess(tool_endpoint(bus), cell.spec.cell, run_dir / FILENAME, log_path=run_dir / "recorder.log",
-                          metadata={"run": run_dir.name})
+                          metadata={"run": run_dir.name}, keys=(bus.get("security") or {}).get("keys"))
     try:
         rec.start()
     except RecorderError as exc:
@@ -316,6 +316,7 @@ class CellRun:
         bindings: Mapping[str, str] | None = None,
         net: str | Path | None = None,
         external_driver: bool = False,
+        keys: str | Path | None = None,
     ) -> None:
         self.external_driver = external_driver  # a driver already on the bus, even for a sim cell
         if net is None:
@@ -324,6 +325,13 @@ class CellRun:
             base = load(cell) if isinstance(cell, str | Path) else cell
             check_net(base, net)
             self.cell, self._models = with_overrides(base, models=models, bindings=bindings, net=net), {}
+        if keys is not None:  # --keys: every process of the run on mutual TLS with the cell's ACL
+            from controller.security.keys import KeyDirError, secured
+
+            try:
+                self.cell = secured(self.cell, keys)
+            except KeyDirError as exc:
+                raise RunError(f"--keys: {exc}") from None
         self._overrides = {k: v for k, v in {
             "models": {n: str(Path(p).resolve()) for n, p in (models or {}).items()} or None,
             "bindings": dict(bindings) if bindings else None,
@@ -404,9 +412,10 @@ def run_cell(
     progress: Progress | None = None,
     models: Mapping[str, str | Path] | None = None,
     bindings: Mapping[str, str] | None = None,
+    keys: str | Path | None = None,
 ) -> RunSummary:
     """Run ``cycles`` cycles of a cell (a path or a loaded :class:`~controller.cellfile.Cell`)
     and return the summary: ``cell run`` without the command line. See :class:`CellRun`."""
     with CellRun(cell, endpoint=endpoint, runs_root=runs_root, record=record, progress=progress,
-                 models=models, bindings=bindings) as run:
+                 models=models, bindings=bindings, keys=keys) as run:
         return run.run(cycles, seed)

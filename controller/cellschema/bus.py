@@ -72,6 +72,15 @@ Endpoint = Annotated[str, Field(strict=True), AfterValidator(_endpoint)]
 Endpoints = Annotated[list[Endpoint], BeforeValidator(_listify)]
 
 
+class SecuritySpec(BaseModel):
+    """``bus.security``: the key directory (``cell keys init``) every process of the cell
+    opens its session with: mutual TLS as its own identity, the directory's Zenoh ACL."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    keys: Annotated[str, Field(strict=True, min_length=1)]
+
+
 class BusSpec(BaseModel):
     """The ``bus:`` block; every key optional (see docs/protocol.md §1 for the defaults)."""
 
@@ -82,6 +91,9 @@ class BusSpec(BaseModel):
     listen: Endpoints | None = None
     connect: Endpoints | None = None
     multicast_scouting: StrictBool = False
+    security: SecuritySpec | None = None
+    #: bytes; Zenoh drops a larger message before buffering it (bus.session's default: 16 MiB)
+    max_message_size: Annotated[int, Field(strict=True, ge=1024)] | None = None
     #: any other Zenoh configuration key, passed through (nested mappings become ``a/b/c``)
     zenoh: dict[str, Any] = Field(default_factory=dict)
 

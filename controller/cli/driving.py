@@ -14,15 +14,17 @@ from controller.runner import tool_endpoint
 __all__ = ["stop_on_signals", "tool_endpoint", "tool_session"]
 
 
-def tool_session(command: str, connect: str | None) -> tuple[Any, str]:
+def tool_session(command: str, connect: str | None, keys: str | None = None,
+                 identity: str | None = None) -> tuple[Any, str]:
     """A tool's session joined to ``connect`` (default: the shipped cells' endpoint) and that
-    endpoint; a bad endpoint is a one-line :class:`CliError` naming ``command``."""
+    endpoint; with ``keys``, on mutual TLS as ``identity``. A bad endpoint or key directory is
+    a one-line :class:`CliError` naming ``command``."""
     from bus.errors import BusError
     from controller.observe.monitor.connect import DEFAULT_ENDPOINT, open_tool_session
 
     endpoint = connect or DEFAULT_ENDPOINT
     try:
-        return open_tool_session(endpoint), endpoint
+        return open_tool_session(endpoint, keys, identity), endpoint
     except BusError as exc:
         raise CliError(f"{command}: {exc}") from None
 

@@ -282,3 +282,22 @@ class KeyDir:
         _write_private(self.dictionary, ("\n".join(lines) + "\n").encode())
         acl = build_acl(index.get("cell"), index["identities"])
         _write_public(self.acl, (json.dumps(acl, indent=2) + "\n").encode())
+
+
+def secured(cell, keydir: str | os.PathLike[str]):  # type: ignore[no-untyped-def]
+    """A copy of a loaded cell (:class:`controller.cellfile.Cell`) whose ``bus.security`` is
+    ``keydir`` (``--keys``): every process it starts opens its session with those keys.
+
+    :class:`KeyDirError` if ``keydir`` is not a key directory or serves another cell.
+    """
+    import copy
+
+    from controller.cellschema.bus import SecuritySpec
+
+    kd = KeyDir(keydir)
+    if kd.cell is not None and kd.cell != cell.spec.cell:
+        raise KeyDirError(f"{keydir}: keys for cell {kd.cell!r}, not {cell.spec.cell!r}")
+    bus = cell.spec.bus.model_copy(update={"security": SecuritySpec(keys=str(Path(keydir).resolve()))})
+    out = copy.copy(cell)
+    out.spec = cell.spec.model_copy(update={"bus": bus})
+    return out

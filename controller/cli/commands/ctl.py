@@ -2,6 +2,10 @@
 
 The command goes to the controller's ``ctl/cmd`` queryable (docs/protocol.md §9); the reply's
 detail is printed as JSON. A refusal or no reply is a one-line error and exit status 2.
+
+With ``--keys KEYDIR [--role IDENTITY]`` (a secure cell) the session is on mutual TLS as that
+identity and the command goes to ``ctl/cmd/<role>/<identity>``, the one key the cell's ACL
+lets that identity query; a command the role may not send is refused here already.
 """
 
 from __future__ import annotations
@@ -10,6 +14,7 @@ import argparse
 import json
 
 from controller.cli.errors import CliError
+from controller.cli.secureargs import add_security_args
 
 ORDER = 45
 COMMANDS = ("pause", "resume", "abort", "step", "swap", "estop")
@@ -34,6 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--reason", help="why (written to the run log)")
     p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="S",
                    help=f"seconds to wait for the controller (default: {DEFAULT_TIMEOUT_S:g})")
+    add_security_args(p, "operator")
     p.set_defaults(func=handler)
 
 
@@ -43,6 +49,7 @@ def handler(args: argparse.Namespace) -> int:
     from bus.keys import CellKeys
     from bus.messages import ControllerCommand
     from bus.rpc import CommandClient
+    from controller.cli.secureargs import identity_of
     from controller.observe.monitor.connect import (
         DEFAULT_ENDPOINT,
         open_tool_session,
@@ -66,15 +73,18 @@ def handler(args: argparse.Namespace) -> int:
                                 classifier=classifier, reason=args.reason)
     except BusError as exc:
         raise CliError(f"{where}: {exc}") from None
+    identity = identity_of(args)
+    key = keys.ctl_cmd if identity is None else _command_key(where, keys, args.keys, identity, args.command)
     try:
-        session = open_tool_session(args.connect or DEFAULT_ENDPOINT)
+        session = open_tool_session(args.connect or DEFAULT_ENDPOINT, args.keys, identity)
     except BusError as exc:
         raise CliError(f"{where}: {exc}") from None
     try:
-        if not wait_for_queryable(session, keys.ctl_cmd, args.timeout):
-            raise CliError(f"{where}: no controller of cell {args.cell!r} answers on "
+        if not wait_for_queryable(session, key, args.timeout):
+            hint = "" if identity is None else f" to {identity} over mutual TLS"
+            raise CliError(f"{where}: no controller of cell {args.cell!r} answers{hint} on "
                            f"{args.connect or DEFAULT_ENDPOINT} (waited {args.timeout:g} s)")
-        client = CommandClient(session, keys.ctl_cmd, timeout=args.timeout)
+        client = CommandClient(session, key, timeout=args.timeout)
         try:
             ack = client.call(cmd)
         except CommandError as exc:
@@ -87,3 +97,21 @@ def handler(args: argparse.Namespace) -> int:
         session.close()
     print(json.dumps(ack.detail, sort_keys=True))
     return 0
+
+
+def _command_key(where: str, keys: object, keydir: str, identity: str, command: str) -> str:
+    """The command key of ``identity`` in ``keydir``; a command its role may not send is a
+    one-line refusal before anything is sent (the ACL and the controller refuse it too)."""
+    from bus.acl import OPERATOR_ROLES, ROLE_COMMANDS, command_key
+    from controller.security.keys import KeyDir, KeyDirError
+
+    try:
+        role = KeyDir(keydir).role(identity)
+    except KeyDirError as exc:
+        raise CliError(f"{where}: --keys: {exc}") from None
+    if command not in ROLE_COMMANDS.get(role, ()):
+        may = ", ".join(ROLE_COMMANDS.get(role, ())) or "no command"
+        raise CliError(f"{where}: refused: {identity} (role {role}) may not send {command} "
+                       f"(it may send: {may})")
+    assert role in OPERATOR_ROLES
+    return command_key(keys, role, identity)  # type: ignore[arg-type]

@@ -11,6 +11,7 @@ import argparse
 import json
 
 from controller.cli.errors import CliError
+from controller.cli.secureargs import add_security_args
 
 ORDER = 40
 DEFAULT_TIMEOUT_S = 5.0
@@ -39,6 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--port", type=int, default=None, metavar="P", help="with --foxglove: the port (default 8765)")
     p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="S",
                    help=f"with --once: seconds to wait for the cell (default: {DEFAULT_TIMEOUT_S:g})")
+    add_security_args(p, "viewer")
     p.set_defaults(func=handler)
 
 
@@ -46,6 +48,7 @@ def handler(args: argparse.Namespace) -> int:
     """Run the monitor."""
     from bus.errors import BusError
     from controller.cli.driving import tool_session
+    from controller.cli.secureargs import identity_of
     from controller.observe.monitor.feed import ALL, MonitorFeed
 
     if args.json and not args.once:
@@ -58,7 +61,7 @@ def handler(args: argparse.Namespace) -> int:
         raise CliError(f"monitor: --timeout must be positive, got {args.timeout:g}")
     if args.events < 0:
         raise CliError(f"monitor: --events must not be negative, got {args.events}")
-    session, endpoint = tool_session("monitor", args.connect)
+    session, endpoint = tool_session("monitor", args.connect, args.keys, identity_of(args))
     try:
         try:
             feed = MonitorFeed(session, args.cell)
@@ -120,6 +123,7 @@ def _foxglove(args: argparse.Namespace) -> int:
     from bus.errors import BusError
     from bus.keys import validate_name
     from controller.cli.driving import stop_on_signals, tool_session
+    from controller.cli.secureargs import identity_of
     from controller.observe.recording.bridge import DEFAULT_PORT, BridgeError, serve
 
     if args.once:
@@ -133,7 +137,7 @@ def _foxglove(args: argparse.Namespace) -> int:
     port = DEFAULT_PORT if args.port is None else args.port
     if not 0 <= port <= 65535:
         raise CliError(f"monitor: --port must be 0..65535, got {port}")
-    session, _endpoint = tool_session("monitor", args.connect)
+    session, _endpoint = tool_session("monitor", args.connect, args.keys, identity_of(args))
     stop = stop_on_signals()
 
     def started(bridge: object) -> None:

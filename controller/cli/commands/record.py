@@ -12,6 +12,7 @@ import argparse
 from pathlib import Path
 
 from controller.cli.errors import CliError
+from controller.cli.secureargs import add_security_args
 
 ORDER = 46
 
@@ -31,6 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--out", type=Path, required=True, metavar="FILE.mcap", help="the recording (must not exist)")
     p.add_argument("--connect", metavar="ENDPOINT", help="a Zenoh endpoint of the cell (default: tcp/127.0.0.1:7447)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    add_security_args(p, "recorder")
     p.set_defaults(func=handler)
 
 
@@ -42,6 +44,7 @@ def handler(args: argparse.Namespace) -> int:
     from bus.errors import BusError
     from bus.keys import validate_name
     from controller.cli.driving import stop_on_signals, tool_session
+    from controller.cli.secureargs import identity_of
     from controller.observe.recording.recorder import record
 
     try:
@@ -56,7 +59,7 @@ def handler(args: argparse.Namespace) -> int:
         raise CliError(f"record: {args.out}: exists; a recording never overwrites one")
     if not args.out.parent.is_dir():
         raise CliError(f"record: {args.out.parent}: no such directory")
-    session, endpoint = tool_session("record", args.connect)
+    session, endpoint = tool_session("record", args.connect, args.keys, identity_of(args))
     stop = stop_on_signals()
     if args.duration is not None:
         timer = threading.Timer(args.duration, stop.set)

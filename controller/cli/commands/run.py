@@ -41,6 +41,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--driver", choices=("auto", "external"), default="auto",
                    help="auto: start the simulator for a simulated cell; external: use the driver "
                         "already on the bus (e.g. cell replay-driver RUN), also for a simulated cell")
+    p.add_argument("--keys", metavar="KEYDIR",
+                   help="the cell's key directory (cell keys init): every process on mutual TLS with "
+                        "the cell's ACL (default: bus.security)")
+    p.add_argument("--allow-insecure-listen", action="store_true",
+                   help="listen beyond loopback without bus.security (anyone reaching it may command the cell)")
     p.set_defaults(func=handler)
 
 
@@ -50,7 +55,8 @@ def handler(args: argparse.Namespace) -> int:
 
     try:
         run = CellRun(_with_profile(args), endpoint=args.endpoint, runs_root=args.runs, record=not args.no_record,
-                      external_driver=args.driver == "external")
+                      external_driver=args.driver == "external", keys=args.keys)
+        _check_listen(run, args)
         progress = _Progress(args.cycles or run.cell.spec.run.cycles, enabled=not args.no_progress)
         run.progress = progress.update
         with run, progress:
@@ -74,6 +80,15 @@ def _with_profile(args: argparse.Namespace) -> Any:
         return with_profile(load(args.cell), args.profile)
     except CellError as exc:
         raise RunError(str(exc)) from None
+
+
+def _check_listen(run: Any, args: argparse.Namespace) -> None:
+    """Refuse to listen beyond loopback without keys (docs/security.md §3), before anything runs."""
+    from controller.security.policy import insecure_listen
+
+    why = insecure_listen(run.cell.spec.bus.settings(), args.endpoint)
+    if why and not args.allow_insecure_listen:
+        raise CliError(f"{run.cell.where('bus')}: {why}")
 
 
 class _Progress:

@@ -48,6 +48,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--lookahead", type=_lookahead, metavar="S", help="lock-step lookahead in seconds (default 0.02)")
     p.add_argument("--print-config", action="store_true",
                    help="print the JSON configuration the simulator would get, and exit")
+    p.add_argument("--keys", metavar="KEYDIR",
+                   help="the cell's key directory: the sim joins as the driver identity on mutual TLS")
     p.set_defaults(func=handle)
 
 
@@ -73,7 +75,15 @@ def handle(args: argparse.Namespace) -> int:
     if not args.cell.is_file():
         raise CliError(f"{args.cell}: no such cell file")
     try:
-        config = sim_config(load_cell(args.cell), cell_id=args.cell_id, listen=args.listen)
+        cell = load_cell(args.cell)
+        if args.keys:
+            from controller.security.keys import KeyDirError, secured
+
+            try:
+                cell = secured(cell, args.keys)
+            except KeyDirError as exc:
+                raise CliError(f"sim: --keys: {exc}") from None
+        config = sim_config(cell, cell_id=args.cell_id, listen=args.listen)
     except CellError as exc:
         more = f" (and {len(exc.problems) - 1} more problems: see cell validate)" if len(exc.problems) > 1 else ""
         raise CliError(exc.problems[0] + more) from None

@@ -11,10 +11,18 @@ from bus.session import DEFAULT_ENDPOINT, open_session
 __all__ = ["DEFAULT_ENDPOINT", "open_tool_session", "wait_for_queryable"]
 
 
-def open_tool_session(endpoint: str) -> zenoh.Session:
+def open_tool_session(endpoint: str, keys: str | None = None,
+                      identity: str | None = None) -> zenoh.Session:
     """A peer session connected to ``endpoint`` (listening on an ephemeral loopback port so
-    the cell's other peers reach it); raises :class:`bus.errors.BusConfigError`."""
-    return open_session({"endpoint": endpoint})
+    the cell's other peers reach it); raises :class:`bus.errors.BusConfigError`.
+
+    ``keys``: a key directory (``cell keys init``): the session is on mutual TLS as
+    ``identity`` with the cell's ACL (docs/security.md §3).
+    """
+    bus: dict[str, object] = {"endpoint": endpoint}
+    if keys is not None:
+        bus["security"] = {"keys": str(keys)}
+    return open_session(bus, identity=identity)
 
 
 def wait_for_queryable(session: zenoh.Session, key: str, timeout: float) -> bool:

@@ -32,10 +32,12 @@ class RecorderProcess:
     """Records cell ``cell_id`` reached at ``endpoint`` into ``out`` while it runs."""
 
     def __init__(self, endpoint: str, cell_id: str, out: Path, *, log_path: Path | None = None,
-                 metadata: dict[str, str] | None = None) -> None:
+                 metadata: dict[str, str] | None = None, keys: str | None = None) -> None:
         self.out = Path(out)
         self.args = [sys.executable, "-m", "controller.observe.recording", "--connect", endpoint,
                      "--cell-id", cell_id, "--out", str(self.out), "--stdin-control", "--nice", str(NICE)]
+        if keys is not None:  # a secure cell: the recorder joins as its own identity
+            self.args += ["--keys", str(keys)]
         for k, v in (metadata or {}).items():
             self.args += ["--meta", f"{k}={v}"]
         self.log_path = log_path

@@ -131,6 +131,8 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
                         "comes first; a recording waits in Zenoh's queue, a control loop cannot)")
     p.add_argument("--meta", action="append", default=[], metavar="KEY=VALUE",
                    help="a metadata entry of the recording (repeatable)")
+    p.add_argument("--keys", metavar="KEYDIR", help="a secure cell's key directory (mutual TLS + ACL)")
+    p.add_argument("--identity", default="recorder", help="with --keys: who to join as (default: recorder)")
     return p.parse_args(argv)
 
 
@@ -160,7 +162,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.stdin_control:
         threading.Thread(target=_stdin_control, args=(stop, expect), daemon=True, name="stdin").start()
     try:
-        session = open_tool_session(args.connect)
+        session = open_tool_session(args.connect, args.keys, args.identity if args.keys else None)
     except BusConfigError as exc:
         print(f"recorder: error: --connect {args.connect}: {exc}", file=sys.stderr)
         return 2
