@@ -29,18 +29,21 @@ def build_environment(
     spec: CellSpec,
     *,
     classify: Callable[..., Any] = _refuse,
+    context: Callable[..., Any] = _refuse,
     sensor: Callable[[str], Callable[[], Any]] | None = None,
     cycle: Callable[[], int] = lambda: 0,
     start: Callable[[petri.ActionRun], None] | None = None,
     cancel: Callable[[petri.ActionRun], None] | None = None,
 ) -> petri.Environment:
-    """The environment of ``spec``'s nets: events :data:`EVENTS`, the function ``classify``,
+    """The environment of ``spec``'s nets: events :data:`EVENTS`, the functions ``classify`` and
+    ``context`` (a hierarchical classifier's failure context, controller/guards.py),
     one variable per F/T sensor (``wrist.force.norm``) plus ``cycle``, one action per skill
     instance of the cell file."""
     env = petri.Environment()
     for name, doc in EVENTS.items():
         env.event(name, doc)
     env.function("classify", classify, context=True)
+    env.function("context", context, context=True)
     for s in spec.sensor_names():
         env.variable(s, sensor(s) if sensor is not None else _refuse)
     env.variable("cycle", cycle)

@@ -156,7 +156,7 @@ class CellRuntime:
             self.ctx, on_skill=self._on_skill,
         )
         self.env = build_environment(
-            spec, classify=self.guards.classify, sensor=self._sensor_reader,
+            spec, classify=self.guards.classify, context=self.guards.context, sensor=self._sensor_reader,
             cycle=lambda: self.cycle, start=self.host.start, cancel=self.host.cancel,
         )
         self.cnet = petri.compile_net(self.net, self.env)
