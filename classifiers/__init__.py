@@ -20,11 +20,20 @@ from classifiers.errors import (
     UnknownClassifierError,
 )
 from classifiers.registry import CLASSIFIERS, create, get, names, register, schema
+from classifiers.sequence import (
+    SEQUENCES,
+    SequenceModel,
+    SeriesInputError,
+    Streamer,
+    load_sequence,
+    save_sequence,
+)
 from classifiers.spec import WRENCH_CHANNELS, InputSpec, default_features, wrench_features
 from classifiers.storage import load, save
 
 __all__ = [
     "CLASSIFIERS",
+    "SEQUENCES",
     "WRENCH_CHANNELS",
     "ClassifierError",
     "ClassifierInputError",
@@ -33,15 +42,20 @@ __all__ = [
     "GuardModel",
     "InputSpec",
     "ModelFormatError",
+    "SequenceModel",
+    "SeriesInputError",
+    "Streamer",
     "UnknownClassifierError",
     "check_binding",
     "create",
     "default_features",
     "get",
     "load",
+    "load_sequence",
     "names",
     "register",
     "save",
+    "save_sequence",
     "schema",
     "wrench_features",
 ]
