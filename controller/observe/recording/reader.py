@@ -18,6 +18,8 @@ import numpy as np
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import NonSeekingReader, make_reader
 
+from petri import limits
+
 #: how an MCAP file begins and, once its writer closed it, ends
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -36,8 +38,16 @@ class Recorded:
 
 
 def _open(path: Path) -> Any:
+    """The recording, opened: a regular file within ``RECORDING_BYTES`` (petri.limits)."""
     try:
+        st = limits.check_regular(path)
+        max_bytes = limits.limit("RECORDING_BYTES")
+        if st.st_size > max_bytes:
+            raise RecordingError(f"{path}: the recording is {st.st_size:,} bytes, above the limit of {max_bytes:,} "
+                                 "(PETRICELL_LIMIT_RECORDING_BYTES)")
         return open(path, "rb")
+    except limits.LimitError as exc:
+        raise RecordingError(str(exc)) from None
     except OSError as exc:
         raise RecordingError(f"{path}: cannot read the recording ({exc.strerror or exc})") from None
 
@@ -56,15 +66,17 @@ def read_messages(path: Path, topics: Iterable[str] | None = None) -> Iterator[R
                     reader.iter_messages(topics=wanted, log_time_order=closed), start=1):
                 if channel.message_encoding != "json":
                     continue
+                if len(message.data) > limits.limit("JSON_BYTES"):
+                    raise RecordingError(f"{path}: message {number} on {channel.topic} is above the JSON limit")
                 try:
                     data = json.loads(message.data)
-                except (json.JSONDecodeError, UnicodeDecodeError):
+                except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
                     raise RecordingError(f"{path}: message {number} on {channel.topic} is not JSON") from None
                 if isinstance(data, dict):
                     yield Recorded(channel.topic, int(message.log_time), data)
         except (EndOfFile, struct.error):
             return  # a recording cut short (its writer was killed): what was complete is read
-        except (McapError, ValueError, OSError) as exc:
+        except (McapError, ValueError, OSError, KeyError, IndexError, MemoryError, OverflowError) as exc:
             if isinstance(exc, RecordingError):
                 raise
             raise RecordingError(f"{path}: not a readable MCAP recording ({_short(exc)})") from None
