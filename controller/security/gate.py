@@ -7,10 +7,10 @@ writes every command that reaches the controller, accepted or refused, as an aud
 the identity, role and reason. No Zenoh here: :class:`AuditedCommandServer` is the glue.
 
 Rate limit: a token bucket per identity, :data:`DEFAULT_RATE` commands/s with bursts of
-:data:`DEFAULT_BURST`. Beyond it commands are refused (``busy``) and counted; the log gets one
-``command`` event (``limited: true``) when an identity starts being limited and one
-(``rate_limited``, ``refused_count``) when it is let through again, never one line per refused command. Malformed commands (that never
-decode) are audited the same way: logged, then counted while they come faster than the rate.
+:data:`DEFAULT_BURST`. Beyond it commands are refused (``busy``) and counted; the log gets at
+most one ``rate_limited`` event per identity and second with the count (``refused_count``),
+never one line per refused command. Malformed commands (that never decode) count against the
+same bucket: logged one by one within the rate, counted beyond it.
 """
 
 from __future__ import annotations
@@ -38,7 +38,8 @@ ANONYMOUS = ("anonymous", None)
 class _Bucket:
     tokens: float
     stamp: float
-    limited: int = 0  # refused since the identity was last let through
+    limited: int = 0  # refused and not yet written to the log
+    logged: float = float("-inf")  # when a refusal was last written to the log
 
 
 @dataclass
@@ -46,7 +47,8 @@ class CommandGate:
     """Wraps the runtime's ``on_command``: role check, per-identity rate limit, audit events.
 
     ``emit(kind, name, data)``: the runtime's event writer (called under ``lock``).
-    ``on_command(cmd, sender=, role=)``: the runtime's handler.
+    ``on_command(cmd, sender=, role=)``: the runtime's handler. ``refused``: commands refused
+    by the rate limit, per identity.
     """
 
     on_command: Callable[..., Any]
@@ -55,49 +57,49 @@ class CommandGate:
     rate: float = DEFAULT_RATE
     burst: int = DEFAULT_BURST
     clock: Callable[[], float] = time.monotonic
+    #: at most one log line per identity and this many seconds for its refused commands
+    log_every_s: float = 1.0
     refused: dict[str, int] = field(default_factory=dict)
     _buckets: dict[str, _Bucket] = field(default_factory=dict)
     _mutex: threading.Lock = field(default_factory=threading.Lock)
 
     def _admit(self, who: str) -> tuple[bool, int]:
-        """Whether ``who`` may send one more command now, and (when let through after being
-        limited) how many were refused meanwhile."""
+        """Whether ``who`` may send one more command now, and how many refused commands are
+        due in the log now (0: none, or not yet: they are counted)."""
         now = self.clock()
         with self._mutex:
             b = self._buckets.setdefault(who, _Bucket(float(self.burst), now))
             b.tokens = min(float(self.burst), b.tokens + (now - b.stamp) * self.rate)
             b.stamp = now
-            if b.tokens < 1.0:
+            ok = b.tokens >= 1.0
+            if ok:
+                b.tokens -= 1.0
+            else:
                 b.limited += 1
                 self.refused[who] = self.refused.get(who, 0) + 1
-                return False, b.limited
-            b.tokens -= 1.0
-            dropped, b.limited = b.limited, 0
-            return True, dropped
+            due = 0
+            if b.limited and now - b.logged >= self.log_every_s:
+                due, b.limited, b.logged = b.limited, 0, now
+            return ok, due
 
     def _audit(self, kind: str, name: str, data: dict[str, Any]) -> None:
         with self.lock:
             self.emit(kind, name, data)
 
-    def _limited(self, who: str, role: str | None, count: int, what: str) -> CommandRejected:
-        reason = f"rate limited: {who} sent more than {self.rate:g} commands/s"
-        if count == 1:  # the first refusal of a burst is logged; the rest are counted
-            self._audit("command", what, {"sender": who, "role": role, "refused": reason,
-                                          "limited": True})
-        return CommandRejected(reason, "busy")
-
-    def _released(self, who: str, role: str | None, dropped: int) -> None:
-        if dropped > 1:  # the rest of the burst, in one line
-            self._audit("command", "rate_limited", {"sender": who, "role": role,
-                                                    "refused_count": dropped})
+    def _log_limited(self, who: str, role: str | None, due: int) -> None:
+        if due:
+            self._audit("command", "rate_limited", {
+                "sender": who, "role": role, "refused_count": due,
+                "refused": f"rate limited: {who} sent more than {self.rate:g} commands/s"})
 
     def handle(self, cmd: Any, sender: tuple[str, str | None]) -> Any:
         """Check and pass on one decoded command from ``sender`` = ``(identity, role)``."""
         who, role = sender
-        ok, dropped = self._admit(who)
+        ok, due = self._admit(who)
+        self._log_limited(who, role, due)
         if not ok:
-            raise self._limited(who, role, dropped, cmd.command)
-        self._released(who, role, dropped)
+            raise CommandRejected(f"rate limited: {who} sent more than {self.rate:g} commands/s",
+                                  "busy")
         if role is not None and cmd.command not in ROLE_COMMANDS.get(role, ()):
             reason = f"{who} (role {role}) may not send {cmd.command}"
             self._audit("command", cmd.command, {"id": cmd.id, "sender": who, "role": role,
@@ -108,12 +110,11 @@ class CommandGate:
     def malformed(self, sender: tuple[str, str | None], reason: str) -> None:
         """Audit a command that did not decode (the server has already refused it)."""
         who, role = sender
-        ok, dropped = self._admit(who)
-        if not ok:
-            self._limited(who, role, dropped, "malformed")
-            return
-        self._released(who, role, dropped)
-        self._audit("command", "malformed", {"sender": who, "role": role, "refused": reason[:300]})
+        ok, due = self._admit(who)
+        self._log_limited(who, role, due)
+        if ok:
+            self._audit("command", "malformed", {"sender": who, "role": role,
+                                                 "refused": reason[:300]})
 
 
 class AuditedCommandServer(CommandServer):
