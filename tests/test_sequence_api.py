@@ -126,3 +126,16 @@ def test_nothing_in_the_sequence_models_unpickles() -> None:
             text = p.read_text()
             assert "pickle" not in text.replace("pickle-free", "").replace("without pickle", "").replace(
                 "allow_pickle=False", "").replace("unpickles", ""), name
+
+
+def test_window_rf_baseline_fits_streams_and_round_trips(data, tmp_path: Path) -> None:
+    (X, Y), (Xt, Yt) = data
+    rf = classifiers.SEQUENCES.create("window_rf", sample_rate_hz=500.0, n_estimators=20).fit(X, Y)
+    assert rf.score(Xt, Yt) > 0.9
+    # causal by construction: the stream, sample by sample, is the offline prediction
+    stream = rf.streamer()
+    pushed = [stream.push(row)[0] for row in Xt[0][:300]]
+    assert pushed == rf.predict([Xt[0][:300]])[0].tolist()
+    loaded = classifiers.load_sequence(classifiers.save_sequence(rf, tmp_path / "rf"))
+    for a, b in zip(rf.predict_proba(Xt), loaded.predict_proba(Xt), strict=True):
+        np.testing.assert_array_equal(a, b)
