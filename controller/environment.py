@@ -30,13 +30,15 @@ def build_environment(
     *,
     classify: Callable[..., Any] = _refuse,
     context: Callable[..., Any] = _refuse,
+    state: Callable[[str], Any] = _refuse,
     sensor: Callable[[str], Callable[[], Any]] | None = None,
     cycle: Callable[[], int] = lambda: 0,
     start: Callable[[petri.ActionRun], None] | None = None,
     cancel: Callable[[petri.ActionRun], None] | None = None,
 ) -> petri.Environment:
     """The environment of ``spec``'s nets: events :data:`EVENTS`, the functions ``classify`` and
-    ``context`` (a hierarchical classifier's failure context, controller/guards.py),
+    ``context`` (a hierarchical classifier's failure context, controller/guards.py), ``state``
+    (a streamed sequence model's current state, controller/streams.py),
     one variable per F/T sensor (``wrist.force.norm``) plus ``cycle``, one action per skill
     instance of the cell file."""
     env = petri.Environment()
@@ -44,6 +46,9 @@ def build_environment(
         env.event(name, doc)
     env.function("classify", classify, context=True)
     env.function("context", context, context=True)
+    # a streamed sequence model's current state (controller/streams.py): the same answer for
+    # every transition of a step, so not contextual
+    env.function("state", state)
     for s in spec.sensor_names():
         env.variable(s, sensor(s) if sensor is not None else _refuse)
     env.variable("cycle", cycle)

@@ -42,7 +42,7 @@ from bus.messages import (
     Marking,
     SkillInfo,
 )
-from classifiers import GuardModel
+from classifiers import GuardModel, SequenceModel
 from controller.cellfile import Cell, CellSpec
 from controller.environment import build_environment
 from controller.guards import GuardBank, scan
@@ -52,6 +52,7 @@ from controller.runlog import RunLog
 from controller.safety import Limits, Safety
 from controller.sensorview import SensorView
 from controller.skillhost import Context, SkillHost, SkillInstance
+from controller.streams import StreamBank, scan_states
 from skills import ArmLink, Readings
 
 log = logging.getLogger(__name__)
@@ -135,6 +136,11 @@ class CellRuntime:
         self._cycle_t0 = 0.0
 
         self.net = petri.load(net if net is not None else cell.resolve(spec.nets.main))
+        # sequence models stream every F/T sample (state('name') in the nets); the rest are guards
+        self.streams = StreamBank({n: m for n, m in models.items() if isinstance(m, SequenceModel)},
+                                  inputs={n: c.inputs for n, c in spec.classifiers.items()},
+                                  on_change=self._on_stream_change)
+        models = {n: m for n, m in models.items() if n not in self.streams.models}
         self.guards = GuardBank(
             models, self.readings,
             inputs={n: c.inputs for n, c in spec.classifiers.items()},
@@ -143,6 +149,7 @@ class CellRuntime:
             on_decision=self._on_decision, on_error=self._on_classifier_error,
         )
         problems = self.guards.check(scan(self.net), self.sensors)
+        problems += self.streams.check(scan_states(self.net), self.sensors)
         if problems:
             raise ValueError(f"{cell.path}: {problems[0]}")
         self.links: dict[str, ArmLink] = {
@@ -156,7 +163,8 @@ class CellRuntime:
             self.ctx, on_skill=self._on_skill,
         )
         self.env = build_environment(
-            spec, classify=self.guards.classify, context=self.guards.context, sensor=self._sensor_reader,
+            spec, classify=self.guards.classify, context=self.guards.context, state=self.streams.state,
+            sensor=self._sensor_reader,
             cycle=lambda: self.cycle, start=self.host.start, cancel=self.host.cancel,
         )
         self.cnet = petri.compile_net(self.net, self.env)
@@ -205,6 +213,7 @@ class CellRuntime:
         with self.lock:
             self.cycle = index
             self.readings.clear()
+            self.streams.reset()
             self._finished_skills = []
             self._cycle_over.clear()
             self._cycle_end = None
@@ -278,6 +287,7 @@ class CellRuntime:
             if self._closing:
                 return
             self.readings.add(sensor, t, wrench)
+            self.streams.on_wrench(sensor, wrench)
             # the first sensor's samples drive the net, at most every TICK_S (safety sees all)
             if ok and self.sample_clock and sensor == self.sensors[0] and t[-1] >= self.t + TICK_S:
                 self._tick(float(t[-1]))
@@ -504,6 +514,11 @@ class CellRuntime:
     def _on_decision(self, transition: str, classifier: str, label: Any, confidence: float) -> None:
         self.emit("decision", transition, {"classifier": classifier, "label": label,
                                            "confidence": round(float(confidence), 4)})
+
+    def _on_stream_change(self, stream: str, label: Any, confidence: float) -> None:
+        # a "log" event (the protocol's event kinds are fixed): a change of a streamed state
+        self.emit("log", "stream.state", {"stream": stream, "label": label,
+                                          "confidence": round(float(confidence), 4)})
 
     def _on_classifier_error(self, transition: str, classifier: str, message: str) -> None:
         self.emit("error", "classifier.error", {"transition": transition, "classifier": classifier,
