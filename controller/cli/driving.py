@@ -15,7 +15,7 @@ __all__ = ["stop_on_signals", "tool_endpoint", "tool_session"]
 
 
 def tool_session(command: str, connect: str | None, keys: str | None = None,
-                 identity: str | None = None) -> tuple[Any, str]:
+                 identity: str | None = None, mode: str = "peer") -> tuple[Any, str]:
     """A tool's session joined to ``connect`` (default: the shipped cells' endpoint) and that
     endpoint; with ``keys``, on mutual TLS as ``identity``. A bad endpoint or key directory is
     a one-line :class:`CliError` naming ``command``."""
@@ -24,7 +24,7 @@ def tool_session(command: str, connect: str | None, keys: str | None = None,
 
     endpoint = connect or DEFAULT_ENDPOINT
     try:
-        return open_tool_session(endpoint, keys, identity), endpoint
+        return open_tool_session(endpoint, keys, identity, mode), endpoint
     except BusError as exc:
         raise CliError(f"{command}: {exc}") from None
 

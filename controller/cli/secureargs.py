@@ -15,6 +15,9 @@ def add_security_args(parser: Any, default_role: str) -> None:
     parser.add_argument("--role", metavar="IDENTITY", default=None,
                         help=f"with --keys: the identity to act as (default: {default_role}); "
                              "a person added with cell keys add-operator uses their name")
+    parser.add_argument("--mode", choices=("peer", "client"), default="peer",
+                        help="join as a Zenoh peer (default) or as a client: behind a router (a cell "
+                             "across hosts, cell router), tools join as clients")
     parser.set_defaults(default_role=default_role)
 
 

@@ -76,7 +76,7 @@ def handler(args: argparse.Namespace) -> int:
     identity = identity_of(args)
     key = keys.ctl_cmd if identity is None else _command_key(where, keys, args.keys, identity, args.command)
     try:
-        session = open_tool_session(args.connect or DEFAULT_ENDPOINT, args.keys, identity)
+        session = open_tool_session(args.connect or DEFAULT_ENDPOINT, args.keys, identity, args.mode)
     except BusError as exc:
         raise CliError(f"{where}: {exc}") from None
     try:

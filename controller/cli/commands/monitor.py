@@ -61,7 +61,7 @@ def handler(args: argparse.Namespace) -> int:
         raise CliError(f"monitor: --timeout must be positive, got {args.timeout:g}")
     if args.events < 0:
         raise CliError(f"monitor: --events must not be negative, got {args.events}")
-    session, endpoint = tool_session("monitor", args.connect, args.keys, identity_of(args))
+    session, endpoint = tool_session("monitor", args.connect, args.keys, identity_of(args), args.mode)
     try:
         try:
             feed = MonitorFeed(session, args.cell)
@@ -137,7 +137,7 @@ def _foxglove(args: argparse.Namespace) -> int:
     port = DEFAULT_PORT if args.port is None else args.port
     if not 0 <= port <= 65535:
         raise CliError(f"monitor: --port must be 0..65535, got {port}")
-    session, _endpoint = tool_session("monitor", args.connect, args.keys, identity_of(args))
+    session, _endpoint = tool_session("monitor", args.connect, args.keys, identity_of(args), args.mode)
     stop = stop_on_signals()
 
     def started(bridge: object) -> None:

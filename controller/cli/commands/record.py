@@ -59,7 +59,7 @@ def handler(args: argparse.Namespace) -> int:
         raise CliError(f"record: {args.out}: exists; a recording never overwrites one")
     if not args.out.parent.is_dir():
         raise CliError(f"record: {args.out.parent}: no such directory")
-    session, endpoint = tool_session("record", args.connect, args.keys, identity_of(args))
+    session, endpoint = tool_session("record", args.connect, args.keys, identity_of(args), args.mode)
     stop = stop_on_signals()
     if args.duration is not None:
         timer = threading.Timer(args.duration, stop.set)

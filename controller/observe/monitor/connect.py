@@ -12,14 +12,15 @@ __all__ = ["DEFAULT_ENDPOINT", "open_tool_session", "wait_for_queryable"]
 
 
 def open_tool_session(endpoint: str, keys: str | None = None,
-                      identity: str | None = None) -> zenoh.Session:
+                      identity: str | None = None, mode: str = "peer") -> zenoh.Session:
     """A peer session connected to ``endpoint`` (listening on an ephemeral loopback port so
     the cell's other peers reach it); raises :class:`bus.errors.BusConfigError`.
 
     ``keys``: a key directory (``cell keys init``): the session is on mutual TLS as
-    ``identity`` with the cell's ACL (docs/security.md §3).
+    ``identity`` with the cell's ACL (docs/security.md §3). ``mode="client"``: through a
+    router (peers behind a Zenoh router are not brokered to each other; clients are routed).
     """
-    bus: dict[str, object] = {"endpoint": endpoint}
+    bus: dict[str, object] = {"endpoint": endpoint, "mode": mode}
     if keys is not None:
         bus["security"] = {"keys": str(keys)}
     return open_session(bus, identity=identity)
