@@ -32,7 +32,11 @@ RESET_ATTEMPTS = 3
 
 
 class EpisodeError(RuntimeError):
-    """The simulator could not be reset."""
+    """The simulator could not be reset (:attr:`driver_gone`: because it left the bus)."""
+
+    def __init__(self, message: str, *, driver_gone: bool = False) -> None:
+        super().__init__(message)
+        self.driver_gone = driver_gone
 
 
 def draw_offset(spec: CellSpec, index: int, seed: int) -> tuple[float, float]:
@@ -94,6 +98,11 @@ class SimEpisode:
                 self._inject.call(InjectRequest(id=0, seed=int(seed), hole_offset_m=offset))
                 done = self._reset.call(ResetRequest(id=0, seed=int(seed)))
             except BusError as exc:
+                # a sim that is gone answers nothing at once: say so, not "no reply within 5 s"
+                if not adapter.wait_for_driver(timeout=0.0):
+                    driver = spec.hardware.driver
+                    raise EpisodeError(f"sim reset failed: the driver {driver!r} is not on the bus "
+                                       "(its liveliness token went)", driver_gone=True) from None
                 raise EpisodeError(f"sim reset failed: {exc}") from None
             with rt.lock:
                 rt.t = max(rt.t, float(done.t))

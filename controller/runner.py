@@ -15,13 +15,25 @@ hold open, for a campaign that runs cycles of its own choosing (:meth:`CellRun.c
 
 ``models`` and ``bindings`` change the cell *in memory* (:func:`with_overrides`): the cell file
 is never rewritten, and the run directory keeps the file as it is plus ``overrides.json``.
-Every failure a user can cause (a bad cell file, a model that does not load, no driver) is a
-one-line :class:`RunError`.
+Every failure a user can cause before a run exists (a bad cell file, a model that does not
+load) is a one-line :class:`RunError`.
+
+A run always ends with a summary: :meth:`CellRun.run` returns one whatever ends the run, and
+its ``ended`` says what did (:data:`ENDINGS`): ``completed`` (every cycle ran, whatever their
+outcomes), ``estop`` (an operator e-stop), ``aborted`` (an operator abort), ``driver_lost``
+(the driver's liveliness token went, e.g. the simulator was killed), ``interrupted`` (SIGINT or
+SIGTERM: :func:`stop_on_signals`) or ``error`` (the run log could not be written, or anything
+unexpected), with a one-line ``reason``. Cycles stopped by an e-stop, an abort, a safety fault
+or the driver's loss are counted as ``stopped``, never as failures of an injected error.
 """
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import dataclasses
+import signal
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator, Mapping
@@ -35,6 +47,7 @@ if TYPE_CHECKING:  # the runtime's imports wait for a run: `cell --help` imports
 
     from controller.cellfile import Cell
     from controller.controller import Controller, CycleResult
+    from controller.simproc import SimProcess
 
 #: how long the started simulator may take to put its liveliness token on the bus
 SIM_START_S = 60.0
@@ -43,9 +56,60 @@ DRIVER_WAIT_S = 10.0
 
 Progress = Callable[["CycleResult", "list[CycleResult]"], None]
 
+#: what can end a run (``RunSummary.ended``), with ``cell run``'s exit status for each
+ENDINGS: dict[str, int] = {"completed": 0, "estop": 1, "aborted": 1, "driver_lost": 1, "interrupted": 1,
+                           "error": 3}
+#: ``cell run``'s exit status for bad input (a cell file, model or argument refused before the run)
+EXIT_BAD_INPUT = 2
+#: cycle outcomes that are a stop, not a judgement of the cycle: counted as ``stopped``
+STOPS = frozenset({"estop", "aborted", "fault", "driver_lost", "interrupted"})
+
 
 class RunError(Exception):
     """A run could not start or go on (bad cell, model, bus or driver); the message is one line."""
+
+
+class RunInterrupted(BaseException):
+    """A signal (SIGINT, SIGTERM) asked the run to end; the message names it. Derives from
+    :class:`BaseException`, as :class:`KeyboardInterrupt` does, so no ``except Exception``
+    on the way swallows it."""
+
+
+class stop_on_signals:  # a context manager, named like contextlib's
+    """While the block runs, SIGINT and SIGTERM raise :class:`RunInterrupted` in the main
+    thread, once: a second signal during the cleanup that follows is only noted, so the
+    simulator and the recorder are still stopped. After :meth:`defer` (the run is over, its
+    summary written) a signal is only noted. The old handlers come back on exit.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.received: list[str] = []
+        self._raising = True
+        self._old: dict[int, Any] = {}
+
+    def _handle(self, signum: int, _frame: object) -> None:
+        name = signal.Signals(signum).name
+        self.received.append(name)
+        if self._raising:
+            self._raising = False
+            raise RunInterrupted(f"{name} received")
+
+    def defer(self) -> None:
+        """From now on a signal is only noted (in :attr:`received`)."""
+        self._raising = False
+
+    def __enter__(self) -> stop_on_signals:
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old = {}
 
 
 def one_line(problems: list[str]) -> str:
@@ -147,23 +211,36 @@ class RunSummary:
     mean_steps: float
     mean_cycle_s: float
     wall_s: float
-    #: failed cycles by their injected error (``class 3``, ``offset +4.0,+0.0 mm``) or outcome
+    #: failed cycles by their injected error (``class 3``, ``offset +4.0,+0.0 mm``) or outcome;
+    #: only cycles the cell ran to a judgement (never an e-stop, abort, fault or lost driver)
     failures: dict[str, int]
     outcomes: dict[str, int]
     run_dir: Path
     results: list[CycleResult] = field(default_factory=list, repr=False, compare=False)
+    #: what ended the run (:data:`ENDINGS`), and why in one line (``None`` when completed)
+    ended: str = "completed"
+    reason: str | None = None
+    #: cycles ended by a stop (:data:`STOPS`: e-stop, abort, safety fault, driver lost)
+    stopped: int = 0
+
+    @property
+    def exit_status(self) -> int:
+        """``cell run``'s exit status for this ending (:data:`ENDINGS`)."""
+        return ENDINGS.get(self.ended, ENDINGS["error"])
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON summary (``summary.json``): every field but the per-cycle results."""
-        return {"cycles": self.cycles, "success_ratio": self.success_ratio, "mean_steps": self.mean_steps,
+        return {"ended": self.ended, "reason": self.reason, "cycles": self.cycles,
+                "success_ratio": self.success_ratio, "mean_steps": self.mean_steps,
                 "mean_cycle_s": self.mean_cycle_s, "wall_s": self.wall_s, "failures": self.failures,
-                "outcomes": self.outcomes, "run_dir": str(self.run_dir)}
+                "stopped": self.stopped, "outcomes": self.outcomes, "run_dir": str(self.run_dir)}
 
 
-def summarise(results: list[CycleResult], wall_s: float, run_dir: Path) -> RunSummary:
-    """The summary of a run's cycle results."""
+def summarise(results: list[CycleResult], wall_s: float, run_dir: Path, *, ended: str = "completed",
+              reason: str | None = None) -> RunSummary:
+    """The summary of a run's cycle results (``ended``/``reason``: what ended it)."""
     n = len(results)
-    failures: Counter[str] = Counter(_error_label(r) for r in results if not r.success)
+    failures: Counter[str] = Counter(_error_label(r) for r in results if not r.success and r.outcome not in STOPS)
     return RunSummary(
         cycles=n,
         success_ratio=round(sum(r.success for r in results) / n, 4) if n else 0.0,
@@ -174,7 +251,27 @@ def summarise(results: list[CycleResult], wall_s: float, run_dir: Path) -> RunSu
         outcomes=dict(Counter(r.outcome for r in results)),
         run_dir=Path(run_dir),
         results=list(results),
+        ended=ended,
+        reason=reason,
+        stopped=sum(r.outcome in STOPS for r in results),
     )
+
+
+def write_summary(run_dir: Path, summary: RunSummary) -> RunSummary:
+    """Keep ``summary`` as ``run_dir/summary.json`` (durably); when that fails, the summary
+    returned says ``ended: error`` and why (it is still printed)."""
+    from petri.durable import atomic_write_json
+
+    try:
+        atomic_write_json(Path(run_dir) / "summary.json", summary.to_dict(), default=str)
+    except OSError as exc:
+        reason = f"{Path(run_dir) / 'summary.json'}: {exc.strerror or exc}"
+        return dataclasses.replace(summary, ended="error", reason=_join(summary.reason, reason))
+    return summary
+
+
+def _join(*reasons: str | None) -> str:
+    return "; ".join(r for r in reasons if r)
 
 
 def _error_label(r: CycleResult) -> str:
@@ -213,21 +310,24 @@ def bus_session(cell: Cell, endpoint: str | None = None) -> Iterator[tuple[zenoh
 
 
 @contextmanager
-def driver(ctl: Controller, cell: Cell, bus: dict[str, Any], *, external: bool = False) -> Iterator[None]:
+def driver(ctl: Controller, cell: Cell, bus: dict[str, Any], *, external: bool = False) -> Iterator[SimProcess | None]:
     """The cell's driver, present while the block runs: a simulated cell's ``python -m sim``
-    (its output in the run directory's ``sim.log``), stopped afterwards; otherwise, or when
-    ``external`` (e.g. ``cell replay-driver``), the driver already on the bus."""
+    (yielded; its output in the run directory's ``sim.log``, its temporary files in a
+    directory of the run's own that is removed with it), stopped afterwards; otherwise, or
+    when ``external`` (e.g. ``cell replay-driver``), the driver already on the bus (``None``)."""
     from controller.simproc import SimProcess
 
     spec = cell.spec
     if external or not spec.hardware.simulated:
         if not ctl.wait_for_driver(timeout=DRIVER_WAIT_S):
             raise RunError(f"no driver {spec.hardware.driver!r} on the bus (is it running?)")
-        yield
+        yield None
         return
     log_path = ctl.log.run_dir / "sim.log"
-    sim = SimProcess(cell, cell_id=spec.cell, endpoint=bus.get("endpoint"), log_path=log_path).start()
+    sim = SimProcess(cell, cell_id=spec.cell, endpoint=bus.get("endpoint"), log_path=log_path,
+                     tmp_dir=ctl.log.run_dir / ".sim-tmp")
     try:
+        sim.start()
         deadline = time.monotonic() + SIM_START_S
         while not ctl.wait_for_driver(timeout=0.2):
             if not sim.alive():
@@ -236,9 +336,58 @@ def driver(ctl: Controller, cell: Cell, bus: dict[str, Any], *, external: bool =
             if time.monotonic() > deadline:
                 raise RunError(f"{cell.path}: the simulator did not come up within {SIM_START_S:g} s"
                                + _tail(log_path))
-        yield
+        yield sim
     finally:
         sim.stop()
+
+
+class DriverWatch:
+    """Watches the driver's liveliness token during a run: when it goes, the run stops (no
+    further cycle; the running one ends ``driver_lost``) and :attr:`lost` says why."""
+
+    def __init__(self, ctl: Controller, sim: SimProcess | None) -> None:
+        from bus.liveliness import LivelinessWatcher
+
+        self.ctl = ctl
+        self.sim = sim
+        self.name = ctl.spec.hardware.driver
+        self.lost: str | None = None
+        self.armed = True
+        self._watcher = LivelinessWatcher(ctl.session, ctl.adapter.driver_key, self._on_change)
+
+    def _on_change(self, _key: str, alive: bool) -> None:
+        if alive or not self.armed or self.lost is not None:
+            return
+        rt = self.ctl.runtime
+        self.lost = f"the driver {self.name!r} left the bus (its liveliness token went) in cycle {rt.cycle}"
+        rt.stop_requested = True
+        rt.end_cycle("driver_lost", self.lost)
+
+    def gone(self, wait_s: float = 1.0) -> bool:
+        """Whether the driver is gone (its token, or the simulator's process), waiting up to
+        ``wait_s`` for the token's loss to arrive (a call that failed may come first)."""
+        if self.lost is None and self.sim is not None and not self.sim.alive():
+            self._on_change("", False)
+        if self.lost is None and self._watcher.wait(self.ctl.adapter.driver_key, alive=False, timeout=wait_s):
+            self._on_change("", False)
+        return self.lost is not None
+
+    def reason(self) -> str:
+        """Why the driver was lost, with the simulator's exit status when it is known."""
+        detail = ""
+        if self.sim is not None and self.sim.proc is not None:
+            with contextlib.suppress(Exception):
+                self.sim.proc.wait(timeout=2.0)
+            rc = self.sim.proc.returncode
+            if rc is not None:
+                detail = (f"; the simulator was killed by {signal.Signals(-rc).name}" if rc < 0
+                          else f"; the simulator exited with status {rc}")
+        return (self.lost or f"the driver {self.name!r} left the bus") + detail
+
+    def close(self) -> None:
+        """Stop watching (before the run stops the driver itself)."""
+        self.armed = False
+        self._watcher.close()
 
 
 def _tail(log_path: Path) -> str:
@@ -342,8 +491,12 @@ class CellRun:
         self.record = record
         self.progress = progress
         self.controller: Controller | None = None
+        #: the run's directory once it exists (also when the start failed after creating it)
+        self.created_dir: Path | None = None
+        self.watch: DriverWatch | None = None
         self._stack: ExitStack | None = None
         self._started = False
+        self._results: list[CycleResult] = []
         self._t0 = time.monotonic()
 
     def __enter__(self) -> CellRun:
@@ -353,10 +506,14 @@ class CellRun:
         with ExitStack() as stack:
             session, bus = stack.enter_context(bus_session(self.cell, self.endpoint))
             ctl = stack.enter_context(Controller(self.cell, session, self._models, runs_root=self.runs_root,
-                                                 progress=self.progress))
+                                                 progress=self._on_result))
+            self.created_dir = Path(ctl.log.run_dir)
             if self._overrides:
                 ctl.log.keep_json("overrides.json", self._overrides)
-            stack.enter_context(driver(ctl, self.cell, bus, external=self.external_driver))
+            sim = stack.enter_context(driver(ctl, self.cell, bus, external=self.external_driver))
+            # closed before the driver is stopped: the run's own stop is not a lost driver
+            self.watch = DriverWatch(ctl, sim)
+            stack.callback(self.watch.close)
             stack.enter_context(recorder(ctl, self.cell, bus, enabled=self.record))
             self.controller = ctl
             self._stack = stack.pop_all()
@@ -376,6 +533,14 @@ class CellRun:
             raise RuntimeError("CellRun is not open: use it in a with block")
         return self.controller
 
+    def _on_result(self, result: CycleResult, results: list[CycleResult]) -> None:
+        self._results.append(result)
+        ctl = self.controller
+        if ctl is not None and ctl.log.error is not None:
+            raise ctl.log.error  # the log failed on another thread: the run cannot be recorded
+        if self.progress is not None:
+            self.progress(result, results)
+
     @property
     def run_dir(self) -> Path:
         """The run's directory (``events.jsonl``, ``summary.json``, ``run.mcap``, ...)."""
@@ -383,12 +548,52 @@ class CellRun:
 
     def run(self, cycles: int | None = None, seed: int | None = None) -> RunSummary:
         """Run ``cycles`` cycles (default: the cell's ``run.cycles``) with error seed ``seed``
-        (default ``run.seed``); the summary, also kept as ``summary.json``."""
+        (default ``run.seed``); the summary, also kept as ``summary.json``.
+
+        Whatever ends the run, a summary comes back: its ``ended`` and ``reason`` say what
+        ended it (a :class:`RunInterrupted` or :class:`KeyboardInterrupt` is one ending,
+        ``interrupted``; the cycles run until then are summarised)."""
         ctl = self._ctl()
-        results = ctl.run(cycles, seed)
-        summary = summarise(results, time.monotonic() - self._t0, ctl.log.run_dir)
-        ctl.log.keep_json("summary.json", summary.to_dict())
-        return summary
+        self._results = []
+        ended, reason = "completed", None
+        try:
+            ctl.run(cycles, seed)
+        except (RunInterrupted, KeyboardInterrupt) as exc:
+            ended, reason = "interrupted", str(exc) or "SIGINT received"
+        except Exception as exc:  # every ending gets its summary
+            ended, reason = self._failure(exc)
+        if ended == "completed":
+            ended, reason = self._ending(ctl)
+        summary = summarise(self._results, time.monotonic() - self._t0, ctl.log.run_dir, ended=ended,
+                            reason=reason)
+        return write_summary(ctl.log.run_dir, summary)
+
+    def _failure(self, exc: Exception) -> tuple[str, str]:
+        """The ending of a run that raised ``exc``: a lost driver, the log or another error."""
+        from controller.episode import EpisodeError
+
+        watch, log = self.watch, self._ctl().log
+        if watch is not None and (watch.lost is not None or (isinstance(exc, EpisodeError)
+                                                             and (watch.gone() or exc.driver_gone))):
+            return "driver_lost", watch.reason()
+        if isinstance(exc, OSError):
+            where = exc.filename or (log.path if log.error is not None else None)
+            return "error", f"{where}: {exc.strerror or exc}" if where else f"{type(exc).__name__}: {exc}"
+        return "error", f"{type(exc).__name__}: {exc}"
+
+    def _ending(self, ctl: Controller) -> tuple[str, str | None]:
+        """The ending of a run whose cycle loop returned: completed, or stopped early."""
+        if self.watch is not None and self.watch.lost is not None:
+            return "driver_lost", self.watch.reason()
+        if ctl.log.error is not None:
+            exc = ctl.log.error
+            return "error", f"{ctl.log.path}: {exc.strerror or exc}"
+        last = self._results[-1] if self._results else None
+        if ctl.runtime.stop_requested and last is not None and last.outcome in ("estop", "aborted"):
+            return last.outcome, last.reason or f"operator {last.outcome}"
+        if ctl.runtime.stop_requested:  # the stop came between two cycles
+            return "aborted", "operator stop between cycles"
+        return "completed", None
 
     def cycle(self, index: int, seed: int, offset: tuple[float, float] | None = None,
               *, reason: str = "campaign") -> CycleResult:

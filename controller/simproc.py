@@ -6,16 +6,20 @@ fails or is interrupted). The sim does not read the cell file: :func:`sim_config
 the cell validated by the one cell schema (:mod:`controller.cellfile`), the JSON the sim
 builds its cell from (its ``hardware:`` block with every default filled in, the cell id and
 the ``bus:`` settings), which is written to the sim's standard input. The sim's output goes
-to ``sim.log`` in the run directory.
+to ``sim.log`` in the run directory, and its temporary files (the per-cycle part models)
+to a directory of our own (its ``TMPDIR``), removed when the process is stopped: a simulator
+killed with SIGKILL cannot remove them itself.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -95,10 +99,13 @@ class SimProcess:
         realtime: bool = False,
         gui: bool = False,
         log_path: Path | None = None,
+        tmp_dir: Path | None = None,
     ) -> None:
         """``cell``: a loaded cell, or the path of a cell file (loaded here: a bad one raises
         :class:`~controller.cellfile.CellError`). ``endpoint``: the sim listens there instead
-        of on the cell's ``bus.listen``/``bus.endpoint``."""
+        of on the cell's ``bus.listen``/``bus.endpoint``. ``tmp_dir``: the directory (created,
+        and removed by :meth:`stop`) the sim keeps its temporary files in; default a new one
+        in the system's temporary directory."""
         self.cell = cell if isinstance(cell, Cell) else load_cell(cell)
         self.cell_path = self.cell.path
         self.config = sim_config(self.cell, cell_id=cell_id, listen=endpoint)
@@ -108,17 +115,36 @@ class SimProcess:
         if gui:
             self.args.append("--gui")
         self.log_path = log_path
+        self.tmp_root = tmp_dir
+        self.tmp_dir: Path | None = None  #: the sim's TMPDIR while it runs
         self.proc: subprocess.Popen[bytes] | None = None
 
     def start(self) -> SimProcess:
+        if self.tmp_root is not None:
+            self.tmp_root.mkdir(parents=True, exist_ok=False)
+            self.tmp_dir = self.tmp_root
+        else:
+            self.tmp_dir = Path(tempfile.mkdtemp(prefix="petricell-simproc-"))
+        env = {**os.environ, "TMPDIR": str(self.tmp_dir)}
         out = open(self.log_path, "ab") if self.log_path else subprocess.DEVNULL  # noqa: SIM115
         try:
-            self.proc = subprocess.Popen(self.args, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.PIPE)
+            # its own session: a terminal's Ctrl-C reaches the controller alone, which then
+            # stops the sim in order (the sim still dies with its parent: PR_SET_PDEATHSIG)
+            self.proc = subprocess.Popen(self.args, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.PIPE,
+                                         env=env, start_new_session=True)
+        except BaseException:
+            self._remove_tmp()
+            raise
         finally:
             if self.log_path:
                 out.close()  # type: ignore[union-attr]
         write_config(self.proc, self.config)
         return self
+
+    def _remove_tmp(self) -> None:
+        tmp, self.tmp_dir = self.tmp_dir, None
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
 
     def wait_alive(self, watcher: LivelinessWatcher, key: str, timeout: float = 60.0) -> None:
         """Wait for the sim's token ``key``; raise :class:`SimProcessError` if it died."""
@@ -141,12 +167,17 @@ class SimProcess:
         return self.proc is not None and self.proc.poll() is None
 
     def stop(self, timeout: float = 10.0) -> int | None:
-        """Terminate the process (SIGTERM, then SIGKILL); return its exit status."""
+        """Terminate the process (SIGTERM, then SIGKILL) and remove its temporary directory;
+        return its exit status."""
         if self.proc is None:
+            self._remove_tmp()
             return None
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            wait_or_kill(self.proc, timeout)
+        try:
+            if self.proc.poll() is None:
+                self.proc.send_signal(signal.SIGTERM)
+                wait_or_kill(self.proc, timeout)
+        finally:
+            self._remove_tmp()
         return self.proc.returncode
 
     def __enter__(self) -> SimProcess:

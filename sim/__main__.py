@@ -92,7 +92,16 @@ def main(argv: list[str] | None = None) -> int:
         # only where to listen changes: mode, connect and the zenoh: settings stay
         bus = {**bus, "listen": [args.listen]}
     parent = os.getppid()
+
+    def _exit_while_starting(signum: int, _frame: object) -> None:
+        # a SIGTERM (the parent died: PR_SET_PDEATHSIG) before the node's own handler: exit
+        # through the finally below, so the world's temporary models are removed too
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, _exit_while_starting)
     _die_with_parent()
+    if os.getppid() != parent:  # it died before the request was made: no SIGTERM will come
+        return 1
     _import_pybullet_quietly()
     # heavy imports after argument parsing, so `--help` and usage errors stay instant
     from bus.errors import BusError

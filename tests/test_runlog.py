@@ -79,3 +79,39 @@ def test_sha256_of_directory_depends_on_content(tmp_path: Path) -> None:
     first = sha256_of(tmp_path / "m")
     (tmp_path / "m" / "model.json").write_text("{ }")
     assert sha256_of(tmp_path / "m") != first
+
+
+def test_what_is_written_is_fsynced_within_the_sync_interval(tmp_path: Path) -> None:
+    from controller.runlog import SYNC_S
+
+    assert SYNC_S <= 0.1
+    with RunLog(tmp_path / "r") as log:
+        log.write("firing", t=0.1, transition="t1")
+        assert log._dirty  # written to the OS, not yet to the disk
+        # the timer syncs it without any further write or lifecycle change
+        wait_until(lambda: not log._dirty, 5, "the sync timer to fsync the log")
+
+
+def test_a_full_disk_is_kept_as_the_logs_error_and_close_still_closes(tmp_path: Path) -> None:
+    log = RunLog(tmp_path / "r")
+    full = os.open("/dev/full", os.O_WRONLY)  # every write: ENOSPC, as on a full disk
+    os.dup2(full, log._file.fileno())
+    os.close(full)
+    with pytest.raises(OSError, match="No space left"):
+        log.write("firing", t=0.1, transition="t1")
+    assert log.error is not None and log.error.errno == 28
+    log.close()  # no raise: the error is kept
+    with pytest.raises(ValueError, match="closed"):
+        log.write("x")
+
+
+def test_kept_json_and_files_are_durable_and_leave_no_temporary(tmp_path: Path) -> None:
+    with RunLog(tmp_path / "r") as log:
+        log.keep_json("summary.json", {"ended": "completed"})
+        log.keep_json("summary.json", {"ended": "error"})
+        src = tmp_path / "cell.yaml"
+        src.write_text("cell: x\n")
+        log.keep_file(src)
+        run_dir = log.run_dir
+    assert sorted(p.name for p in run_dir.iterdir()) == ["cell.yaml", "events.jsonl", "summary.json"]
+    assert '"error"' in (run_dir / "summary.json").read_text()

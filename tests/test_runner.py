@@ -97,8 +97,9 @@ def test_summary_labels_failures_by_injected_error() -> None:
         CycleResult(2, "timeout", False, 3, 6.0, 1.0, injection={"error_class": 3}),
     ]
     s = runner.summarise(results, 12.345, Path("/r"))
-    assert s.to_dict() == {"cycles": 3, "success_ratio": 0.3333, "mean_steps": 6.0, "mean_cycle_s": 4.0,
-                           "wall_s": 12.35, "failures": {"class 3": 1, "offset +4.0,+0.0 mm": 1},
+    assert s.to_dict() == {"ended": "completed", "reason": None, "cycles": 3, "success_ratio": 0.3333,
+                           "mean_steps": 6.0, "mean_cycle_s": 4.0, "wall_s": 12.35,
+                           "failures": {"class 3": 1, "offset +4.0,+0.0 mm": 1}, "stopped": 0,
                            "outcomes": {"success": 1, "failed": 1, "timeout": 1}, "run_dir": "/r"}
 
 

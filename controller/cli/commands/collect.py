@@ -48,7 +48,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def handler(args: argparse.Namespace) -> int:
     from controller.cellfile import CellError
-    from controller.runner import RunError, load
+    from controller.episode import EpisodeError
+    from controller.runner import RunError, RunInterrupted, load, stop_on_signals
     from controller.simproc import with_profile
     from experiments.campaign import Campaign, CampaignError
 
@@ -56,11 +57,18 @@ def handler(args: argparse.Namespace) -> int:
         cell = with_profile(load(args.cell), args.profile) if args.profile else args.cell
         campaign = Campaign.open(cell, task=args.task, samples=args.samples, seed=args.seed, out=args.out,
                                  name=args.campaign)
-        with _Bar(campaign.todo, campaign.stored_before) as bar:
+        # SIGTERM ends a campaign as Ctrl-C does: the sim and the recorder stopped, every sample
+        # stored so far kept (a later run goes on from there)
+        with stop_on_signals(), _Bar(campaign.todo, campaign.stored_before) as bar:
             counts = campaign.collect(endpoint=args.endpoint, runs_root=args.runs, record=args.record,
                                       on_sample=bar.update)
     except (CampaignError, RunError, CellError) as exc:
         raise CliError(str(exc)) from None
+    except RunInterrupted as exc:
+        raise CliError(f"{args.out}: interrupted ({exc}); the samples stored so far are kept: run "
+                       "the same command again to go on", exit_code=1) from None
+    except EpisodeError as exc:  # the simulator went away mid-campaign
+        raise CliError(f"{args.out}: {exc}; the samples stored so far are kept", exit_code=1) from None
     json.dump(counts, sys.stdout, indent=2)
     print()
     return 0

@@ -25,8 +25,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Run N assembly cycles. A cell with a hardware.sim block gets its simulator started "
             "as a process, reset with a fresh injected error before each cycle. Progress goes "
-            "to stderr; the JSON summary to stdout; every event to runs/<run-id>/events.jsonl, and "
-            "the sensor streams and controller state to runs/<run-id>/run.mcap (Foxglove)."
+            "to stderr; the JSON summary to stdout (also runs/<run-id>/summary.json); every event to "
+            "runs/<run-id>/events.jsonl, and the sensor streams and controller state to "
+            "runs/<run-id>/run.mcap (Foxglove). Whatever ends the run, the summary's \"ended\" says "
+            "what did: completed, estop, aborted, driver_lost, interrupted (SIGINT/SIGTERM) or error, "
+            "with a one-line \"reason\"."
+        ),
+        epilog=(
+            "exit status: 0 completed (every cycle ran, whatever its outcome); 1 ended early "
+            "(estop, aborted, driver_lost, interrupted); 2 bad input (cell file, model, argument: "
+            "one line, no run); 3 error (the run could not go on or not be recorded, e.g. a full disk)"
         ),
     )
     p.add_argument("cell", type=Path, metavar="CELL.yaml")
@@ -50,22 +58,43 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def handler(args: argparse.Namespace) -> int:
-    """Run the cycles and print the summary; exit 0 even when cycles fail (the summary says)."""
-    from controller.runner import CellRun, RunError
+    """Run the cycles and print the summary; the exit status says how the run ended
+    (:data:`controller.runner.ENDINGS`: 0 only when it completed, even if cycles failed)."""
+    from controller.runner import (
+        CellRun,
+        RunError,
+        RunInterrupted,
+        stop_on_signals,
+        summarise,
+        write_summary,
+    )
 
-    try:
-        run = CellRun(_with_profile(args), endpoint=args.endpoint, runs_root=args.runs, record=not args.no_record,
-                      external_driver=args.driver == "external", keys=args.keys)
-        _check_listen(run, args)
+    with stop_on_signals() as signals:
+        try:
+            run = CellRun(_with_profile(args), endpoint=args.endpoint, runs_root=args.runs, record=not args.no_record,
+                          external_driver=args.driver == "external", keys=args.keys)
+            _check_listen(run, args)
+        except RunError as exc:
+            raise CliError(str(exc)) from None  # bad input: nothing ran
+        except RunInterrupted as exc:
+            raise CliError(f"{args.cell}: interrupted before the run began ({exc})", exit_code=1) from None
         progress = _Progress(args.cycles or run.cell.spec.run.cycles, enabled=not args.no_progress)
         run.progress = progress.update
-        with run, progress:
-            summary = run.run(args.cycles, args.seed)
-    except RunError as exc:
-        raise CliError(str(exc)) from None
+        try:
+            with run, progress:
+                summary = run.run(args.cycles, args.seed)
+                signals.defer()  # the run is over: stopping the sim and the recorder is not cut short
+        except (RunError, RunInterrupted) as exc:  # the start failed (no driver, the sim died, ...)
+            if run.created_dir is None:
+                raise CliError(str(exc), exit_code=1 if isinstance(exc, RunInterrupted) else 2) from None
+            ended = "interrupted" if isinstance(exc, RunInterrupted) else "error"
+            summary = write_summary(run.created_dir, summarise([], 0.0, run.created_dir, ended=ended,
+                                                               reason=f"before the first cycle: {exc}"))
     json.dump(summary.to_dict(), sys.stdout, indent=2)
     print()
-    return 0
+    if summary.ended != "completed":
+        print(f"cell: run {summary.ended}: {summary.reason}", file=sys.stderr)
+    return summary.exit_status
 
 
 def _with_profile(args: argparse.Namespace) -> Any:
