@@ -93,9 +93,10 @@ skills:
   # stayed), then steps with stiff gains. Measured runs: docs/cells.md.
   lateral: {type: lateral_search, arm: peg_arm, params: {approach: "+y", speed_mps: 0.004, max_distance_m: 0.007, press_n: 6.0, f_lateral: 12.0, drop_m: 0.001, after_drop_m: 0.0025}}
   align: {type: orient, arm: peg_arm, params: {approach: "+y", tilt_deg: 0.0}}
-  # depth in the hole part's frame (relative_to): travel spent pushing the compliant hole arm back
-  # is no insertion (it was: one failed cycle of 80 ended "centered" with the peg 17 mm in)
-  insert: {type: insert, arm: peg_arm, params: {approach: "+y", depth_m: 0.0185, speed_mps: 0.008, f_max: 25.0, stiffness: [400, 2000, 400, 150, 150, 150], relative_to: hole_arm}}
+  # judged in the hole part's frame (relative_to): the peg TCP 65.5 mm before the hole arm's TCP
+  # along +y is the peg 19.5 mm in (home: 115 mm, tip 30 mm out); travel spent pushing the
+  # compliant hole arm back is no insertion (it was: a cycle ended "centered" with the peg 17 mm in)
+  insert: {type: insert, arm: peg_arm, params: {approach: "+y", goal_along_m: -0.0655, tolerance_m: 0.0005, speed_mps: 0.008, f_max: 25.0, stiffness: [400, 2000, 400, 150, 150, 150], relative_to: hole_arm}}
   center_step: {type: center, arm: peg_arm, params: {approach: "+y", step_m: 0.0005, lift_m: 0.0003, unload_n: 2.0, speed_mps: 0.01, stiffness: [2000, 2000, 2000, 150, 150, 150]}}
 classifiers:
   orientation: {type: threshold, model: ../models/pih_dual_arm/threshold_orientation}

@@ -16,11 +16,23 @@ the dataset are skipped, and each sample is appended atomically (no loss, no dup
     c = Campaign.open("cells/pih_single_arm.yaml", task="orientation", samples=80, seed=0,
                       out=Path("data/orientation"))
     counts = c.collect(endpoint="tcp/127.0.0.1:7450")   # {"samples": 80, "stored_now": ..., ...}
+
+``workers=N`` runs N independent simulator + controller pairs, each in a process of its own on
+its own endpoint (``endpoint``'s port + i, or free loopback ports), sample ``j`` of the pending
+ones going to worker ``j % N``. A sample depends only on its own seed and offset (the sim is
+rebuilt from scratch for every cycle), so the dataset holds the same samples whatever N (same
+ids, labels and cycles; the F/T values equal up to sensor noise when a command races a
+heartbeat in the lock-step, docs/sim.md); this process stores each as it arrives (resumable the
+same way) and reports progress. A cycle ending in a safety fault is run again
+(:data:`FAULT_RETRIES`).
 """
 
 from __future__ import annotations
 
 import math
+import multiprocessing as mp
+import queue
+import socket
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -109,6 +121,23 @@ def sample_row(skills: list[dict[str, Any]], sensors: list[str]) -> np.ndarray |
     return None
 
 
+#: a cycle that ends in a safety fault is run again this many times: on a loaded machine the
+#: controller's wall-clock stale-sensor check can trip while the simulator is starved (a real
+#: fault, e.g. a force over the limit, repeats and the sample is missed)
+FAULT_RETRIES = 2
+
+
+def sample_of(run_cycle: Callable[[int, int, tuple[float, float]], Any], index: int, seed: int,
+              offset: tuple[float, float], sensors: list[str]) -> np.ndarray | None:
+    """Run one sample's cycle (again after a fault: :data:`FAULT_RETRIES`); its row, or None."""
+    for _ in range(1 + FAULT_RETRIES):
+        result = run_cycle(index, seed, offset)
+        if result.outcome != "fault":
+            break
+    row = sample_row(result.skills, sensors) if result.outcome == "success" else None
+    return row if row is not None and np.isfinite(row).all() else None
+
+
 def pending(samples: list[Sample], writer: DatasetWriter) -> Iterator[Sample]:
     """The samples not stored yet."""
     have = writer.sample_ids()
@@ -125,9 +154,8 @@ def run(
     """Collect every pending sample; returns ``(stored, missed)``."""
     stored = missed = 0
     for s in pending(samples, writer):
-        result = run_cycle(s.index, s.seed, s.offset)
-        row = sample_row(result.skills, sensors) if result.outcome == "success" else None
-        if row is None or not np.isfinite(row).all():
+        row = sample_of(run_cycle, s.index, s.seed, s.offset, sensors)
+        if row is None:
             missed += 1
             if on_sample:
                 on_sample(s, False)
@@ -186,10 +214,14 @@ class Campaign:
         return cls(loaded, name, task, seed, planned, writer, Path(out))
 
     def collect(self, *, endpoint: str | None = None, runs_root: str | Path | None = None,
-                record: bool = False, on_sample: Callable[[Sample, bool], None] | None = None) -> dict[str, Any]:
+                record: bool = False, on_sample: Callable[[Sample, bool], None] | None = None,
+                workers: int = 1) -> dict[str, Any]:
         """Run the cell (its simulator started) for every pending sample and store it; what
         ``cell collect`` prints: ``{"dataset", "samples", "stored_now", "missed", "counts",
-        "wall_s", "run_dir"}``."""
+        "wall_s", "run_dir"}`` (``workers`` > 1: ``"workers"`` and ``"run_dirs"`` instead of
+        ``"run_dir"``; see the module doc)."""
+        if workers > 1:
+            return self._collect_parallel(workers, endpoint, runs_root, record, on_sample)
         from controller.runner import CellRun
 
         t0 = time.monotonic()
@@ -203,3 +235,105 @@ class Campaign:
             return {"dataset": str(self.out), "samples": len(ds), "stored_now": stored, "missed": missed,
                     "counts": ds.manifest["counts"], "wall_s": round(time.monotonic() - t0, 1),
                     "run_dir": str(cell_run.run_dir)}
+
+    def _collect_parallel(self, workers: int, endpoint: str | None, runs_root: str | Path | None,
+                          record: bool, on_sample: Callable[[Sample, bool], None] | None) -> dict[str, Any]:
+        t0 = time.monotonic()
+        todo = list(pending(self.samples, self.writer))
+        endpoints = worker_endpoints(workers, endpoint)
+        sim = self.cell.spec.hardware.sim
+        job = {"cell": str(self.cell.path), "profile": sim.profile if sim is not None else None,
+               "name": self.name, "task": self.task, "runs_root": None if runs_root is None else str(runs_root),
+               "record": record, "sensors": self.sensors}
+        ctx = mp.get_context("spawn")  # a fresh interpreter: no Zenoh session or thread inherited
+        results: Any = ctx.Queue()
+        procs = []
+        for i in range(workers):
+            share = [(s.sample_id, s.index, s.seed, s.offset) for s in todo[i::workers]]
+            if share:
+                procs.append(ctx.Process(target=_worker, args=(job, endpoints[i], share, results), daemon=True))
+        by_id = {s.sample_id: s for s in todo}
+        stored = missed = 0
+        run_dirs: list[str] = []
+        done_workers = 0
+        errors: list[str] = []
+        try:
+            for p in procs:
+                p.start()
+            while done_workers < len(procs):
+                try:
+                    msg = results.get(timeout=1.0)
+                except queue.Empty:
+                    if not any(p.is_alive() for p in procs) and results.empty():
+                        errors.append("a campaign worker died")
+                        break
+                    continue
+                kind = msg[0]
+                if kind == "sample":
+                    _, sid, row = msg
+                    s = by_id[sid]
+                    if row is None:
+                        missed += 1
+                    else:
+                        self.writer.append(np.asarray(row)[None, :], [s.label], [s.sample_id], seeds=[s.seed],
+                                           seed=[s.seed], cycle=[s.index])
+                        stored += 1
+                    if on_sample:
+                        on_sample(s, row is not None)
+                elif kind == "done":
+                    done_workers += 1
+                    run_dirs.append(msg[1])
+                else:  # "error"
+                    done_workers += 1
+                    errors.append(msg[1])
+        finally:
+            for p in procs:
+                if p.pid is None:  # never started
+                    continue
+                p.join(timeout=30.0)
+                if p.is_alive():
+                    p.terminate()
+                    p.join(timeout=10.0)
+        if errors:
+            raise CampaignError(f"{self.out}: {errors[0]} (the samples stored so far are kept)")
+        ds = self.writer.load()
+        return {"dataset": str(self.out), "samples": len(ds), "stored_now": stored, "missed": missed,
+                "counts": ds.manifest["counts"], "wall_s": round(time.monotonic() - t0, 1),
+                "workers": workers, "run_dirs": sorted(run_dirs)}
+
+
+def worker_endpoints(n: int, endpoint: str | None) -> list[str]:
+    """Each worker's endpoint: ``endpoint``'s port + i (``tcp/HOST:PORT``), else free loopback ports."""
+    if endpoint:
+        proto, _, rest = endpoint.partition("/")
+        host, _, port = rest.rpartition(":")
+        if not (proto and host and port.isdigit()):
+            raise CampaignError(f"--endpoint {endpoint}: workers need a PROTOCOL/HOST:PORT endpoint")
+        return [f"{proto}/{host}:{int(port) + i}" for i in range(n)]
+    out = []
+    for _ in range(n):
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+            sock.bind(("127.0.0.1", 0))
+            out.append(f"tcp/127.0.0.1:{sock.getsockname()[1]}")
+    return out
+
+
+def _worker(job: dict[str, Any], endpoint: str, share: list[tuple[int, int, int, tuple[float, float]]],
+            results: Any) -> None:
+    """One worker process: its own simulator and controller, its share of the samples."""
+    try:
+        from controller.runner import CellRun, load
+        from controller.simproc import with_profile
+
+        cell = with_profile(load(job["cell"]), job["profile"])
+        with CellRun(cell, endpoint=endpoint, runs_root=job["runs_root"], record=job["record"],
+                     net=cell.base_dir / NET) as cell_run:
+            def one(index: int, seed: int, offset: tuple[float, float]) -> Any:
+                return cell_run.cycle(index, seed, offset, reason=f"campaign {job['name']}/{job['task']}")
+
+            for sid, index, seed, offset in share:
+                row = sample_of(one, index, seed, tuple(offset), job["sensors"])
+                results.put(("sample", sid, None if row is None else row.tolist()))
+            results.put(("done", str(cell_run.run_dir)))
+    except Exception as exc:  # reported by the parent as one line
+        results.put(("error", f"worker on {endpoint}: {type(exc).__name__}: {exc}"))

@@ -40,6 +40,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--endpoint", help="the cell's Zenoh endpoint (default: bus.endpoint)")
     p.add_argument("--runs", type=Path, help="directory for run logs (default: run.runs_dir)")
     p.add_argument("--profile", help="the simulator's randomisation profile (hardware.sim.profiles; default nominal)")
+    p.add_argument("--workers", type=positive_int, default=1,
+                   help="simulator + controller pairs run in parallel, each in its own process on its "
+                        "own port (--endpoint's port + i, else free loopback ports); default 1")
     p.add_argument("--record", action="store_true",
                    help="also record the campaign's streams into runs/<run-id>/run.mcap (off: a "
                         "2000-sample campaign is hours of 1 kHz F/T, most of a gigabyte)")
@@ -61,7 +64,7 @@ def handler(args: argparse.Namespace) -> int:
         # stored so far kept (a later run goes on from there)
         with stop_on_signals(), _Bar(campaign.todo, campaign.stored_before) as bar:
             counts = campaign.collect(endpoint=args.endpoint, runs_root=args.runs, record=args.record,
-                                      on_sample=bar.update)
+                                      on_sample=bar.update, workers=args.workers)
     except (CampaignError, RunError, CellError) as exc:
         raise CliError(str(exc)) from None
     except RunInterrupted as exc:

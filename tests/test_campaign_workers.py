@@ -1,0 +1,52 @@
+"""``cell collect --workers N``: N simulator + controller pairs give the same samples as one
+(same ids, labels and cycles; the F/T rows equal up to sensor noise)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bus.testing import free_port
+from experiments.campaign import Campaign, worker_endpoints
+
+ROOT = Path(__file__).resolve().parents[1]
+CELL = ROOT / "cells" / "pih_single_arm.yaml"
+
+pytestmark = pytest.mark.slow
+
+
+def _by_id(path: Path) -> dict[int, tuple[int, tuple[float, ...]]]:
+    ds = Campaign.open(CELL, task="orientation", samples=3, seed=5, out=path).writer.load()
+    return {int(i): (int(y), tuple(x)) for i, y, x in zip(ds.sample_id, ds.y, ds.X, strict=True)}
+
+
+def test_two_workers_collect_the_same_samples_as_one_and_resume(tmp_path: Path) -> None:
+    one = Campaign.open(CELL, task="orientation", samples=3, seed=5, out=tmp_path / "one")
+    c1 = one.collect(endpoint=f"tcp/127.0.0.1:{free_port()}", runs_root=tmp_path / "runs")
+    two = Campaign.open(CELL, task="orientation", samples=3, seed=5, out=tmp_path / "two")
+    seen: list[int] = []
+    c2 = two.collect(runs_root=tmp_path / "runs", workers=2, on_sample=lambda s, ok: seen.append(s.sample_id))
+    assert c1["stored_now"] == c2["stored_now"] == 3 and c2["workers"] == 2 and len(c2["run_dirs"]) == 2
+    assert sorted(seen) == sorted(s.sample_id for s in one.samples)
+    a, b = _by_id(tmp_path / "one"), _by_id(tmp_path / "two")
+    assert a.keys() == b.keys() and len(a) == 3
+    for sid in a:
+        assert a[sid][0] == b[sid][0]
+        # the same cycle (seed, offset) on another sim process: equal up to the sensor noise of
+        # the sample the settle step ended on (the sim is deterministic per seed and command
+        # time, but a command can land one 10 ms batch later when it races a heartbeat:
+        # docs/sim.md "Time, lock-step, watchdog"), so not always bit for bit
+        x, y = np.array(a[sid][1]), np.array(b[sid][1])
+        force = np.r_[x[0:3] - y[0:3], x[6:9] - y[6:9]]
+        torque = np.r_[x[3:6] - y[3:6], x[9:12] - y[9:12]]
+        assert np.abs(force).max() < 2.5 and np.abs(torque).max() < 0.08, (sid, x, y)
+    again = Campaign.open(CELL, task="orientation", samples=3, seed=5, out=tmp_path / "two")
+    assert again.todo == 0 and again.collect(workers=2)["stored_now"] == 0
+
+
+def test_worker_endpoints_follow_the_given_port() -> None:
+    assert worker_endpoints(3, "tcp/127.0.0.1:7450") == ["tcp/127.0.0.1:7450", "tcp/127.0.0.1:7451", "tcp/127.0.0.1:7452"]
+    free = worker_endpoints(2, None)
+    assert len(set(free)) == 2 and all(e.startswith("tcp/127.0.0.1:") for e in free)
