@@ -195,3 +195,46 @@ def test_an_oversize_message_is_dropped_by_zenoh_itself() -> None:
         pub.put(b"y" * 1000)
         wait_until(lambda: 1000 in got, 10, "the small message after the big one")
         assert got == [1000]
+
+
+def test_a_forged_driver_token_never_reaches_the_controller(cell: Cell) -> None:
+    """eclipse-zenoh #1562 (liveliness tokens passed a deny-all ACL): with the cell's ACL on
+    1.10 a viewer's token on the driver's key is dropped; this fails if that regresses."""
+    ctl = cell.open("controller")
+    seen: list[str] = []
+    ctl.liveliness().declare_subscriber(f"{KEYS.prefix}/alive/**", lambda s: seen.append(str(s.key_expr)))
+    viewer = cell.open("viewer")
+    forged = viewer.liveliness().declare_token(KEYS.alive_driver("sim"))
+    _ordered_probe(cell, viewer, ctl)
+    real = cell.driver.liveliness().declare_token(KEYS.alive_driver("real"))
+    wait_until(lambda: KEYS.alive_driver("real") in seen, 10, "the driver's own token")
+    _ordered_probe(cell, viewer, ctl)
+    assert seen == [KEYS.alive_driver("real")]
+    forged.undeclare()
+    real.undeclare()
+
+
+def test_the_acl_is_read_when_a_session_opens_so_a_new_operator_needs_a_restart(tmp_path: Path) -> None:
+    """Zenoh cannot change an ACL at run time: an operator issued while the cell runs is
+    refused until the cell's sessions are opened again (docs/security.md §3)."""
+    root = tmp_path / "K"
+    KeyDir(root).init(CELL)
+    c = Cell(root)
+    try:
+        ctl = c.open("controller")
+        seen: list[str] = []
+        _serve_commands(ctl, seen)
+        KeyDir(root).add_operator("bob", "operator")
+        bob = c.open("bob")
+        key = command_key(KEYS, "operator", "bob")
+        # bob's certificate is the CA's: the link opens, but the running ACL knows no bob
+        wait_until(lambda: str(ctl.info.zid()) in {str(z) for z in bob.info.peers_zid()}, 15,
+                   "bob's link to the controller")
+        assert [r for r in bob.get(key, timeout=1.0) if r.ok] == [] and seen == []
+        ctl.close()  # "restart": the controller's new session reads the new ACL
+        ctl2 = c.open("controller")
+        _serve_commands(ctl2, seen)
+        wait_until(lambda: [r for r in bob.get(key, timeout=1.0) if r.ok], 15, "bob's command after the restart")
+        assert seen and set(seen) == {key}
+    finally:
+        c.close()
