@@ -43,6 +43,9 @@ class SkillSpec(Strict):
     type: str
     arm: str | None = None
     params: dict[str, Any] = Field(default_factory=dict)
+    #: why this instance may command a force or torque above the cell's safety limits (its
+    #: parameters are otherwise refused when they are); logged by cell validate and cell run
+    allow_over_limit: str | None = Field(default=None, min_length=1)
 
 
 class ClassifierSpec(Strict):
@@ -73,17 +76,17 @@ class PathsSpec(Strict):
 
 
 class SensorLimits(Strict):
-    force_n: float | None = Field(default=None, gt=0.0)
-    torque_nm: float | None = Field(default=None, gt=0.0)
-    stale_s: float | None = Field(default=None, gt=0.0)
+    force_n: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
+    torque_nm: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
+    stale_s: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
 
 
 class SafetySpec(Strict):
     """Limits checked on every sensor sample, independent of the net."""
 
-    force_limit_n: float = Field(default=150.0, gt=0.0)
-    torque_limit_nm: float = Field(default=15.0, gt=0.0)
-    stale_sensor_s: float = Field(default=0.05, gt=0.0, description="wall time without a sample")
+    force_limit_n: float = Field(default=150.0, gt=0.0, allow_inf_nan=False)
+    torque_limit_nm: float = Field(default=15.0, gt=0.0, allow_inf_nan=False)
+    stale_sensor_s: float = Field(default=0.05, gt=0.0, allow_inf_nan=False, description="wall time without a sample")
     sensors: dict[str, SensorLimits] = Field(default_factory=dict)
 
 
@@ -100,7 +103,8 @@ class ErrorSpec(Strict):
 class RunSpec(Strict):
     cycles: int = Field(default=1, ge=1, le=1_000_000)
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
-    cycle_timeout_s: float = Field(default=120.0, gt=0.0, description="driver time per cycle")
+    cycle_timeout_s: float = Field(default=120.0, gt=0.0, le=86_400.0, allow_inf_nan=False,
+                                   description="driver time per cycle (at most a day)")
     errors: ErrorSpec = Field(default_factory=ErrorSpec)
     runs_dir: str = Field(default="runs", description="where run logs go, relative to the current directory")
 

@@ -11,16 +11,29 @@ has, and can give the labels the guard compares with. Each problem is ``FILE:LIN
 from __future__ import annotations
 
 import logging
+import math
+import os
+import re
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import classifiers
 import petri
 import skills
-from controller.cellfile import Cell, CellError, load_cell
+from controller.cellfile import Cell, CellError, CellSpec, load_cell
 from controller.environment import build_environment
 from controller.guards import GuardBank, scan
 from skills import Readings
+
+log = logging.getLogger("controller.validate")
+
+#: directories a run log may never go into (nor below, but ``/`` itself only as itself)
+SYSTEM_DIRS = ("/etc", "/usr", "/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32", "/proc", "/sys",
+               "/dev", "/boot", "/run", "/var/lib", "/var/cache", "/var/spool", "/var/log", "/snap")
+#: a skill parameter in newtons (``f_max``, ``hold_n``) or newton-metres (``*_nm``)
+FORCE_PARAM = re.compile(r"^f_[a-z0-9_]+$|_n$")
+TORQUE_PARAM = re.compile(r"_nm$")
 
 
 def load_models(cell: Cell) -> tuple[dict[str, Any], list[str]]:
@@ -82,6 +95,13 @@ def check_loaded(cell: Cell) -> tuple[dict[str, Any], list[str]]:
                 continue  # the places that run it supply the rest (checked below)
             key = ("skills", name, "type") if "unknown skill" in str(exc) else ("skills", name, "params", *exc.key)
             problems.append(f"{cell.where(*key)}: skills.{name}: {exc}")
+
+    problems += _check_runs_dir(cell)
+    for name, sk in spec.skills.items():
+        problems += _check_forces(
+            cell, name, sk.params,
+            lambda key, name=name, sk=sk: cell.where("skills", name, *(("params", key) if key in sk.params else ())),
+            f"skills.{name}")
 
     models, model_problems = load_models(cell)
     problems += model_problems
@@ -164,6 +184,10 @@ def _check_actions(cell: Cell, net: petri.Net) -> list[str]:
             literal = {k: v for k, v in action.params.items() if not (isinstance(v, str) and v.startswith("="))}
             exprs = {k for k in action.params if k not in literal}
             params = {**inst.params, **literal}
+            if literal:
+                at = str(action.pos or place.pos)
+                problems += _check_forces(cell, action.name, literal, lambda _key, at=at: at,
+                                          f"place {place.id}: action {action.name}", defaults=False)
             try:
                 params_model = skills.get(inst.type).Params
                 if exprs:
@@ -178,3 +202,80 @@ def _check_actions(cell: Cell, net: petri.Net) -> list[str]:
                 where = action.pos or place.pos
                 problems.append(f"{where}: place {place.id}: action {action.name}: {exc}")
     return problems
+
+
+def skill_limits(spec: CellSpec, arm: str | None) -> tuple[float, float]:
+    """The force (N) and torque (N m) a skill on ``arm`` may command: the lowest limit of the
+    sensors that would see it (those on its arm, and the fixture's), else the cell's."""
+    arm = arm or spec.arm_names()[0]
+    safety = spec.safety
+    force, torque = [], []
+    for s in spec.hardware.ft_sensors:
+        if s.mount in (arm, "fixture"):
+            own = safety.sensors.get(s.name)
+            force.append(own.force_n if own and own.force_n is not None else safety.force_limit_n)
+            torque.append(own.torque_nm if own and own.torque_nm is not None else safety.torque_limit_nm)
+    return min(force, default=safety.force_limit_n), min(torque, default=safety.torque_limit_nm)
+
+
+def _check_forces(cell: Cell, name: str, params: dict[str, Any], locate: Callable[[str], str], what: str,
+                  defaults: bool = True) -> list[str]:
+    """Every force and torque parameter of skill instance ``name`` (those written, and with
+    ``defaults`` its skill's defaults) within the safety limits its arm's sensors trip at,
+    unless the instance says ``allow_over_limit: REASON`` (then a logged warning)."""
+    inst = cell.spec.skills.get(name)
+    if inst is None:
+        return []
+    try:
+        fields = skills.get(inst.type).Params.model_fields
+    except skills.SkillError:
+        return []  # an unknown skill is reported by the parameter check
+    values = {k: f.default for k, f in fields.items()} if defaults else {}
+    values.update(params)
+    f_limit, t_limit = skill_limits(cell.spec, inst.arm)
+    problems = []
+    for key, value in values.items():
+        if key not in fields or isinstance(value, bool) or not isinstance(value, int | float):
+            continue
+        if FORCE_PARAM.search(key) and not TORQUE_PARAM.search(key):
+            limit, unit, kind = f_limit, "N", "force"
+        elif TORQUE_PARAM.search(key):
+            limit, unit, kind = t_limit, "N m", "torque"
+        else:
+            continue
+        if not math.isfinite(value) or value > limit:
+            text = (f"{what}: {key} = {value:g} {unit} is above the cell's {kind} limit {limit:g} {unit} "
+                    "(safety trips there first)")
+            if inst.allow_over_limit:
+                log.warning("%s: %s; allowed by skills.%s.allow_over_limit: %s", cell.where("skills", name,
+                            "allow_over_limit"), text, name, inst.allow_over_limit)
+                continue
+            problems.append(f"{locate(key)}: {text}; lower it, raise safety limits, or set "
+                            f"skills.{name}.allow_over_limit: REASON")
+    return problems
+
+
+def _check_runs_dir(cell: Cell) -> list[str]:
+    """``run.runs_dir`` (relative to the current directory) is, or can be made, a writable
+    directory, and is not a system directory."""
+    text = cell.spec.run.runs_dir
+    where = cell.where("run", "runs_dir")
+    path = Path(os.path.abspath(Path(text).expanduser()))
+    try:
+        real = path.resolve()
+    except (OSError, RuntimeError) as exc:  # RuntimeError: a symlink loop
+        return [f"{where}: run.runs_dir: {text!r} cannot be resolved: {exc}"]
+    for p in {path, real}:
+        s = p.as_posix()
+        if s == "/" or any(s == d or s.startswith(d + "/") for d in SYSTEM_DIRS):
+            return [f"{where}: run.runs_dir: {text!r} is a system directory ({s}); run logs go elsewhere"]
+    probe = real
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        return [f"{where}: run.runs_dir: {text!r}: {probe} is not a directory"]
+    if not os.access(probe, os.W_OK | os.X_OK):
+        return [f"{where}: run.runs_dir: {text!r}: {probe} is not writable"]
+    return []

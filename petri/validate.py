@@ -33,6 +33,18 @@ def check_net(net: Net, env: Environment | None = None) -> list[NetError]:
     return unique_sorted(checker.problems)
 
 
+def check_expressions(net: Net, env: Environment | None = None) -> list[NetError]:
+    """The problems of every expression of ``net`` and its subnets (guards, bindings, ``=``
+    action parameters): syntax, forbidden constructs, costs (:mod:`petri.expr`'s limits),
+    ``event`` read without an ``on``, and host names neither declared in ``uses:`` nor
+    provided by ``env``. :func:`check_net` makes these checks and the structural ones; this
+    is for nets checked outside a host, whose structure may be anything (``cell net analyze``
+    of a PNML model with isolated places)."""
+    checker = _Checker(env)
+    checker.expressions(net, {k: set() for k in KINDS}, ())
+    return unique_sorted(checker.problems)
+
+
 def unique_sorted(problems: Iterable[NetError]) -> list[NetError]:
     """``problems`` without repeats, in :meth:`NetError.sort_key` order."""
     return sorted(set(problems), key=NetError.sort_key)
@@ -88,6 +100,28 @@ class _Checker:
         for sub in net.subnets.values():
             if id(sub) not in chain:
                 self.net(sub, uses, subnets, chain)
+
+    def expressions(self, net: Net, scope_uses: dict[str, set[str]], chain: tuple[int, ...]) -> None:
+        """Only the expression checks of :meth:`net` (see :func:`check_expressions`)."""
+        uses = {k: scope_uses[k] | set(net.uses.get(k, ())) for k in KINDS}
+        known = {k: uses[k] | (self.env.names(k) if self.env else set()) for k in KINDS}
+        chain = (*chain, id(net))
+        for pid, place in net.places.items():
+            if place.action is not None:
+                apos = place.key_pos.get("action", place.action.pos or place.pos)
+                for key, value in place.action.params.items():
+                    if isinstance(value, str) and value.startswith("="):
+                        self.expr(value[1:], apos, f"place '{pid}': action param '{key}'", known, net)
+        for tid, t in net.transitions.items():
+            where = f"transition '{tid}'"
+            if t.guard is not None:
+                self.expr(t.guard, t.key_pos.get("guard", t.pos), f"{where}: guard", known, net, t.on is not None)
+            for field_name, source in t.bindings.items():
+                base = t.key_pos.get(f"set.{field_name}", t.key_pos.get("set", t.pos))
+                self.expr(source, base, f"{where}: set.{field_name}", known, net, t.on is not None)
+        for sub in net.subnets.values():
+            if id(sub) not in chain:
+                self.expressions(sub, uses, chain)
 
     def places(
         self, net: Net, known: dict[str, set[str]], subnets: dict[str, Net], chain: tuple[int, ...]

@@ -122,8 +122,8 @@ def test_refuses_with_offset(source: str, message: str, col: int) -> None:
         ("event.force", {"event": None}),
         ("nope()", {}),
         ("unknown_var", {}),
-        ("'a' * 100000", {}),
-        ("2 ** 100000", {}),
+        ("'a' * token.n", {"token": {"n": 1_000_000}}),  # the text alone cannot say (static check)
+        ("2 ** token.n", {"token": {"n": 100_000}}),
         ("event.ft[9]", {"event": {"ft": [1]}}),
     ],
 )

@@ -37,6 +37,24 @@ def load_net(path: str) -> Any:
         raise CliError(f"{path}: cannot read: {exc.strerror or exc}") from None
 
 
+def check_expressions(path: str, net: Any) -> None:
+    """Every guard, binding and ``=`` action parameter parses and passes the checks ``cell
+    validate`` makes of it (forbidden constructs, costs, undeclared names): each problem
+    a located line, :class:`CliError` (exit 2) if any. Analysis ignores
+    expressions, but a net it calls fine must not hide one that could never run."""
+    import sys
+
+    from petri.validate import check_expressions as check
+
+    problems = check(net)
+    if len(problems) == 1:
+        raise CliError(str(problems[0]))
+    if problems:
+        for problem in problems:
+            print(problem, file=sys.stderr)
+        raise CliError(f"{path}: {len(problems)} problems with its expressions (above); nothing analysed")
+
+
 def _register_analyze(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "analyze",
@@ -129,6 +147,7 @@ def analyze(args: argparse.Namespace) -> int:
     if not Path(args.file).is_file():
         raise CliError(f"{args.file}: no such file")
     net = load_net(args.file)
+    check_expressions(args.file, net)
     try:
         result = reachability(net, max_states=args.max_states)
     except MemoryError:
