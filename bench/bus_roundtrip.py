@@ -7,9 +7,11 @@ raw queryable in the same server process that replies fixed bytes (no validation
 Both use the same session pair and QoS. Also times encode+decode of a 10-sample F/T batch
 (binary) against the same batch as JSON.
 
-    .venv/bin/python bench/bus_roundtrip.py [--n 2000]
+    .venv/bin/python bench/bus_roundtrip.py [--n 2000] [--secure]
 
-Prints one JSON object.
+``--secure``: the same command round trip over plain tcp and over mutual TLS with the cell's
+ACL (keys from ``cell keys init``, server = driver identity, client = controller identity),
+interleaved in the same run. Prints one JSON object.
 """
 
 from __future__ import annotations
@@ -44,7 +46,9 @@ from bus.messages import ARM_COMMANDS
 from bus.rpc import CommandServer
 from bus.session import open_session
 keys = CellKeys("bench")
-s = open_session({"listen": [sys.argv[1]], "connect": []})
+import json
+s = open_session({"listen": [sys.argv[1]], "connect": [], **json.loads(sys.argv[3])},
+                 identity=sys.argv[4] if len(sys.argv) > 4 else None)
 srv = CommandServer(s, keys.arm_cmd("left"), ARM_COMMANDS, lambda cmd: None)
 raw = s.declare_queryable(keys.prefix + "/bench/raw", lambda q: q.reply(q.key_expr, b'{"ok":1}'))
 print("ready", flush=True)
@@ -88,11 +92,14 @@ def _codec(n: int) -> dict[str, object]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=2000, help="round trips per side")
+    ap.add_argument("--secure", action="store_true", help="plain tcp vs mutual TLS + ACL, same run")
     args = ap.parse_args()
+    if args.secure:
+        return _secure(args.n)
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"
     proc = subprocess.Popen(
-        [sys.executable, "-c", SERVER, ep, str(ROOT)], stdin=subprocess.PIPE, stdout=subprocess.PIPE
+        [sys.executable, "-c", SERVER, ep, str(ROOT), "{}"], stdin=subprocess.PIPE, stdout=subprocess.PIPE
     )
     session = None
     try:
@@ -158,6 +165,82 @@ def main() -> int:
             proc.wait(5)
         if proc.stdout is not None:
             proc.stdout.close()
+
+
+def _start_server(ep: str, extra: dict[str, object], identity: str | None) -> subprocess.Popen[bytes]:
+    args = [sys.executable, "-c", SERVER, ep, str(ROOT), json.dumps(extra)]
+    if identity:
+        args.append(identity)
+    proc = subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    assert proc.stdout is not None and proc.stdout.readline().strip() == b"ready"
+    return proc
+
+
+def _ready(client: CommandClient) -> None:
+    deadline = time.monotonic() + 10
+    while True:  # wait until the route exists
+        try:
+            client.call(Stop(id=0), timeout=0.2)
+            return
+        except Exception:
+            if time.monotonic() > deadline:
+                raise
+
+
+def _secure(n: int) -> int:
+    """Plain tcp vs mutual TLS + ACL: two server processes, two client sessions, interleaved."""
+    import tempfile
+
+    from controller.security.keys import KeyDir
+
+    tmp = tempfile.TemporaryDirectory(prefix="bench-keys-")
+    KeyDir(Path(tmp.name) / "K").init("bench")
+    sec = {"security": {"keys": str(Path(tmp.name) / "K")}}
+    plain_port, tls_port = free_port(), free_port()
+    procs, sessions = [], []
+    try:
+        procs.append(_start_server(f"tcp/127.0.0.1:{plain_port}", {}, None))
+        procs.append(_start_server(f"tcp/127.0.0.1:{tls_port}", sec, "driver"))
+        sessions.append(open_session(bus_block(plain_port)))
+        sessions.append(open_session({**sec, **bus_block(tls_port)}, identity="controller"))
+        clients = [CommandClient(s, KEYS.arm_cmd("left"), timeout=2.0) for s in sessions]
+        for c in clients:
+            _ready(c)
+        cmd = ImpedanceTarget(id=1, pose=(0.4, 0.1, 0.2, 0.0, 1.0, 0.0, 0.0),
+                              stiffness=(2000.0,) * 3 + (150.0,) * 3,
+                              damping=(90.0,) * 3 + (8.0,) * 3, ramp_s=0.5)
+        for _ in range(200):
+            for c in clients:
+                c.call(cmd)
+        times: list[list[float]] = [[], []]
+        for _ in range(n):  # interleaved so both see the same machine load
+            for i, c in enumerate(clients):
+                t0 = time.perf_counter()
+                c.call(cmd)
+                times[i].append(time.perf_counter() - t0)
+        plain, tls = _pct(times[0]), _pct(times[1])
+        print(json.dumps({
+            "bench": "bus_roundtrip --secure", "n": n,
+            "what": "cross-process JSON command round trip (bus.rpc) on loopback, same run",
+            "plain_tcp": plain, "mtls_acl": tls,
+            "tls_overhead_p50": round(tls["p50_ms"] / plain["p50_ms"] - 1, 3),
+            "tls_overhead_p99": round(tls["p99_ms"] / plain["p99_ms"] - 1, 3),
+        }, indent=2))
+        for c in clients:
+            c.close()
+        return 0
+    finally:
+        for s in sessions:
+            s.close()
+        for proc in procs:
+            if proc.stdin is not None:
+                proc.stdin.close()
+            try:
+                proc.wait(5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(5)
+        tmp.cleanup()
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ both figures carry the same driver-side load; ``ratio_p99_over_zenoh`` is the lo
 over it (goal: under 3). The same round trip idle, after the run, is printed beside it
 (``ratio_p99_over_idle_zenoh``).
 
-    .venv/bin/python bench/loop_latency.py [--seconds 20] [--record off|on|both]
+    .venv/bin/python bench/loop_latency.py [--seconds 20] [--record off|on|both] [--secure]
 
 ``--record both`` (the default) measures the same driver input twice, first with ``cell run
 --no-record``, then with the run's MCAP recording on (the recorder process beside the
@@ -21,6 +21,12 @@ controller), and prints both and their ratios. Per run: ``p50_ms``, ``p99_ms``,
 ``controller_cpu_percent`` (5 s of streaming with no fault), ``controller_cpu_percent_with_faults``
 (during the latency phase: every spike is a fault and a new cycle), ``recorder_cpu_percent``,
 the Zenoh round trip, ratios.
+
+``--secure`` measures the same driver input with the recording off, first on plain tcp, then
+with every process on mutual TLS with the cell's ACL (``cell keys init``; this process is the
+``driver`` identity, ``cell run --keys``), and prints both and their ratios (goal: TLS adds
+under 30% at p50). The echo then pings on ``hw/bench/ping`` and answers on ``ctl/bench/pong``,
+keys the ACL lets the driver and the controller identity use.
 """
 
 from __future__ import annotations
@@ -73,10 +79,13 @@ transitions: {t: {in: [p], out: [done], on: skill.done}}
 ECHO = textwrap.dedent("""
     import sys, time, zenoh
     sys.path.insert(0, %r)
+    import json
     from bus.session import open_session
-    s = open_session({"endpoint": sys.argv[1]})
-    pub = s.declare_publisher("bench/pong")
-    s.declare_subscriber("bench/ping", lambda sample: pub.put(sample.payload))
+    extra = json.loads(sys.argv[3]) if len(sys.argv) > 3 else {}
+    s = open_session({"endpoint": sys.argv[1], **extra}, identity="controller" if extra else None)
+    ping, pong = (sys.argv[4], sys.argv[5]) if len(sys.argv) > 5 else ("bench/ping", "bench/pong")
+    pub = s.declare_publisher(pong)
+    s.declare_subscriber(ping, lambda sample: pub.put(sample.payload))
     print("ready", flush=True)
     time.sleep(float(sys.argv[2]))
 """) % str(ROOT)
@@ -87,13 +96,15 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def zenoh_rtt(session, endpoint: str, n: int = 2000) -> list[float]:
-    proc = subprocess.Popen([sys.executable, "-c", ECHO, endpoint, "120"], stdout=subprocess.PIPE, text=True)
+def zenoh_rtt(session, endpoint: str, n: int = 2000, sec: dict | None = None) -> list[float]:
+    ping, pong = _ping_keys(sec)
+    proc = subprocess.Popen([sys.executable, "-c", ECHO, endpoint, "120", json.dumps(sec or {}), ping, pong],
+                            stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
         got = threading.Event()
-        session.declare_subscriber("bench/pong", lambda _s: got.set())
-        pub = session.declare_publisher("bench/ping")
+        session.declare_subscriber(pong, lambda _s: got.set())
+        pub = session.declare_publisher(ping)
         time.sleep(1.0)
         out = []
         for _ in range(n):
@@ -127,11 +138,34 @@ def recorder_pid(pid: int) -> int | None:
     return None
 
 
+def _ping_keys(sec: dict | None) -> tuple[str, str]:
+    """The echo's keys: plain ones, or (secure) keys the ACL lets driver and controller use."""
+    if not sec:
+        return "bench/ping", "bench/pong"
+    keys = CellKeys("bench")
+    return f"{keys.prefix}/hw/bench/ping", f"{keys.prefix}/ctl/bench/pong"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--record", choices=("off", "on", "both"), default="both")
+    ap.add_argument("--secure", action="store_true",
+                    help="recording off, plain tcp then mutual TLS + ACL, same driver input")
     args = ap.parse_args()
+    if args.secure:
+        from controller.security.keys import KeyDir
+
+        keydir = Path(tempfile.mkdtemp(prefix="loop-latency-keys-")) / "K"
+        KeyDir(keydir).init("bench")
+        runs = {"plain": measure(args.seconds, False), "mtls_acl": measure(args.seconds, False, keydir)}
+        out: dict = {"runs": runs}
+        for k in ("p50_ms", "p99_ms", "controller_cpu_percent", "zenoh_rtt_p50_ms"):
+            if runs["plain"].get(k) and runs["mtls_acl"].get(k) is not None:
+                out[f"ratio_{k}_tls_to_plain"] = round(runs["mtls_acl"][k] / runs["plain"][k], 2)
+        out["load_average"] = [round(x, 2) for x in os.getloadavg()]
+        print(json.dumps(out, indent=2))
+        return
     modes = {"off": [False], "on": [True], "both": [False, True]}[args.record]
     runs = {("on" if rec else "off"): measure(args.seconds, rec) for rec in modes}
     out: dict = {"runs": runs}
@@ -144,15 +178,18 @@ def main() -> None:
     print(json.dumps(out, indent=2))
 
 
-def measure(seconds: float, record: bool) -> dict:
-    """One controller run against this driver; ``record``: with its MCAP recording."""
+def measure(seconds: float, record: bool, keydir: Path | None = None) -> dict:
+    """One controller run against this driver; ``record``: with its MCAP recording;
+    ``keydir``: every process on mutual TLS with that key directory's ACL."""
     args = argparse.Namespace(seconds=seconds)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     keys = CellKeys("bench")
+    sec = {"security": {"keys": str(keydir)}} if keydir else None
     tmp = Path(tempfile.mkdtemp(prefix="loop-latency-"))
     (tmp / "cell.yaml").write_text(CELL.format(endpoint=endpoint))
     (tmp / "net.yaml").write_text(NET)
-    session = open_session({"listen": [endpoint], "connect": []})
+    session = open_session({"listen": [endpoint], "connect": [], **(sec or {})},
+                           identity="driver" if sec else None)
     stops: list[float] = []
     lock = threading.Lock()
 
@@ -178,17 +215,19 @@ def measure(seconds: float, record: bool) -> dict:
     state_sub = subscribe_state(session, keys.ctl_state, ControllerState, on_state)
     ctl = subprocess.Popen(
         [sys.executable, "-m", "controller.cli.main", "run", str(tmp / "cell.yaml"), "--no-progress",
-         "--runs", str(tmp / "runs"), *([] if record else ["--no-record"])],
+         "--runs", str(tmp / "runs"), *([] if record else ["--no-record"]),
+         *(["--keys", str(keydir)] if keydir else [])],
         stdout=subprocess.DEVNULL, stderr=open(tmp / "controller.log", "w"), cwd=ROOT,  # noqa: SIM115
     )
     # raw Zenoh under the same load: a ping from this (streaming) process to an echo process
     # and back, between the spikes; the floor any controller on this bus works above
-    echo = subprocess.Popen([sys.executable, "-c", ECHO, endpoint, str(args.seconds + 60)],
-                            stdout=subprocess.PIPE, text=True)
+    ping_key, pong_key = _ping_keys(sec)
+    echo = subprocess.Popen([sys.executable, "-c", ECHO, endpoint, str(args.seconds + 60), json.dumps(sec or {}),
+                             ping_key, pong_key], stdout=subprocess.PIPE, text=True)
     assert echo.stdout is not None and echo.stdout.readline().strip() == "ready"
     pongs: list[float] = []
-    pong_sub = session.declare_subscriber("bench/pong", lambda _s: pongs.append(time.perf_counter()))
-    ping_pub = session.declare_publisher("bench/ping")
+    pong_sub = session.declare_subscriber(pong_key, lambda _s: pongs.append(time.perf_counter()))
+    ping_pub = session.declare_publisher(ping_key)
     loaded_rtt: list[float] = []
     ping_at: float | None = None
     next_ping = t_start_ping = time.perf_counter() + 3.0
@@ -273,7 +312,7 @@ def measure(seconds: float, record: bool) -> dict:
     ping_pub.undeclare()
     echo.kill()
     echo.wait()
-    rtt = zenoh_rtt(session, endpoint)
+    rtt = zenoh_rtt(session, endpoint, sec=sec)
     token.undeclare()
     session.close()
     lat = np.array(latencies)
@@ -281,6 +320,7 @@ def measure(seconds: float, record: bool) -> dict:
     recording = next(iter((tmp / "runs").glob("*/run.mcap")), None)
     result = {
         "record": record,
+        "secure": bool(sec),
         "recording_bytes": recording.stat().st_size if recording else None,
         "recorder_cpu_percent": round(rec_cpu, 1) if rec_cpu is not None else None,
         "samples": len(lat),
