@@ -150,3 +150,32 @@ def test_swap_checks_the_new_hierarchy(models) -> None:
     ctx = EvalContext()
     ctx.transition = "tx"
     assert bank.context(ctx, "pct", features("x/x-/6")).level[1] == "x"
+
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parent.parent
+
+
+@pytest.mark.parametrize(("compare", "ok"), [("level[1] == 'x'", True), ("level[1] == 'z'", False),
+                                             ("path == 'x/x-/11'", False)])
+def test_cell_validate_checks_context_guards(models, tmp_path, compare, ok) -> None:
+    """``cell validate`` on the shipped PiH cell with a pct bound and a context guard."""
+    from controller.validate import check_cell
+
+    classifiers.save(models["pct"], tmp_path / "pct")
+    net = (ROOT / "cells/nets/pih_insert.yaml").read_text()
+    assert "functions: [classify]" in net and 'guard: "event.contact"}' in net
+    net = net.replace("functions: [classify]", "functions: [classify, context]", 1).replace(
+        'guard: "event.contact"}', f'guard: "event.contact and context(\'failure\', event.features).{compare}"}}', 1)
+    (tmp_path / "pih_recovery.yaml").write_text((ROOT / "cells/nets/pih_recovery.yaml").read_text())
+    (tmp_path / "net.yaml").write_text(net)
+    text = (ROOT / "cells/pih_single_arm.yaml").read_text()
+    assert "main: nets/pih_insert.yaml" in text and "classifiers:" in text
+    text = text.replace("main: nets/pih_insert.yaml", f"main: {tmp_path / 'net.yaml'}")
+    text = text.replace("../models/", str(ROOT / "models") + "/").replace("roots: [../models]", f"roots: [{ROOT}]")
+    text = text.replace("classifiers:", f"classifiers:\n  failure: {{type: pct, model: {tmp_path / 'pct'}}}", 1)
+    (tmp_path / "cell.yaml").write_text(text)
+    problems = check_cell(tmp_path / "cell.yaml")
+    if ok:
+        assert problems == []
+    else:
+        assert any("failure" in p and ("not a level-1 label" in p or "not a class path" in p) for p in problems), problems
