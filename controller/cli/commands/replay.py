@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 
 from controller.cli.errors import CliError
+from controller.cli.secureargs import add_security_args
 
 ORDER = 47
 #: wait (s) between declaring the replay's publishers and the first step
@@ -46,6 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-streams", action="store_true",
                    help="leave out the recording (run.mcap): no skills, no F/T streams")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    # a secure cell's replay publishes the controller's keys as the controller identity; its
+    # F/T streams are left out, since only the driver identity may publish hw/* (the ACL)
+    add_security_args(p, "controller")
     p.set_defaults(func=handler)
 
 
@@ -112,6 +116,8 @@ def handler(args: argparse.Namespace) -> int:
             steps = list(merge(steps, sorted(recording_steps(recording, events), key=lambda st: st.wall)))
         except RecordingError as exc:
             raise CliError(f"replay: {exc}") from None
+    if args.publish and args.keys:  # only the driver identity may publish hw/* (docs/security.md §3)
+        steps = [s for s in steps if s.kind != "ft"]
     sensors = sorted({s.payload["sensor"] for s in steps if s.kind == "ft"})
 
     def show(step: object) -> None:
@@ -128,11 +134,15 @@ def handler(args: argparse.Namespace) -> int:
 
     if args.listen and args.connect:
         raise CliError("replay: --listen and --connect exclude each other")
+    from controller.cli.secureargs import identity_of
+
+    identity = identity_of(args)
     try:
         if args.listen:
-            session = open_session({"listen": [args.listen], "connect": []})
+            sec = {"security": {"keys": args.keys}} if args.keys else {}
+            session = open_session({"listen": [args.listen], "connect": [], **sec}, identity=identity)
         else:
-            session = open_tool_session(args.connect or DEFAULT_ENDPOINT)
+            session = open_tool_session(args.connect or DEFAULT_ENDPOINT, args.keys, identity, args.mode)
     except BusError as exc:
         raise CliError(f"replay: {exc}") from None
     try:
