@@ -518,7 +518,7 @@ def save_sequence(model: SequenceModel, directory: str | os.PathLike[str]) -> Pa
     target = Path(directory)
     if target.exists() and (not target.is_dir() or (any(target.iterdir()) and not (target / MODEL_FILE).exists())):
         raise ClassifierError(f"{target}: exists and is not a model directory; not replacing it")
-    arrays = {k: np.ascontiguousarray(v) for k, v in model._weights().items()}
+    arrays = {k: np.array(v, order="C") for k, v in model._weights().items()}  # keeps 0-d arrays 0-d
     for name, a in arrays.items():
         if a.dtype == object:
             raise ClassifierError(f"weights array {name!r} has dtype object; cannot save without pickle")

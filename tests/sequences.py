@@ -39,3 +39,30 @@ def campaign(seeds: range | list[int], rate_hz: float = 500.0) -> tuple[list[np.
     """Series and labels for each seed."""
     pairs = [insertion(s, rate_hz) for s in seeds]
     return [p[0] for p in pairs], [p[1] for p in pairs]
+
+
+PRIMITIVES = ("free_air", "insert", "extract", "place")
+#: per primitive: velocity (vx, vy, vz) in m/s and wrench (fx..mz) means
+_PRIM = {
+    "free_air": (np.array([0.15, -0.1, 0.05]), np.array([0.0, 0.0, -2.0, 0.0, 0.0, 0.0])),
+    "insert": (np.array([0.0, 0.0, -0.03]), np.array([3.0, -2.0, -25.0, 0.4, 0.3, 0.0])),
+    "extract": (np.array([0.0, 0.0, 0.04]), np.array([-2.0, 2.0, 12.0, -0.3, -0.2, 0.0])),
+    "place": (np.array([0.0, 0.0, -0.005]), np.array([0.0, 0.0, -40.0, 0.0, 0.0, 0.1])),
+}
+
+
+def demonstration(seed: int, rate_hz: float = 200.0, n: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """A demonstration ``(T, 9)`` (velocity then wrench) of ``n`` random primitives of 1-2.5 s,
+    each with its operator's speed and noise; labels ``(T,)``."""
+    rng = np.random.default_rng(seed)
+    order = rng.choice(PRIMITIVES, size=n)
+    parts, labels = [], []
+    speed = rng.uniform(0.7, 1.3)
+    for p in order:
+        k = max(2, int(rng.uniform(1.0, 2.5) * rate_hz))
+        v, w = _PRIM[str(p)]
+        x = np.hstack([np.tile(v * speed, (k, 1)), np.tile(w, (k, 1))])
+        x += rng.normal(size=x.shape) * np.r_[0.01, 0.01, 0.01, 1.0, 1.0, 1.5, 0.05, 0.05, 0.02]
+        parts.append(x)
+        labels += [str(p)] * k
+    return np.vstack(parts), np.array(labels)
