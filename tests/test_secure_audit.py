@@ -87,3 +87,13 @@ def test_a_malformed_command_is_audited(controller) -> None:  # type: ignore[no-
     assert _send(client, b"{not json") == "malformed"
     bad = [e for e in _events(ctl) if e.get("type") == "command" and e.get("name") == "malformed"]
     assert len(bad) == 1 and bad[0]["sender"] == "anonymous" and bad[0]["refused"]
+
+
+def test_the_monitor_shows_who_sent_a_command_and_why_it_was_refused() -> None:
+    from controller.observe.monitor.view import _event_line
+
+    ok = {"kind": "command", "name": "pause", "data": {"sender": "alice", "role": "operator"}}
+    assert _event_line(ok) == "pause by alice (operator)"
+    refused = {"kind": "command", "name": "swap",
+               "data": {"sender": "alice", "role": "operator", "refused": "alice (role operator) may not send swap"}}
+    assert _event_line(refused) == "swap by alice (operator): refused: alice (role operator) may not send swap"

@@ -116,6 +116,11 @@ def test_a_secure_cell_runs_and_only_its_identities_command_it(tmp_path: Path) -
         resumed = operator("resume")
         assert resumed.returncode == 0, resumed.stderr
         assert json.loads(resumed.stdout)["lifecycle"] == "running"
+        # a viewer's monitor (the default identity with --keys) sees who did what
+        seen = cell("monitor", "pih_single_arm", "--once", "--json", "--events", "200", "--connect", ep,
+                    "--keys", str(keydir), "--timeout", "10")
+        assert seen.returncode == 0, seen.stderr
+        assert '"sender": "operator"' in seen.stdout and '"role": "operator"' in seen.stdout
 
         out, err_text = proc.communicate(timeout=400)
     finally:

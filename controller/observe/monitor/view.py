@@ -58,6 +58,9 @@ def _event_line(e: dict[str, Any]) -> str:
         return f"skill {e['name']} {d.get('what', '')}"
     if e["kind"] == "lifecycle":
         return f"lifecycle {d.get('old')} -> {e['name']}" + (f" ({d['reason']})" if d.get("reason") else "")
+    if e["kind"] == "command" and "sender" in d:  # an operator command: who, and whether refused
+        who = d["sender"] + (f" ({d['role']})" if d.get("role") else "")
+        return f"{e['name']} by {who}" + (f": refused: {d['refused']}" if d.get("refused") else "")
     return f"{e['kind']} {e['name']} {_short(d, 50)}"
 
 
