@@ -238,3 +238,27 @@ def test_the_acl_is_read_when_a_session_opens_so_a_new_operator_needs_a_restart(
         assert seen and set(seen) == {key}
     finally:
         c.close()
+
+
+def test_the_password_dictionary_is_zenohs_usrpwd(keydir: Path) -> None:
+    """``passwords.txt`` works as Zenoh's ``transport/auth/usrpwd/dictionary_file``: the right
+    identity's password links, a wrong one or none does not (for deployments that add it)."""
+    kd = KeyDir(keydir)
+    ep = f"tcp/127.0.0.1:{free_port()}"
+
+    def auth(name: str, password: str | None = None, dictionary: bool = False) -> dict[str, object]:
+        z: dict[str, object] = {"transport/auth/usrpwd/user": name,
+                                "transport/auth/usrpwd/password": password or kd.password(name)}
+        if dictionary:
+            z["transport/auth/usrpwd/dictionary_file"] = str(kd.dictionary)
+        return {"zenoh": z}
+
+    with open_session({"listen": [ep], "connect": [], **auth("driver", dictionary=True)}) as a, \
+            open_session({"connect": [ep], **auth("alice")}) as good, \
+            open_session({"connect": [ep], **auth("alice", "wrong")}) as bad, \
+            open_session({"connect": [ep]}) as anonymous:
+        wait_until(lambda: list(good.info.peers_zid()), 10, "the right password's link")
+        for s in (bad, anonymous):
+            with pytest.raises(AssertionError):
+                wait_until(lambda s=s: list(s.info.peers_zid()), 2.0, "a link")
+        assert len(list(a.info.peers_zid())) == 1
