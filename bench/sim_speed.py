@@ -9,7 +9,9 @@ for the null-space projector, both sensors read every step, nothing published).
 
 prints ``{"single_arm": {"realtime_factor": ..., "naive_pinv_realtime_factor": ..., "ratio":
 ...}, "dual_arm": {...}}``; ``physics_only_realtime_factor`` is our world without the bus (the
-same work as the naive loop), so ``physics_only_ratio`` compares like with like.
+same work as the naive loop), so ``physics_only_ratio`` compares like with like;
+``raw_step_realtime_factor`` is ``stepSimulation`` alone on the same scene (the limit), with
+``bus_vs_physics_only`` and ``physics_only_vs_raw`` the ratios of issue 14's goals.
 """
 
 from __future__ import annotations
@@ -151,6 +153,23 @@ def measure_physics(name: str, seconds: float) -> dict:
         world.close()
 
 
+def measure_raw(name: str, seconds: float) -> dict:
+    """The limit: the same scene in contact, ``stepSimulation`` alone (no control, no sensors,
+    no bus; the arms hold their last torques)."""
+    world = CellWorld(_cell(name))
+    try:
+        _press(world)
+        c = world.c
+        steps = round(seconds / world.dt)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            pb.stepSimulation(physicsClientId=c)
+        wall = time.perf_counter() - t0
+        return {"realtime_factor": steps * world.dt / wall}
+    finally:
+        world.close()
+
+
 def measure_naive(name: str, seconds: float) -> dict:
     world = CellWorld(_cell(name))
     try:
@@ -179,7 +198,7 @@ def main() -> None:
     args = ap.parse_args()
     out: dict = {}
     for key, name in (("single_arm", "pih_single_arm"), ("dual_arm", "pih_dual_arm")):
-        best: dict[str, float] = {"ours": 0.0, "physics": 0.0, "naive": 0.0}
+        best: dict[str, float] = {"ours": 0.0, "physics": 0.0, "naive": 0.0, "raw": 0.0}
         received = None
         contact = ""
         for _ in range(args.rounds):
@@ -198,12 +217,17 @@ def main() -> None:
             best["ours"] = max(best["ours"], ours["realtime_factor"])
             best["physics"] = max(best["physics"], measure_physics(name, args.seconds)["realtime_factor"])
             best["naive"] = max(best["naive"], measure_naive(name, args.seconds)["realtime_factor"])
+            best["raw"] = max(best["raw"], measure_raw(name, args.seconds)["realtime_factor"])
         out[key] = {
             "realtime_factor": round(best["ours"], 2),
             "physics_only_realtime_factor": round(best["physics"], 2),
             "naive_pinv_realtime_factor": round(best["naive"], 2),
             "ratio": round(best["ours"] / best["naive"], 2),
             "physics_only_ratio": round(best["physics"] / best["naive"], 2),
+            # issue 14's goals: the bus node >= 0.8 x physics_only, physics_only >= 0.7 x raw
+            "raw_step_realtime_factor": round(best["raw"], 2),
+            "bus_vs_physics_only": round(best["ours"] / best["physics"], 3),
+            "physics_only_vs_raw": round(best["physics"] / best["raw"], 3),
             "us_per_step": round(1e3 / best["ours"], 1),
             "contact": contact,
             "messages_received_by_subscriber": received,
