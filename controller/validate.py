@@ -24,6 +24,7 @@ import skills
 from controller.cellfile import Cell, CellError, CellSpec, load_cell
 from controller.environment import build_environment
 from controller.guards import GuardBank, scan
+from controller.streams import StreamBank, scan_states
 from skills import Readings
 
 log = logging.getLogger("controller.validate")
@@ -42,8 +43,10 @@ def load_models(cell: Cell) -> tuple[dict[str, Any], list[str]]:
     problems: list[str] = []
     for name, c in cell.spec.classifiers.items():
         where = cell.where("classifiers", name, "type")
+        # a sequence model (classifiers.SEQUENCES) is a stream the nets read with state('name')
+        sequence = c.type in classifiers.SEQUENCES
         try:
-            classifiers.get(c.type)
+            (classifiers.SEQUENCES if sequence else classifiers.CLASSIFIERS).get(c.type)
         except classifiers.ClassifierError as exc:
             problems.append(f"{where}: classifiers.{name}.type: {exc}")
             continue
@@ -53,7 +56,7 @@ def load_models(cell: Cell) -> tuple[dict[str, Any], list[str]]:
             continue
         path = cell.resolve(c.model)
         try:
-            model = classifiers.load(path)
+            model = classifiers.load_sequence(path) if sequence else classifiers.load(path)
         except (classifiers.ClassifierError, OSError, ValueError) as exc:
             problems.append(f"{cell.where('classifiers', name, 'model')}: classifiers.{name}.model: {exc}")
             continue
@@ -114,8 +117,14 @@ def check_loaded(cell: Cell) -> tuple[dict[str, Any], list[str]]:
         return models, problems
     net = petri.load(net_path)
     problems += _check_actions(cell, net)
-    bank = GuardBank(models, Readings(sensors), inputs={n: c.inputs for n, c in spec.classifiers.items()},
-                     bindings=spec.bindings)
+    streams = {n: m for n, m in models.items() if isinstance(m, classifiers.SequenceModel)}
+    try:
+        stream_bank = StreamBank(streams, inputs={n: c.inputs for n, c in spec.classifiers.items()})
+        problems += [f"{cell.where('classifiers')}: {p}" for p in stream_bank.check(scan_states(net), sensors)]
+    except ValueError as exc:
+        problems.append(f"{cell.where('classifiers')}: {exc}")
+    bank = GuardBank({n: m for n, m in models.items() if n not in streams}, Readings(sensors),
+                     inputs={n: c.inputs for n, c in spec.classifiers.items()}, bindings=spec.bindings)
     calls = scan(net)
     known_t = {t for n in _nets(net) for t in n.transitions}
     for tid, classifier in spec.bindings.items():

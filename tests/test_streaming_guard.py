@@ -135,3 +135,38 @@ def test_the_runtime_refuses_unknown_streams_and_labels(cell_and_models, contact
 
     calls = scan_states(load(net))
     assert [(c.transition, c.stream, c.labels) for c in calls] == [("t1_contact", "nothing", ("x",))]
+
+
+def with_stream(cell, model_dir: Path, net: Path):  # type: ignore[no-untyped-def]
+    """``cell`` with a ``contact`` instance of the saved sequence model and another main net."""
+    import copy
+
+    from controller.cellfile import ClassifierSpec
+
+    spec = cell.spec
+    out = copy.copy(cell)
+    out.spec = spec.model_copy(update={
+        "classifiers": {**spec.classifiers, "contact": ClassifierSpec(type="window_rf", model=str(model_dir))},
+        "nets": spec.nets.model_copy(update={"main": str(net)}),
+    })
+    return out
+
+
+def test_a_cell_file_binds_a_stream(cell_and_models, contact_model, recording, tmp_path: Path) -> None:
+    cell, _ = cell_and_models
+    saved = classifiers.save_sequence(contact_model, tmp_path / "models" / "contact")
+    good = with_stream(cell, saved, net_with(tmp_path / "good", "event.contact and state('contact') == 'contact'"))
+    models, problems = check_loaded(good)
+    assert problems == []
+    assert isinstance(models["contact"], classifiers.SequenceModel)
+    rt, ports, log = start(good, models, Path(good.spec.nets.main), tmp_path, recording)
+    try:
+        recording.play(rt, ports)
+        assert rt.finish_cycle(time.monotonic()).outcome == "success"
+        assert [e.name for e in ports.events("firing")] == recording.run["firings"]
+    finally:
+        rt.close()
+        log.close()
+    bad = with_stream(cell, saved, net_with(tmp_path / "bad", "event.contact and state('contact') == 'chamfer'"))
+    _, problems = check_loaded(bad)
+    assert any("compares state('contact') with ['chamfer']" in p for p in problems), problems
