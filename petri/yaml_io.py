@@ -198,6 +198,9 @@ class _Reader:
         return out
 
     def string(self, node: yaml.Node, what: str) -> str | None:
+        if node.tag not in SAFE_TAGS:
+            self.problem(node, f"{what}: tag {node.tag} is not allowed (plain YAML data only)")
+            return None
         if not isinstance(node, yaml.ScalarNode) or (node.tag == NULL_TAG and node.style is None):
             self.problem(node, f"{what} must be a string, not {describe(node)}")
             return None
