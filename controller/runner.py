@@ -488,6 +488,11 @@ class CellRun:
         }.items() if v is not None}
         self.endpoint = endpoint
         self.runs_root = Path(runs_root) if runs_root is not None else Path(self.cell.spec.run.runs_dir)
+        if runs_root is not None:  # run.runs_dir itself was checked with the cell
+            from controller.validate import runs_dir_problem
+
+            if (problem := runs_dir_problem(self.runs_root)) is not None:
+                raise RunError(f"--runs: {problem}")
         self.record = record
         self.progress = progress
         self.controller: Controller | None = None

@@ -265,26 +265,31 @@ def _check_forces(cell: Cell, name: str, params: dict[str, Any], locate: Callabl
 
 
 def _check_runs_dir(cell: Cell) -> list[str]:
-    """``run.runs_dir`` (relative to the current directory) is, or can be made, a writable
-    directory, and is not a system directory."""
-    text = cell.spec.run.runs_dir
-    where = cell.where("run", "runs_dir")
+    """``run.runs_dir`` (relative to the current directory): see :func:`runs_dir_problem`."""
+    problem = runs_dir_problem(cell.spec.run.runs_dir)
+    return [f"{cell.where('run', 'runs_dir')}: run.runs_dir: {problem}"] if problem else []
+
+
+def runs_dir_problem(text: str | Path) -> str | None:
+    """Why ``text`` cannot hold run logs (``None``: it can): it must be, or be makeable as, a
+    writable directory, and be no system directory (:data:`SYSTEM_DIRS`, or ``/``). For a
+    directory given another way too (``cell run --runs``)."""
     path = Path(os.path.abspath(Path(text).expanduser()))
     try:
         real = path.resolve()
     except (OSError, RuntimeError) as exc:  # RuntimeError: a symlink loop
-        return [f"{where}: run.runs_dir: {text!r} cannot be resolved: {exc}"]
+        return f"{str(text)!r} cannot be resolved: {exc}"
     for p in {path, real}:
         s = p.as_posix()
         if s == "/" or any(s == d or s.startswith(d + "/") for d in SYSTEM_DIRS):
-            return [f"{where}: run.runs_dir: {text!r} is a system directory ({s}); run logs go elsewhere"]
+            return f"{str(text)!r} is a system directory ({s}); run logs go elsewhere"
     probe = real
     while not probe.exists():
         if probe.parent == probe:
             break
         probe = probe.parent
     if not probe.is_dir():
-        return [f"{where}: run.runs_dir: {text!r}: {probe} is not a directory"]
+        return f"{str(text)!r}: {probe} is not a directory"
     if not os.access(probe, os.W_OK | os.X_OK):
-        return [f"{where}: run.runs_dir: {text!r}: {probe} is not writable"]
-    return []
+        return f"{str(text)!r}: {probe} is not writable"
+    return None

@@ -173,3 +173,11 @@ def test_cell_validate_exits_2_and_cell_run_refuses_before_starting(tree: Path, 
     assert proc.returncode == 2, (proc.stdout, proc.stderr)
     assert f"{path}:" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
     assert not runs.exists() or not any(runs.iterdir())  # no run began
+
+
+def test_cell_run_refuses_a_system_directory_given_as_runs(tree: Path) -> None:
+    path = tree / "cells" / "pih_single_arm.yaml"
+    proc = subprocess.run([sys.executable, "-m", "controller.cli.main", "run", str(path), "--runs", "/etc",
+                           "--no-progress", "--cycles", "1"], capture_output=True, text=True, timeout=120, cwd=tree)
+    assert proc.returncode == 2, (proc.stdout, proc.stderr)
+    assert "--runs: '/etc' is a system directory" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
