@@ -38,7 +38,6 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
-from scipy import signal
 from sklearn.base import BaseEstimator
 
 from classifiers.errors import (
@@ -157,8 +156,11 @@ class Resampler:
         self.rate_in, self.rate_out, self.channels = float(rate_in), float(rate_out), channels
         self.identity = abs(self.rate_in - self.rate_out) <= 1e-9 * self.rate_in
         self.ratio = self.rate_in / self.rate_out  # input samples per output sample
-        self.sos = (signal.butter(4, 0.45 * self.rate_out, fs=self.rate_in, output="sos")
-                    if self.rate_out < self.rate_in and not self.identity else None)
+        self.sos = None
+        if self.rate_out < self.rate_in and not self.identity:
+            from scipy import signal  # ~1 s to import: only a downsampling resampler pays for it
+
+            self.sos = signal.butter(4, 0.45 * self.rate_out, fs=self.rate_in, output="sos")
         self.reset()
 
     def reset(self) -> None:
@@ -180,6 +182,8 @@ class Resampler:
             self._n_out += n
             return x, np.arange(start + 1, start + n + 1)
         if self.sos is not None:
+            from scipy import signal
+
             if self._zi is None:
                 # start at rest on the first sample (no step from zero)
                 self._zi = signal.sosfilt_zi(self.sos)[:, :, None] * x[0][None, None, :]
@@ -212,6 +216,8 @@ class Resampler:
         if self.identity:
             return x
         if zero_phase:
+            from scipy import signal
+
             y = signal.sosfiltfilt(self.sos, x, axis=0) if self.sos is not None and len(x) > 27 else x
             t = np.arange(math.floor((len(x) - 1) / self.ratio + 1e-9) + 1) * self.ratio
             grid = np.arange(len(x))

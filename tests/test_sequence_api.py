@@ -119,13 +119,12 @@ def test_save_and_load_give_identical_predictions(model, data, tmp_path: Path) -
 
 
 def test_nothing_in_the_sequence_models_unpickles() -> None:
+    import re
+
     root = Path(classifiers.__file__).parent
+    forbidden = re.compile(r"import pickle|pickle\.load|torch\.load|allow_pickle=True|joblib|cloudpickle")
     for name in ("sequence.py", "hmm_sax.py", "cnn_lstm.py", "window_rf.py"):
-        p = root / name
-        if p.exists():
-            text = p.read_text()
-            assert "pickle" not in text.replace("pickle-free", "").replace("without pickle", "").replace(
-                "allow_pickle=False", "").replace("unpickles", ""), name
+        assert not forbidden.search((root / name).read_text()), name
 
 
 def test_window_rf_baseline_fits_streams_and_round_trips(data, tmp_path: Path) -> None:
