@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 ORDER = 20
 
@@ -51,6 +52,6 @@ def _is_cell(path: str) -> bool:
     reports it as ``FILE: message`` (PNML, gzip, bad UTF-8, above the size limit)."""
     from controller.cellfile import is_cell_file
 
-    if not path.lower().endswith((".yaml", ".yml")):
-        return False
-    return is_cell_file(path, explicit=True)
+    if not path.lower().endswith((".yaml", ".yml")) or not Path(path).is_file():
+        return False  # a FIFO or a device can be read only once: as a net file, bounded
+    return is_cell_file(path)
