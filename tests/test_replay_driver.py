@@ -40,7 +40,7 @@ from controller.observe.replay_driver import (
     infer_ids,
     load_run,
 )
-from tests.waiting import subscriber_known, wait_until
+from tests.waiting import queryable_known, subscriber_known, wait_until
 
 ROOT = Path(__file__).resolve().parent.parent
 CELL_FILE = ROOT / "cells" / "pih_single_arm.yaml"
@@ -148,15 +148,19 @@ def test_the_probe_passes_the_replay_driver(recorded: Path) -> None:
 
 def test_commands_and_sim_keys_are_answered_per_the_protocol(recorded: Path) -> None:
     with loopback_pair() as (a, b, _port), serving(recorded, a) as node:
-        info = CommandClient(b, KEYS.hw_info("sim"), timeout=2.0).call(InfoRequest(id=0))
+        # the driver's queryables reach b's session a moment after it serves them; the timeouts
+        # below only bound a failure (a loaded machine answers slower)
+        queryable_known(b, KEYS.hw_info("sim"))
+        queryable_known(b, KEYS.sim_inject)
+        info = CommandClient(b, KEYS.hw_info("sim"), timeout=10.0).call(InfoRequest(id=0))
         assert info.kind == "sim" and [s.name for s in info.sensors] == ["fixture", "wrist"]
-        arm = CommandClient(b, KEYS.arm_cmd("arm"), timeout=2.0)
-        reply = next(iter(b.get(KEYS.arm_cmd("arm"), payload=b'{"msg":"arm.stop","v":1,"id":"x"}', timeout=2.0)))
+        arm = CommandClient(b, KEYS.arm_cmd("arm"), timeout=10.0)
+        reply = next(iter(b.get(KEYS.arm_cmd("arm"), payload=b'{"msg":"arm.stop","v":1,"id":"x"}', timeout=10.0)))
         assert reply.err is not None and b'"malformed"' in reply.err.payload.to_bytes()
         with pytest.raises(CommandError) as err:
             arm.call(GuardedMove(id=0, twist=(0.0, 0.0, -0.01, 0.0, 0.0, 0.0), guard="max", f_limit=8.0, sensor="nope"))
         assert err.value.code == "rejected" and err.value.reason.startswith("sensor:")
-        inject = CommandClient(b, KEYS.sim_inject, timeout=2.0)
+        inject = CommandClient(b, KEYS.sim_inject, timeout=10.0)
         with pytest.raises(CommandError) as err:
             inject.call(InjectRequest(id=0, seed=7))
         assert err.value.code == "rejected" and "the run recorded seeds 0, 1; 0 played" in err.value.reason
@@ -177,7 +181,7 @@ def test_commands_and_sim_keys_are_answered_per_the_protocol(recorded: Path) -> 
         first = node.rec.cycles[0].commands["arm"][0]
         assert first.msg == "arm.guarded_move"
         ack = arm.call(GuardedMove(id=0, twist=(0.0, 0.0, -0.02, 0.0, 0.0, 0.0), guard="max", f_limit=8.0))
-        CommandClient(b, KEYS.ft_cmd("wrist"), timeout=2.0).call(FtTare(id=0))
+        CommandClient(b, KEYS.ft_cmd("wrist"), timeout=10.0).call(FtTare(id=0))
         mine = wait_until(lambda: next((s for s in states if s.cmd_id == ack.id), None), 10.0,
                           "a replayed state carrying the live command id")
         assert mine.status == "guarded" and mine.t < 0.5
