@@ -29,8 +29,10 @@ same way) and reports progress. A cycle ending in a safety fault is run again
 
 from __future__ import annotations
 
+import json
 import math
 import multiprocessing as mp
+import os
 import queue
 import socket
 import time
@@ -128,14 +130,30 @@ FAULT_RETRIES = 2
 
 
 def sample_of(run_cycle: Callable[[int, int, tuple[float, float]], Any], index: int, seed: int,
-              offset: tuple[float, float], sensors: list[str]) -> np.ndarray | None:
-    """Run one sample's cycle (again after a fault: :data:`FAULT_RETRIES`); its row, or None."""
+              offset: tuple[float, float], sensors: list[str]) -> tuple[np.ndarray | None, dict[str, Any]]:
+    """Run one sample's cycle (again after a fault: :data:`FAULT_RETRIES`); its row (or None)
+    and the randomisation profile's draws the simulator reported for it (``{}``: nominal)."""
     for _ in range(1 + FAULT_RETRIES):
         result = run_cycle(index, seed, offset)
         if result.outcome != "fault":
             break
     row = sample_row(result.skills, sensors) if result.outcome == "success" else None
-    return row if row is not None and np.isfinite(row).all() else None
+    draws = {k: list(v) for k, v in ((result.injection or {}).get("profile") or {}).items()}
+    return (row if row is not None and np.isfinite(row).all() else None), draws
+
+
+DRAWS_FILE = "profile_draws.jsonl"  # per stored sample: its profile's draws (the episode's truth)
+
+
+def keep_draws(out: Path, s: Sample, draws: dict[str, Any]) -> None:
+    """Append a stored sample's draws to the dataset's :data:`DRAWS_FILE` (one JSON line, synced)."""
+    if not draws:
+        return
+    line = json.dumps({"sample_id": s.sample_id, "seed": s.seed, "cycle": s.index, "draws": draws})
+    with open(out / DRAWS_FILE, "a", encoding="utf-8") as f:
+        f.write(line + "\n")
+        f.flush()
+        os.fsync(f.fileno())
 
 
 def pending(samples: list[Sample], writer: DatasetWriter) -> Iterator[Sample]:
@@ -150,17 +168,21 @@ def run(
     writer: DatasetWriter,
     sensors: list[str],
     on_sample: Callable[[Sample, bool], None] | None = None,
+    on_draws: Callable[[Sample, dict[str, Any]], None] | None = None,
 ) -> tuple[int, int]:
-    """Collect every pending sample; returns ``(stored, missed)``."""
+    """Collect every pending sample; returns ``(stored, missed)``. ``on_draws`` gets each stored
+    sample's profile draws."""
     stored = missed = 0
     for s in pending(samples, writer):
-        row = sample_of(run_cycle, s.index, s.seed, s.offset, sensors)
+        row, draws = sample_of(run_cycle, s.index, s.seed, s.offset, sensors)
         if row is None:
             missed += 1
             if on_sample:
                 on_sample(s, False)
             continue
         writer.append(row[None, :], [s.label], [s.sample_id], seeds=[s.seed], seed=[s.seed], cycle=[s.index])
+        if on_draws:
+            on_draws(s, draws)
         stored += 1
         if on_sample:
             on_sample(s, True)
@@ -230,7 +252,8 @@ class Campaign:
             def one(index: int, seed: int, offset: tuple[float, float]) -> Any:
                 return cell_run.cycle(index, seed, offset, reason=f"campaign {self.name}/{self.task}")
 
-            stored, missed = run(one, self.samples, self.writer, self.sensors, on_sample)
+            stored, missed = run(one, self.samples, self.writer, self.sensors, on_sample,
+                                 on_draws=lambda s, d: keep_draws(self.out, s, d))
             ds = self.writer.load()
             return {"dataset": str(self.out), "samples": len(ds), "stored_now": stored, "missed": missed,
                     "counts": ds.manifest["counts"], "wall_s": round(time.monotonic() - t0, 1),
@@ -270,13 +293,14 @@ class Campaign:
                     continue
                 kind = msg[0]
                 if kind == "sample":
-                    _, sid, row = msg
+                    _, sid, row, draws = msg
                     s = by_id[sid]
                     if row is None:
                         missed += 1
                     else:
                         self.writer.append(np.asarray(row)[None, :], [s.label], [s.sample_id], seeds=[s.seed],
                                            seed=[s.seed], cycle=[s.index])
+                        keep_draws(self.out, s, draws)
                         stored += 1
                     if on_sample:
                         on_sample(s, row is not None)
@@ -332,8 +356,8 @@ def _worker(job: dict[str, Any], endpoint: str, share: list[tuple[int, int, int,
                 return cell_run.cycle(index, seed, offset, reason=f"campaign {job['name']}/{job['task']}")
 
             for sid, index, seed, offset in share:
-                row = sample_of(one, index, seed, tuple(offset), job["sensors"])
-                results.put(("sample", sid, None if row is None else row.tolist()))
+                row, draws = sample_of(one, index, seed, tuple(offset), job["sensors"])
+                results.put(("sample", sid, None if row is None else row.tolist(), draws))
             results.put(("done", str(cell_run.run_dir)))
     except Exception as exc:  # reported by the parent as one line
         results.put(("error", f"worker on {endpoint}: {type(exc).__name__}: {exc}"))

@@ -50,3 +50,23 @@ def test_worker_endpoints_follow_the_given_port() -> None:
     assert worker_endpoints(3, "tcp/127.0.0.1:7450") == ["tcp/127.0.0.1:7450", "tcp/127.0.0.1:7451", "tcp/127.0.0.1:7452"]
     free = worker_endpoints(2, None)
     assert len(set(free)) == 2 and all(e.startswith("tcp/127.0.0.1:") for e in free)
+
+
+def test_a_profiled_campaign_keeps_each_samples_draws(tmp_path: Path) -> None:
+    import json
+
+    from controller.cellfile import load_cell
+    from controller.simproc import sim_config, with_profile
+    from experiments.campaign import DRAWS_FILE
+    from sim.config import from_dict
+
+    cell = with_profile(load_cell(CELL), "realistic")
+    c = Campaign.open(cell, task="orientation", samples=1, seed=2, out=tmp_path / "ds")
+    assert c.collect(endpoint=f"tcp/127.0.0.1:{free_port()}", runs_root=tmp_path / "runs")["stored_now"] == 1
+    (line,) = (tmp_path / "ds" / DRAWS_FILE).read_text().splitlines()
+    kept = json.loads(line)
+    s = c.samples[0]
+    assert kept["sample_id"] == s.sample_id and kept["seed"] == s.seed
+    sim = from_dict(sim_config(cell))
+    want = sim.sim.profile.draw(s.seed, [x.name for x in sim.sensors]).flat()
+    assert kept["draws"] == {k: list(v) for k, v in want.items()}
