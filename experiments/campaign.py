@@ -29,6 +29,7 @@ same way) and reports progress. A cycle ending in a safety fault is run again
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import multiprocessing as mp
@@ -342,14 +343,25 @@ def worker_endpoints(n: int, endpoint: str | None) -> list[str]:
     return out
 
 
+def _with_profile(cell: Any, name: str | None) -> Any:
+    """``cell`` running profile ``name``, already checked by the parent's cell (experiments
+    reach the controller through controller.runner alone, so not controller.simproc's)."""
+    sim = cell.spec.hardware.sim
+    if sim is None or name is None or name == sim.profile:
+        return cell
+    hw = cell.spec.hardware
+    out = copy.copy(cell)
+    out.spec = cell.spec.model_copy(update={"hardware": hw.model_copy(update={"sim": sim.model_copy(update={"profile": name})})})
+    return out
+
+
 def _worker(job: dict[str, Any], endpoint: str, share: list[tuple[int, int, int, tuple[float, float]]],
             results: Any) -> None:
     """One worker process: its own simulator and controller, its share of the samples."""
     try:
         from controller.runner import CellRun, load
-        from controller.simproc import with_profile
 
-        cell = with_profile(load(job["cell"]), job["profile"])
+        cell = _with_profile(load(job["cell"]), job["profile"])
         with CellRun(cell, endpoint=endpoint, runs_root=job["runs_root"], record=job["record"],
                      net=cell.base_dir / NET) as cell_run:
             def one(index: int, seed: int, offset: tuple[float, float]) -> Any:

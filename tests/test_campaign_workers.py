@@ -61,12 +61,11 @@ def test_a_profiled_campaign_keeps_each_samples_draws(tmp_path: Path) -> None:
     from sim.config import from_dict
 
     cell = with_profile(load_cell(CELL), "realistic")
-    c = Campaign.open(cell, task="orientation", samples=1, seed=2, out=tmp_path / "ds")
-    assert c.collect(endpoint=f"tcp/127.0.0.1:{free_port()}", runs_root=tmp_path / "runs")["stored_now"] == 1
-    (line,) = (tmp_path / "ds" / DRAWS_FILE).read_text().splitlines()
-    kept = json.loads(line)
-    s = c.samples[0]
-    assert kept["sample_id"] == s.sample_id and kept["seed"] == s.seed
+    c = Campaign.open(cell, task="orientation", samples=2, seed=2, out=tmp_path / "ds")
+    assert c.collect(runs_root=tmp_path / "runs", workers=2)["stored_now"] == 2  # the workers run it too
+    kept = {k["sample_id"]: k for k in map(json.loads, (tmp_path / "ds" / DRAWS_FILE).read_text().splitlines())}
     sim = from_dict(sim_config(cell))
-    want = sim.sim.profile.draw(s.seed, [x.name for x in sim.sensors]).flat()
-    assert kept["draws"] == {k: list(v) for k, v in want.items()}
+    for s in c.samples:
+        assert kept[s.sample_id]["seed"] == s.seed
+        want = sim.sim.profile.draw(s.seed, [x.name for x in sim.sensors]).flat()
+        assert kept[s.sample_id]["draws"] == {k: list(v) for k, v in want.items()}
