@@ -1,15 +1,18 @@
 """Saving and loading classifiers as a model directory, without pickle.
 
-A model directory holds two files::
+A model directory holds two files (and optionally a third)::
 
-    model.json    type, versions, parameters, input spec, labels, feature scaling,
-                  the weights' file name, sha256 and array shapes/dtypes
-    weights.npz   the arrays of the model (numpy .npz, loaded with allow_pickle=False)
+    model.json      type, versions, parameters, input spec, labels, feature scaling,
+                    the weights' file name, sha256 and array shapes/dtypes
+    weights.npz     the arrays of the model (numpy .npz, loaded with allow_pickle=False)
+    validation.npz  a few held-out rows ``X``, ``y`` (``cell train`` writes it)
 
-:func:`load` checks everything before it returns a model: the JSON parses and has every key
-with the right type, the type is registered, the weights file's sha256 matches, every array has
-the declared and the expected shape. Any failure is one :class:`ModelFormatError` naming the
-file and the key.
+:func:`load` checks everything before it returns a model: the JSON parses (bounded in size and
+depth) and has every key with the right type, the type is registered, the weights file's sha256
+matches, every array has the declared and the expected shape and is finite, and the model does
+not answer all its validation rows alike. Every file is read as untrusted
+(:mod:`classifiers.safeload`). Any failure is one :class:`ModelFormatError` naming the file and
+the key.
 """
 
 from __future__ import annotations
