@@ -71,6 +71,14 @@ hardware:
         ft_jitter_s: [0.0, 0.002]
         camera_rgb_std: [1.0, 4.0]
         camera_depth_std_m: [0.0005, 0.002]
+      drifted:                   # "the same cell weeks later": shifted friction, a worn hole, sensor bias and gain moved one way
+        friction: [0.4, 0.6]
+        clearance_m: [0.0004, 0.0006]
+        ft_bias_force_n: [0.5, 1.5]
+        ft_bias_torque_nm: [0.01, 0.03]
+        ft_scale_error: [-0.04, -0.01]
+        ft_colored_force_n: [0.1, 0.4]
+        ft_colored_torque_nm: [0.002, 0.006]
 
 # -- the controller's part (docs/cells.md) ------------------------------------------------------
 skills:                           # named skill instances the nets' places run
