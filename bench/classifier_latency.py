@@ -11,6 +11,10 @@ epochs only: latency does not depend on the weights' values.
 
     .venv/bin/python bench/classifier_latency.py [--calls 5000] [--repeats 3] [--models threshold,dnn]
 
+``pct`` (hierarchical PCT forest, 50 trees) runs on ``bench.pct_vs_clus.synthetic_pih`` (1000
+rows x 30 features, 47 classes; 80% to train) against scikit-learn's RandomForestClassifier(50)
+trained on the same rows' leaf labels, ``predict`` on one row; its goal is a ratio (>= 10x).
+
 Prints JSON: per model, p50/p99/mean in microseconds for ours and the peer, the p99 ratio
 peer/ours, the goal for ours (p99) and whether it was met.
 """
@@ -44,7 +48,10 @@ GOAL_P99_US = {
     "decision_tree": 250,
     "knn": None,
     "mlp": None,
+    "pct": None,
 }
+#: goals stated as peer/ours p99 ratios
+GOAL_RATIO = {"pct": 10.0}
 
 
 def timings(fn: Callable[[np.ndarray], object], rows: np.ndarray, calls: int) -> dict[str, float]:
@@ -72,6 +79,11 @@ def peer_for(name: str, model, X_train: np.ndarray, y_train: np.ndarray) -> tupl
                 return int(torch.softmax(net(z), dim=1).argmax())
 
         return f"torch {torch.__version__} forward, 1-row tensor", torch_one
+    if name == "pct":
+        from sklearn.ensemble import RandomForestClassifier
+
+        sk = RandomForestClassifier(n_estimators=50, random_state=0, n_jobs=1).fit(X_train, y_train)
+        return "sklearn RandomForestClassifier(50).predict, 1 row (same rows, leaf labels)", lambda x: sk.predict(x[None, :])
     if name in ("random_forest", "decision_tree"):
         sk = model.estimator_
         return f"sklearn {type(sk).__name__}.predict, 1 row", lambda x: sk.predict(x[None, :])
@@ -98,8 +110,16 @@ def main() -> int:
         parser.error(f"unknown models {unknown}")
     for name in chosen:
         labels = CENTERING_ACTIONS if name == "centering_dnn" else tuple(range(8))
-        X, y, features = error_position_wrenches(2056 // len(labels), labels=labels, seed=0)
-        n_train = int(0.7 * len(X))
+        if name == "pct":
+            from bench.pct_vs_clus import synthetic_pih
+
+            X, y = synthetic_pih(1000, 30, seed=0)
+            order = np.random.default_rng(0).permutation(len(X))
+            X, y, features = X[order], y[order], None
+            n_train = int(0.8 * len(X))
+        else:
+            X, y, features = error_position_wrenches(2056 // len(labels), labels=labels, seed=0)
+            n_train = int(0.7 * len(X))
         params = {"epochs": 5} if "dnn" in name else {}
         model = classifiers.create(name, features=features, **params).fit(X[:n_train], y[:n_train])
         rows = X[n_train:]
@@ -122,6 +142,9 @@ def main() -> int:
             "goal_p99_us": goal,
             "meets_goal": None if goal is None else ours["p99_us"] < goal,
         }
+        if name in GOAL_RATIO:
+            ratio = results[name]["ratio_p99_peer_over_ours"]
+            results[name] |= {"goal_ratio_p99": GOAL_RATIO[name], "meets_goal": ratio >= GOAL_RATIO[name]}
         if name == "random_forest":
             results[name]["trees"] = int(model.tree_arrays_["roots"].size)
             results[name]["max_depth"] = int(model.tree_arrays_["depth"][0])
