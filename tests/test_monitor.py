@@ -42,6 +42,8 @@ def copy_cell(tmp_path: Path, cell_id: str) -> Path:
     data["nets"]["main"] = str((CELL.parent / data["nets"]["main"]).resolve())
     for c in data["classifiers"].values():
         c["model"] = str((CELL.parent / c["model"]).resolve())
+    # the copy lives elsewhere: it names the repository's folders it reads from as its roots
+    data["paths"] = {"roots": [str(CELL.parent.resolve()), str((CELL.parent / "../models").resolve())]}
     path = tmp_path / f"{cell_id}.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
