@@ -38,8 +38,11 @@ KEYS = CellKeys("pih_single_arm")
 pytestmark = pytest.mark.slow
 
 
-def make_controller(session, tmp_path: Path, **overrides) -> Controller:
+def make_controller(session, tmp_path: Path, over_limit: bool = False, **overrides) -> Controller:
     cell = load_cell(CELL)
+    if over_limit:  # a limit below the skills' own forces, on purpose: the fault is the test
+        for skill in cell.spec.skills.values():
+            skill.allow_over_limit = "test: the cell's limit is lowered to trip it"
     for path, value in overrides.items():
         obj = cell.spec
         *parents, last = path.split(".")
@@ -199,7 +202,7 @@ def test_swap_accepted_refused_and_invalid_commands(session, tmp_path: Path) -> 
 def test_force_limit_fault_stops_and_fails_the_cycle(session, tmp_path: Path) -> None:
     states: list[ArmState] = []
     sub = subscribe(session, KEYS.arm_state("arm"), ArmState, lambda _k, m: states.append(m))
-    with make_controller(session, tmp_path, **{"safety.force_limit_n": 6.0}) as ctl:
+    with make_controller(session, tmp_path, **{"safety.force_limit_n": 6.0}, over_limit=True) as ctl:
         (r,) = ctl.run(cycles=1, seed=8)
         assert r.outcome == "fault" and "force" in r.reason and "above 6 N" in r.reason
         assert wait_for(lambda: states and states[-1].status == "stopped")
