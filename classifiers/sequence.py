@@ -40,6 +40,7 @@ from typing import Any, ClassVar
 import numpy as np
 from sklearn.base import BaseEstimator
 
+from classifiers import safeload
 from classifiers.errors import (
     ClassifierError,
     ClassifierInputError,
@@ -47,6 +48,7 @@ from classifiers.errors import (
     UnknownClassifierError,
 )
 from classifiers.spec import InputSpec, default_features
+from petri import limits
 from petri.registry import Registry
 
 Label = Any
@@ -566,14 +568,13 @@ def load_sequence(directory: str | os.PathLike[str]) -> SequenceModel:
     naming the file and key."""
     directory = Path(directory)
     path = directory / MODEL_FILE
+    # read as an untrusted file, with the snapshot models' limits (classifiers.safeload)
     try:
-        meta = json.loads(path.read_text(encoding="utf-8"))
+        meta = safeload.read_json(path, ModelFormatError, MODEL_FILE)
     except FileNotFoundError:
         raise ModelFormatError(f"{path}: missing (not a model directory)") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ModelFormatError(f"{path}: unreadable: {exc}") from None
-    except json.JSONDecodeError as exc:
-        raise ModelFormatError(f"{path}:{exc.lineno}:{exc.colno}: invalid JSON: {exc.msg}") from None
+    if not safeload.finite_numbers(meta):
+        raise ModelFormatError(f"{path}: a NaN or an infinity: a model must be finite")
 
     def need(key: str, kind: type | tuple[type, ...], where: Any = None, prefix: str = "") -> Any:
         where = meta if where is None else where
@@ -609,17 +610,15 @@ def load_sequence(directory: str | os.PathLike[str]) -> SequenceModel:
     if Path(file).name != file or file in ("", ".", ".."):
         raise ModelFormatError(f"{path}: key 'weights.file' must be a plain file name, got {file!r}")
     blob_path = directory / file
+    max_bytes = limits.limit("WEIGHTS_BYTES")
     try:
-        blob = blob_path.read_bytes()
-    except OSError as exc:
-        raise ModelFormatError(f"{blob_path}: unreadable: {exc}") from None
+        blob = safeload.read_blob(blob_path, max_bytes, ModelFormatError, "the weights file")
+    except FileNotFoundError:
+        raise ModelFormatError(f"{blob_path}: missing") from None
     if hashlib.sha256(blob).hexdigest() != need("sha256", str, w, "weights."):
         raise ModelFormatError(f"{blob_path}: sha256 does not match model.json: corrupted or replaced weights")
-    try:
-        with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-    except Exception as exc:  # numpy raises several kinds for a bad archive
-        raise ModelFormatError(f"{blob_path}: not a readable .npz: {exc}") from None
+    arrays = safeload.read_npz(blob, blob_path, max_bytes, ModelFormatError)  # headers before allocation
+    safeload.check_finite(arrays, blob_path, ModelFormatError, getattr(cls, "infinite_ok", ()))
     declared = need("arrays", dict, w, "weights.")
     if set(declared) != set(arrays):
         raise ModelFormatError(f"{blob_path}: holds arrays {sorted(arrays)}, model.json declares {sorted(declared)}")

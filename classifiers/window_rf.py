@@ -10,6 +10,7 @@ the offline prediction is the streamed one.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import ClassVar
 
 import numpy as np
 
@@ -42,6 +43,8 @@ class WindowRFModel(SequenceModel):
 
     kind = "window_rf"
     offline_zero_phase = False
+    # a leaf's threshold is +inf in the forest's arrays (classifiers.trees): finite elsewhere
+    infinite_ok: ClassVar[tuple[str, ...]] = ("rf_threshold",)
 
     def __init__(
         self,

@@ -138,3 +138,35 @@ def test_window_rf_baseline_fits_streams_and_round_trips(data, tmp_path: Path) -
     loaded = classifiers.load_sequence(classifiers.save_sequence(rf, tmp_path / "rf"))
     for a, b in zip(rf.predict_proba(Xt), loaded.predict_proba(Xt), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_a_tampered_sequence_model_is_refused_as_the_snapshot_models_are(model, tmp_path: Path) -> None:
+    """Weights and model.json are untrusted files: bounded, checked before allocation, finite."""
+    import hashlib
+    import io
+    import json
+
+    path = classifiers.save_sequence(model, tmp_path / "contact")
+    meta = json.loads((path / "model.json").read_text())
+
+    def store(arrays: dict) -> None:
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        blob = buf.getvalue()
+        (path / "weights.npz").write_bytes(blob)
+        meta["weights"]["sha256"] = hashlib.sha256(blob).hexdigest()
+        (path / "model.json").write_text(json.dumps(meta))
+
+    with np.load(path / "weights.npz", allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    name = next(k for k, a in arrays.items() if a.dtype.kind == "f" and a.size)
+    poisoned = dict(arrays)
+    poisoned[name] = arrays[name].copy()
+    poisoned[name].flat[0] = np.nan
+    store(poisoned)
+    with pytest.raises(classifiers.ModelFormatError, match=f"array '{name}' has 1 NaN"):
+        classifiers.load_sequence(path)
+    meta["params"]["huge"] = float("inf")
+    (path / "model.json").write_text(json.dumps(meta))
+    with pytest.raises(classifiers.ModelFormatError, match="NaN or an infinity"):
+        classifiers.load_sequence(path)
