@@ -180,7 +180,7 @@ def check_net(cell: Cell, net: str | Path) -> None:
     import petri
     from controller.environment import build_environment
 
-    problems = [str(p) for p in petri.validate(Path(net), build_environment(cell.spec))]
+    problems = [str(p) for p in petri.validate(Path(net), build_environment(cell.spec), roots=cell.roots)]
     if problems:
         raise RunError(one_line(problems))
 

@@ -135,7 +135,7 @@ class CellRuntime:
         self._cycle_end: tuple[str, str] | None = None
         self._cycle_t0 = 0.0
 
-        self.net = petri.load(net if net is not None else cell.resolve(spec.nets.main))
+        self.net = petri.load(net if net is not None else cell.resolve(spec.nets.main), roots=cell.roots)
         # sequence models stream every F/T sample (state('name') in the nets); the rest are guards
         self.streams = StreamBank({n: m for n, m in models.items() if isinstance(m, SequenceModel)},
                                   inputs={n: c.inputs for n, c in spec.classifiers.items()},

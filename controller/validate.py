@@ -111,11 +111,11 @@ def check_loaded(cell: Cell) -> tuple[dict[str, Any], list[str]]:
 
     net_path = cell.resolve(spec.nets.main)
     env = build_environment(spec)
-    net_problems = petri.validate(net_path, env)
+    net_problems = petri.validate(net_path, env, roots=cell.roots)
     problems += [str(p) for p in net_problems]
     if net_problems:
         return models, problems
-    net = petri.load(net_path)
+    net = petri.load(net_path, roots=cell.roots)
     problems += _check_actions(cell, net)
     streams = {n: m for n, m in models.items() if isinstance(m, classifiers.SequenceModel)}
     try:

@@ -165,6 +165,24 @@ def test_finding1_a_cell_path_that_leaves_the_cell_tree_is_refused(tmp_path: Pat
     assert load_cell(path).spec.nets.main == "../elsewhere/net.yaml"
 
 
+def test_finding1_a_cells_subnets_may_lie_in_its_roots_and_nowhere_else(tmp_path: Path) -> None:
+    from controller.validate import check_cell
+
+    shared = tmp_path / "shared"
+    write(shared / "recovery.yaml", (ROOT / "cells" / "nets" / "pih_recovery.yaml").read_text())
+    path = minimal_cell(tmp_path / "c")
+    net = tmp_path / "c" / "net.yaml"
+    net.write_text(net.read_text().replace("file: pih_recovery.yaml", "file: ../shared/recovery.yaml"))
+    assert "../shared/recovery.yaml" in net.read_text()
+    # the net's subnet leaves the cell's tree: refused, located in the net file
+    problems = check_cell(path)
+    outside = [p for p in problems if "outside" in p]
+    assert outside and outside[0].startswith(f"{net}:55:"), problems
+    # the cell names that directory in paths.roots: the net loads and validates with it
+    path.write_text(path.read_text().replace("  roots: [", f"  roots: [{shared}, "))
+    assert check_cell(path) == []
+
+
 # -- finding 2: a cell file's YAML error is reported as such -------------------------------------------
 
 

@@ -180,19 +180,12 @@ def _write_png(net: Net, marking: Mapping[str, Any] | None, out: Path, title: st
 
 
 def load_net_or_cell(path: Path) -> tuple[Net, str]:
-    """A net file, or a cell file (its ``nets.main``); returns the net and what it came from."""
-    import yaml
+    """A net file, or a cell file (its ``nets.main``, subnets confined to the cell's roots);
+    returns the net and what it came from. Both are read through the bounded loaders."""
+    from controller.cellfile import is_cell_file, load_cell
 
-    head = None
-    if path.suffix.lower() in (".yaml", ".yml"):  # PNML (.pnml, .pnml.gz) is a net
-        try:
-            head = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except yaml.YAMLError:
-            head = None  # petri.load gives the located error
-    if isinstance(head, dict) and "cell" in head and "nets" in head:
-        from controller.cellfile import load_cell
-
+    if path.suffix.lower() in (".yaml", ".yml") and path.is_file() and is_cell_file(path):
         cell = load_cell(path)
         net_path = cell.resolve(cell.spec.nets.main)
-        return petri.load(net_path), f"cell {cell.spec.cell}: {net_path.name}"
-    return petri.load(path), path.name
+        return petri.load(net_path, roots=cell.roots), f"cell {cell.spec.cell}: {net_path.name}"
+    return petri.load(path, explicit=True), path.name
