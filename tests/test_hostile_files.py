@@ -504,6 +504,22 @@ def test_an_explicit_fifo_on_the_command_line_is_read_within_the_limit(tmp_path:
         del os.environ["PETRICELL_LIMIT_YAML_BYTES"]
     code, out, err, seconds, _rss = result
     assert code == 2 and "Traceback" not in err and seconds < PROMPT_S, (code, out, err)
+    assert f"{fifo}:1:1: the file is larger than the limit" in err, err  # read, as the net it was given as
+
+
+def test_a_net_piped_through_a_fifo_is_analysed(tmp_path: Path) -> None:
+    fifo = tmp_path / "net.yaml"
+    os.mkfifo(fifo)
+
+    def feed() -> None:
+        with open(fifo, "wb") as f:
+            f.write(NET.encode())
+
+    writer = threading.Thread(target=feed, daemon=True)
+    writer.start()
+    code, out, err, _seconds, _rss = cell("net", "analyze", str(fifo))
+    writer.join(timeout=5)
+    assert code == 0 and "states: 2" in out, (code, out, err)
 
 
 def test_resource_module_is_real() -> None:

@@ -51,7 +51,7 @@ def render(args: argparse.Namespace) -> int:
         raise CliError("net render: --at and --cycle need --run")
     if args.at is not None and args.at < 0:
         raise CliError(f"net render: --at must not be negative, got {args.at:g}")
-    if not args.file.is_file():
+    if not args.file.exists():
         raise CliError(f"{args.file}: no such file")
     try:
         net, origin = load_net_or_cell(args.file)

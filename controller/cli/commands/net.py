@@ -30,7 +30,8 @@ def load_net(path: str) -> Any:
     from petri.errors import NetError
 
     try:
-        return petri.load(path)  # by extension: .yaml/.yml, .pnml/.pnml.gz
+        # a path the user typed may be a FIFO or /dev/stdin: read once, bounded (petri.limits)
+        return petri.load(path, explicit=True)  # by extension: .yaml/.yml, .pnml/.pnml.gz
     except NetError as exc:
         raise CliError(str(exc)) from None
     except OSError as exc:
@@ -144,7 +145,7 @@ def analyze(args: argparse.Namespace) -> int:
     """``cell net analyze``: print the analysis of ``args.file``."""
     from petri.analysis import reachability
 
-    if not Path(args.file).is_file():
+    if not Path(args.file).exists():
         raise CliError(f"{args.file}: no such file")
     net = load_net(args.file)
     check_expressions(args.file, net)
