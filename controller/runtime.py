@@ -45,6 +45,7 @@ from bus.messages import (
 from classifiers import GuardModel, SequenceModel
 from controller.cellfile import Cell, CellSpec
 from controller.environment import build_environment
+from controller.forcelimits import over_limit
 from controller.guards import GuardBank, scan
 from controller.lifecycle import Lifecycle, LifecycleError, State
 from controller.ports import Outputs
@@ -160,7 +161,7 @@ class CellRuntime:
         default_arm = spec.arm_names()[0]
         self.host = SkillHost(
             {n: SkillInstance(n, s.type, s.arm or default_arm, s.params) for n, s in spec.skills.items()},
-            self.ctx, on_skill=self._on_skill,
+            self.ctx, on_skill=self._on_skill, refuse=self._refuse_skill,
         )
         self.env = build_environment(
             spec, classify=self.guards.classify, context=self.guards.context, state=self.streams.state,
@@ -532,6 +533,20 @@ class CellRuntime:
                                           "event": what, "data": json_safe(data)})
         if what == "started":
             self._publish_skills()
+
+    def _refuse_skill(self, inst: SkillInstance, params: dict[str, Any]) -> str | None:
+        """Why a skill must not start with ``params`` (computed from tokens: validation saw only
+        the written ones), or None: a force or torque above its arm's safety limits is refused,
+        as an ``error`` event, unless the cell file allows it for that skill."""
+        over = over_limit(self.spec, inst.name, params, what=f"skills.{inst.name}")
+        if not over:
+            return None
+        allowed = self.spec.skills[inst.name].allow_over_limit if inst.name in self.spec.skills else None
+        if allowed:
+            log.warning("%s; allowed by skills.%s.allow_over_limit: %s", over[0].text, inst.name, allowed)
+            return None
+        self.emit("error", inst.name, {"refused": over[0].text})
+        return over[0].text
 
     def _on_command_sent(self, arm: str, cmd: Any) -> None:
         # arm commands are frequent (streamed targets): the log keeps them, with their ids

@@ -5,6 +5,11 @@ A place's action names a skill instance of the cell file (``action: approach`` o
 When the token arrives the host builds the skill and starts it; on every tick it updates the
 running skills and finishes the action with the skill's outcome (``skill.done`` /
 ``skill.failed`` and its data); when the token leaves, it cancels the skill.
+
+Parameters computed from tokens (``f_max: "=token.f"``) are known only here: before a skill
+starts, ``refuse(instance, params)`` may name a reason it must not (a force above the cell's
+safety limits, :mod:`controller.forcelimits`); the action then fails with that reason and
+the skill never commands the arm.
 """
 
 from __future__ import annotations
@@ -58,10 +63,12 @@ class SkillHost:
         instances: Mapping[str, SkillInstance],
         context: Context,
         on_skill: Callable[[str, str, Skill, dict[str, Any]], None] | None = None,
+        refuse: Callable[[SkillInstance, dict[str, Any]], str | None] | None = None,
     ) -> None:
         self.instances = dict(instances)
         self.ctx = context
         self._on_skill = on_skill
+        self._refuse = refuse
         self.active: list[Active] = []
         self.paused = False
 
@@ -69,6 +76,10 @@ class SkillHost:
         """petri action start: build the skill and start it (unless the cell is paused)."""
         inst = self.instances[run.action]
         params = {**inst.params, **run.params}
+        reason = self._refuse(inst, params) if self._refuse is not None else None
+        if reason is not None:
+            run.finish(skills.FAILED, {"reason": f"{inst.name}: {reason}", "refused": True})
+            return
         try:
             skill = skills.create(inst.kind, inst.name, inst.arm, params)
         except skills.SkillError as exc:

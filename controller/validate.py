@@ -11,9 +11,7 @@ has, and can give the labels the guard compares with. Each problem is ``FILE:LIN
 from __future__ import annotations
 
 import logging
-import math
 import os
-import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -21,8 +19,9 @@ from typing import Any
 import classifiers
 import petri
 import skills
-from controller.cellfile import Cell, CellError, CellSpec, load_cell
+from controller.cellfile import Cell, CellError, load_cell
 from controller.environment import build_environment
+from controller.forcelimits import over_limit
 from controller.guards import GuardBank, scan
 from controller.streams import StreamBank, scan_states
 from skills import Readings
@@ -32,9 +31,6 @@ log = logging.getLogger("controller.validate")
 #: directories a run log may never go into (nor below, but ``/`` itself only as itself)
 SYSTEM_DIRS = ("/etc", "/usr", "/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32", "/proc", "/sys",
                "/dev", "/boot", "/run", "/var/lib", "/var/cache", "/var/spool", "/var/log", "/snap")
-#: a skill parameter in newtons (``f_max``, ``hold_n``) or newton-metres (``*_nm``)
-FORCE_PARAM = re.compile(r"^f_[a-z0-9_]+$|_n$")
-TORQUE_PARAM = re.compile(r"_nm$")
 
 
 def load_models(cell: Cell) -> tuple[dict[str, Any], list[str]]:
@@ -213,54 +209,21 @@ def _check_actions(cell: Cell, net: petri.Net) -> list[str]:
     return problems
 
 
-def skill_limits(spec: CellSpec, arm: str | None) -> tuple[float, float]:
-    """The force (N) and torque (N m) a skill on ``arm`` may command: the lowest limit of the
-    sensors that would see it (those on its arm, and the fixture's), else the cell's."""
-    arm = arm or spec.arm_names()[0]
-    safety = spec.safety
-    force, torque = [], []
-    for s in spec.hardware.ft_sensors:
-        if s.mount in (arm, "fixture"):
-            own = safety.sensors.get(s.name)
-            force.append(own.force_n if own and own.force_n is not None else safety.force_limit_n)
-            torque.append(own.torque_nm if own and own.torque_nm is not None else safety.torque_limit_nm)
-    return min(force, default=safety.force_limit_n), min(torque, default=safety.torque_limit_nm)
-
-
 def _check_forces(cell: Cell, name: str, params: dict[str, Any], locate: Callable[[str], str], what: str,
                   defaults: bool = True) -> list[str]:
     """Every force and torque parameter of skill instance ``name`` (those written, and with
-    ``defaults`` its skill's defaults) within the safety limits its arm's sensors trip at,
-    unless the instance says ``allow_over_limit: REASON`` (then a logged warning)."""
+    ``defaults`` its skill's defaults) within the safety limits its arm's sensors trip at
+    (:mod:`controller.forcelimits`), unless the instance says ``allow_over_limit: REASON``
+    (then a logged warning)."""
     inst = cell.spec.skills.get(name)
-    if inst is None:
-        return []
-    try:
-        fields = skills.get(inst.type).Params.model_fields
-    except skills.SkillError:
-        return []  # an unknown skill is reported by the parameter check
-    values = {k: f.default for k, f in fields.items()} if defaults else {}
-    values.update(params)
-    f_limit, t_limit = skill_limits(cell.spec, inst.arm)
     problems = []
-    for key, value in values.items():
-        if key not in fields or isinstance(value, bool) or not isinstance(value, int | float):
+    for over in over_limit(cell.spec, name, params, defaults=defaults, what=what):
+        if inst is not None and inst.allow_over_limit:
+            log.warning("%s: %s; allowed by skills.%s.allow_over_limit: %s", cell.where("skills", name,
+                        "allow_over_limit"), over.text, name, inst.allow_over_limit)
             continue
-        if FORCE_PARAM.search(key) and not TORQUE_PARAM.search(key):
-            limit, unit, kind = f_limit, "N", "force"
-        elif TORQUE_PARAM.search(key):
-            limit, unit, kind = t_limit, "N m", "torque"
-        else:
-            continue
-        if not math.isfinite(value) or value > limit:
-            text = (f"{what}: {key} = {value:g} {unit} is above the cell's {kind} limit {limit:g} {unit} "
-                    "(safety trips there first)")
-            if inst.allow_over_limit:
-                log.warning("%s: %s; allowed by skills.%s.allow_over_limit: %s", cell.where("skills", name,
-                            "allow_over_limit"), text, name, inst.allow_over_limit)
-                continue
-            problems.append(f"{locate(key)}: {text}; lower it, raise safety limits, or set "
-                            f"skills.{name}.allow_over_limit: REASON")
+        problems.append(f"{locate(over.key)}: {over.text}; lower it, raise safety limits, or set "
+                        f"skills.{name}.allow_over_limit: REASON")
     return problems
 
 
