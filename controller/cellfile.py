@@ -281,6 +281,11 @@ def load_cell(path: str | Path, explicit: bool = False) -> Cell:
     problems += _path_problems(path, spec, located)
     if problems:
         raise CellError(problems)
+    if spec.bus.security is not None:
+        # like every path of the file, relative to it (not to where the command runs); it is
+        # not confined to the cell's roots: key directories usually live apart from cells
+        keys = Path(spec.bus.security.keys).expanduser()
+        spec.bus.security.keys = str(keys if keys.is_absolute() else (path.resolve().parent / keys))
     return Cell(path.resolve(), spec, located)
 
 

@@ -45,3 +45,25 @@ def test_cell_run_refuses_a_wide_listen_without_keys_and_says_why(tmp_path: Path
     assert last.startswith("cell: error: ") and "pih_single_arm.yaml:" in last
     assert "without bus.security" in last and "--allow-insecure-listen" in last
     assert not (tmp_path / "runs").exists()  # nothing ran
+
+
+def test_a_cell_files_key_directory_is_relative_to_the_cell_file(tmp_path: Path, monkeypatch) -> None:
+    from controller.cellfile import load_cell
+    from controller.security.keys import KeyDir
+    from controller.validate import check_cell
+
+    here = tmp_path / "cellhome"
+    text = (ROOT / "cells" / "pih_single_arm.yaml").read_text()
+    text = text.replace("nets/pih_insert.yaml", str(ROOT / "cells" / "nets" / "pih_insert.yaml"))
+    text = text.replace("../models/", f"{ROOT / 'models'}/").replace("roots: [../models]", f"roots: [{ROOT}]")
+    text = text.replace("  endpoint: tcp/127.0.0.1:7447\n", "  endpoint: tcp/127.0.0.1:7447\n  security: {keys: keys}\n")
+    here.mkdir()
+    (here / "cell.yaml").write_text(text)
+    KeyDir(here / "keys").init(cell="pih_single_arm")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)  # a command run from another directory finds the same keys
+    cell = load_cell(here / "cell.yaml")
+    assert Path(cell.spec.bus.security.keys) == here / "keys"
+    assert cell.spec.bus.settings()["security"]["keys"] == str(here / "keys")
+    assert not [p for p in check_cell(here / "cell.yaml") if "bus" in p], check_cell(here / "cell.yaml")
