@@ -93,8 +93,8 @@ def secure_settings(keydir: str | os.PathLike[str], identity: str) -> dict[str, 
     where = "bus.security.keys"
     index = root / "identities.json"
     try:
-        ids = json.loads(index.read_text(encoding="utf-8"))["identities"]
-        acl = json.loads((root / "acl.json5").read_text(encoding="utf-8"))
+        ids = json.loads(_small_text(index))["identities"]
+        acl = json.loads(_small_text(root / "acl.json5"))
     except FileNotFoundError as exc:
         raise BusConfigError(f"{where}: {root}: not a key directory ({Path(exc.filename).name} "
                              "missing; run cell keys init)") from None
@@ -118,6 +118,21 @@ def secure_settings(keydir: str | os.PathLike[str], identity: str) -> dict[str, 
     tls["enable_mtls"] = True
     tls["verify_name_on_connect"] = False
     return {"transport/link/tls": tls, "access_control": acl}
+
+
+#: a key directory's index and ACL are a few kB; anything far larger is not one
+KEY_FILE_BYTES = 4 << 20
+
+
+def _small_text(path: Path) -> str:
+    """A key directory file's text: a regular file, at most :data:`KEY_FILE_BYTES`."""
+    if path.exists() and not path.is_file():  # a FIFO would block the open
+        raise ValueError(f"{path.name} is not a regular file")
+    with open(path, "rb") as fh:
+        data = fh.read(KEY_FILE_BYTES + 1)
+    if len(data) > KEY_FILE_BYTES:
+        raise ValueError(f"{path.name} is larger than {KEY_FILE_BYTES} bytes")
+    return data.decode("utf-8")
 
 
 def _secure_endpoint(ep: str) -> str:

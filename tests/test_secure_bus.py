@@ -92,6 +92,24 @@ def test_bad_security_settings_are_one_line(keydir: Path, block: dict | None, id
     assert error in str(err.value) and "\n" not in str(err.value)
 
 
+def test_a_tampered_key_directory_index_is_refused_bounded(keydir: Path, tmp_path: Path) -> None:
+    import os
+    import shutil
+
+    bad = tmp_path / "bad"
+    shutil.copytree(keydir, bad)
+    (bad / "identities.json").unlink()
+    os.mkfifo(bad / "identities.json")  # would block a plain read
+    with pytest.raises(BusConfigError) as err:
+        session_config(_secure(bad), identity="driver")
+    assert "identities.json is not a regular file" in str(err.value) and "\n" not in str(err.value)
+    (bad / "identities.json").unlink()
+    (bad / "identities.json").write_bytes(b" " * (5 << 20))  # above the 4 MiB a key file may be
+    with pytest.raises(BusConfigError) as err:
+        session_config(_secure(bad), identity="driver")
+    assert "identities.json is larger than" in str(err.value)
+
+
 def test_message_size_cap_is_zenohs_own() -> None:
     assert '"max_message_size":65536' in str(session_config({"max_message_size": 65536}))
     assert '"max_message_size":16777216' in str(session_config({}))
