@@ -4,6 +4,7 @@ Foxglove app does."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import struct
 import subprocess
@@ -136,5 +137,48 @@ def test_monitor_foxglove_serves_until_stopped() -> None:
             with connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL], open_timeout=10) as ws:
                 assert CELL in _recv_json(ws, "serverInfo")["name"]
         finally:
+            proc.terminate()
+            assert proc.wait(20) == 0
+
+
+def test_monitor_foxglove_joins_a_secure_cell_as_a_viewer(tmp_path) -> None:
+    """``--keys K``: the bridge's session is mutual TLS as the ``viewer`` identity, under the
+    cell's ACL, and still shows the cell's marking live."""
+    from bus.session import open_session
+    from controller.security.keys import KeyDir
+
+    keydir = tmp_path / "K"
+    KeyDir(keydir).init(CELL)
+    zport, port = free_port(), free_port()
+    ep = f"tcp/127.0.0.1:{zport}"
+    secure = {"security": {"keys": str(keydir)}}
+    with open_session({**secure, "listen": [ep], "connect": []}, identity="driver") as _driver, \
+            open_session({**secure, "connect": [ep]}, identity="controller") as controller:
+        marking = StatePublisher(controller, KEYS.ctl_marking, Marking)
+        proc = subprocess.Popen([sys.executable, "-m", "controller.cli.main", "monitor", CELL, "--foxglove",
+                                 "--port", str(port), "--connect", ep, "--keys", str(keydir)],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            line = proc.stderr.readline()
+            assert f"ws://127.0.0.1:{port}" in line, (line, proc.stderr.read() if proc.poll() is not None else "")
+            seq = iter(range(1, 100_000))
+
+            def put() -> None:
+                marking.put(Marking(t=1.0, seq=next(seq), places={"s5_inserted": ({},)}))
+
+            with connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL], open_timeout=10) as ws:
+                # a channel is advertised once its first message crossed the secure link
+                end = time.monotonic() + 20
+                ch = None
+                while ch is None and time.monotonic() < end:
+                    put()
+                    with contextlib.suppress(AssertionError, TimeoutError):
+                        ch = _advertised(ws, "/ctl/marking", timeout=0.3)
+                assert ch is not None, "the marking never reached the bridge over mTLS"
+                ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 3, "channelId": ch["id"]}]}))
+                _log, data = _message_once_subscribed(ws, 3, put, timeout=20)
+                assert data["active"] == "s5_inserted"
+        finally:
+            marking.close()
             proc.terminate()
             assert proc.wait(20) == 0
