@@ -1,0 +1,1 @@
+"""Learned exception strategies: DMPs, their generalisation, and the store."""
