@@ -666,7 +666,7 @@ class SqliteStore(StrategyStore):
             if present and not replace:
                 more = f" and {len(present) - 3} more" if len(present) > 3 else ""
                 raise DuplicateStrategyError(f"{self.path}: {len(present)} strategies are already in the store "
-                                             f"({', '.join(present[:3])}{more}); import with replace to "
+                                             f"({', '.join(present[:3])}{more}); import with replace (--replace) to "
                                              "overwrite them")
             for sid in present:
                 self._db.execute("DELETE FROM arrays WHERE strategy_id = ?", (sid,))
