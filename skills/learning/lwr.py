@@ -1,0 +1,224 @@
+"""Generalisation of exception strategies by locally weighted regression (seed 001, eqs. 13-17).
+
+Given the stored strategies' contexts ``c_i`` and Cartesian DMPs (with the demonstrations they
+were fitted on), a query context ``c`` and the kernel radius ``h`` (the cell file's), it computes
+
+- the tricube weights ``K_i = (1 - (|c - c_i| / h)^3)^3`` for ``|c - c_i| / h <= 1``, else 0
+  (eq. 14; Euclidean distance in context space);
+- ``tau0``, the goal position, by the K-weighted means of the strategies' (eqs. 15, 16);
+- the goal orientation as the normalised K-weighted mean of the goal quaternions (eq. 17),
+  each first put into the hemisphere of the heaviest strategy's (q and -q are one orientation,
+  and an unaligned mean of the two is meaningless);
+- the forcing-term weights ``W_p, W_o`` minimising eq. 13:
+  ``sum_i K_i || X_i W^T - [P_i, Q_i] ||^2``, whose rows are each demonstration's own
+  ``tau0_i^2 p'' + a_z tau0_i p' - a_z b_z (g_p - p)`` and
+  ``tau0_i^2 w' + a_z tau0_i w - 2 a_z b_z log(g_o * conj(q))`` with the generalised
+  ``g_p, g_o`` of eqs. 16-17, as the paper writes them. Solved by the normal equations
+  ``(sum K_i X_i^T X_i) W^T = sum K_i X_i^T [P_i, Q_i]`` (pseudo-inverse, as the fit's).
+
+**No strategy close enough** (the answer is ``None``): no stored context lies strictly within
+``h`` of the query (every K_i is 0), or the summed weight is below ``min_total_weight``
+(default 1e-9, which only guards the arithmetic; raise it to demand closer neighbours: with one
+neighbour, ``sum K >= w`` means ``|c - c_i| <= h (1 - w^(1/3))^(1/3)``).
+
+:class:`StrategyTable` does the per-strategy work once (each demonstration's Gram matrix and
+the parts of its targets that do not depend on the query); :meth:`StrategyTable.generalise`
+is then numpy over the strategies within ``h``. :func:`generalise` builds a table and asks it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from skills.learning import quaternion as quat
+from skills.learning.dmp import CartesianDmp, DmpError
+
+__all__ = ["Generalised", "LwrError", "StrategyTable", "generalise", "tricube"]
+
+MIN_TOTAL_WEIGHT = 1e-9
+
+
+class LwrError(ValueError):
+    """Contexts, strategies, query or radius that cannot be used; the message names which."""
+
+
+def tricube(distances: np.ndarray, h: float) -> np.ndarray:
+    """Eq. 14: ``(1 - (d/h)^3)^3`` for ``d/h <= 1``, 0 beyond."""
+    u = np.asarray(distances, dtype=float) / h
+    return np.where(u <= 1.0, (1.0 - np.minimum(u, 1.0) ** 3) ** 3, 0.0)
+
+
+@dataclass(frozen=True, eq=False)
+class Generalised:
+    """A strategy generalised to a query: eq. 12's ``{W_p, W_o, tau0, g_p, g_o}`` and how it
+    was weighted. ``neighbours`` are the indices (into the table) with ``K > 0``,
+    ``kernel_weights`` their K (same order), ``total_weight`` their sum. ``start_*`` are the
+    K-weighted mean start poses (not in the paper: a default for :meth:`dmp`; an executing skill
+    starts from the arm's pose).
+    """
+
+    weights_position: np.ndarray
+    weights_orientation: np.ndarray
+    tau0: float
+    goal_position: np.ndarray
+    goal_orientation: np.ndarray
+    start_position: np.ndarray
+    start_orientation: np.ndarray
+    neighbours: np.ndarray
+    kernel_weights: np.ndarray
+    total_weight: float
+    alpha_z: float
+    beta_z: float
+
+    def dmp(self, start_position: np.ndarray | None = None,
+            start_orientation: np.ndarray | None = None) -> CartesianDmp:
+        """The generalised strategy as a :class:`CartesianDmp` (no demo), from the given start."""
+        return CartesianDmp(
+            weights_position=self.weights_position, weights_orientation=self.weights_orientation,
+            tau0=self.tau0,
+            start_position=self.start_position if start_position is None else start_position,
+            start_orientation=self.start_orientation if start_orientation is None else start_orientation,
+            goal_position=self.goal_position, goal_orientation=self.goal_orientation,
+            alpha_z=self.alpha_z, beta_z=self.beta_z,
+        )
+
+
+def _weighted_unit_mean(q: np.ndarray, k: np.ndarray) -> np.ndarray:
+    # eq. 17 after sign alignment to the heaviest quaternion
+    ref = q[int(np.argmax(k))]
+    signs = np.where(q @ ref < 0.0, -1.0, 1.0)
+    mean = (k * signs) @ q / k.sum()
+    return mean / np.linalg.norm(mean)
+
+
+class StrategyTable:
+    """The stored strategies prepared for lookup: contexts (M, d) and one fitted
+    :class:`CartesianDmp` (with its demo) per row; all with one ``n_weights``, ``alpha_z``, ``beta_z``.
+    """
+
+    def __init__(self, contexts: np.ndarray, strategies: Sequence[CartesianDmp]) -> None:
+        try:
+            c = np.array(contexts, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise LwrError(f"contexts: not an array of numbers ({exc})") from None
+        if c.ndim != 2:
+            raise LwrError(f"contexts: shape {c.shape}, expected (strategies, context dimension)")
+        if not np.all(np.isfinite(c)):
+            raise LwrError(f"contexts: NaN or infinite value in row {int(np.argwhere(~np.isfinite(c))[0, 0])}")
+        strategies = list(strategies)
+        if len(strategies) != len(c):
+            raise LwrError(f"strategies: {len(strategies)} for {len(c)} contexts")
+        for i, s in enumerate(strategies):
+            if not isinstance(s, CartesianDmp):
+                raise LwrError(f"strategies[{i}]: a CartesianDmp, not {type(s).__name__}")
+            if s.demo is None:
+                raise LwrError(f"strategies[{i}]: carries no demonstration (eq. 13 regresses on it)")
+        first = strategies[0] if strategies else None
+        for i, s in enumerate(strategies):
+            assert first is not None
+            if (s.n_weights, s.alpha_z, s.beta_z) != (first.n_weights, first.alpha_z, first.beta_z):
+                raise LwrError(
+                    f"strategies[{i}]: n_weights/alpha_z/beta_z {s.n_weights}/{s.alpha_z:g}/{s.beta_z:g}"
+                    f" differ from strategies[0]'s {first.n_weights}/{first.alpha_z:g}/{first.beta_z:g}")
+        self.contexts = c
+        self.n_weights = first.n_weights if first else 0
+        self.alpha_z = first.alpha_z if first else 0.0
+        self.beta_z = first.beta_z if first else 0.0
+        n = self.n_weights
+        m = len(strategies)
+        self.tau0 = np.array([s.tau0 for s in strategies]).reshape(m)
+        self.goal_position = np.array([s.goal_position for s in strategies]).reshape(m, 3)
+        self.goal_orientation = np.array([s.goal_orientation for s in strategies]).reshape(m, 4)
+        self.start_position = np.array([s.start_position for s in strategies]).reshape(m, 3)
+        self.start_orientation = np.array([s.start_orientation for s in strategies]).reshape(m, 4)
+        self.gram = np.empty((m, n, n))     # X_i^T X_i
+        self.xp = np.empty((m, n, 3))       # X_i^T (tau^2 p'' + az tau p' + az bz p)
+        self.xo = np.empty((m, n, 3))       # X_i^T (tau^2 w' + az tau w)
+        self.x1 = np.empty((m, n))          # X_i^T 1 (the goal position's part of the targets)
+        rows_x, rows_q, lengths = [], [], []
+        for i, s in enumerate(strategies):
+            terms = s.regression_terms()
+            x = terms.x
+            self.gram[i] = x.T @ x
+            self.xp[i] = x.T @ terms.fp
+            self.xo[i] = x.T @ terms.fo
+            self.x1[i] = x.sum(axis=0)
+            rows_x.append(x)
+            rows_q.append(terms.q)
+            lengths.append(len(x))
+        # the goal orientation's part of the targets, log(g_o * conj(q_ik)), is not linear in
+        # g_o: the rows of every demo are kept (concatenated) and used for the neighbours only
+        self._x = np.concatenate(rows_x) if rows_x else np.empty((0, n))
+        self._q = np.concatenate(rows_q) if rows_q else np.empty((0, 4))
+        self._lengths = np.array(lengths, dtype=np.int64)
+
+    def __len__(self) -> int:
+        return len(self.contexts)
+
+    def kernel_weights(self, query: np.ndarray, h: float) -> np.ndarray:
+        """Eq. 14 for every stored strategy (M,)."""
+        q, h = self._check_query(query, h)
+        return tricube(np.linalg.norm(self.contexts - q, axis=1), h)
+
+    def _check_query(self, query: np.ndarray, h: float) -> tuple[np.ndarray, float]:
+        try:
+            q = np.array(query, dtype=float)
+            h = float(h)
+        except (TypeError, ValueError) as exc:
+            raise LwrError(f"query: not numbers ({exc})") from None
+        if q.shape != (self.contexts.shape[1],):
+            raise LwrError(f"query: shape {q.shape}, the stored contexts have dimension {self.contexts.shape[1]}")
+        if not np.all(np.isfinite(q)):
+            raise LwrError("query: NaN or infinite value")
+        if not (math.isfinite(h) and h > 0.0):
+            raise LwrError(f"h: {h!r} must be a positive finite radius")
+        return q, h
+
+    def generalise(self, query: np.ndarray, h: float,
+                   min_total_weight: float = MIN_TOTAL_WEIGHT) -> Generalised | None:
+        """Eqs. 13-17 at ``query`` with radius ``h``; ``None`` when no strategy is close enough."""
+        k_all = self.kernel_weights(query, h)
+        idx = np.flatnonzero(k_all > 0.0)
+        if len(idx) == 0:
+            return None
+        k = k_all[idx]
+        total = float(k.sum())
+        if total < min_total_weight:
+            return None
+        a, b = self.alpha_z, self.beta_z
+        tau0 = float(k @ self.tau0[idx] / total)                       # eq. 15
+        gp = k @ self.goal_position[idx] / total                       # eq. 16
+        go = _weighted_unit_mean(self.goal_orientation[idx], k)        # eq. 17
+        sp = k @ self.start_position[idx] / total
+        so = _weighted_unit_mean(self.start_orientation[idx], k)
+        # eq. 13, normal equations; position targets are linear in g_p
+        lhs = np.einsum("i,ijk->jk", k, self.gram[idx])
+        rhs_p = np.einsum("i,ijk->jk", k, self.xp[idx]) - a * b * np.outer(k @ self.x1[idx], gp)
+        rows = np.repeat(k_all > 0.0, self._lengths)
+        k_rows = np.repeat(k, self._lengths[idx])
+        log_goal = quat.rotvec(quat.mul(go, quat.conj(self._q[rows])))   # 2 log(g_o * conj(q))
+        rhs_o = np.einsum("i,ijk->jk", k, self.xo[idx]) - a * b * (self._x[rows].T @ (k_rows[:, None] * log_goal))
+        inv = np.linalg.pinv(lhs)
+        return Generalised(
+            weights_position=(inv @ rhs_p).T, weights_orientation=(inv @ rhs_o).T, tau0=tau0,
+            goal_position=gp, goal_orientation=go, start_position=sp, start_orientation=so,
+            neighbours=idx, kernel_weights=k, total_weight=total, alpha_z=a, beta_z=b,
+        )
+
+
+def generalise(contexts: np.ndarray, strategies: Sequence[CartesianDmp], query: np.ndarray, h: float,
+               min_total_weight: float = MIN_TOTAL_WEIGHT) -> Generalised | None:
+    """Seed 001's eqs. 13-17 over ``strategies`` (fitted DMPs, one per row of ``contexts``) at
+    ``query`` with kernel radius ``h``; ``None`` when no strategy is close enough (module doc).
+
+    Builds a :class:`StrategyTable` each call; keep a table to answer many queries.
+    """
+    try:
+        table = StrategyTable(contexts, strategies)
+    except DmpError as exc:
+        raise LwrError(f"strategies: {exc}") from None
+    return table.generalise(query, h, min_total_weight=min_total_weight)
