@@ -14,7 +14,8 @@ ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "cells" / "pih_single_arm.yaml"
 
 
-def fast_cell(where: Path, *, cycle_timeout_s: float | None = None, cycles: int = 1) -> tuple[Path, str]:
+def fast_cell(where: Path, *, cycle_timeout_s: float | None = None, cycles: int = 1,
+              stale_sensor_s: float | None = None) -> tuple[Path, str]:
     """Write the cell (``where/cells/pih_fast.yaml``, its nets in ``cells/nets``, its models in
     ``models/pih_single_arm``, as in the repository); its path and endpoint."""
     cells = where / "cells"
@@ -30,6 +31,8 @@ def fast_cell(where: Path, *, cycle_timeout_s: float | None = None, cycles: int 
     text = re.sub(r"(?m)^  cycles: \d+", f"  cycles: {cycles}", text)
     if cycle_timeout_s is not None:
         text = re.sub(r"(?m)^  cycle_timeout_s: [0-9.]+", f"  cycle_timeout_s: {cycle_timeout_s}", text)
+    if stale_sensor_s is not None:
+        text = re.sub(r"(?m)^  stale_sensor_s: [0-9.]+", f"  stale_sensor_s: {stale_sensor_s}", text)
     assert "_dnn" not in text and endpoint in text
     path = cells / "pih_fast.yaml"
     path.write_text(text + "\n")

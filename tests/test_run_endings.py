@@ -153,10 +153,12 @@ def test_an_operator_estop_is_an_outcome_not_an_error_class(tmp_path: Path) -> N
 
 @pytest.mark.slow
 def test_a_cycle_timeout_is_a_failed_cycle_of_a_completed_run(tmp_path: Path) -> None:
-    cell, _ = fast_cell(tmp_path, cycle_timeout_s=0.3)
+    # a loaded machine can stall the lock-stepped sim for seconds of wall time (a stale-sensor
+    # fault at the 2 s the shipped cell allows): not what this test is about
+    cell, _ = fast_cell(tmp_path, cycle_timeout_s=0.3, stale_sensor_s=30.0)
     proc = _start(cell, tmp_path / "runs", "--no-record")
     summary = _finish(proc, _run_dir(tmp_path / "runs"), "completed", 0)
-    assert summary["outcomes"] == {"timeout": 1} and summary["stopped"] == 0
+    assert summary["outcomes"] == {"timeout": 1} and summary["stopped"] == 0, summary
     assert sum(summary["failures"].values()) == 1  # under the cycle's injected error
 
 
