@@ -77,6 +77,7 @@ BUSY_TIMEOUT_MS = 10_000
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]{0,63}")
 # a DMP array name is an identifier, so it is also a safe .npz member name
 _ARRAY_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
+_UUID_LIKE = re.compile(r"[0-9a-f-]{36}")
 _TIMESTAMP = re.compile(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{6}Z")
 _DEMO_ARRAYS = ("times", "positions", "quaternions")
 
@@ -337,8 +338,8 @@ class Strategy:
     def new(cls, *, cell: str, task: str, context: Any, labels: Sequence[str], dmp: Mapping[str, Any],
             demo: Demonstration, meta: Mapping[str, Any] | None = None) -> Strategy:
         """A new strategy with a fresh UUID, created now, no outcomes yet."""
-        return cls(id=str(uuid.uuid4()), cell=cell, task=task, context=context, labels=tuple(labels),
-                   dmp=dict(dmp), demo=demo, meta=dict(meta or {}))
+        return cls(id=str(uuid.uuid4()), cell=cell, task=task, context=context, labels=labels,  # type: ignore[arg-type]
+                   dmp=dmp, demo=demo, meta=meta if meta is not None else {})  # type: ignore[arg-type]
 
     @property
     def info(self) -> StrategyInfo:
@@ -485,7 +486,22 @@ _SCHEMA = (
         PRIMARY KEY (strategy_id, part, name)
     )""",
 )
+
+
+class _Undecodable(bytes):
+    """A TEXT value that is not UTF-8: held as bytes, so validation refuses it with its row."""
+
+
+def _text(raw: bytes) -> str | _Undecodable:
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        return _Undecodable(raw)
+
+
 _INFO_COLUMNS = "id, cell, task, created_at, labels, context_dim, meta, successes, failures, digest"
+# what reads select: the rowid names a row whose id itself is unreadable
+_READ_COLUMNS = f"rowid, {_INFO_COLUMNS}"
 
 
 class SqliteStore(StrategyStore):
@@ -516,6 +532,8 @@ class SqliteStore(StrategyStore):
                                        check_same_thread=False)
         except sqlite3.Error as exc:
             raise StoreError(f"{self.path}: cannot open: {exc}") from None
+        # a tampered TEXT column that is not UTF-8 would fail the whole fetch, row unknown
+        self._db.text_factory = _text
         try:
             self._setup(busy_timeout_ms, create)
         except BaseException:
@@ -683,8 +701,8 @@ class SqliteStore(StrategyStore):
         return StoreError(f"{self.path}: strategy {sid}: damaged or tampered row: {message}")
 
     def _info(self, row: tuple[Any, ...]) -> tuple[StrategyInfo, int, str]:
-        sid, cell, task, created_at, labels, dim, meta, successes, failures, digest = row
-        shown = sid if isinstance(sid, str) and len(sid) <= 64 else "?"
+        rowid, sid, cell, task, created_at, labels, dim, meta, successes, failures, digest = row
+        shown = sid if isinstance(sid, str) and _UUID_LIKE.fullmatch(sid) else f"with an unreadable id (row {rowid})"
         try:
             _uuid(sid)
             for what, value in (("labels", labels), ("meta", meta), ("digest", digest)):
@@ -779,7 +797,7 @@ class SqliteStore(StrategyStore):
     def get(self, strategy_id: str) -> Strategy:
         _uuid(strategy_id)
         with self._lock, self._errors("read"), self._read():
-            rows = self._db.execute(f"SELECT {_INFO_COLUMNS} FROM strategies WHERE id = ?", (strategy_id,)).fetchall()
+            rows = self._db.execute(f"SELECT {_READ_COLUMNS} FROM strategies WHERE id = ?", (strategy_id,)).fetchall()
             if not rows:
                 raise UnknownStrategyError(f"{self.path}: no strategy {strategy_id}")
             return self._whole(rows)[0]
@@ -787,7 +805,7 @@ class SqliteStore(StrategyStore):
     def list(self, cell: str | None = None, task: str | None = None) -> list[StrategyInfo]:
         where, params = self._where(cell, task)
         with self._lock, self._errors("list"), self._read():
-            rows = self._db.execute(f"SELECT {_INFO_COLUMNS} FROM strategies{where} ORDER BY created_at, id",
+            rows = self._db.execute(f"SELECT {_READ_COLUMNS} FROM strategies{where} ORDER BY created_at, id",
                                     params).fetchall()
             infos = [self._info(row) for row in rows]
             contexts = self._arrays_of_context([info.id for info, _, _ in infos])
@@ -817,7 +835,7 @@ class SqliteStore(StrategyStore):
         prefix = _labels(labels) if labels is not None else ()
         where, params = self._where(cell, task)
         with self._lock, self._errors("find"), self._read():
-            rows = self._db.execute(f"SELECT {_INFO_COLUMNS} FROM strategies{where} ORDER BY created_at, id",
+            rows = self._db.execute(f"SELECT {_READ_COLUMNS} FROM strategies{where} ORDER BY created_at, id",
                                     params).fetchall()
             found = self._whole(rows)
         return [s for s in found if s.labels[: len(prefix)] == prefix]
@@ -825,7 +843,7 @@ class SqliteStore(StrategyStore):
     def export(self, cell: str | None = None, task: str | None = None) -> list[Strategy]:
         where, params = self._where(cell, task)
         with self._lock, self._errors("export"), self._read():
-            rows = self._db.execute(f"SELECT {_INFO_COLUMNS} FROM strategies{where} ORDER BY created_at, id",
+            rows = self._db.execute(f"SELECT {_READ_COLUMNS} FROM strategies{where} ORDER BY created_at, id",
                                     params).fetchall()
             return self._whole(rows)
 
