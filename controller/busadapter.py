@@ -248,6 +248,7 @@ class BusAdapter:
         rt = self.runtime
 
         def on_batch(_key: str, msg: WrenchBatch) -> None:
+            rt.on_batch_seq(sensor, msg.seq)
             # without a sim clock the F/T samples are the clock
             if self.epoch.fresh(float(msg.t[-1]), advance=not self.simulated):
                 rt.on_wrench(sensor, msg.t, msg.wrench)

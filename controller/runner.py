@@ -169,6 +169,8 @@ def with_overrides(
         update["bindings"] = {**spec.bindings, **bindings}
     if net is not None:
         update["nets"] = spec.nets.model_copy(update={"main": str(Path(net).resolve())})
+        # the campaign's net and its subnets come from its own directory
+        update["paths"] = spec.paths.model_copy(update={"roots": [*spec.paths.roots, str(Path(net).resolve().parent)]})
     out = copy.copy(cell)
     out.spec = spec.model_copy(update=update)
     return out
@@ -180,7 +182,8 @@ def check_net(cell: Cell, net: str | Path) -> None:
     import petri
     from controller.environment import build_environment
 
-    problems = [str(p) for p in petri.validate(Path(net), build_environment(cell.spec), roots=cell.roots)]
+    problems = [str(p) for p in petri.validate(Path(net), build_environment(cell.spec),
+                                                   roots=(*cell.roots, Path(net).resolve().parent))]
     if problems:
         raise RunError(one_line(problems))
 

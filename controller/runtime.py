@@ -135,8 +135,12 @@ class CellRuntime:
         self._cycle_over = threading.Event()
         self._cycle_end: tuple[str, str] | None = None
         self._cycle_t0 = 0.0
+        self._inputs: dict[str, dict[str, int]] = {}
+        self._last_seq: dict[str, int] = {}
 
-        self.net = petri.load(net if net is not None else cell.resolve(spec.nets.main), roots=cell.roots)
+        # a net given in place of the cell's (a campaign's own) may use its own directory too
+        roots = cell.roots if net is None else (*cell.roots, Path(net).resolve().parent)
+        self.net = petri.load(net if net is not None else cell.resolve(spec.nets.main), roots=roots)
         # sequence models stream every F/T sample (state('name') in the nets); the rest are guards
         self.streams = StreamBank({n: m for n, m in models.items() if isinstance(m, SequenceModel)},
                                   inputs={n: c.inputs for n, c in spec.classifiers.items()},
@@ -265,7 +269,7 @@ class CellRuntime:
                                  time.monotonic() - wall0, reason, dict(injection or {}), truth,
                                  list(self._finished_skills))
             self.log.write("cycle.end", t=self.t, cycle=self.cycle, outcome=outcome, success=success,
-                           steps=steps, reason=reason, truth=truth)
+                           steps=steps, reason=reason, truth=truth, inputs=self.input_counts())
             self.log.sync()
         return result
 
@@ -287,11 +291,33 @@ class CellRuntime:
         with self.lock:
             if self._closing:
                 return
+            c = self._inputs.setdefault(sensor, {"batches": 0, "samples": 0, "lost_batches": 0})
+            c["batches"] += 1
+            c["samples"] += len(wrench)
             self.readings.add(sensor, t, wrench)
             self.streams.on_wrench(sensor, wrench)
             # the first sensor's samples drive the net, at most every TICK_S (safety sees all)
             if ok and self.sample_clock and sensor == self.sensors[0] and t[-1] >= self.t + TICK_S:
                 self._tick(float(t[-1]))
+
+    def on_batch_seq(self, sensor: str, seq: int) -> None:
+        """The transport's sequence number of every F/T batch of ``sensor`` that arrived (those
+        of an old epoch too, which :meth:`on_wrench` never sees): a gap is batches lost on the
+        way. A driver that restarts its count (a reset) is no loss."""
+        with self.lock:
+            c = self._inputs.setdefault(sensor, {"batches": 0, "samples": 0, "lost_batches": 0})
+            last = self._last_seq.get(sensor)
+            if last is not None and seq > last + 1:
+                c["lost_batches"] += seq - last - 1
+            self._last_seq[sensor] = seq
+
+    def input_counts(self) -> dict[str, Any]:
+        """What reached the runtime since the run began: per F/T sensor the batches, samples
+        and batches lost on the way (``seq`` gaps); the samples the streaming models were fed
+        and refused (not finite). The run log's ``cycle.end`` records carry it."""
+        with self.lock:
+            return {"ft": {s: dict(c) for s, c in self._inputs.items()},
+                    "streamed_samples": self.streams.samples, "stream_rejected": self.streams.rejected}
 
     def on_arm_state(self, arm: str, state: ArmState) -> None:
         """The newest state of ``arm``."""

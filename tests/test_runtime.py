@@ -150,3 +150,24 @@ def test_estop_ends_the_cycle_and_asks_the_run_to_stop(runtime, recording: Recor
     assert rt.finish_cycle(time.monotonic()).outcome == "estop"
     rt.finish_run()
     assert rt.lifecycle.state is State.FAULTED  # an operator's stop stays visible
+
+
+def test_the_runtime_counts_what_reached_it(runtime, recording: RecordedCycle) -> None:
+    rt, ports = runtime
+    seen: dict[str, int] = {}
+
+    def count(step) -> None:
+        for sensor, (_t, w) in step.ft.items():
+            seen[sensor] = seen.get(sensor, 0) + len(w)
+
+    recording.play(rt, ports, each=count)
+    counts = rt.input_counts()
+    assert {s: c["samples"] for s, c in counts["ft"].items()} == seen and seen["wrist"] > 1000
+    assert counts["streamed_samples"] == 0  # the shipped cell binds no sequence model
+    # batch numbers: a gap is batches lost on the way; a driver restarting its count is not
+    for seq in (10, 11, 15, 16, 0, 1):
+        rt.on_batch_seq("wrist", seq)
+    assert rt.input_counts()["ft"]["wrist"]["lost_batches"] == 3
+    rt.finish_cycle(time.monotonic())
+    (end,) = [e for e in read_events(rt.log.run_dir) if e["type"] == "cycle.end"]
+    assert end["inputs"]["ft"]["wrist"]["lost_batches"] == 3

@@ -95,6 +95,8 @@ def test_a_guard_fires_on_the_streamed_state(cell_and_models, contact_model, rec
         assert n_wrist > 0.9 * len(wrist(recording)[0])
         assert rt.streams.samples == n_wrist and rt.streams.rejected == 0
         assert rt.streams.bound["contact"].streamer.samples == n_wrist
+        counts = rt.input_counts()  # as the run log's cycle.end records it
+        assert counts["streamed_samples"] == counts["ft"]["wrist"]["samples"] == n_wrist
         # the stream's state changes were logged, and it was 'contact' when t1_contact fired
         changes = [e for e in ports.events("log") if e.name == "stream.state"]
         assert changes and {e.data["label"] for e in changes} == {"contact", "free"}
@@ -148,6 +150,8 @@ def with_stream(cell, model_dir: Path, net: Path):  # type: ignore[no-untyped-de
     out.spec = spec.model_copy(update={
         "classifiers": {**spec.classifiers, "contact": ClassifierSpec(type="window_rf", model=str(model_dir))},
         "nets": spec.nets.model_copy(update={"main": str(net)}),
+        # as a cell file naming a net elsewhere must: its directory among the cell's roots
+        "paths": spec.paths.model_copy(update={"roots": [*spec.paths.roots, str(net.parent)]}),
     })
     return out
 
