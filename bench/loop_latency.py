@@ -22,6 +22,14 @@ controller), and prints both and their ratios. Per run: ``p50_ms``, ``p99_ms``,
 (during the latency phase: every spike is a fault and a new cycle), ``recorder_cpu_percent``,
 the Zenoh round trip, ratios.
 
+``--streaming-guard MODEL`` (``hmm_sax`` or ``window_rf``) binds a sequence model of that type
+to each F/T stream (two instances, one per sensor, trained briefly on tests/sequences.py's
+synthetic contact states) and a net guard that calls ``state()`` on both, recording off: the
+controller streams every sample of both 1 kHz sensors into the models while the loop is
+measured. Printed: ``stream`` with the F/T samples that reached the controller, the samples
+fed to the models, ``dropped`` (their difference) and ``lost_batches`` (sequence gaps on the
+way), from the run log's last ``cycle.end`` (issue 17's goal: zero dropped at 2 x 1 kHz).
+
 ``--secure`` measures the same driver input with the recording off, first on plain tcp, then
 with every process on mutual TLS with the cell's ACL (``cell keys init``; this process is the
 ``driver`` identity, ``cell run --keys``), and prints both and their ratios (goal: TLS adds
@@ -152,7 +160,14 @@ def main() -> None:
     ap.add_argument("--record", choices=("off", "on", "both"), default="both")
     ap.add_argument("--secure", action="store_true",
                     help="recording off, plain tcp then mutual TLS + ACL, same driver input")
+    ap.add_argument("--streaming-guard", choices=("hmm_sax", "window_rf"), default=None,
+                    help="recording off, a sequence model streaming each F/T sensor")
     args = ap.parse_args()
+    if args.streaming_guard:
+        result = measure(args.seconds, False, stream_model=args.streaming_guard)
+        print(json.dumps({"runs": {f"streaming_{args.streaming_guard}": result},
+                          "load_average": [round(x, 2) for x in os.getloadavg()]}, indent=2))
+        return
     if args.secure:
         from controller.security.keys import KeyDir
 
@@ -178,16 +193,65 @@ def main() -> None:
     print(json.dumps(out, indent=2))
 
 
-def measure(seconds: float, record: bool, keydir: Path | None = None) -> dict:
+STREAM_NET = """\
+net: hold
+uses: {events: [skill.done, skill.failed], actions: [hold], functions: [state], variables: [cycle]}
+places: {p: {tokens: 1, action: hold}, done: {final: success}}
+transitions:
+  t: {in: [p], out: [done], on: skill.done}
+  # evaluated on every tick: both streams asked for their state (never true: cycle >= 0)
+  t_state: {in: [p], out: [done], guard: "state('contact_wrist') == 'FI' and state('contact_fixture') == 'FI' and cycle < 0"}
+"""
+
+
+def stream_models(tmp: Path, kind: str) -> str:
+    """Train ``kind`` on synthetic contact states at 1 kHz, save it, and return the cell
+    file's ``classifiers:`` block binding one instance per F/T sensor."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    import classifiers
+    from sequences import campaign
+
+    X, Y = campaign(range(6), 1000.0)
+    kw = {"n_estimators": 50} if kind == "window_rf" else {}
+    model = classifiers.SEQUENCES.create(kind, sample_rate_hz=1000.0, **kw).fit(X, Y)
+    classifiers.save_sequence(model, tmp / "contact")
+    return ("classifiers:\n"
+            f"  contact_wrist: {{type: {kind}, model: contact}}\n"
+            f"  contact_fixture: {{type: {kind}, model: contact, inputs: {{wrist: fixture}}}}\n")
+
+
+def stream_counts(run_root: Path, streaming: bool) -> dict | None:
+    """The input counts of the run log's last ``cycle.end`` (None if no cycle ended);
+    ``streaming``: models stream the samples (else nothing can be dropped by them)."""
+    from controller.runlog import read_events
+
+    run = next(iter(run_root.glob("*/events.jsonl")), None)
+    if run is None:
+        return None
+    ends = [e for e in read_events(run.parent) if e["type"] == "cycle.end" and "inputs" in e]
+    if not ends:
+        return None
+    inputs = ends[-1]["inputs"]
+    ft = sum(c["samples"] for c in inputs["ft"].values())
+    return {"ft_samples": ft, "streamed_samples": inputs["streamed_samples"],
+            "dropped": ft - inputs["streamed_samples"] if streaming else None,
+            "rejected": inputs["stream_rejected"],
+            "lost_batches": sum(c["lost_batches"] for c in inputs["ft"].values()),
+            "cycles_ended": len(ends)}
+
+
+def measure(seconds: float, record: bool, keydir: Path | None = None, stream_model: str | None = None) -> dict:
     """One controller run against this driver; ``record``: with its MCAP recording;
-    ``keydir``: every process on mutual TLS with that key directory's ACL."""
+    ``keydir``: every process on mutual TLS with that key directory's ACL; ``stream_model``:
+    a sequence model of that type streaming each F/T sensor."""
     args = argparse.Namespace(seconds=seconds)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     keys = CellKeys("bench")
     sec = {"security": {"keys": str(keydir)}} if keydir else None
     tmp = Path(tempfile.mkdtemp(prefix="loop-latency-"))
-    (tmp / "cell.yaml").write_text(CELL.format(endpoint=endpoint))
-    (tmp / "net.yaml").write_text(NET)
+    extra = stream_models(tmp, stream_model) if stream_model else ""
+    (tmp / "cell.yaml").write_text(CELL.format(endpoint=endpoint) + extra)
+    (tmp / "net.yaml").write_text(STREAM_NET if stream_model else NET)
     session = open_session({"listen": [endpoint], "connect": [], **(sec or {})},
                            identity="driver" if sec else None)
     stops: list[float] = []
@@ -344,6 +408,9 @@ def measure(seconds: float, record: bool, keydir: Path | None = None) -> dict:
         "ratio_p99_over_idle_zenoh": round(float(p(lat, 99) / p(rtt, 99)), 2) if len(lat) else None,
         "streams": "2 x F/T at 1 kHz (1 sample per message), arm state at 100 Hz",
     }
+    # what reached the controller (every run: lost batches are the transport's, not the models')
+    result["stream_model"] = stream_model
+    result["stream"] = stream_counts(tmp / "runs", bool(stream_model))
     return result
 
 
