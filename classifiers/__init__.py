@@ -26,6 +26,7 @@ from classifiers.sequence import (
     SeriesInputError,
     Streamer,
     load_sequence,
+    model_type,
     save_sequence,
 )
 from classifiers.spec import WRENCH_CHANNELS, InputSpec, default_features, wrench_features
@@ -52,6 +53,7 @@ __all__ = [
     "get",
     "load",
     "load_sequence",
+    "model_type",
     "names",
     "register",
     "save",

@@ -563,6 +563,28 @@ def save_sequence(model: SequenceModel, directory: str | os.PathLike[str]) -> Pa
     return target
 
 
+def model_type(directory: str | os.PathLike[str]) -> str:
+    """The registered type of the trained model in ``directory``, a snapshot classifier's or a
+    sequence model's, from its ``model.json`` alone (read bounded; the weights are not read:
+    loading checks them). :class:`ModelFormatError` if it is neither."""
+    from classifiers.storage import MODEL_FORMAT as SNAPSHOT_FORMAT
+
+    path = Path(directory) / MODEL_FILE
+    if not Path(directory).is_dir():
+        raise ModelFormatError(f"{directory}: not a model directory (no such directory)")
+    try:
+        meta = safeload.read_json(path, ModelFormatError, MODEL_FILE)
+    except FileNotFoundError:
+        raise ModelFormatError(f"{path}: missing (not a model directory)") from None
+    if not isinstance(meta, dict) or meta.get("format") not in (MODEL_FORMAT, SNAPSHOT_FORMAT):
+        raise ModelFormatError(f"{path}: not a petricell model (key 'format' must be {SNAPSHOT_FORMAT!r} "
+                               f"or {MODEL_FORMAT!r})")
+    kind = meta.get("type")
+    if not isinstance(kind, str) or not kind:
+        raise ModelFormatError(f"{path}: key 'type' must be a registered type name")
+    return kind
+
+
 def load_sequence(directory: str | os.PathLike[str]) -> SequenceModel:
     """Load a model saved by :func:`save_sequence`; any defect -> one :class:`ModelFormatError`
     naming the file and key."""

@@ -144,8 +144,8 @@ def with_overrides(
     (transition -> instance) are put over the cell's ``bindings:``; ``net`` replaces
     ``nets.main``.
     """
+    from classifiers import model_type
     from classifiers.errors import ClassifierError
-    from classifiers.storage import read_meta
     from controller.cellfile import ClassifierSpec
 
     if not models and not bindings and net is None:
@@ -160,7 +160,7 @@ def with_overrides(
                 instances[name] = instances[name].model_copy(update={"model": path})
                 continue
             try:
-                kind = read_meta(Path(path))["type"]
+                kind = model_type(path)  # a snapshot classifier's or a sequence model's
             except (ClassifierError, OSError, ValueError) as exc:
                 raise RunError(f"models.{name}: {exc}") from None
             instances[name] = ClassifierSpec(type=kind, model=path)

@@ -74,6 +74,28 @@ def test_with_overrides_copies_the_spec() -> None:
     assert runner.with_overrides(cell) is cell
 
 
+def test_with_overrides_takes_a_sequence_model_as_a_new_stream(tmp_path: Path) -> None:
+    import numpy as np
+
+    import classifiers
+    from controller.validate import check_loaded
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(400, 6))
+    y = np.where(np.arange(400) < 200, "free", "contact")
+    model = classifiers.SEQUENCES.create("window_rf", sample_rate_hz=1000.0, n_estimators=5).fit([x], [y])
+    saved = classifiers.save_sequence(model, tmp_path / "contact")
+    out = runner.with_overrides(runner.load(CELL), models={"contact": saved})
+    assert out.spec.classifiers["contact"].type == "window_rf"
+    models, problems = check_loaded(out)
+    assert problems == [] and isinstance(models["contact"], classifiers.SequenceModel)
+    # a directory that is not a model of either kind: one line naming its model.json
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "model.json").write_text('{"format": "other", "type": "x"}')
+    with pytest.raises(runner.RunError, match=r"models\.junk: .*model\.json: not a petricell model"):
+        runner.with_overrides(runner.load(CELL), models={"junk": tmp_path / "junk"})
+
+
 def test_bad_overrides_are_one_line_run_errors(tmp_path: Path) -> None:
     with pytest.raises(runner.RunError, match=r"models\.x: .*nothing: not a model directory") as exc:
         runner.with_overrides(runner.load(CELL), models={"x": tmp_path / "nothing"})
