@@ -3,7 +3,8 @@
 1. Usable: this process adds a strategy (a 2,000-sample demonstration, two 3x30 DMP weight
    arrays) to a SqliteStore; another process polls ``near`` on the same file and notes when
    it sees it. Latency = seen - add began (same machine, same clock). Goal: 1 s.
-2. Cost of durability: ``add`` with ``synchronous=FULL`` (the store's setting: every commit
+2. ``near`` over N stored strategies, whole and with ``demos=False`` (what LWR needs).
+3. Cost of durability: ``add`` with ``synchronous=FULL`` (the store's setting: every commit
    fsynced) against ``synchronous=NORMAL`` (WAL without an fsync per commit) on the same disk,
    interleaved in the same run.
 
@@ -81,6 +82,14 @@ def main() -> None:
         out, _ = watcher.communicate(timeout=120)
         usable = [float(t) - began[sid] for sid, t in (line.split() for line in out.strip().splitlines())]
 
+        with SqliteStore(db) as store:
+            near_whole, near_light = [], []
+            for _ in range(20):
+                for demos, times in ((True, near_whole), (False, near_light)):
+                    t0 = time.perf_counter()
+                    store.near("bench", "insert", [0.0] * 6, k=5, demos=demos)
+                    times.append(time.perf_counter() - t0)
+
         full_db, normal_db = SqliteStore(Path(tmp) / "full.sqlite"), SqliteStore(Path(tmp) / "normal.sqlite")
         normal_db._db.execute("PRAGMA synchronous = NORMAL")
         add_full, add_normal = [], []
@@ -99,6 +108,9 @@ def main() -> None:
         "usable_in_other_process_ms": {"p50": _pct(usable, 50), "p99": _pct(usable, 99), "max": _pct(usable, 100)},
         "goal_ms": goal * 1000,
         "goal_over_max": round(goal / max(usable), 1),
+        "near_ms_whole": {"p50": _pct(near_whole, 50), "p99": _pct(near_whole, 99)},
+        "near_ms_without_demos": {"p50": _pct(near_light, 50), "p99": _pct(near_light, 99)},
+        "whole_over_without_demos_p50": round(float(np.median(near_whole) / np.median(near_light)), 1),
         "add_ms_synchronous_full": {"p50": _pct(add_full, 50), "p99": _pct(add_full, 99)},
         "add_ms_synchronous_normal": {"p50": _pct(add_normal, 50), "p99": _pct(add_normal, 99)},
         "full_over_normal_p50": round(float(np.median(add_full) / np.median(add_normal)), 2),

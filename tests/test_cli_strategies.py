@@ -146,7 +146,7 @@ def test_bad_arguments_and_files_are_one_line_and_exit_2(store_a: tuple[Path, li
     with sqlite3.connect(a) as c:
         c.execute("UPDATE arrays SET data = zeroblob(length(data)) WHERE strategy_id = ? AND name = 'goal'",
                   (made[0].id,))
-    _one_error_line(cell("show", str(a), made[0].id), str(a), made[0].id, "does not match the digest")
+    _one_error_line(cell("show", str(a), made[0].id), str(a), made[0].id, "array dmp.goal: data does not match its sha256")
 
 
 def test_an_ambiguous_id_prefix_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

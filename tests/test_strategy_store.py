@@ -264,14 +264,17 @@ _NAN = np.array([np.nan]).tobytes()
     ("UPDATE arrays SET shape = '[2, 2]' WHERE part = 'dmp' AND name = 'w_pos'", (), "480 bytes for shape"),
     ("UPDATE arrays SET shape = 'three by twenty' WHERE part = 'dmp' AND name = 'w_pos'", (), "is not a list of sizes"),
     ("UPDATE arrays SET data = 'hello' WHERE part = 'demo' AND name = 'times'", (), "data is text, not a blob"),
-    ("UPDATE arrays SET data = ? WHERE part = 'dmp' AND name = 'tau'", (_NAN,), "dmp.tau: has 1 NaN"),
+    ("UPDATE arrays SET data = ? WHERE part = 'dmp' AND name = 'tau'", (_NAN,), "dmp.tau: data does not match its sha256"),
+    ("UPDATE arrays SET sha256 = 'abc' WHERE part = 'dmp' AND name = 'tau'", (), "sha256 'abc' is not a sha256"),
+    ("UPDATE arrays SET sha256 = ? WHERE part = 'demo' AND name = 'times'", ("0" * 64,),
+     "does not match (its sha256|the digest)"),  # the digest when the demonstration is not read
     ("UPDATE arrays SET data = CAST(? AS TEXT) WHERE part = 'dmp' AND name = 'tau'", (b"\xff" * 8,),
      "data is text, not a blob"),
     ("UPDATE strategies SET labels = CAST(? AS TEXT)", (b"[\"\xff\"]",), "labels: stored as _Undecodable, not text"),
     ("UPDATE strategies SET id = CAST(? AS TEXT)", (b"\xff",), "id: b'.xff' is not a UUID"),
     ("UPDATE arrays SET data = zeroblob(length(data)) WHERE part = 'dmp' AND name = 'tau'", (),
-     "does not match the digest stored with it"),
-    ("INSERT INTO arrays SELECT strategy_id, 'dmp', 'extra', shape, data FROM arrays WHERE part = 'dmp' "
+     "array dmp.tau: data does not match its sha256"),
+    ("INSERT INTO arrays SELECT strategy_id, 'dmp', 'extra', shape, sha256, data FROM arrays WHERE part = 'dmp' "
      "AND name = 'tau'", (), "does not match the digest"),
     ("DELETE FROM arrays WHERE part = 'demo' AND name = 'quaternions'", (), "array.s. quaternions missing"),
     ("DELETE FROM arrays WHERE part = 'context'", (), "context array is missing"),
@@ -295,7 +298,8 @@ def test_a_tampered_row_is_one_store_error_naming_db_and_strategy(db: Path, sql:
     store = SqliteStore(db)
     reads = [store.export] if "SET id" in sql else [lambda: store.get(s.id), store.export]
     if "SET cell" not in sql and "SET id" not in sql:  # else find and near look elsewhere
-        reads += [lambda: store.find(s.cell, s.task), lambda: store.near(s.cell, s.task, [0.0, 0.0, 0.0])]
+        reads += [lambda: store.find(s.cell, s.task), lambda: store.near(s.cell, s.task, [0.0, 0.0, 0.0]),
+                  lambda: store.find(s.cell, s.task, demos=False)]
     for read in reads:
         with pytest.raises(StoreError, match=message) as info:
             read()
@@ -304,6 +308,35 @@ def test_a_tampered_row_is_one_store_error_naming_db_and_strategy(db: Path, sql:
         assert str(info.value).startswith(f"{db}: strategy {named}: damaged or tampered row: ")
         assert "\n" not in str(info.value)
     store.close()
+
+
+def test_a_forgery_with_every_hash_recomputed_still_meets_validation(db: Path) -> None:
+    s = _strategy()
+    with SqliteStore(db) as store:
+        store.add(s)
+    times = s.demo.times.copy()
+    times[5] = np.nan
+    arrays = [(p, n, list(a.shape), store_module._array_hash(times if n == "times" else a)) for p, n, a in s._arrays()]
+    with sqlite3.connect(db) as c:
+        c.execute("UPDATE arrays SET data = ?, sha256 = ? WHERE name = 'times'", (times.tobytes(), arrays[-3][3]))
+        c.execute("UPDATE strategies SET digest = ?", (store_module._digest(s._header(), arrays),))
+    with SqliteStore(db) as store, pytest.raises(StoreError, match=f"strategy {s.id}: .*demo.times: has 1 NaN"):
+        store.get(s.id)
+
+
+def test_without_demonstrations_the_rest_is_read_and_checked(db: Path) -> None:
+    s = _strategy()
+    with SqliteStore(db) as store:
+        store.add(s)
+        light = store.find(s.cell, s.task, demos=False)[0]
+        assert light.demo is None and light.context.tobytes() == s.context.tobytes()
+        assert all(light.dmp[n].tobytes() == a.tobytes() for n, a in s.dmp.items())
+        assert store.near(s.cell, s.task, [0.0, 0.0, 0.0], demos=False)[0].strategy.demo is None
+        for write in (store.add, lambda x: store.import_strategies([x], replace=True)):
+            with pytest.raises(StrategyError, match="has no demonstration"):
+                write(light)
+        with pytest.raises(StrategyError, match="read without its demonstration"):
+            light.digest()
 
 
 def test_an_oversized_blob_is_refused_without_fetching_it(db: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -78,6 +78,7 @@ _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]{0,63}")
 # a DMP array name is an identifier, so it is also a safe .npz member name
 _ARRAY_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
 _UUID_LIKE = re.compile(r"[0-9a-f-]{36}")
+_SHA256 = re.compile(r"[0-9a-f]{64}")
 _TIMESTAMP = re.compile(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{6}Z")
 _DEMO_ARRAYS = ("times", "positions", "quaternions")
 
@@ -226,6 +227,20 @@ def now_utc() -> str:
     return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
 
 
+def _array_hash(a: np.ndarray) -> str:
+    return hashlib.sha256(a.astype("<f8", copy=False).tobytes()).hexdigest()
+
+
+def _order(part: str, name: str) -> tuple[int, str]:
+    rank = {"context": 0, "dmp": 1, "demo": 2}.get(part, 3)
+    return (rank, f"{_DEMO_ARRAYS.index(name):02d}" if part == "demo" and name in _DEMO_ARRAYS else name)
+
+
+def _digest(header: Mapping[str, Any], arrays: Sequence[tuple[str, str, list[int], str]]) -> str:
+    """sha256 of a strategy's ``header`` and its arrays' (part, name, shape, sha256)."""
+    return hashlib.sha256(_canonical({**header, "arrays": [list(a) for a in arrays]}).encode()).hexdigest()
+
+
 @dataclass(frozen=True, eq=False)
 class Demonstration:
     """A sampled Cartesian demonstration: ``times`` (T,) strictly increasing seconds,
@@ -289,7 +304,11 @@ class StrategyInfo:
 @dataclass(frozen=True, eq=False)
 class Strategy:
     """One exception strategy, validated when constructed (:class:`StrategyError` naming the
-    field). Arrays are stored as float64 and held read-only. Use :meth:`new` for a fresh one."""
+    field). Arrays are stored as float64 and held read-only. Use :meth:`new` for a fresh one.
+
+    ``demo`` is None only in a strategy read with ``demos=False`` (what LWR needs is the
+    context and the DMP; the demonstration is most of the bytes); such a strategy cannot be
+    stored again."""
 
     id: str
     cell: str
@@ -297,7 +316,7 @@ class Strategy:
     context: np.ndarray
     labels: tuple[str, ...]
     dmp: Mapping[str, np.ndarray]
-    demo: Demonstration
+    demo: Demonstration | None
     meta: dict[str, Any] = field(default_factory=dict)
     created_at: str = field(default_factory=now_utc)
     successes: int = 0
@@ -320,10 +339,10 @@ class Strategy:
             if not isinstance(name, str) or not _ARRAY_NAME.fullmatch(name):
                 raise StrategyError(f"dmp: array name {name!r} is not an identifier (A-Z a-z 0-9 _, 1-64)")
             dmp[name] = _float_array(self.dmp[name], f"dmp.{name}")
-        if not isinstance(self.demo, Demonstration):
+        if self.demo is not None and not isinstance(self.demo, Demonstration):
             raise StrategyError(f"demo: must be a Demonstration, not {type(self.demo).__name__}")
         nbytes = context.nbytes + sum(a.nbytes for a in dmp.values()) \
-            + sum(a.nbytes for a in self.demo.arrays().values())
+            + sum(a.nbytes for a in (self.demo.arrays().values() if self.demo is not None else ()))
         if nbytes > MAX_STRATEGY_BYTES:
             raise StrategyError(f"arrays: {nbytes:,} bytes together, above the limit of {MAX_STRATEGY_BYTES:,}")
         object.__setattr__(self, "context", context)
@@ -349,22 +368,25 @@ class Strategy:
 
     def digest(self) -> str:
         """sha256 of everything a strategy is but its outcome counts (which change as it is used):
-        stored with it, so a row changed behind the store's back is noticed when read."""
-        h = hashlib.sha256()
-        h.update(_canonical({"v": SCHEMA_VERSION, "id": self.id, "cell": self.cell, "task": self.task,
-                             "created_at": self.created_at, "labels": list(self.labels), "meta": self.meta,
-                             "arrays": [[part, name, list(a.shape)] for part, name, a in self._arrays()]
-                             }).encode())
-        for _part, _name, a in self._arrays():
-            h.update(a.astype("<f8", copy=False).tobytes())
-        return h.hexdigest()
+        stored with it, so a row changed behind the store's back is noticed when read. Over the
+        scalar fields and each array's own sha256, so a read that leaves the demonstration out
+        still checks the rest."""
+        if self.demo is None:
+            raise StrategyError(f"strategy {self.id}: read without its demonstration, it has no digest of its own")
+        return _digest(self._header(), [(part, name, list(a.shape), _array_hash(a))
+                                        for part, name, a in self._arrays()])
+
+    def _header(self) -> dict[str, Any]:
+        return _info_header(self.info)
 
     def _arrays(self) -> Iterator[tuple[str, str, np.ndarray]]:
+        # the canonical order (_order): context, DMP arrays by name, the demonstration's three
         yield "context", "context", self.context
         for name, a in self.dmp.items():
             yield "dmp", name, a
-        for name, a in self.demo.arrays().items():
-            yield "demo", name, a
+        if self.demo is not None:
+            for name, a in self.demo.arrays().items():
+                yield "demo", name, a
 
     def same_as(self, other: Strategy) -> bool:
         """Whether ``other`` is this strategy with the same outcome counts (arrays bit for bit)."""
@@ -413,9 +435,10 @@ class StrategyStore(abc.ABC):
         """Every strategy (of ``cell``, of ``task``) without its arrays, oldest first."""
 
     @abc.abstractmethod
-    def find(self, cell: str, task: str, labels: Sequence[str] | None = None) -> list[Strategy]:
-        """Every strategy of ``cell``'s ``task`` whole, oldest first: what LWR generalises over.
-        ``labels``: only those whose label path starts with it."""
+    def find(self, cell: str, task: str, labels: Sequence[str] | None = None, demos: bool = True) -> list[Strategy]:
+        """Every strategy of ``cell``'s ``task``, oldest first: what LWR generalises over.
+        ``labels``: only those whose label path starts with it; ``demos=False``: without their
+        demonstrations (``demo`` None; the rest is read and checked whole)."""
 
     @abc.abstractmethod
     def export(self, cell: str | None = None, task: str | None = None) -> list[Strategy]:
@@ -428,16 +451,17 @@ class StrategyStore(abc.ABC):
         outcome counts included). Returns how many were stored."""
 
     def near(self, cell: str, task: str, context: Any, k: int | None = None,
-             labels: Sequence[str] | None = None) -> list[Neighbour]:
+             labels: Sequence[str] | None = None, demos: bool = True) -> list[Neighbour]:
         """The strategies of ``cell``'s ``task`` (label path starting with ``labels``) by
         Euclidean distance of their context to ``context``, nearest first; the ``k`` nearest
-        if given. A server database may override this with an indexed query."""
+        if given; ``demos`` as for :meth:`find`. A server database may override this with an
+        indexed query."""
         query = _float_array(context, "context")
         if query.ndim != 1:
             raise StrategyError(f"context: must be a vector, not shape {list(query.shape)}")
         if k is not None and (isinstance(k, bool) or not isinstance(k, int) or k < 1):
             raise StrategyError(f"k: must be a whole number >= 1, not {k!r}")
-        found = self.find(cell, task, labels)
+        found = self.find(cell, task, labels, demos)
         if found and found[0].context.shape != query.shape:
             raise StrategyError(f"context: has {query.shape[0]} entries, the strategies of {cell}/{task} "
                                 f"have {found[0].context.shape[0]}")
@@ -482,6 +506,7 @@ _SCHEMA = (
         part TEXT NOT NULL CHECK (part IN ('context', 'dmp', 'demo')),
         name TEXT NOT NULL,
         shape TEXT NOT NULL,
+        sha256 TEXT NOT NULL,
         data BLOB NOT NULL,
         PRIMARY KEY (strategy_id, part, name)
     )""",
@@ -499,9 +524,30 @@ def _text(raw: bytes) -> str | _Undecodable:
         return _Undecodable(raw)
 
 
+@dataclass(frozen=True)
+class _Stored:
+    """One array row as read: its shape, its sha256, its values (None when not fetched)."""
+
+    shape: list[int]
+    sha256: str
+    array: np.ndarray | None
+
+
+def _info_header(info: StrategyInfo) -> dict[str, Any]:
+    """The scalar fields a strategy's digest covers (as :meth:`Strategy._header`)."""
+    return {"v": SCHEMA_VERSION, "id": info.id, "cell": info.cell, "task": info.task,
+            "created_at": info.created_at, "labels": list(info.labels), "meta": info.meta}
+
+
 _INFO_COLUMNS = "id, cell, task, created_at, labels, context_dim, meta, successes, failures, digest"
 # what reads select: the rowid names a row whose id itself is unreadable
 _READ_COLUMNS = f"rowid, {_INFO_COLUMNS}"
+
+
+def _whole_for_writing(s: Strategy) -> None:
+    if s.demo is None:
+        raise StrategyError(f"strategy {s.id}: has no demonstration (read with demos=False); a stored "
+                            "strategy keeps the demonstration it was learnt from")
 
 
 class SqliteStore(StrategyStore):
@@ -627,8 +673,8 @@ class SqliteStore(StrategyStore):
             (s.id, s.cell, s.task, s.created_at, _canonical(list(s.labels)), int(s.context.shape[0]),
              _canonical(s.meta), s.successes, s.failures, s.digest()))
         self._db.executemany(
-            "INSERT INTO arrays (strategy_id, part, name, shape, data) VALUES (?, ?, ?, ?, ?)",
-            [(s.id, part, name, _canonical(list(a.shape)), a.astype("<f8", copy=False).tobytes())
+            "INSERT INTO arrays (strategy_id, part, name, shape, sha256, data) VALUES (?, ?, ?, ?, ?, ?)",
+            [(s.id, part, name, _canonical(list(a.shape)), _array_hash(a), a.astype("<f8", copy=False).tobytes())
              for part, name, a in s._arrays()])
 
     def _check_dim(self, s: Strategy, pending: dict[tuple[str, str], int]) -> None:
@@ -644,6 +690,7 @@ class SqliteStore(StrategyStore):
     def add(self, strategy: Strategy) -> str:
         if not isinstance(strategy, Strategy):
             raise StrategyError(f"add: expected a Strategy, not {type(strategy).__name__}")
+        _whole_for_writing(strategy)
         with self._lock, self._errors("add"), self._write():
             if self._db.execute("SELECT 1 FROM strategies WHERE id = ?", (strategy.id,)).fetchone():
                 raise DuplicateStrategyError(f"{self.path}: strategy {strategy.id} is already in the store")
@@ -675,6 +722,7 @@ class SqliteStore(StrategyStore):
         for s in batch:
             if not isinstance(s, Strategy):
                 raise StrategyError(f"import: expected Strategy objects, not {type(s).__name__}")
+            _whole_for_writing(s)
             if s.id in seen:
                 raise DuplicateStrategyError(f"import: strategy {s.id} is given twice")
             seen.add(s.id)
@@ -723,63 +771,79 @@ class SqliteStore(StrategyStore):
             raise self._bad(shown, str(exc)) from None
         return info, dim, digest
 
-    def _arrays_of(self, ids: Sequence[str]) -> dict[str, dict[tuple[str, str], np.ndarray]]:
-        out: dict[str, dict[tuple[str, str], np.ndarray]] = {sid: {} for sid in ids}
+    def _arrays_of(self, ids: Sequence[str], demos: bool) -> dict[str, dict[tuple[str, str], _Stored]]:
+        out: dict[str, dict[tuple[str, str], _Stored]] = {sid: {} for sid in ids}
         for chunk in range(0, len(ids), 500):  # SQLite's bound-parameter limit
             part_ids = ids[chunk: chunk + 500]
             marks = ",".join("?" * len(part_ids))
             rows = self._db.execute(
-                # an oversized blob is not fetched at all: its length is enough to refuse it
-                f"SELECT strategy_id, part, name, shape, typeof(data), length(data), "
-                f"CASE WHEN length(data) <= ? THEN data END FROM arrays WHERE strategy_id IN ({marks})",
-                (MAX_STRATEGY_BYTES, *part_ids))
-            for sid, part, name, shape, kind, length, data in rows:
+                # an oversized blob is not fetched at all (its length is enough to refuse it), nor
+                # a demonstration not asked for (its sha256 still enters the strategy's digest)
+                f"SELECT strategy_id, part, name, shape, sha256, typeof(data), length(data), "
+                f"CASE WHEN length(data) <= ? AND (part != 'demo' OR ?) THEN data END "
+                f"FROM arrays WHERE strategy_id IN ({marks})",
+                (MAX_STRATEGY_BYTES, int(demos), *part_ids))
+            for sid, part, name, shape, sha, kind, length, data in rows:
                 try:
-                    if kind != "blob" or not isinstance(data, bytes):
-                        raise StrategyError(f"array {part}.{name}: data is {kind}, not a blob within "
-                                            f"{MAX_STRATEGY_BYTES:,} bytes")
-                    try:
-                        dims = json.loads(shape) if isinstance(shape, str) else None
-                    except ValueError:
-                        dims = None
-                    if not isinstance(dims, list) or len(dims) > MAX_NDIM or not all(
-                            isinstance(d, int) and not isinstance(d, bool) and 0 <= d <= MAX_STRATEGY_BYTES
-                            for d in dims):
-                        raise StrategyError(f"array {part}.{name}: shape {shape!r} is not a list of sizes")
-                    if math.prod(dims) * 8 != length:
-                        raise StrategyError(f"array {part}.{name}: {length:,} bytes for shape {dims}")
-                    key = (str(part), str(name))
-                    out[sid][key] = np.frombuffer(data, dtype="<f8").reshape(dims)
+                    out[sid][(str(part), str(name))] = self._array(part, name, shape, sha, kind, length, data,
+                                                                   demos or part != "demo")
                 except StrategyError as exc:
                     raise self._bad(sid, str(exc)) from None
         return out
 
-    def _whole(self, rows: Sequence[tuple[Any, ...]]) -> list[Strategy]:
+    @staticmethod
+    def _array(part: Any, name: Any, shape: Any, sha: Any, kind: Any, length: Any, data: Any,
+               wanted: bool) -> _Stored:
+        where = f"array {part}.{name}"
+        if kind != "blob" or (wanted and not isinstance(data, bytes)):
+            raise StrategyError(f"{where}: data is {kind}, not a blob within {MAX_STRATEGY_BYTES:,} bytes")
+        try:
+            dims = json.loads(shape) if isinstance(shape, str) else None
+        except ValueError:
+            dims = None
+        if not isinstance(dims, list) or len(dims) > MAX_NDIM or not all(
+                isinstance(d, int) and not isinstance(d, bool) and 0 <= d <= MAX_STRATEGY_BYTES for d in dims):
+            raise StrategyError(f"{where}: shape {shape!r} is not a list of sizes")
+        if math.prod(dims) * 8 != length:
+            raise StrategyError(f"{where}: {length:,} bytes for shape {dims}")
+        if not isinstance(sha, str) or not _SHA256.fullmatch(sha):
+            raise StrategyError(f"{where}: sha256 {sha!r} is not a sha256")
+        if not wanted:
+            return _Stored(dims, sha, None)
+        a = np.frombuffer(data, dtype="<f8").reshape(dims)
+        if _array_hash(a) != sha:
+            raise StrategyError(f"{where}: data does not match its sha256")
+        return _Stored(dims, sha, a)
+
+    def _whole(self, rows: Sequence[tuple[Any, ...]], demos: bool = True) -> list[Strategy]:
         infos = [self._info(row) for row in rows]
-        arrays = self._arrays_of([info.id for info, _dim, _digest in infos])
+        arrays = self._arrays_of([info.id for info, _dim, _digest in infos], demos)
         out = []
         for info, dim, digest in infos:
             mine = arrays[info.id]
             try:
-                context = mine.pop(("context", "context"), None)
+                unknown = sorted(f"{p}.{n}" for p, n in mine if p not in ("context", "dmp", "demo")
+                                 or (p == "demo" and n not in _DEMO_ARRAYS) or (p == "context" and n != "context"))
+                if unknown:
+                    raise StrategyError(f"unexpected array(s) {', '.join(unknown)}")
+                context = mine.get(("context", "context"))
                 if context is None:
                     raise StrategyError("its context array is missing")
-                if context.shape != (dim,):
-                    raise StrategyError(f"context has shape {list(context.shape)}, context_dim says {dim}")
-                demo = {name: mine.pop(("demo", name), None) for name in _DEMO_ARRAYS}
-                missing = [n for n, a in demo.items() if a is None]
+                if context.array is None or context.array.shape != (dim,):
+                    raise StrategyError(f"context has shape {context.shape}, context_dim says {dim}")
+                missing = [n for n in _DEMO_ARRAYS if ("demo", n) not in mine]
                 if missing:
                     raise StrategyError(f"demonstration array(s) {', '.join(missing)} missing")
-                if any(part != "dmp" for part, _ in mine):
-                    raise StrategyError(f"unexpected arrays {sorted(mine)}")
-                s = Strategy(id=info.id, cell=info.cell, task=info.task, context=context, labels=info.labels,
-                             dmp={name: a for (_, name), a in mine.items()}, demo=Demonstration(**demo),
+                listed = sorted(mine.items(), key=lambda item: _order(*item[0]))
+                if _digest(_info_header(info), [(p, n, a.shape, a.sha256) for (p, n), a in listed]) != digest:
+                    raise StrategyError("its content does not match the digest stored with it")
+                demo = Demonstration(**{n: mine["demo", n].array for n in _DEMO_ARRAYS}) if demos else None
+                s = Strategy(id=info.id, cell=info.cell, task=info.task, context=context.array, labels=info.labels,
+                             dmp={n: a.array for (p, n), a in mine.items() if p == "dmp"}, demo=demo,
                              meta=info.meta, created_at=info.created_at, successes=info.successes,
                              failures=info.failures)
             except StrategyError as exc:
                 raise self._bad(info.id, str(exc)) from None
-            if s.digest() != digest:
-                raise self._bad(info.id, "its content does not match the digest stored with it")
             out.append(s)
         return out
 
@@ -831,13 +895,13 @@ class SqliteStore(StrategyStore):
                     out[sid] = np.frombuffer(data, dtype="<f8")
         return out
 
-    def find(self, cell: str, task: str, labels: Sequence[str] | None = None) -> list[Strategy]:
+    def find(self, cell: str, task: str, labels: Sequence[str] | None = None, demos: bool = True) -> list[Strategy]:
         prefix = _labels(labels) if labels is not None else ()
         where, params = self._where(cell, task)
         with self._lock, self._errors("find"), self._read():
             rows = self._db.execute(f"SELECT {_READ_COLUMNS} FROM strategies{where} ORDER BY created_at, id",
                                     params).fetchall()
-            found = self._whole(rows)
+            found = self._whole(rows, demos)
         return [s for s in found if s.labels[: len(prefix)] == prefix]
 
     def export(self, cell: str | None = None, task: str | None = None) -> list[Strategy]:
