@@ -151,6 +151,25 @@ def test_import_is_all_or_nothing(db: Path) -> None:
     store.close()
 
 
+def test_a_fitted_cartesian_dmp_is_stored_and_comes_back(db: Path) -> None:
+    from skills.learning.dmp import CartesianDemo, CartesianDmp
+
+    t = np.linspace(0.0, 1.0, 200)
+    angle = 0.3 * t
+    demo = CartesianDemo(times=t, positions=np.stack([0.1 * t, 0.02 * np.sin(6 * t), -0.05 * t], axis=1),
+                         quaternions=np.stack([np.cos(angle), np.zeros_like(t), np.zeros_like(t), np.sin(angle)], axis=1))
+    dmp = CartesianDmp.fit(demo, n_weights=15)
+    params = {k: v for k, v in dmp.to_arrays().items() if not k.startswith("demo_")}  # the demo has its own place
+    s = Strategy.new(cell="pih_single_arm", task="insert", context=[0.2, -0.1, 0.0], labels=["x", "-"], dmp=params,
+                     demo=Demonstration(demo.times, demo.positions, demo.quaternions), meta={"n_weights": 15})
+    with SqliteStore(db) as store:
+        store.add(s)
+        back = store.near("pih_single_arm", "insert", [0.0, 0.0, 0.0], demos=False)[0].strategy
+    again = CartesianDmp.from_arrays(back.dmp)  # format_version comes back as float64 1.0
+    assert again.weights_position.tobytes() == dmp.weights_position.tobytes()
+    assert again.goal_orientation.tobytes() == dmp.goal_orientation.tobytes() and again.tau0 == dmp.tau0
+
+
 # -- validation on the way in ------------------------------------------------------------------
 
 T = 50
@@ -162,6 +181,7 @@ _GOOD = dict(times=np.linspace(0, 1, T), positions=np.zeros((T, 3)), quaternions
     ({"times": np.array([0.0])}, r"demo.times: must have shape \(T,\) with T >= 2"),
     ({"positions": np.zeros((T, 2))}, r"demo.positions: must have shape \(50, 3\)"),
     ({"quaternions": np.tile([1.0, 0.1, 0, 0], (T, 1))}, "row 0 is not a unit quaternion"),
+    ({"quaternions": np.tile([1.0, 0.05, 0, 0], (T, 1))}, r"norm off by 0.00125, tolerance 0.001\)"),
     ({"positions": np.full((T, 3), np.nan)}, "demo.positions: has 150 NaN or infinite"),
     ({"times": np.array(["a", "b"])}, "demo.times: must hold real numbers"),
 ])

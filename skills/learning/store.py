@@ -68,8 +68,9 @@ MAX_CONTEXT = 4096  #: entries of a context vector
 MAX_LABELS = 32  #: depth of a label path
 MAX_META_BYTES = 64 << 10  #: the JSON of ``meta``
 MAX_META_DEPTH = 16
-#: a demonstrated orientation is a unit quaternion; recorded ones are normalised to this
-QUATERNION_TOLERANCE = 1e-6
+#: a demonstrated orientation is a unit quaternion within this (skills.learning.dmp's
+#: UNIT_TOLERANCE: whatever CartesianDemo accepts, the store keeps, unchanged)
+QUATERNION_TOLERANCE = 1e-3
 #: how long a writer waits for another process's transaction before giving up (milliseconds)
 BUSY_TIMEOUT_MS = 10_000
 
