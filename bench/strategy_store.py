@@ -2,7 +2,7 @@
 
 1. Usable: this process adds a strategy (a 2,000-sample demonstration, two 3x30 DMP weight
    arrays) to a SqliteStore; another process polls ``near`` on the same file and notes when
-   it sees it. Latency = seen - add began (same machine, same clock). Goal: 1 s.
+   it sees it (``demos=False``, as LWR asks). Latency = seen - add began (same machine, same clock). Goal: 1 s.
 2. ``near`` over N stored strategies, whole and with ``demos=False`` (what LWR needs).
 3. Cost of durability: ``add`` with ``synchronous=FULL`` (the store's setting: every commit
    fsynced) against ``synchronous=NORMAL`` (WAL without an fsync per commit) on the same disk,
@@ -40,7 +40,7 @@ seen = set()
 print("ready", flush=True)
 want = int(sys.argv[3])
 while len(seen) < want:
-    for n in store.near("bench", "insert", [0.0] * 6):
+    for n in store.near("bench", "insert", [0.0] * 6, demos=False):  # as LWR asks
         if n.strategy.id not in seen:
             seen.add(n.strategy.id)
             print(n.strategy.id, time.time(), flush=True)
