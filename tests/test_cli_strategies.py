@@ -147,6 +147,8 @@ def test_bad_arguments_and_files_are_one_line_and_exit_2(store_a: tuple[Path, li
         c.execute("UPDATE arrays SET data = zeroblob(length(data)) WHERE strategy_id = ? AND name = 'goal'",
                   (made[0].id,))
     _one_error_line(cell("show", str(a), made[0].id), str(a), made[0].id, "array dmp.goal: data does not match its sha256")
+    r = cell("show", str(a), made[1].id)  # a whole id is shown without reading the damaged one
+    assert r.returncode == 0 and made[1].id in r.stdout, r.stderr
 
 
 def test_an_ambiguous_id_prefix_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

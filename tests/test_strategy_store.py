@@ -7,6 +7,7 @@ writing at once, and a strategy added by one process found by another's ``near``
 
 from __future__ import annotations
 
+import os
 import random
 import signal
 import sqlite3
@@ -108,7 +109,7 @@ def test_outcomes_delete_duplicates_and_one_context_length_per_task(db: Path) ->
     store = SqliteStore(db)
     s = _strategy()
     store.add(s)
-    for ok in (True, True, False):
+    for ok in (True, np.True_, False):
         store.record_outcome(s.id, success=ok)
     back = store.get(s.id)
     assert (back.successes, back.failures) == (2, 1) and back.same_as(back) and not back.same_as(s)
@@ -242,6 +243,8 @@ def test_files_that_are_not_a_store_are_one_clear_error(tmp_path: Path) -> None:
     other = tmp_path / "other.sqlite"
     with sqlite3.connect(other) as c:
         c.execute("CREATE TABLE users (name TEXT)")
+    fifo = tmp_path / "fifo.sqlite"
+    os.mkfifo(fifo)  # SQLite would block reading it
     empty = tmp_path / "empty.sqlite"
     empty.write_bytes(b"")
     for path, create, message in ((text, True, "not an SQLite database"),
@@ -249,6 +252,7 @@ def test_files_that_are_not_a_store_are_one_clear_error(tmp_path: Path) -> None:
                                   (tmp_path / "missing.sqlite", False, "no such strategy store"),
                                   (empty, False, "an empty SQLite database, not a strategy store"),
                                   (tmp_path, True, "is a directory"),
+                                  (fifo, True, "not a regular file"),
                                   (tmp_path / "no" / "dir.sqlite", True, "cannot open")):
         with pytest.raises(StoreError, match=message) as info:
             SqliteStore(path, create=create)

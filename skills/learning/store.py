@@ -573,6 +573,9 @@ class SqliteStore(StrategyStore):
             raise StoreError(f"{self.path}: no such strategy store")
         if self.path.is_dir():
             raise StoreError(f"{self.path}: is a directory, not a strategy store")
+        if self.path.exists() and not self.path.is_file():
+            # SQLite would open a FIFO or a device and block or read garbage
+            raise StoreError(f"{self.path}: not a regular file, not a strategy store")
         uri = self.path.resolve().as_uri() + ("?mode=rwc" if create else "?mode=rw")
         try:
             self._db = sqlite3.connect(uri, uri=True, timeout=busy_timeout_ms / 1000, isolation_level=None,
@@ -708,7 +711,7 @@ class SqliteStore(StrategyStore):
 
     def record_outcome(self, strategy_id: str, success: bool) -> None:
         _uuid(strategy_id)
-        if not isinstance(success, bool):
+        if not isinstance(success, (bool, np.bool_)):
             raise StrategyError(f"success: must be True or False, not {success!r}")
         column = "successes" if success else "failures"
         with self._lock, self._errors("record outcome"), self._write():

@@ -9,7 +9,9 @@ characters). Every problem is one ``cell: error:`` line and exit status 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import uuid
 from typing import Any
 
 from controller.cli.errors import CliError
@@ -77,6 +79,9 @@ def _call(args: argparse.Namespace, fn) -> Any:  # type: ignore[no-untyped-def]
 def _resolve(args: argparse.Namespace, store: Any) -> str:
     """The full id ``args.id`` names: itself, or the one stored id it is a prefix of."""
     wanted = args.id.strip().lower()
+    with contextlib.suppress(ValueError):
+        if str(uuid.UUID(wanted)) == wanted:
+            return wanted  # a whole id: no need to list (and check) the other strategies
     if len(wanted) < MIN_PREFIX:
         raise CliError(f"strategies {args.strategies_action}: id {args.id!r}: give at least {MIN_PREFIX} "
                        "characters of a strategy id")
