@@ -14,7 +14,7 @@ were fitted on), a query context ``c`` and the kernel radius ``h`` (the cell fil
   ``tau0_i^2 p'' + a_z tau0_i p' - a_z b_z (g_p - p)`` and
   ``tau0_i^2 w' + a_z tau0_i w - 2 a_z b_z log(g_o * conj(q))`` with the generalised
   ``g_p, g_o`` of eqs. 16-17, as the paper writes them. Solved by the normal equations
-  ``(sum K_i X_i^T X_i) W^T = sum K_i X_i^T [P_i, Q_i]`` (pseudo-inverse, as the fit's).
+  ``(sum K_i X_i^T X_i) W^T = sum K_i X_i^T [P_i, Q_i]`` (pseudo-inverse if singular).
 
 **No strategy close enough** (the answer is ``None``): no stored context lies strictly within
 ``h`` of the query (every K_i is 0), or the summed weight is below ``min_total_weight``
@@ -87,6 +87,12 @@ class Generalised:
         )
 
 
+def _left_product(q: np.ndarray) -> np.ndarray:
+    # the matrix M with M @ r == mul(q, r) for w-first quaternions
+    w, x, y, z = q
+    return np.array([[w, -x, -y, -z], [x, w, -z, y], [y, z, w, -x], [z, -y, x, w]])
+
+
 def _weighted_unit_mean(q: np.ndarray, k: np.ndarray) -> np.ndarray:
     # eq. 17 after sign alignment to the heaviest quaternion
     ref = q[int(np.argmax(k))]
@@ -154,6 +160,10 @@ class StrategyTable:
         # g_o: the rows of every demo are kept (concatenated) and used for the neighbours only
         self._x = np.concatenate(rows_x) if rows_x else np.empty((0, n))
         self._q = np.concatenate(rows_q) if rows_q else np.empty((0, 4))
+        self._qc = quat.conj(self._q)
+        cuts = np.cumsum(lengths)[:-1]
+        self._xs = np.split(self._x, cuts)     # views, one per strategy
+        self._qcs = np.split(self._qc, cuts)
         self._lengths = np.array(lengths, dtype=np.int64)
 
     def __len__(self) -> int:
@@ -196,15 +206,24 @@ class StrategyTable:
         sp = k @ self.start_position[idx] / total
         so = _weighted_unit_mean(self.start_orientation[idx], k)
         # eq. 13, normal equations; position targets are linear in g_p
-        lhs = np.einsum("i,ijk->jk", k, self.gram[idx])
-        rhs_p = np.einsum("i,ijk->jk", k, self.xp[idx]) - a * b * np.outer(k @ self.x1[idx], gp)
-        rows = np.repeat(k_all > 0.0, self._lengths)
-        k_rows = np.repeat(k, self._lengths[idx])
-        log_goal = quat.rotvec(quat.mul(go, quat.conj(self._q[rows])))   # 2 log(g_o * conj(q))
-        rhs_o = np.einsum("i,ijk->jk", k, self.xo[idx]) - a * b * (self._x[rows].T @ (k_rows[:, None] * log_goal))
-        inv = np.linalg.pinv(lhs)
+        lhs = np.tensordot(k, self.gram[idx], 1)
+        rhs_p = np.tensordot(k, self.xp[idx], 1) - a * b * np.outer(k @ self.x1[idx], gp)
+        # 2 log(g_o * conj(q)) row by row: g_o * conj(q) is conj(q) times g_o's left-product matrix
+        if 2 * len(idx) < len(self):
+            x = np.concatenate([self._xs[i] for i in idx])
+            qc = np.concatenate([self._qcs[i] for i in idx])
+            k_rows = np.repeat(k, self._lengths[idx])
+        else:  # most strategies are neighbours: the whole arrays, zero weight elsewhere, no copy
+            x, qc, k_rows = self._x, self._qc, np.repeat(k_all, self._lengths)
+        log_goal = quat.rotvec(qc @ _left_product(go).T)
+        rhs_o = np.tensordot(k, self.xo[idx], 1) - a * b * (x.T @ (k_rows[:, None] * log_goal))
+        rhs = np.hstack((rhs_p, rhs_o))
+        try:
+            w = np.linalg.solve(lhs, rhs)
+        except np.linalg.LinAlgError:  # singular (kernels no demonstration reaches): least norm
+            w = np.linalg.pinv(lhs) @ rhs
         return Generalised(
-            weights_position=(inv @ rhs_p).T, weights_orientation=(inv @ rhs_o).T, tau0=tau0,
+            weights_position=w[:, :3].T, weights_orientation=w[:, 3:].T, tau0=tau0,
             goal_position=gp, goal_orientation=go, start_position=sp, start_orientation=so,
             neighbours=idx, kernel_weights=k, total_weight=total, alpha_z=a, beta_z=b,
         )

@@ -44,12 +44,13 @@ def canonical(q: np.ndarray) -> np.ndarray:
 
 def rotvec(q: np.ndarray) -> np.ndarray:
     """Rotation vector (angle * axis, angle in [0, pi]) of unit quaternions: ``2 log(q)``."""
-    q = canonical(q)
-    v = q[..., 1:]
-    s = np.linalg.norm(v, axis=-1)
-    angle = 2.0 * np.arctan2(s, q[..., 0])
+    q = np.asarray(q, dtype=float)
+    w, v = q[..., 0], q[..., 1:]
+    s = np.sqrt(v[..., 0] ** 2 + v[..., 1] ** 2 + v[..., 2] ** 2)
+    # -q is q: with w < 0 the shortest rotation is that of -q, angle 2 atan2(s, |w|), axis -v/s;
     # angle / s -> 2 as s -> 0 (first-order series of 2 atan(s)/s): no division by zero
-    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0)
+    angle = 2.0 * np.arctan2(s, np.abs(w))
+    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0) * np.where(w < 0.0, -1.0, 1.0)
     return v * scale[..., None]
 
 
