@@ -12,6 +12,7 @@ import pytest
 from skills.learning import quaternion as quat
 from skills.learning.dmp import CartesianDmp
 from skills.learning.lwr import LwrError, StrategyTable, generalise, tricube
+from skills.learning.store import Demonstration, SqliteStore, Strategy
 from tests.corrective_motion import angle_between, corrective_motion
 
 CONTEXTS = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 3.0]])
@@ -143,3 +144,22 @@ def test_bad_stores_are_refused(store) -> None:
     other = CartesianDmp.fit(corrective_motion(), n_weights=12)
     with pytest.raises(LwrError, match=r"strategies\[1\]: n_weights"):
         StrategyTable(CONTEXTS[:2], [store[0], other])
+
+
+def test_strategies_read_back_from_the_store_generalise_as_the_fitted_ones(tmp_path, store) -> None:
+    # what the recovery loop does: near(..., demos=False), from_arrays, the table, a query
+    with SqliteStore(tmp_path / "s.sqlite") as db:
+        for c, dmp in zip(CONTEXTS, store, strict=True):
+            demo = dmp.demo
+            assert demo is not None
+            db.add(Strategy.new(cell="cell", task="insert", context=c, labels=["y"], dmp=dmp.to_arrays(),
+                                demo=Demonstration(demo.times, demo.positions, demo.quaternions), meta={}))
+        near = db.near("cell", "insert", [0.25, 0.0], demos=False)
+    back = [CartesianDmp.from_arrays(dict(n.strategy.dmp)) for n in near]
+    contexts = np.array([n.strategy.context for n in near])
+    g = StrategyTable(contexts, back).generalise(np.array([0.25, 0.0]), 2.0)
+    ref = generalise(CONTEXTS, store, np.array([0.25, 0.0]), h=2.0)
+    assert g is not None and ref is not None
+    assert g.tau0 == pytest.approx(ref.tau0, rel=1e-14)
+    np.testing.assert_allclose(g.goal_orientation, ref.goal_orientation, rtol=1e-15)
+    np.testing.assert_allclose(g.weights_position, ref.weights_position, rtol=1e-9, atol=1e-9)
