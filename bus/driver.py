@@ -472,6 +472,11 @@ class DriverNode(abc.ABC):
                     wall0, steps = time.monotonic(), 0
             elif not self.gate.wait_for(self.next_time(), timeout=0.02):
                 continue  # waiting for the controller; keep serving requests
+            else:
+                # A command due now may have arrived while this loop waited for the heartbeat
+                # that lets it step on (the controller acknowledges only after the command's
+                # reply): apply it at this boundary, as when it arrives sooner, not one later.
+                self.run_due()
             self.step()
             steps += 1
             last = self.clock()
