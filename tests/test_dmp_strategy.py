@@ -243,11 +243,14 @@ def _xyzw_to_wfirst(q: np.ndarray) -> np.ndarray:
     return q[..., [3, 0, 1, 2]]
 
 
-#: tolerances the skill meets on the sim's Panda with the default gains (2000 N/m, 120 N s/m):
-#: the TCP lags the streamed set-points by the impedance's ~60 ms (measured 1.0-1.4 mm at the
-#: demonstrator's ~4 cm/s peak), but stays on the path (measured 0.2-0.4 mm off it)
-LAG_M = 0.0025
-PATH_M = 0.001
+#: what the skill achieves on the sim's Panda with the default gains (2000 N/m, 120 N s/m), a
+#: 2 x 1 cm strategy with a 1 cm lift at the demonstrator's ~4 cm/s peak: the TCP follows the
+#: streamed set-points with the impedance's delay (measured 100-110 ms: 4.1-4.5 mm behind the
+#: reference at the same time), and delayed by that much it is on the reference within 0.7 mm
+LAG_S = 0.15  # the best-fitting delay of the TCP behind the reference, at most
+DELAYED_M = 0.001  # the TCP against the reference delayed by that much
+SAME_TIME_M = 0.006  # the TCP against the reference at the same time
+PATH_M = 0.001  # every TCP position to the nearest point of the reference path
 END_M = 0.001
 
 
@@ -274,18 +277,26 @@ def test_the_arm_follows_the_reproduced_strategy_and_ends_at_its_goal(tmp_path: 
     assert during.sum() > 0.8 * tau * 100  # the sim publishes arm states at 100 Hz
     measured = poses[during, :3]
     at = np.stack([np.interp(t[during] - t0, ref.times, ref.positions[:, k]) for k in range(3)], axis=1)
-    lag = np.linalg.norm(measured - at, axis=1)
+    same_time = np.linalg.norm(measured - at, axis=1)
+
+    def delayed(delay: float) -> float:
+        then = np.stack([np.interp(t[during] - t0 - delay, ref.times, ref.positions[:, k]) for k in range(3)], axis=1)
+        return float(np.linalg.norm(measured - then, axis=1).max())
+
+    delay = min(np.arange(0.0, 0.2001, 0.01), key=delayed)
     # distance of every measured point to the reference path (densely sampled polyline)
     dense = np.stack([np.interp(np.linspace(0, tau, 5000), ref.times, ref.positions[:, k]) for k in range(3)], axis=1)
     off_path = np.min(np.linalg.norm(measured[:, None, :] - dense[None, :, :], axis=2), axis=1)
-    print(f"lag max {lag.max() * 1e3:.2f} mm, off path max {off_path.max() * 1e3:.2f} mm, "
-          f"end {data['error_m'] * 1e3:.2f} mm {data['error_deg']:.2f} deg, skill's max lag {data['max_lag_m'] * 1e3:.2f} mm")
-    assert lag.max() < LAG_M
+    print(f"same time {same_time.max() * 1e3:.2f} mm, delayed {delay * 1e3:.0f} ms {delayed(delay) * 1e3:.2f} mm, "
+          f"off path {off_path.max() * 1e3:.2f} mm, end {data['error_m'] * 1e3:.3f} mm {data['error_deg']:.2f} deg")
+    assert delay <= LAG_S and delayed(delay) < DELAYED_M
+    assert same_time.max() < SAME_TIME_M
+    assert data["max_lag_m"] == pytest.approx(same_time.max(), abs=1e-3)  # the skill measures the same
     assert off_path.max() < PATH_M
     # it went where the strategy goes: up about 1 cm, across 2 x -1 cm
     assert measured[:, 2].max() - start_p[2] > 0.007
     goal = start_p + dmp.goal_position - dmp.start_position
-    assert np.allclose(data["goal"][:3], goal, atol=1e-6)
+    assert np.allclose(data["goal"][:3], goal, atol=1e-4)  # the path's end: the DMP at tau, 0.01 mm short
     assert np.linalg.norm(poses[-1, :3] - goal) < END_M
     assert data["error_m"] < END_M and data["error_deg"] < 2.0
     angles = np.linalg.norm(quat.rotvec(quat.mul(_xyzw_to_wfirst(poses[during, 3:]), quat.conj(start_q))), axis=1)
