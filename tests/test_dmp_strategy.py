@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import math
 import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -19,8 +20,9 @@ import yaml
 
 import skills
 from bus.keys import CellKeys
-from bus.messages import ArmState
+from bus.messages import ArmState, ControllerCommand
 from bus.pubsub import subscribe
+from bus.rpc import CommandClient
 from bus.session import open_session
 from controller.cellfile import SkillSpec, load_cell
 from controller.controller import Controller
@@ -218,8 +220,9 @@ def recorder(session) -> Iterator[ArmRecorder]:
         r.sub.close()
 
 
-def run_strategy(tmp_path: Path, session, params: dict, offset=(0.0, 0.0)):
-    """Run one ``dmp_strategy`` through the controller, from the cell's home pose."""
+def run_strategy(tmp_path: Path, session, params: dict, offset=(0.0, 0.0), during=None):
+    """Run one ``dmp_strategy`` through the controller, from the cell's home pose; ``during(ctl)``
+    is called while the cycle runs (it runs in a thread then)."""
     cell = load_cell(CELL)
     cell.spec.skills = {"strategy": SkillSpec(type="dmp_strategy", params=params)}
     cell.spec.classifiers = {}
@@ -234,7 +237,16 @@ def run_strategy(tmp_path: Path, session, params: dict, offset=(0.0, 0.0)):
     with Controller(cell, session, {}, runs_root=tmp_path / "runs", net=net) as ctl:
         assert ctl.wait_for_driver(30)
         ctl.lifecycle.apply("start")
-        result = ctl.run_cycle(0, 11, offset)
+        if during is None:
+            result = ctl.run_cycle(0, 11, offset)
+        else:
+            out: list = []
+            th = threading.Thread(target=lambda: out.append(ctl.run_cycle(0, 11, offset)), daemon=True)
+            th.start()
+            during(ctl)
+            th.join(timeout=120)
+            assert out, "the cycle did not end"
+            result = out[0]
     assert len(result.skills) == 1, result
     return result, result.skills[0]
 
@@ -318,3 +330,79 @@ def test_a_force_above_f_max_stops_the_arm_and_fails_the_skill(tmp_path: Path, s
     # stopped on the plate (peg tip at z = 0, TCP 45 mm above it), not at the goal 1 cm below
     assert poses[-1, 2] == pytest.approx(0.045, abs=0.003)
     assert data["error_m"] > 0.005
+
+
+def _wait_for(pred, timeout: float = 60.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.005)
+    return False
+
+
+@pytest.mark.slow
+def test_a_paused_strategy_resumes_where_it_stopped(tmp_path: Path, session, recorder) -> None:
+    dmp, plain = _strategy((0.02, -0.01), seed=1)
+    client = CommandClient(session, CellKeys("pih_single_arm").ctl_cmd, timeout=5)
+    marks: dict[str, float] = {}
+
+    def pause_half_way(ctl) -> None:
+        def started() -> float | None:
+            with ctl.runtime.lock:
+                return ctl.host.active[0].skill.started_at if ctl.host.active else None
+        assert _wait_for(lambda: started() is not None)
+        t0 = started()
+        assert _wait_for(lambda: ctl.t > t0 + 0.5 * dmp.tau0)  # in the move across
+        client.call(ControllerCommand(id=0, command="pause"))
+        marks["paused"] = ctl.t
+        assert _wait_for(lambda: ctl.t > marks["paused"] + 0.6)  # the sim goes on, the arm holds
+        client.call(ControllerCommand(id=0, command="resume"))
+        marks["resumed"] = ctl.t
+
+    recorder.clear()
+    try:
+        result, skill = run_strategy(tmp_path, session, {"strategy": plain, "tolerance_m": END_M},
+                                     during=pause_half_way)
+    finally:
+        client.close()
+    assert skill["event"] == "done" and result.outcome == "success", skill
+    data = skill["data"]
+    t, poses = recorder.since_reset()
+    start_p = np.array(data["start"][:3])
+    ref = dmp.reproduce(dt=0.01, start_position=start_p, goal_position=start_p + dmp.goal_position - dmp.start_position)
+    held = (t > marks["paused"] + 0.3) & (t < marks["resumed"])
+    assert np.ptp(poses[held, :3], axis=0).max() < 3e-4  # stopped while paused
+    after = t >= marks["resumed"]
+    dense = np.stack([np.interp(np.linspace(0, dmp.tau0, 5000), ref.times, ref.positions[:, k]) for k in range(3)], axis=1)
+    off_path = np.min(np.linalg.norm(poses[after, None, :3] - dense[None, :, :], axis=2), axis=1)
+    print(f"after resume: off path {off_path.max() * 1e3:.2f} mm, end {data['error_m'] * 1e3:.3f} mm")
+    assert off_path.max() < PATH_M  # on the same path after the resume, not back to its start
+    lifted_again = poses[after, 2].max() - poses[after, 2][0]
+    assert lifted_again < 1e-3  # the lift was before the pause: it is not done twice
+    assert data["error_m"] < END_M
+
+
+@pytest.mark.slow
+def test_a_world_frame_strategy_goes_to_its_own_goal_no_faster_than_allowed(tmp_path: Path, session, recorder) -> None:
+    # demonstrated from 1 cm beside home: in the world frame the goal is the demonstration's
+    demo = demonstrate((0.01, 0.01), 4, start_position=(0.01, 0.0, 0.085), start_orientation=TOOL_DOWN)
+    dmp = CartesianDmp.fit(demo)
+    recorder.clear()
+    result, skill = run_strategy(tmp_path, session, {
+        "strategy": strategy_params(dmp), "frame": "world", "speed_scale": 3.0, "max_speed_mps": 0.04,
+        "tolerance_m": END_M})
+    assert skill["event"] == "done" and result.outcome == "success", skill
+    data = skill["data"]
+    t, poses = recorder.since_reset()
+    assert np.linalg.norm(poses[-1, :3] - dmp.goal_position) < END_M
+    # three times the demonstration's speed would be above 4 cm/s: slowed to fit
+    ref = dmp.reproduce(dt=0.01, tau=data["tau_s"], start_position=data["start"][:3])
+    peak = float(np.max(np.linalg.norm(np.diff(ref.positions, axis=0), axis=1) / 0.01))
+    assert data["slowed"] and data["tau_s"] > dmp.tau0 / 3.0
+    assert peak == pytest.approx(0.04, rel=0.01)
+    during = (t >= data["started_t"]) & (t <= data["started_t"] + data["tau_s"] + 0.5)
+    speed = np.linalg.norm(np.diff(poses[during, :3], axis=0), axis=1) / np.diff(t[during])
+    print(f"world frame: tau {data['tau_s']:.2f} s (tau0 {dmp.tau0:.2f}), reference peak {peak:.4f} m/s, "
+          f"TCP peak {speed.max():.4f} m/s")
+    assert speed.max() < 0.04 * 1.15  # the TCP smooths the set-points' 100 Hz steps, it does not exceed them much
