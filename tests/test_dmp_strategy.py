@@ -406,3 +406,14 @@ def test_a_world_frame_strategy_goes_to_its_own_goal_no_faster_than_allowed(tmp_
     print(f"world frame: tau {data['tau_s']:.2f} s (tau0 {dmp.tau0:.2f}), reference peak {peak:.4f} m/s, "
           f"TCP peak {speed.max():.4f} m/s")
     assert speed.max() < 0.04 * 1.15  # the TCP smooths the set-points' 100 Hz steps, it does not exceed them much
+
+
+@pytest.mark.slow
+def test_a_guard_on_a_sensor_the_cell_lacks_fails_before_the_arm_moves(tmp_path: Path, session, recorder) -> None:
+    _dmp, plain = _strategy()
+    recorder.clear()
+    _result, skill = run_strategy(tmp_path, session, {"strategy": plain, "sensor": "elbow"})
+    assert skill["event"] == "failed"
+    assert skill["data"]["reason"] == "no F/T sensor 'elbow' to guard the strategy (sensors: wrist, fixture)"
+    _t, poses = recorder.since_reset()
+    assert np.linalg.norm(poses[-1, :3] - np.array(HOME)) < 1e-3  # never commanded

@@ -151,6 +151,15 @@ class DmpStrategy(Skill):
     def on_start(self, ctx: SkillContext) -> None:
         p = self.params
         link = ctx.arm(self.arm_name)
+        sensor = p.sensor or link.wrist_sensor
+        # refused at the first update (on_start has no outcome): without a pose the path's start
+        # is unknown, and a guard on a sensor that does not exist would never trip
+        self._refused = (
+            f"{self.arm_name}: no arm state yet, the strategy's start is unknown" if link.state is None
+            else f"no F/T sensor {sensor!r} to guard the strategy (sensors: {', '.join(ctx.readings.sensors)})"
+            if sensor is None or not ctx.readings.has(sensor) else None)
+        if self._refused is not None:
+            return
         dmp = p.strategy.dmp()
         p0, q0 = link.pose[:3].copy(), _wfirst(link.pose)
         if p.frame == "relative":
@@ -206,8 +215,6 @@ class DmpStrategy(Skill):
         p = self.params
         name = p.sensor or ctx.arm(self.arm_name).wrist_sensor
         r = ctx.readings
-        if not name or not r.has(name):
-            return None
         # every sample since the last check, not only the newest: a spike between updates counts
         w = r.window(name, max(ctx.now - self._checked, 1e-3))
         w = w if len(w) else r.latest(name)[None, :]
@@ -223,6 +230,8 @@ class DmpStrategy(Skill):
         return None
 
     def on_update(self, ctx: SkillContext) -> Outcome | None:
+        if self._refused is not None:
+            return Outcome.failed(self._refused)
         p = self.params
         link = ctx.arm(self.arm_name)
         t = ctx.now - self._t0
@@ -260,6 +269,8 @@ class DmpStrategy(Skill):
     def on_resume(self, ctx: SkillContext) -> None:
         """Continue along the same path from the reference point nearest the arm (the arm was
         stopped where it lagged the reference), not from the start."""
+        if self._refused is not None:
+            return
         elapsed = self._paused_at - self._t0
         upto = self._index(elapsed) + 1
         here = ctx.arm(self.arm_name).pose[:3]
