@@ -257,8 +257,8 @@ def _xyzw_to_wfirst(q: np.ndarray) -> np.ndarray:
 
 #: what the skill achieves on the sim's Panda with the default gains (2000 N/m, 120 N s/m), a
 #: 2 x 1 cm strategy with a 1 cm lift at the demonstrator's ~4 cm/s peak: the TCP follows the
-#: streamed set-points with the impedance's delay (measured 100-110 ms: 4.1-4.5 mm behind the
-#: reference at the same time), and delayed by that much it is on the reference within 0.7 mm
+#: streamed set-points with the impedance's delay (measured 100-110 ms: 4.5-4.8 mm behind the
+#: reference at the same time), and delayed by that much it is on the reference within 0.75 mm
 LAG_S = 0.15  # the best-fitting delay of the TCP behind the reference, at most
 DELAYED_M = 0.001  # the TCP against the reference delayed by that much
 SAME_TIME_M = 0.006  # the TCP against the reference at the same time
@@ -323,6 +323,7 @@ def test_a_force_above_f_max_stops_the_arm_and_fails_the_skill(tmp_path: Path, s
     result, skill = run_strategy(tmp_path, session, {"strategy": plain, "f_max": 10.0})
     assert skill["event"] == "failed", skill
     data = skill["data"]
+    print(f"force guard: {data['reason']}")
     assert "reached f_max 10 N" in data["reason"] and "of the strategy" in data["reason"], data["reason"]
     assert data["force"] >= 10.0
     assert result.outcome == "failed"
