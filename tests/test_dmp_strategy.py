@@ -172,6 +172,43 @@ def test_bad_skill_parameters_name_the_key(params: dict, match: str) -> None:
     assert "\n" not in str(info.value)
 
 
+def _cell_with(tmp_path: Path, instance: str) -> Path:
+    """The single-arm cell, with one more skill instance (YAML text), written to ``tmp_path``."""
+    text = (ROOT / "cells" / "pih_single_arm.yaml").read_text()
+    head = "skills:                           # named skill instances the nets' places run\n"
+    assert head in text
+    text = text.replace(head, head + f"  fix: {instance}\n")
+    text = text.replace("nets/pih_insert.yaml", str(ROOT / "cells/nets/pih_insert.yaml"))
+    text = text.replace("../models/", str(ROOT / "models") + "/").replace("roots: [../models]", f"roots: [{ROOT}]")
+    path = tmp_path / "cell.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_cell_validate_locates_a_bad_strategy_in_the_cell_file(tmp_path: Path) -> None:
+    from controller.validate import check_cell
+
+    _dmp, plain = _strategy()
+    good = yaml.safe_dump({"type": "dmp_strategy", "params": {"strategy": plain}}, default_flow_style=True, width=10**6).strip()
+    assert check_cell(_cell_with(tmp_path, good)) == []
+    plain["weights_position"][2][1] = math.nan
+    bad = yaml.safe_dump({"type": "dmp_strategy", "params": {"strategy": plain}}, default_flow_style=True, width=10**6).strip()
+    path = _cell_with(tmp_path, bad)
+    problems = check_cell(path)
+    assert len(problems) == 1, problems
+    where, rest = problems[0].split(": ", 1)
+    assert rest == "skills.fix: dmp_strategy: strategy.weights_position.2.1: Input should be a finite number"
+    file, line, col = where.rsplit(":", 2)
+    text = path.read_text().splitlines()[int(line) - 1]
+    assert file == str(path) and text.startswith("  fix: ") and text[int(col) - 1:].startswith(".nan")  # at the NaN
+    # a force guard above the cell's safety limit (120 N) is refused as every f_* parameter is
+    plain["weights_position"][2][1] = 0.0
+    over = yaml.safe_dump({"type": "dmp_strategy", "params": {"strategy": plain, "f_max": 200.0}},
+                          default_flow_style=True, width=10**6).strip()
+    problems = check_cell(_cell_with(tmp_path, over))
+    assert len(problems) == 1 and "f_max = 200 N is above the cell's force limit 120 N" in problems[0], problems
+
+
 # -- against the simulator ------------------------------------------------------------------------
 
 
