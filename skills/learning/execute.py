@@ -162,6 +162,7 @@ class DmpStrategy(Skill):
             return
         dmp = p.strategy.dmp()
         p0, q0 = link.pose[:3].copy(), _wfirst(link.pose)
+        q0 /= np.linalg.norm(q0)  # a driver's float32-ish quaternion is not refused as non-unit
         if p.frame == "relative":
             goal_p = p0 + (dmp.goal_position - dmp.start_position)
             goal_q = quat.mul(quat.mul(dmp.goal_orientation, quat.conj(dmp.start_orientation)), q0)
