@@ -49,10 +49,14 @@ def test_the_variant_ends_the_insertion_on_the_streamed_contact_state(tmp_path: 
     firings = [e["name"] for e in evs if e["type"] == "firing"]
     # S5 ended on the stream, not on the skill's travel or its jam
     assert "t5_full_insertion" in firings, firings
-    assert "t5_inserted" not in firings and "t8_jammed" not in firings, firings
+    assert not {"t5_inserted", "t5_inserted_seen", "t8_jammed", "t8_jammed_seen"} & set(firings), firings
     fired = next(e for e in evs if e["type"] == "firing" and e["name"] == "t5_full_insertion")
-    assert fired["consumed"].keys() == {"s5_insert"} and fired["produced"].keys() == {"inserted"}
-    assert fired["event"] is None  # an immediate transition: the guard alone fired it
+    assert fired["consumed"].keys() == {"s5_insert", "s5_full"} and fired["produced"].keys() == {"inserted"}
+    assert fired["event"] is None  # no event: the guard on the stream (and its timeout) fired it
+    # the watcher saw the stream say full_insertion a tick (10 ms) before at least, no break since
+    seen = [e for e in evs if e["type"] == "firing" and e["name"] in ("t5_says_full", "t5_says_other")
+            and e["t"] <= fired["t"]]
+    assert seen and seen[-1]["name"] == "t5_says_full" and fired["t"] - seen[-1]["t"] >= 0.01 - 1e-6
     # the stream said so just before (a logged change of its state)
     said = [e for e in evs if e["type"] == "log" and e["name"] == "stream.state" and e["t"] <= fired["t"]]
     assert said and said[-1]["stream"] == "contact" and said[-1]["label"] == "full_insertion"
