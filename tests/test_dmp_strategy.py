@@ -257,33 +257,42 @@ def recorder(session) -> Iterator[ArmRecorder]:
         r.sub.close()
 
 
-def run_strategy(tmp_path: Path, session, params: dict, offset=(0.0, 0.0), during=None):
-    """Run one ``dmp_strategy`` through the controller, from the cell's home pose; ``during(ctl)``
-    is called while the cycle runs (it runs in a thread then)."""
+def run_chain(tmp_path: Path, session, steps: list[tuple[str, str, dict]], offset=(0.0, 0.0), during=None):
+    """Run skill instances (name, type, params) one after another through the controller, from
+    the cell's home pose, the hole ``offset`` (m) from where the arm believes it is;
+    ``during(ctl)`` is called while the cycle runs (it runs in a thread then)."""
     cell = load_cell(CELL)
-    cell.spec.skills = {"strategy": SkillSpec(type="dmp_strategy", params=params)}
+    cell.spec.skills = {name: SkillSpec(type=kind, params=params) for name, kind, params in steps}
     cell.spec.classifiers = {}
-    net = tmp_path / "one.yaml"
-    net.write_text(yaml.safe_dump({
-        "net": "one",
-        "places": {"p0": {"action": "strategy", "tokens": 1}, "end": {"final": "success"},
-                   "broken": {"final": "failed"}},
-        "transitions": {"t0": {"in": ["p0"], "out": ["end"], "on": "skill.done"},
-                        "f0": {"in": ["p0"], "out": ["broken"], "on": "skill.failed"}},
-    }))
+    # a loaded machine can stall the lock-stepped sim for seconds of wall time (a stale-sensor
+    # fault at the shipped cell's 2 s): not what these tests are about
+    cell.spec.safety.stale_sensor_s = 30.0
+    places: dict = {f"p{i}": {"action": name} for i, (name, _k, _p) in enumerate(steps)}
+    places["p0"]["tokens"] = 1
+    places["end"], places["broken"] = {"final": "success"}, {"final": "failed"}
+    transitions = {}
+    for i in range(len(steps)):
+        transitions[f"t{i}"] = {"in": [f"p{i}"], "out": [f"p{i + 1}" if i + 1 < len(steps) else "end"], "on": "skill.done"}
+        transitions[f"f{i}"] = {"in": [f"p{i}"], "out": ["broken"], "on": "skill.failed"}
+    net = tmp_path / "chain.yaml"
+    net.write_text(yaml.safe_dump({"net": "chain", "places": places, "transitions": transitions}))
     with Controller(cell, session, {}, runs_root=tmp_path / "runs", net=net) as ctl:
         assert ctl.wait_for_driver(30)
         ctl.lifecycle.apply("start")
         if during is None:
-            result = ctl.run_cycle(0, 11, offset)
-        else:
-            out: list = []
-            th = threading.Thread(target=lambda: out.append(ctl.run_cycle(0, 11, offset)), daemon=True)
-            th.start()
-            during(ctl)
-            th.join(timeout=120)
-            assert out, "the cycle did not end"
-            result = out[0]
+            return ctl.run_cycle(0, 11, offset)
+        out: list = []
+        th = threading.Thread(target=lambda: out.append(ctl.run_cycle(0, 11, offset)), daemon=True)
+        th.start()
+        during(ctl)
+        th.join(timeout=120)
+        assert out, "the cycle did not end"
+        return out[0]
+
+
+def run_strategy(tmp_path: Path, session, params: dict, offset=(0.0, 0.0), during=None):
+    """Run one ``dmp_strategy`` (see :func:`run_chain`); returns the cycle and the skill's result."""
+    result = run_chain(tmp_path, session, [("strategy", "dmp_strategy", params)], offset, during)
     assert len(result.skills) == 1, result
     return result, result.skills[0]
 
@@ -295,10 +304,13 @@ def _xyzw_to_wfirst(q: np.ndarray) -> np.ndarray:
 #: what the skill achieves on the sim's Panda with the default gains (2000 N/m, 120 N s/m), a
 #: 2 x 1 cm strategy with a 1 cm lift at the demonstrator's ~4 cm/s peak: the TCP follows the
 #: streamed set-points with the impedance's delay (measured 100-110 ms: 4.5-4.8 mm behind the
-#: reference at the same time), and delayed by that much it is on the reference within 0.75 mm
-LAG_S = 0.15  # the best-fitting delay of the TCP behind the reference, at most
-DELAYED_M = 0.001  # the TCP against the reference delayed by that much
-SAME_TIME_M = 0.006  # the TCP against the reference at the same time
+#: reference at the same time), and delayed by that much it is on the reference within 0.75 mm.
+#: Once in ten runs on a loaded machine the delay grew during the run (best fit 150 ms, 2.0 mm
+#: off, 5.3 mm at the same time), so the timed bounds leave room; the path does not depend on
+#: timing and stayed within 0.75 mm in every run.
+LAG_S = 0.2  # the best-fitting delay of the TCP behind the reference, at most
+DELAYED_M = 0.003  # the TCP against the reference delayed by that much
+SAME_TIME_M = 0.008  # the TCP against the reference at the same time
 PATH_M = 0.001  # every TCP position to the nearest point of the reference path
 END_M = 0.001
 
@@ -332,7 +344,7 @@ def test_the_arm_follows_the_reproduced_strategy_and_ends_at_its_goal(tmp_path: 
         then = np.stack([np.interp(t[during] - t0 - delay, ref.times, ref.positions[:, k]) for k in range(3)], axis=1)
         return float(np.linalg.norm(measured - then, axis=1).max())
 
-    delay = min(np.arange(0.0, 0.2001, 0.01), key=delayed)
+    delay = min(np.arange(0.0, LAG_S + 0.0001, 0.01), key=delayed)
     # distance of every measured point to the reference path (densely sampled polyline)
     dense = np.stack([np.interp(np.linspace(0, tau, 5000), ref.times, ref.positions[:, k]) for k in range(3)], axis=1)
     off_path = np.min(np.linalg.norm(measured[:, None, :] - dense[None, :, :], axis=2), axis=1)
@@ -455,3 +467,27 @@ def test_a_guard_on_a_sensor_the_cell_lacks_fails_before_the_arm_moves(tmp_path:
     assert skill["data"]["reason"] == "no F/T sensor 'elbow' to guard the strategy (sensors: wrist, fixture)"
     _t, poses = recorder.since_reset()
     assert np.linalg.norm(poses[-1, :3] - np.array(HOME)) < 1e-3  # never commanded
+
+
+@pytest.mark.slow
+def test_a_demonstrated_correction_executed_after_a_failed_approach_gets_the_peg_in(tmp_path: Path, session) -> None:
+    # seed 001's loop in one cycle: the approach lands the peg on the plate 4 mm beside the hole
+    # (the error), the operator's correction for that error (here the demonstrator's, from the
+    # ground truth) is executed as a DMP strategy, 3 mm deeper than it started, and the insertion
+    # goes in: the sim's ground truth judges it
+    hole = (0.004, -0.002)
+    dmp = CartesianDmp.fit(demonstrate((*hole, -0.003), 7, start_position=(0.0, 0.0, 0.04),
+                                       start_orientation=TOOL_DOWN))
+    result = run_chain(tmp_path, session, [
+        ("approach", "move_max", {"speed_mps": 0.02, "f_max": 8.0, "hold_n": 10.0}),
+        ("strategy", "dmp_strategy", {"strategy": strategy_params(dmp), "f_max": 20.0, "tolerance_m": 0.001}),
+        ("insert", "insert", {"depth_m": 0.0165}),  # from 3 mm in: 19.5 of the 20 mm
+    ], offset=hole)
+    assert len(result.skills) == 3, (result.outcome, result.reason, result.skills)
+    approach, strategy, insert = result.skills
+    print(f"strategy ended {strategy['data']['error_m'] * 1e3:.2f} mm from its goal, inserted {insert['data']['depth_m'] * 1e3:.1f} mm")
+    assert approach["data"]["contact"]  # on the plate: the error
+    assert strategy["event"] == "done", strategy
+    moved = np.array(strategy["data"]["pose"][:3]) - np.array(approach["data"]["pose"][:3])
+    assert np.allclose(moved[:2], hole, atol=1e-3)
+    assert insert["data"]["inserted"] and result.truth["inserted"] and result.success, result.truth
