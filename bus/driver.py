@@ -21,9 +21,10 @@ Threading contract (the sim's, for every driver):
   ``error``, nothing changes), or return what to do as a callable (or None: nothing to do).
 * The callable is applied by the **owner thread** (the one in :meth:`~DriverNode.run`, or your
   own loop calling :meth:`~DriverNode.run_due`) at a batch boundary: arm commands in lock-step
-  at driver time ``t_ack + lookahead`` as known when the command arrived (the earliest time the
-  driver may reach, so the same controller behaviour gives the same trajectory whatever the
-  wall-clock timing), otherwise at the next boundary; tare, camera and reset requests at the
+  at driver time ``t_ack + lookahead``, with the ``t_ack`` the command carries (what the
+  controller had acknowledged when it sent it; else as known when it arrived), so the same
+  controller behaviour gives the same trajectory whatever the wall-clock timing and whatever
+  order Zenoh delivers commands and heartbeats in; otherwise at the next boundary; tare, camera and reset requests at the
   next boundary, the query waiting for their result.
 * :meth:`~DriverNode.info` may be called from any thread; :meth:`~DriverNode.step` and
   :meth:`~DriverNode.on_watchdog` on the owner thread only.
@@ -80,7 +81,7 @@ from bus.messages import (
     WrenchBatch,
 )
 from bus.pubsub import Publisher, subscribe
-from bus.rpc import CommandServer
+from bus.rpc import CommandInfo, CommandServer
 
 log = logging.getLogger(__name__)
 
@@ -273,7 +274,8 @@ class DriverNode(abc.ABC):
         self.state_pubs = {a.name: Publisher(s, k.arm_state(a.name), ArmState, qos_profile=sq) for a in info.arms}
         self.truth_pub: Publisher | None = None
         self.clock_pub: Publisher | None = None
-        self.servers = [CommandServer(s, k.arm_cmd(a.name), ARM_COMMANDS, self._arm_handler(a.name), clock=now)
+        self.servers = [CommandServer(s, k.arm_cmd(a.name), ARM_COMMANDS, self._arm_handler(a.name), clock=now,
+                                      info=True)
                         for a in info.arms]
         self.servers += [CommandServer(s, k.ft_cmd(x.name), (FtTare,), self._tare_handler(x.name), clock=now)
                          for x in info.sensors]
@@ -306,13 +308,18 @@ class DriverNode(abc.ABC):
     def _wd_now(self) -> float:
         return time.monotonic() if self.realtime else self.clock()
 
-    def schedule(self, fn: Apply, *, immediate: bool = False, wait: bool = False) -> Any:
+    def schedule(self, fn: Apply, *, immediate: bool = False, wait: bool = False,
+                 t_ack: float | None = None) -> Any:
         """Queue ``fn`` for the owner thread (any thread); ``wait``: block for its result.
 
-        Not ``immediate``: applied once driver time reaches the lock-step limit as known now
-        (the next boundary when free-running); ``immediate``: at the next boundary.
+        Not ``immediate``: applied once driver time reaches the lock-step limit (the next
+        boundary when free-running): ``t_ack + lookahead`` with the sender's acknowledged time
+        ``t_ack`` when it sent one (never beyond the time this driver has reached: nobody can
+        acknowledge more), else as known now. ``immediate``: at the next boundary.
         """
         limit = self.gate.limit()
+        if limit is not None and t_ack is not None:
+            limit = min(t_ack, self.gate.reached) + self.gate.lookahead_s
         fut: Future | None = Future() if wait else None
         with self._lock:
             self._action_seq += 1
@@ -357,7 +364,7 @@ class DriverNode(abc.ABC):
             Stop: self.on_stop, Gripper: self.on_gripper,
         }
 
-        def handle(cmd: Any) -> None:
+        def handle(cmd: Any, info: CommandInfo | None = None) -> None:
             hook = hooks.get(type(cmd))
             if hook is None:  # pragma: no cover - CommandServer only passes ARM_COMMANDS
                 raise CommandRejected(f"{cmd.TYPE}: not an arm command", code="unsupported")
@@ -369,7 +376,7 @@ class DriverNode(abc.ABC):
                 self.watchdog.feed(self._wd_now())
                 self._wd_armed = True
 
-            self.schedule(applied)
+            self.schedule(applied, t_ack=info.t_ack if info is not None else None)
 
         return handle
 

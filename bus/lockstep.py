@@ -109,6 +109,13 @@ class LockstepGate:
             self._reached = now
             self._cond.notify_all()
 
+    @property
+    def reached(self) -> float:
+        """The furthest sim time allowed since the last restart (what a controller can at most
+        have acknowledged)."""
+        with self._cond:
+            return self._reached
+
     def limit(self) -> float | None:
         """The sim time not to step past, or None when free-running."""
         with self._cond:

@@ -15,15 +15,25 @@ Client side (skills, the controller, a monitor)::
     client = CommandClient(session, keys.arm_cmd("left"))
     ack = client.call(Stop(id=0))            # raises CommandError / BusTimeout
     client.send(Stop(id=0), on_reply=print)  # non-blocking, for the hot path
+
+Lock-step (docs/protocol.md 6.2): a controller passes ``t_ack=`` its acknowledged driver time
+when it sends an arm command; it travels as the query's attachment (:func:`t_ack_attachment`)
+and a server built with ``info=True`` hands it to its handler (:class:`CommandInfo`). Zenoh
+orders neither a query against a publication nor the reverse, so a heartbeat sent before a
+command may reach the driver after it: the driver times the command by what the controller
+knew when it sent it, not by what the driver had heard when the command arrived.
 """
 
 from __future__ import annotations
 
 import itertools
 import logging
+import math
+import struct
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import zenoh
@@ -40,6 +50,34 @@ Handler = Callable[[Any], "Message | dict[str, Any] | None"]
 Reply = Message | CommandError | BusTimeout
 
 DEFAULT_TIMEOUT_S = 1.0
+
+_T_ACK_TAG = b"petricell.t_ack:"
+_T_ACK = struct.Struct("<d")
+
+
+def t_ack_attachment(t_ack: float) -> bytes:
+    """The attachment that carries a controller's acknowledged driver time with a command."""
+    return _T_ACK_TAG + _T_ACK.pack(float(t_ack))
+
+
+@dataclass(frozen=True)
+class CommandInfo:
+    """What came with a command besides its payload: ``t_ack``, the sender's acknowledged
+    driver time (None if it sent none)."""
+
+    t_ack: float | None = None
+
+    @classmethod
+    def of(cls, attachment: bytes | None) -> CommandInfo:
+        """From a query's attachment; :class:`MessageError` if it is there but not ours."""
+        if not attachment:
+            return cls()
+        if len(attachment) != len(_T_ACK_TAG) + _T_ACK.size or not attachment.startswith(_T_ACK_TAG):
+            raise MessageError("attachment: not a petricell t_ack attachment")
+        (t,) = _T_ACK.unpack_from(attachment, len(_T_ACK_TAG))
+        if not math.isfinite(t) or t < 0.0:
+            raise MessageError(f"attachment: t_ack must be finite and >= 0, got {t!r}")
+        return cls(t_ack=t)
 
 
 def _peek_id(payload: bytes) -> int | None:
@@ -68,11 +106,13 @@ class CommandServer:
         handler: Handler,
         *,
         clock: Callable[[], float] = time.monotonic,
+        info: bool = False,
     ) -> None:
         self.key = key
         self.accepts = accepts
         self._handler = handler
         self._clock = clock
+        self._info = info  # handler(cmd, CommandInfo) instead of handler(cmd)
         self._lock = threading.Lock()
         self.served = 0
         self.refused = 0
@@ -104,8 +144,16 @@ class CommandServer:
             self._reply_err(query, "malformed", str(exc), _peek_id(raw))
             return
         cid = getattr(cmd, "id", None)
+        info: CommandInfo | None = None
+        if self._info:
+            attachment = query.attachment
+            try:
+                info = CommandInfo.of(as_bytes(attachment) if attachment is not None else None)
+            except MessageError as exc:
+                self._reply_err(query, "malformed", str(exc), cid)
+                return
         try:
-            result = self._handler(cmd)
+            result = self._handler(cmd) if info is None else self._handler(cmd, info)
         except CommandRejected as exc:
             self._reply_err(query, exc.code, exc.reason, cid)
             return
@@ -206,19 +254,22 @@ class CommandClient:
     def _reply_type(cmd: JsonMessage) -> type[Message]:
         return getattr(type(cmd), "REPLY", None) or Ack
 
-    def call(self, cmd: JsonMessage, *, timeout: float | None = None) -> Any:
-        """Send ``cmd`` and wait for its reply (an :class:`Ack` or the command's ``REPLY``).
+    def call(self, cmd: JsonMessage, *, timeout: float | None = None, t_ack: float | None = None) -> Any:
+        """Send ``cmd`` and wait for its reply (an :class:`Ack` or the command's ``REPLY``);
+        ``t_ack``: the sender's acknowledged driver time, in lock-step (see the module doc).
 
         Raises :class:`CommandError` (the server refused: ``.code``, ``.reason``) or
         :class:`BusTimeout` (no server, or no reply within ``timeout`` s).
         """
         cmd, _ = self._prepare(cmd)
         payload = cmd.encode()
+        attachment = t_ack_attachment(t_ack) if t_ack is not None else None
         if timeout is None or timeout == self.timeout:
-            replies = self._querier.get(payload=payload, encoding=cmd.ENCODING)
+            replies = self._querier.get(payload=payload, encoding=cmd.ENCODING, attachment=attachment)
         else:
             replies = self._session.get(
-                self.key, payload=payload, encoding=cmd.ENCODING, timeout=timeout, **qos.COMMAND
+                self.key, payload=payload, encoding=cmd.ENCODING, timeout=timeout, attachment=attachment,
+                **qos.COMMAND
             )
         want = self._reply_type(cmd)
         for reply in replies:
@@ -230,11 +281,13 @@ class CommandClient:
             f"{self.key}: no reply within {timeout or self.timeout} s (is anything serving it?)"
         )
 
-    def send(self, cmd: JsonMessage, on_reply: Callable[[Reply], None] | None = None) -> int:
+    def send(self, cmd: JsonMessage, on_reply: Callable[[Reply], None] | None = None, *,
+             t_ack: float | None = None) -> int:
         """Send ``cmd`` without waiting; return its id.
 
         ``on_reply`` (optional) is called once, on a Zenoh thread, with the decoded reply, a
-        :class:`CommandError`, or a :class:`BusTimeout` if no reply came.
+        :class:`CommandError`, or a :class:`BusTimeout` if no reply came. ``t_ack``: as
+        :meth:`call`'s.
         """
         cmd, cid = self._prepare(cmd)
         want = self._reply_type(cmd)
@@ -259,7 +312,8 @@ class CommandClient:
             deliver(BusTimeout(f"{self.key}: no reply within {self.timeout} s"))
 
         self._querier.get(
-            zenoh.handlers.Callback(on_one, on_end), payload=cmd.encode(), encoding=cmd.ENCODING
+            zenoh.handlers.Callback(on_one, on_end), payload=cmd.encode(), encoding=cmd.ENCODING,
+            attachment=t_ack_attachment(t_ack) if t_ack is not None else None,
         )
         return int(cid) if cid is not None else 0
 

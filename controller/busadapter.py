@@ -87,12 +87,40 @@ class EpochFilter:
 class ArmChannel:
     """One arm's port on the bus: its command client, and its halt publisher."""
 
-    def __init__(self, session: zenoh.Session, keys: bus_keys.CellKeys, arm: str) -> None:
+    def __init__(self, session: zenoh.Session, keys: bus_keys.CellKeys, arm: str,
+                 ack_time: Callable[[], float | None] | None = None,
+                 on_settled: Callable[[], None] | None = None) -> None:
         self.client = CommandClient(session, keys.arm_cmd(arm))
         self._halt = Publisher(session, keys.arm_halt(arm), Stop, qos_profile=qos.HALT)
+        self._ack_time = ack_time
+        self._on_settled = on_settled
+        self._lock = threading.Lock()
+        self._inflight: dict[int, float] = {}  # command id -> the t_ack it was sent with
 
     def send(self, cmd: Any, on_reply: Callable[[Any], None] | None = None) -> int:
-        return self.client.send(cmd, on_reply)
+        # the acknowledged driver time goes with the command: a lock-stepped driver times it
+        # by that, whatever order it hears the command and the heartbeats in (bus.rpc)
+        t_ack = self._ack_time() if self._ack_time is not None else None
+        cmd = self.client.with_id(cmd)
+        cid = int(cmd.id)
+        if t_ack is not None:
+            with self._lock:
+                self._inflight[cid] = t_ack
+
+        def replied(result: Any) -> None:
+            with self._lock:
+                self._inflight.pop(cid, None)
+            if self._on_settled is not None:
+                self._on_settled()
+            if on_reply is not None:
+                on_reply(result)
+
+        return self.client.send(cmd, replied, t_ack=t_ack)
+
+    def inflight_floor(self) -> float | None:
+        """The lowest ``t_ack`` of the commands sent and not yet answered (None: none)."""
+        with self._lock:
+            return min(self._inflight.values(), default=None)
 
     def halt(self, cmd: Any) -> Any:
         """Publish the stop on the halt key (the driver holds at once) and return it with its
@@ -126,11 +154,28 @@ class BusOutputs:
         }
         self._clients: dict[str, ArmChannel] = {}
         self._lock = threading.Lock()
+        #: the acknowledged driver time sent with each arm command, and what to do when one
+        #: is answered (set by the BusAdapter, whose heartbeat knows it); None: nothing
+        self.ack_time: Callable[[], float | None] | None = None
+        self.on_settled: Callable[[], None] | None = None
 
     def arm(self, name: str) -> ArmChannel:
         if name not in self._clients:
-            self._clients[name] = ArmChannel(self.session, self.keys, name)
+            self._clients[name] = ArmChannel(self.session, self.keys, name, lambda: self._ack(),
+                                             lambda: self._settled())
         return self._clients[name]
+
+    def _ack(self) -> float | None:
+        return self.ack_time() if self.ack_time is not None else None
+
+    def _settled(self) -> None:
+        if self.on_settled is not None:
+            self.on_settled()
+
+    def inflight_floor(self) -> float | None:
+        """The lowest ``t_ack`` any arm command still in flight was sent with (None: none)."""
+        floors = [f for c in list(self._clients.values()) if (f := c.inflight_floor()) is not None]
+        return min(floors, default=None)
 
     def publish(self, channel: str, msg: Any) -> None:
         # one thread at a time per publisher, and never one that is being undeclared
@@ -176,6 +221,9 @@ class BusAdapter:
         self._closing = False
         spec = runtime.spec
         self.heartbeat = HeartbeatSender(session, self.keys)
+        outputs.ack_time = lambda: self.heartbeat.t_ack
+        outputs.on_settled = self._release
+        self._wanted = 0.0  # the driver time processed; acknowledged once no command holds it
         # One ordered subscription for the streams: the sim publishes a batch's samples before
         # the clock tick that covers them, and separate subscribers would race on threads.
         routes: dict[str, Any] = {self.keys.ft(s): (WrenchBatch, self._wrench_handler(s)) for s in runtime.sensors}
@@ -233,14 +281,30 @@ class BusAdapter:
         runtime's lock, before asking a simulator for the reset, so a heartbeat still carrying
         the old epoch's time cannot let the reset sim run that far ahead)."""
         self.epoch.restart(t)
+        self._wanted = t
         self.heartbeat.restart(t)
         self.heartbeat.beat()
 
     def acknowledge(self, t: float) -> None:
         """Everything up to driver time ``t`` is processed (call under the runtime's lock)."""
         self.epoch.seen = max(self.epoch.seen or 0.0, t)
-        self.heartbeat.processed(t)
+        self._processed(t)
         self.heartbeat.beat()
+
+    def _processed(self, t: float) -> None:
+        # Not past the time an unanswered arm command was sent at: a heartbeat that overtook
+        # it would let a lock-stepped driver step beyond the command's time before it arrives.
+        # Its reply (sent once the driver has scheduled it) releases the rest (_release).
+        self._wanted = max(self._wanted, t)
+        floor = self.outputs.inflight_floor()
+        self.heartbeat.processed(t if floor is None else min(t, floor))
+
+    def _release(self) -> None:
+        """An arm command was answered: acknowledge what it held back."""
+        floor = self.outputs.inflight_floor()
+        t = self._wanted if floor is None else min(self._wanted, floor)
+        if t > self.heartbeat.t_ack:
+            self.heartbeat.processed(t)
 
     # -- inputs (Zenoh threads) ----------------------------------------------------------------
 
@@ -270,7 +334,7 @@ class BusAdapter:
                 return
             self.epoch.live.set()
             self.runtime.on_clock(t)
-            self.heartbeat.processed(t)
+            self._processed(t)
 
     def _on_truth_msg(self, _key: str, msg: GroundTruth) -> None:
         if self.epoch.fresh(float(msg.t)) and self._on_truth is not None:

@@ -240,3 +240,30 @@ def test_full_size_camera_snapshot_through_a_query(
         assert int(got.part_mask("peg").sum()) == 100 * 100
         assert np.array_equal(got.masks, masks)
         client.close()
+
+
+def test_the_acknowledged_time_travels_with_a_command(pair: tuple[zenoh.Session, zenoh.Session]) -> None:
+    """``t_ack=`` rides as the query's attachment; a server built with ``info=True`` gets it, and
+    refuses an attachment that is not one, before its handler runs."""
+    import struct
+
+    from bus.rpc import CommandInfo
+
+    a, b = pair
+    seen: list[CommandInfo] = []
+    with CommandServer(a, ARM, ARM_COMMANDS, lambda _cmd, info: seen.append(info), info=True):
+        queryable_known(b, ARM)
+        with CommandClient(b, ARM) as client:
+            client.call(Stop(id=0), t_ack=0.25)
+            client.call(Stop(id=0))
+            done = threading.Event()
+            client.send(Stop(id=0), lambda _r: done.set(), t_ack=1.5)
+            assert done.wait(5)
+        assert [i.t_ack for i in seen] == [0.25, None, 1.5]
+        for junk in (b"junk", b"petricell.t_ack:" + b"\x00" * 3,
+                     b"petricell.t_ack:" + struct.pack("<d", float("nan"))):
+            replies = list(b.get(ARM, payload=Stop(id=7).encode(), encoding=Stop.ENCODING,
+                                 attachment=junk, timeout=2.0))
+            err = ErrorReply.decode(replies[0].err.payload.to_bytes())
+            assert err.code == "malformed" and "attachment" in err.reason
+        assert len(seen) == 3  # the handler never saw them

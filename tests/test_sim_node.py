@@ -304,9 +304,9 @@ def test_realtime_paces_to_the_wall_clock_and_its_watchdog_uses_it() -> None:
 
 def test_same_seed_same_trajectory_in_lockstep(sim: Sim) -> None:
     """A controller that acknowledges each clock tick and commands at a fixed sim time gets the
-    same F/T samples, bit for bit, from two cycles of the same seed. It waits for the command's
-    ack before acknowledging the tick: the sim applies a command at ``t_ack + lookahead`` as
-    known on arrival, so a heartbeat must not overtake the command it follows."""
+    same F/T samples, bit for bit, from two cycles of the same seed. It sends the command with
+    its acknowledged time (the sim applies it at ``t_ack + lookahead``) and waits for the ack
+    before acknowledging the tick, so no later heartbeat can overtake it."""
     beats = HeartbeatSender(sim.session, KEYS).start()
     arm = sim.client(KEYS.arm_cmd("arm"))
     run: dict = {}
@@ -321,7 +321,10 @@ def test_same_seed_same_trajectory_in_lockstep(sim: Sim) -> None:
                 run["armed"] = True
             if not run.get("sent") and m.t >= 0.1 - 1e-9:
                 run["sent"] = True
-                arm.call(GuardedMove(id=0, twist=(0.0, 0.0, -0.04, 0.0, 0.0, 0.0), guard="max", f_limit=15.0, timeout_s=5.0))
+                # with its acknowledged time, as the controller sends it: a heartbeat sent
+                # before may reach the sim after the command (Zenoh orders neither way)
+                arm.call(GuardedMove(id=0, twist=(0.0, 0.0, -0.04, 0.0, 0.0, 0.0), guard="max", f_limit=15.0,
+                                     timeout_s=5.0), t_ack=beats.t_ack)
         beats.processed(m.t)
 
     def on_ft(_k: str, m: WrenchBatch) -> None:

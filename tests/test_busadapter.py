@@ -1,0 +1,51 @@
+"""controller.busadapter's arm channel over real Zenoh on loopback: every arm command carries
+the controller's acknowledged driver time, and is "in flight" until its reply, which the
+adapter's heartbeat waits for (so no heartbeat can overtake a command, docs/protocol.md 10)."""
+
+from __future__ import annotations
+
+import threading
+
+from bus.keys import CellKeys
+from bus.messages import ARM_COMMANDS, Stop
+from bus.rpc import CommandServer
+from bus.testing import loopback_pair
+from controller.busadapter import BusOutputs
+from waiting import queryable_known, wait_until
+
+KEYS = CellKeys("adapter")
+
+
+def test_an_arm_command_carries_t_ack_and_holds_the_floor_until_answered() -> None:
+    with loopback_pair() as (driver, controller, _port):
+        release = threading.Event()
+        seen: list[float | None] = []
+
+        def handle(_cmd, info):  # type: ignore[no-untyped-def]
+            seen.append(info.t_ack)
+            release.wait(5)  # the reply waits: the command stays in flight
+
+        server = CommandServer(driver, KEYS.arm_cmd("arm"), ARM_COMMANDS, handle, info=True)
+        outputs = BusOutputs(controller, KEYS)
+        try:
+            queryable_known(controller, KEYS.arm_cmd("arm"))
+            outputs.ack_time = lambda: 0.42
+            settled = threading.Event()
+            outputs.on_settled = settled.set
+            arm = outputs.arm("arm")
+            replies: list[object] = []
+            arm.send(Stop(id=0), replies.append)
+            wait_until(lambda: seen == [0.42], 5, "the command with its t_ack")
+            assert outputs.inflight_floor() == 0.42 and not settled.is_set()
+            release.set()
+            wait_until(lambda: replies, 5, "the reply")
+            assert settled.is_set() and outputs.inflight_floor() is None
+            outputs.ack_time = None  # no heartbeat (LocalPorts-like use): nothing attached
+            release.clear()
+            release.set()
+            arm.send(Stop(id=0))
+            wait_until(lambda: len(seen) == 2, 5, "a second command")
+            assert seen[1] is None
+        finally:
+            outputs.close()
+            server.close()
