@@ -55,10 +55,11 @@ def test_the_variant_ends_the_insertion_on_the_streamed_contact_state(tmp_path: 
     assert fired["event"] is None  # no event: the guard on the stream (and its timeout) fired it
     # the watcher saw the stream say full_insertion a tick (10 ms) before at least, no break since
     seen = [e for e in evs if e["type"] == "firing" and e["name"] in ("t5_says_full", "t5_says_other")
-            and e["t"] <= fired["t"]]
+            and e["seq"] < fired["seq"]]
     assert seen and seen[-1]["name"] == "t5_says_full" and fired["t"] - seen[-1]["t"] >= 0.01 - 1e-6
-    # the stream said so just before (a logged change of its state)
-    said = [e for e in evs if e["type"] == "log" and e["name"] == "stream.state" and e["t"] <= fired["t"]]
+    # the stream said so just before (its last logged change before the firing; by seq, as a
+    # change logged after it within the same tick carries the same t)
+    said = [e for e in evs if e["type"] == "log" and e["name"] == "stream.state" and e["seq"] < fired["seq"]]
     assert said and said[-1]["stream"] == "contact" and said[-1]["label"] == "full_insertion"
     # and the sim's ground truth judges the cycle a success: the peg is fully in
     end = next(e for e in evs if e["type"] == "cycle.end")
