@@ -48,6 +48,18 @@ def read_json(path: Path, error: type[ClassifierError], what: str) -> Any:
         raise error(f"{path}: unreadable: {exc.strerror or type(exc).__name__}") from None
 
 
+def read_model_json(directory: Path, error: type[ClassifierError], name: str = "model.json") -> Any:
+    """The parsed ``model.json`` of a model directory, read as :func:`read_json` does; ``error``
+    also when the directory or the file is missing."""
+    path = Path(directory) / name
+    if not Path(directory).is_dir():
+        raise error(f"{directory}: not a model directory (no such directory)")
+    try:
+        return read_json(path, error, name)
+    except FileNotFoundError:
+        raise error(f"{path}: missing (not a model directory)") from None
+
+
 def read_blob(path: Path, max_bytes: int, error: type[ClassifierError], what: str) -> bytes:
     """The bytes of ``path`` (a regular file of at most ``max_bytes``); ``FileNotFoundError``
     passes through."""

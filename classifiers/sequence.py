@@ -570,12 +570,7 @@ def model_type(directory: str | os.PathLike[str]) -> str:
     from classifiers.storage import MODEL_FORMAT as SNAPSHOT_FORMAT
 
     path = Path(directory) / MODEL_FILE
-    if not Path(directory).is_dir():
-        raise ModelFormatError(f"{directory}: not a model directory (no such directory)")
-    try:
-        meta = safeload.read_json(path, ModelFormatError, MODEL_FILE)
-    except FileNotFoundError:
-        raise ModelFormatError(f"{path}: missing (not a model directory)") from None
+    meta = safeload.read_model_json(Path(directory), ModelFormatError, MODEL_FILE)
     if not isinstance(meta, dict) or meta.get("format") not in (MODEL_FORMAT, SNAPSHOT_FORMAT):
         raise ModelFormatError(f"{path}: not a petricell model (key 'format' must be {SNAPSHOT_FORMAT!r} "
                                f"or {MODEL_FORMAT!r})")

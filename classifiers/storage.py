@@ -151,13 +151,8 @@ def _fsync_dir(path: Path) -> None:
 def read_meta(directory: str | os.PathLike[str]) -> dict[str, Any]:
     """Parse and check ``model.json`` of ``directory`` (not the weights)."""
     path = Path(directory) / MODEL_FILE
-    if not Path(directory).is_dir():
-        raise ModelFormatError(f"{directory}: not a model directory (no such directory)")
-    try:
-        # bounded, regular files only, located depth and syntax errors (classifiers.safeload)
-        meta = safeload.read_json(path, ModelFormatError, MODEL_FILE)
-    except FileNotFoundError:
-        raise ModelFormatError(f"{path}: missing (not a model directory)") from None
+    # bounded, regular files only, located depth and syntax errors (classifiers.safeload)
+    meta = safeload.read_model_json(Path(directory), ModelFormatError, MODEL_FILE)
     if not isinstance(meta, dict):
         raise ModelFormatError(f"{path}: top level must be an object")
     if not safeload.finite_numbers(meta):

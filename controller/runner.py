@@ -273,6 +273,32 @@ def write_summary(run_dir: Path, summary: RunSummary) -> RunSummary:
     return summary
 
 
+# -- what a run leaves behind: its recording ------------------------------------------------
+
+
+def recorded_ft(mcap: str | Path) -> dict[str, Any]:
+    """Every F/T stream of a run's recording (``run.mcap``), by sensor
+    (:func:`controller.observe.recording.reader.ft_streams`); :class:`RunError` for a file
+    that is not a readable recording."""
+    from controller.observe.recording.reader import RecordingError, ft_streams
+
+    try:
+        return ft_streams(Path(mcap))
+    except RecordingError as exc:
+        raise RunError(str(exc)) from None
+
+
+def recorded_messages(mcap: str | Path, topics: list[str]) -> list[Any]:
+    """The messages of a run's recording on ``topics`` (e.g. ``/sim/truth``), in log-time
+    order; :class:`RunError` for a file that is not a readable recording."""
+    from controller.observe.recording.reader import RecordingError, read_messages
+
+    try:
+        return list(read_messages(Path(mcap), topics))
+    except RecordingError as exc:
+        raise RunError(str(exc)) from None
+
+
 def _join(*reasons: str | None) -> str:
     return "; ".join(r for r in reasons if r)
 

@@ -22,7 +22,7 @@ run again into the same directory appends its series after the ones stored (othe
 clearances). :func:`load_series` gives the series back as lists for
 ``classifiers.SEQUENCES`` models.
 
-Only public APIs: :mod:`controller.runner` runs the cell, the recording reader reads it back.
+Only public APIs: :mod:`controller.runner` runs the cell and reads its recording back.
 """
 
 from __future__ import annotations
@@ -116,13 +116,13 @@ def extract(mcap: str | Path, sensor: str = SENSOR) -> list[Series]:
     truth runs between resets are paired by their wall-clock log times (the truth's ``cycle``
     names the cycle). The run before the first cycle (truth ``cycle`` 0: the arm at home) is
     left out."""
-    from controller.observe.recording.reader import RecordingError, ft_streams, read_messages
+    from controller.runner import RunError, recorded_ft, recorded_messages
 
     path = Path(mcap)
     try:
-        streams = ft_streams(path)
-        truth = [m for m in read_messages(path, ["/sim/truth"])]
-    except RecordingError as exc:
+        streams = recorded_ft(path)
+        truth = recorded_messages(path, ["/sim/truth"])
+    except RunError as exc:
         raise ContactCampaignError(str(exc)) from None
     if sensor not in streams:
         raise ContactCampaignError(f"{path}: no /ft/{sensor} stream in the recording (has {sorted(streams)})")
