@@ -168,18 +168,18 @@ def test_finding1_a_cell_path_that_leaves_the_cell_tree_is_refused(tmp_path: Pat
 def test_finding1_a_cells_subnets_may_lie_in_its_roots_and_nowhere_else(tmp_path: Path) -> None:
     from controller.validate import check_cell
 
-    shared = tmp_path / "shared"
-    write(shared / "recovery.yaml", (ROOT / "cells" / "nets" / "pih_recovery.yaml").read_text())
+    common = tmp_path / "common"
+    write(common / "recovery.yaml", (ROOT / "cells" / "nets" / "pih_recovery.yaml").read_text())
     path = minimal_cell(tmp_path / "c")
     net = tmp_path / "c" / "net.yaml"
-    net.write_text(net.read_text().replace("file: pih_recovery.yaml", "file: ../shared/recovery.yaml"))
-    assert "../shared/recovery.yaml" in net.read_text()
+    net.write_text(net.read_text().replace("file: pih_recovery.yaml", "file: ../common/recovery.yaml"))
+    assert "../common/recovery.yaml" in net.read_text()
     # the net's subnet leaves the cell's tree: refused, located in the net file
     problems = check_cell(path)
     outside = [p for p in problems if "outside" in p]
     assert outside and outside[0].startswith(f"{net}:55:"), problems
     # the cell names that directory in paths.roots: the net loads and validates with it
-    path.write_text(path.read_text().replace("  roots: [", f"  roots: [{shared}, "))
+    path.write_text(path.read_text().replace("  roots: [", f"  roots: [{common}, "))
     assert check_cell(path) == []
 
 
