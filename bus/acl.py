@@ -130,6 +130,12 @@ def build_acl(cell_id: str | None, identities: Mapping[str, str]) -> dict[str, A
           by_role["driver"])
     allow("controller-token", ["liveliness_token"], [f"{p}/alive/controller"], ["ingress"],
           by_role["controller"])
+    # an advanced publisher announces itself with a token under its key's @adv/pub/...: without
+    # it a late subscriber (a monitor joining a paused cell) never asks for the cached state
+    allow("controller-state-token", ["liveliness_token"], [f"{p}/ctl/**/@adv/**"], ["ingress"],
+          by_role["controller"])
+    allow("driver-state-token", ["liveliness_token"], [f"{p}/hw/**/@adv/**", f"{p}/sim/**/@adv/**"],
+          ["ingress"], by_role["driver"])
     allow("controller-command", ["query", *_SUBSCRIBE], hw_driver, ["ingress"], by_role["controller"])
     watchers = [n for r in ("controller", "recorder", "viewer", "operator", "engineer")
                 for n in by_role[r]]

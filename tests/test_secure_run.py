@@ -88,6 +88,16 @@ def test_a_secure_cell_runs_and_only_its_identities_command_it(tmp_path: Path) -
 
         threading.Thread(target=forge, daemon=True).start()
 
+        def operator(command: str) -> subprocess.CompletedProcess[str]:
+            return cell("ctl", "pih_single_arm", command, "--connect", ep, "--keys", str(keydir),
+                        "--role", "operator", "--timeout", "10", "--reason", f"test {command}")
+
+        # the operator pauses first: the cell then holds in its cycle for as long as the rest
+        # takes (on a quiet machine the cycles would otherwise be over before the last check)
+        paused = operator("pause")
+        assert paused.returncode == 0, paused.stderr
+        assert json.loads(paused.stdout)["lifecycle"] == "paused"
+
         anon = cell("ctl", "pih_single_arm", "estop", "--connect", ep, "--timeout", "2")
         assert anon.returncode == 2
         err = anon.stderr.strip().splitlines()
@@ -106,22 +116,15 @@ def test_a_secure_cell_runs_and_only_its_identities_command_it(tmp_path: Path) -
         assert len(replies) == 1 and replies[0].err is not None
         assert "operator (role operator) may not send swap" in bytes(replies[0].err.payload.to_bytes()).decode()
 
-        def operator(command: str) -> subprocess.CompletedProcess[str]:
-            return cell("ctl", "pih_single_arm", command, "--connect", ep, "--keys", str(keydir),
-                        "--role", "operator", "--timeout", "10", "--reason", f"test {command}")
-
-        paused = operator("pause")
-        assert paused.returncode == 0, paused.stderr
-        assert json.loads(paused.stdout)["lifecycle"] == "paused"
-        resumed = operator("resume")
-        assert resumed.returncode == 0, resumed.stderr
-        assert json.loads(resumed.stdout)["lifecycle"] == "running"
         # a viewer's monitor (the default identity with --keys) sees who did what
         seen = cell("monitor", "pih_single_arm", "--once", "--json", "--events", "200", "--connect", ep,
                     "--keys", str(keydir), "--timeout", "10")
         assert seen.returncode == 0, seen.stderr
         assert '"sender": "operator"' in seen.stdout and '"role": "operator"' in seen.stdout
 
+        resumed = operator("resume")
+        assert resumed.returncode == 0, resumed.stderr
+        assert json.loads(resumed.stdout)["lifecycle"] == "running"
         out, err_text = proc.communicate(timeout=400)
     finally:
         stop_forging.set()
