@@ -125,7 +125,9 @@ class SimProcess:
             self.tmp_dir = self.tmp_root
         else:
             self.tmp_dir = Path(tempfile.mkdtemp(prefix="petricell-simproc-"))
-        env = {**os.environ, "TMPDIR": str(self.tmp_dir)}
+        # PETRICELL_PARENT_PID: the sim dies with this process even if it dies before the sim
+        # has asked the kernel to tell it (sim/__main__.py)
+        env = {**os.environ, "TMPDIR": str(self.tmp_dir), "PETRICELL_PARENT_PID": str(os.getpid())}
         out = open(self.log_path, "ab") if self.log_path else subprocess.DEVNULL  # noqa: SIM115
         try:
             # its own session: a terminal's Ctrl-C reaches the controller alone, which then

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import ctypes
+import faulthandler
 import logging
 import os
 import signal
@@ -67,8 +68,30 @@ def _import_pybullet_quietly() -> None:
             os.close(fd)
 
 
+def _parent_pid() -> int:
+    """The process this sim must die with: the one that says so (``PETRICELL_PARENT_PID``,
+    set by the controller before it starts the sim), else the current parent."""
+    text = os.environ.get("PETRICELL_PARENT_PID", "")
+    return int(text) if text.isdigit() else os.getppid()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the sim; returns the exit status."""
+    # First of all: a parent killed while this process starts (reads its config, imports
+    # pybullet) must not leave it running, reparented, forever.
+    parent = _parent_pid()
+
+    def _exit_while_starting(signum: int, _frame: object) -> None:
+        # a SIGTERM (the parent died: PR_SET_PDEATHSIG) before the node's own handler: exit
+        # through the finally below, so the world's temporary models are removed too
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, _exit_while_starting)
+    _die_with_parent()
+    if os.getppid() != parent:  # it died before the request was made: no SIGTERM will come
+        return 1
+    # `kill -USR1 <pid>` writes every thread's stack to the sim's log (a sim that hangs)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     args = build_parser().parse_args(argv)
     if args.gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         # pybullet's GUI would print a page of X11 messages and exit(1) from C
@@ -91,17 +114,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.listen:
         # only where to listen changes: mode, connect and the zenoh: settings stay
         bus = {**bus, "listen": [args.listen]}
-    parent = os.getppid()
-
-    def _exit_while_starting(signum: int, _frame: object) -> None:
-        # a SIGTERM (the parent died: PR_SET_PDEATHSIG) before the node's own handler: exit
-        # through the finally below, so the world's temporary models are removed too
-        raise SystemExit(128 + signum)
-
-    signal.signal(signal.SIGTERM, _exit_while_starting)
-    _die_with_parent()
-    if os.getppid() != parent:  # it died before the request was made: no SIGTERM will come
-        return 1
     _import_pybullet_quietly()
     # heavy imports after argument parsing, so `--help` and usage errors stay instant
     from bus.errors import BusError
