@@ -30,6 +30,7 @@ from controller.lifecycle import State
 from controller.runlog import read_events
 from controller.simproc import SimProcess
 from controller.validate import check_loaded
+from waiting import eventually
 
 ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "cells" / "pih_single_arm.yaml"
@@ -64,12 +65,7 @@ def run_in_thread(ctl: Controller, **kw) -> tuple[threading.Thread, list]:
 
 
 def wait_for(pred, timeout: float = 30.0, every: float = 0.01) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(every)
-    return False
+    return eventually(pred, timeout, every=every)
 
 
 def active(ctl: Controller) -> list[str]:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import copy
 import math
 import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -30,6 +29,7 @@ from skills.learning import quaternion as quat
 from skills.learning.demonstrator import DemonstratorError, DemoStyle, demonstrate
 from skills.learning.dmp import CartesianDemo, CartesianDmp
 from skills.learning.execute import strategy_params
+from waiting import eventually
 
 ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "cells" / "pih_single_arm.yaml"
@@ -383,12 +383,7 @@ def test_a_force_above_f_max_stops_the_arm_and_fails_the_skill(tmp_path: Path, s
 
 
 def _wait_for(pred, timeout: float = 60.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.005)
-    return False
+    return eventually(pred, timeout, every=0.005)
 
 
 @pytest.mark.slow

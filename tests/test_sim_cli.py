@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -16,6 +15,8 @@ from bus.keys import CellKeys
 from bus.liveliness import LivelinessWatcher
 from bus.session import loopback, open_session
 from bus.testing import free_port
+from fastcell import alive
+from waiting import eventually
 
 ROOT = Path(__file__).resolve().parent.parent
 CELL = ROOT / "cells" / "pih_single_arm.yaml"
@@ -35,17 +36,7 @@ def _children(pid: int) -> list[int]:
 
 
 def _gone(pid: int, timeout: float = 15.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            os.kill(pid, 0)
-            stat = Path(f"/proc/{pid}/stat").read_text().split()
-            if stat[2] == "Z":  # exited, not yet reaped
-                return True
-        except (ProcessLookupError, FileNotFoundError):
-            return True
-        time.sleep(0.05)
-    return False
+    return eventually(lambda: not alive(pid), timeout, every=0.05)  # exited (a zombie counts)
 
 
 @pytest.mark.parametrize(

@@ -40,6 +40,7 @@ from bus.session import loopback, open_session
 from bus.testing import free_port
 from controller.cellfile import load_cell
 from controller.simproc import sim_config, write_config
+from waiting import eventually
 
 ROOT = Path(__file__).resolve().parent.parent
 CELL_ID = "simtest"
@@ -77,13 +78,13 @@ class Sim:
             self.latest[key] = msg
 
     def get(self, key: str, timeout: float = 10.0) -> object:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
+        def latest() -> object:
             with self.lock:
-                if key in self.latest:
-                    return self.latest[key]
-            time.sleep(0.01)
-        raise TimeoutError(key)
+                return self.latest.get(key)
+
+        if not eventually(lambda: latest() is not None, timeout):
+            raise TimeoutError(key)
+        return latest()
 
     def client(self, key: str, timeout: float = 5.0) -> CommandClient:
         return CommandClient(self.session, key, timeout=timeout)
@@ -114,12 +115,7 @@ def sim() -> Iterator[Sim]:
 
 
 def _wait_for(pred, timeout: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(0.005)
-    return False
+    return eventually(pred, timeout, every=0.005)
 
 
 def test_streams_and_info(sim: Sim) -> None:
@@ -160,7 +156,9 @@ def test_malformed_and_rejected_commands_change_nothing(sim: Sim) -> None:
     with pytest.raises(CommandError) as err:
         arm.call(GuardedMove(id=0, twist=(0.0, 0.0, -0.01, 0.0, 0.0, 0.0), guard="max", f_limit=10.0, sensor="nope"))
     assert "sensor" in err.value.reason
-    time.sleep(0.1)
+    # the arm states published 0.1 s of sim time after the refusals still show no command
+    refused_at = sim.get(KEYS.arm_state("arm")).t
+    assert _wait_for(lambda: sim.get(KEYS.arm_state("arm")).t > refused_at + 0.1)
     assert sim.get(KEYS.arm_state("arm")).cmd_id == before
 
 

@@ -31,6 +31,7 @@ from skills.learning.store import (
     StrategyError,
     UnknownStrategyError,
 )
+from waiting import wait_until
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -438,9 +439,9 @@ def test_sigkill_mid_write_leaves_every_row_whole(db: Path) -> None:
         with open(log, "w") as out_file:
             proc = subprocess.Popen([sys.executable, "-c", WRITER, str(db), str(round_), "10000"], stdout=out_file,
                                     stderr=subprocess.PIPE, text=True, cwd=ROOT)
-        deadline = time.monotonic() + 60
-        while "\ndone\n" not in log.read_text() and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.01)  # the first operation acknowledged, then a kill at a random moment
+        # the first operation acknowledged, then a kill at a random moment
+        wait_until(lambda log=log, proc=proc: "\ndone\n" in log.read_text() or proc.poll() is not None, 60,
+                   "the writer's first acknowledged operation")
         time.sleep(rng.uniform(0.0, 0.5))
         proc.send_signal(signal.SIGKILL)
         _, err = proc.communicate(timeout=30)
@@ -518,7 +519,6 @@ def test_a_strategy_added_by_one_process_is_found_by_anothers_near_query(db: Pat
     """)
     proc = subprocess.Popen([sys.executable, "-c", watcher, str(db)], stdout=subprocess.PIPE, text=True, cwd=ROOT)
     assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
-    time.sleep(0.2)
     s = _strategy(seed=7)
     start = time.time()
     with SqliteStore(db) as store:

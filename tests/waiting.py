@@ -32,6 +32,16 @@ def wait_until(predicate: Callable[[], T], timeout: float, what: str, *, every: 
         time.sleep(every)
 
 
+def eventually(predicate: Callable[[], object], timeout: float, *, every: float = POLL_S) -> bool:
+    """Whether ``predicate()`` became truthy within ``timeout`` s (for ``assert eventually(...)``
+    and for callers that go on either way); :func:`wait_until` is the form that names what."""
+    try:
+        wait_until(predicate, timeout, "a condition", every=every)
+    except AssertionError:
+        return False
+    return True
+
+
 def subscriber_known(session: zenoh.Session, key: str, timeout: float = 10.0) -> None:
     """Wait until ``session`` knows a subscriber matching ``key`` (its declaration arrived), so
     what is published on ``key`` from now on reaches it."""
