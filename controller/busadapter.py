@@ -138,6 +138,36 @@ class ArmChannel:
         self._halt.close()
 
 
+class HeldAck:
+    """The controller's acknowledgement, held behind its arm commands in flight.
+
+    ``processed(t)`` acknowledges driver time ``t`` through ``heartbeat``, but never past the
+    ``t_ack`` an unanswered arm command was sent with (``floor()``): a heartbeat that overtook
+    the command would let a lock-stepped driver step beyond the command's time before it
+    arrives. ``release()``, on each reply (sent once the driver has scheduled the command),
+    acknowledges what was held back.
+    """
+
+    def __init__(self, heartbeat: HeartbeatSender, floor: Callable[[], float | None]) -> None:
+        self.heartbeat = heartbeat
+        self._floor = floor
+        self.wanted = 0.0  #: the driver time processed
+
+    def restart(self, t: float) -> None:
+        """The driver clock restarted at ``t``."""
+        self.wanted = t
+
+    def processed(self, t: float) -> None:
+        self.wanted = max(self.wanted, t)
+        self.release()
+
+    def release(self) -> None:
+        floor = self._floor()
+        t = self.wanted if floor is None else min(self.wanted, floor)
+        if t > self.heartbeat.t_ack:
+            self.heartbeat.processed(t)
+
+
 class BusOutputs:
     """The runtime's outputs on Zenoh: ``ctl`` state publishers and one command client per
     arm. Built before the runtime (which asks for its arm ports while it is built)."""
@@ -222,8 +252,8 @@ class BusAdapter:
         spec = runtime.spec
         self.heartbeat = HeartbeatSender(session, self.keys)
         outputs.ack_time = lambda: self.heartbeat.t_ack
-        outputs.on_settled = self._release
-        self._wanted = 0.0  # the driver time processed; acknowledged once no command holds it
+        self.ack = HeldAck(self.heartbeat, outputs.inflight_floor)
+        outputs.on_settled = self.ack.release
         # One ordered subscription for the streams: the sim publishes a batch's samples before
         # the clock tick that covers them, and separate subscribers would race on threads.
         routes: dict[str, Any] = {self.keys.ft(s): (WrenchBatch, self._wrench_handler(s)) for s in runtime.sensors}
@@ -281,30 +311,15 @@ class BusAdapter:
         runtime's lock, before asking a simulator for the reset, so a heartbeat still carrying
         the old epoch's time cannot let the reset sim run that far ahead)."""
         self.epoch.restart(t)
-        self._wanted = t
+        self.ack.restart(t)
         self.heartbeat.restart(t)
         self.heartbeat.beat()
 
     def acknowledge(self, t: float) -> None:
         """Everything up to driver time ``t`` is processed (call under the runtime's lock)."""
         self.epoch.seen = max(self.epoch.seen or 0.0, t)
-        self._processed(t)
+        self.ack.processed(t)
         self.heartbeat.beat()
-
-    def _processed(self, t: float) -> None:
-        # Not past the time an unanswered arm command was sent at: a heartbeat that overtook
-        # it would let a lock-stepped driver step beyond the command's time before it arrives.
-        # Its reply (sent once the driver has scheduled it) releases the rest (_release).
-        self._wanted = max(self._wanted, t)
-        floor = self.outputs.inflight_floor()
-        self.heartbeat.processed(t if floor is None else min(t, floor))
-
-    def _release(self) -> None:
-        """An arm command was answered: acknowledge what it held back."""
-        floor = self.outputs.inflight_floor()
-        t = self._wanted if floor is None else min(self._wanted, floor)
-        if t > self.heartbeat.t_ack:
-            self.heartbeat.processed(t)
 
     # -- inputs (Zenoh threads) ----------------------------------------------------------------
 
@@ -334,7 +349,7 @@ class BusAdapter:
                 return
             self.epoch.live.set()
             self.runtime.on_clock(t)
-            self._processed(t)
+            self.ack.processed(t)
 
     def _on_truth_msg(self, _key: str, msg: GroundTruth) -> None:
         if self.epoch.fresh(float(msg.t)) and self._on_truth is not None:

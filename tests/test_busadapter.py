@@ -49,3 +49,30 @@ def test_an_arm_command_carries_t_ack_and_holds_the_floor_until_answered() -> No
         finally:
             outputs.close()
             server.close()
+
+
+def test_the_acknowledgement_waits_behind_a_command_in_flight() -> None:
+    """HeldAck never acknowledges past an unanswered command's t_ack; its reply releases it."""
+    from bus.lockstep import HeartbeatSender
+    from controller.busadapter import HeldAck
+
+    with loopback_pair() as (_driver, controller, _port):
+        heartbeat = HeartbeatSender(controller, KEYS)
+        try:
+            floor: list[float] = []
+            ack = HeldAck(heartbeat, lambda: min(floor, default=None))
+            ack.processed(0.10)
+            assert heartbeat.t_ack == 0.10
+            floor.append(0.10)  # a command sent with t_ack 0.10, not answered yet
+            ack.processed(0.11)
+            ack.processed(0.12)
+            assert heartbeat.t_ack == 0.10
+            floor.clear()  # its reply
+            ack.release()
+            assert heartbeat.t_ack == 0.12
+            ack.restart(0.0)  # a new epoch: from its start again
+            heartbeat.restart(0.0)
+            ack.processed(0.01)
+            assert heartbeat.t_ack == 0.01
+        finally:
+            heartbeat.close()
