@@ -327,10 +327,11 @@ class BusAdapter:
         rt = self.runtime
 
         def on_batch(_key: str, msg: WrenchBatch) -> None:
-            rt.on_batch_seq(sensor, msg.seq)
             # without a sim clock the F/T samples are the clock
             if self.epoch.fresh(float(msg.t[-1]), advance=not self.simulated):
-                rt.on_wrench(sensor, msg.t, msg.wrench)
+                rt.on_wrench(sensor, msg.t, msg.wrench, msg.seq)
+            else:
+                rt.on_batch_seq(sensor, msg.seq)  # counted, so no gap is taken for a loss
         return on_batch
 
     def _arm_handler(self, arm: str) -> Callable[[str, ArmState], None]:

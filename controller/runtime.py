@@ -285,13 +285,14 @@ class CellRuntime:
 
     # -- inputs -----------------------------------------------------------------------------
 
-    def on_wrench(self, sensor: str, t: np.ndarray, wrench: np.ndarray) -> None:
-        """An F/T batch of ``sensor``: sample times ``t`` (n,), wrenches (n, 6)."""
+    def on_wrench(self, sensor: str, t: np.ndarray, wrench: np.ndarray, seq: int | None = None) -> None:
+        """An F/T batch of ``sensor``: sample times ``t`` (n,), wrenches (n, 6); ``seq``, its
+        transport sequence number if it has one (see :meth:`on_batch_seq`)."""
         ok = self.safety.check(sensor, wrench)  # first, before the lock
         with self.lock:
             if self._closing:
                 return
-            c = self._inputs.setdefault(sensor, {"batches": 0, "samples": 0, "lost_batches": 0})
+            c = self._count_seq(sensor, seq)
             c["batches"] += 1
             c["samples"] += len(wrench)
             self.readings.add(sensor, t, wrench)
@@ -301,15 +302,20 @@ class CellRuntime:
                 self._tick(float(t[-1]))
 
     def on_batch_seq(self, sensor: str, seq: int) -> None:
-        """The transport's sequence number of every F/T batch of ``sensor`` that arrived (those
-        of an old epoch too, which :meth:`on_wrench` never sees): a gap is batches lost on the
-        way. A driver that restarts its count (a reset) is no loss."""
+        """The transport's sequence number of an F/T batch of ``sensor`` that :meth:`on_wrench`
+        does not see (one of an old epoch): a gap in the numbers is batches lost on the way. A
+        driver that restarts its count (a reset) is no loss."""
         with self.lock:
-            c = self._inputs.setdefault(sensor, {"batches": 0, "samples": 0, "lost_batches": 0})
+            self._count_seq(sensor, seq)
+
+    def _count_seq(self, sensor: str, seq: int | None) -> dict[str, int]:
+        c = self._inputs.setdefault(sensor, {"batches": 0, "samples": 0, "lost_batches": 0})
+        if seq is not None:
             last = self._last_seq.get(sensor)
             if last is not None and seq > last + 1:
                 c["lost_batches"] += seq - last - 1
             self._last_seq[sensor] = seq
+        return c
 
     def input_counts(self) -> dict[str, Any]:
         """What reached the runtime since the run began: per F/T sensor the batches, samples
