@@ -82,6 +82,7 @@ from bus.messages import (
 )
 from bus.pubsub import Publisher, subscribe
 from bus.rpc import CommandInfo, CommandServer
+from bus.stopflag import StopFlag
 
 log = logging.getLogger(__name__)
 
@@ -141,7 +142,8 @@ class DriverNode(abc.ABC):
         self.batch_s = batch_s
         self.gate = LockstepGate(lookahead_s, realtime=realtime)
         self.watchdog = Watchdog(WATCHDOG_S)
-        self.stopping = threading.Event()
+        #: set to end :meth:`run`; a signal handler may set it (no lock: bus.stopflag)
+        self.stopping = StopFlag()
         self._wd_armed = False  # a command was applied since the last hold
         self._lock = threading.Lock()
         self._actions: list[_Action] = []
@@ -445,8 +447,12 @@ class DriverNode(abc.ABC):
         self.on_controller(alive)
         self._wake.set()
 
+    def request_stop(self) -> None:
+        """End :meth:`run` within one loop pass; safe in a signal handler (takes no lock)."""
+        self.stopping.set()
+
     def wake(self) -> None:
-        """Wake the owner loop (e.g. from a signal handler after setting :attr:`stopping`)."""
+        """Wake the owner loop (any thread; not a signal handler: an Event takes a lock)."""
         self._wake.set()
 
     # ------------------------------------------------------------------ the loop

@@ -133,8 +133,7 @@ def main(argv: list[str] | None = None) -> int:
                        **({} if args.lookahead is None else {"lookahead_s": args.lookahead}))
 
         def stop(_sig: int, _frame: object) -> None:
-            node.stopping.set()
-            node._wake.set()
+            node.request_stop()  # no Event.set here: it can deadlock (bus.stopflag)
 
         signal.signal(signal.SIGTERM, stop)
         signal.signal(signal.SIGINT, stop)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import signal
 import subprocess
 import sys
 import threading
@@ -264,6 +265,17 @@ def test_the_recorder_process_closes_its_file_on_sigterm_and_when_its_parent_die
         from mcap.reader import make_reader
         with open(tmp_path / "b.mcap", "rb") as f:
             assert make_reader(f).get_summary() is not None  # closed properly: summary and index
+        # a burst of signals: handlers interrupting handlers take no lock (bus.stopflag)
+        stream = _Stream(cell)
+        proc = _recorder_cli(port, tmp_path / "c.mcap")
+        assert proc.stdout.readline().strip() == b"ready"
+        last = stream.stop()
+        for _ in range(300):
+            if proc.poll() is not None:
+                break
+            proc.send_signal(signal.SIGTERM)
+        assert proc.wait(15) == 0
+        _recorded_up_to(tmp_path / "c.mcap", "fixture", last)
 
 
 def test_a_recording_cut_short_reads_up_to_the_cut(tmp_path: Path) -> None:

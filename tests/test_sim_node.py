@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 import threading
@@ -263,6 +264,23 @@ def test_sigterm_exits_cleanly() -> None:
         assert s.get(KEYS.arm_state("hole_arm")).status in ("holding", "watchdog")
         s.proc.terminate()
         assert s.proc.wait(15) == 0
+    finally:
+        s.close()
+
+
+def test_a_burst_of_signals_still_exits_cleanly() -> None:
+    """Handlers interrupt handlers: one that set a threading.Event could wait forever for the
+    Event's lock, held by the code it interrupted (seen: a sim orphaned by its parent's SIGKILL
+    got PR_SET_PDEATHSIG's SIGTERM mid-loop and hung; bus.stopflag)."""
+    s = Sim("pih_single_arm.yaml")
+    try:
+        assert s.get(KEYS.arm_state("arm")).status in ("holding", "watchdog")
+        for i in range(400):
+            try:
+                s.proc.send_signal(signal.SIGTERM if i % 2 else signal.SIGINT)
+            except ProcessLookupError:  # already gone: what we want
+                break
+        assert s.proc.wait(20) == 0
     finally:
         s.close()
 

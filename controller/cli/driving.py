@@ -30,11 +30,13 @@ def tool_session(command: str, connect: str | None, keys: str | None = None,
 
 
 def stop_on_signals() -> Any:
-    """A ``threading.Event`` set by SIGINT or SIGTERM: how a serving tool is told to finish."""
+    """A :class:`bus.stopflag.StopFlag` set by SIGINT or SIGTERM: how a serving tool is told
+    to finish (not a ``threading.Event``: setting one in a handler can deadlock)."""
     import signal
-    import threading
 
-    stop = threading.Event()
+    from bus.stopflag import StopFlag
+
+    stop = StopFlag()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     return stop

@@ -72,8 +72,7 @@ def handler(args: argparse.Namespace) -> int:
                             cycle_started=lambda i: print(f"replay-driver: cycle {i}", file=sys.stderr, flush=True))
 
         def stop(*_: object) -> None:
-            node.stopping.set()
-            node.wake()
+            node.request_stop()
 
         signal.signal(signal.SIGINT, stop)
         signal.signal(signal.SIGTERM, stop)

@@ -33,6 +33,7 @@ import foxglove
 import zenoh
 from foxglove.mcap import MCAPWriteOptions
 
+from bus.stopflag import StopFlag
 from controller.observe.recording.logger import CellLogger
 
 FILENAME = "run.mcap"
@@ -64,7 +65,7 @@ def writer_options() -> MCAPWriteOptions:
     return MCAPWriteOptions(compression_threads=0)
 
 
-def record(session: zenoh.Session, cell_id: str, path: Path, stop: threading.Event, *,
+def record(session: zenoh.Session, cell_id: str, path: Path, stop: threading.Event | StopFlag, *,
            ready: Callable[[], None] | None = None, metadata: dict[str, str] | None = None,
            first_sample_s: float = 0.0, expect: dict[str, int] | None = None) -> RecordStats:
     """Record ``cell_id`` into ``path`` (which must not exist) until ``stop`` is set.
@@ -151,7 +152,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         meta[key] = value
     if args.nice:
         os.nice(args.nice)
-    stop = threading.Event()
+    stop = StopFlag()  # set by the handlers below: no threading.Event (bus.stopflag)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     if args.stdin_control:
@@ -179,7 +180,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-def _stdin_control(stop: threading.Event, expect: dict[str, int]) -> None:
+def _stdin_control(stop: StopFlag, expect: dict[str, int]) -> None:
     # os.read, not sys.stdin: a daemon thread blocked inside a buffered reader holds its lock,
     # and the interpreter aborts at exit when it cannot take it
     buf = b""
