@@ -19,6 +19,7 @@ import zenoh.ext
 from bus import qos
 from bus.codec import Message, decode_any
 from bus.errors import MessageError
+from bus.guarded import Guarded
 
 log = logging.getLogger(__name__)
 
@@ -43,9 +44,9 @@ class Publisher(Generic[M]):
     ) -> None:
         self.key = key
         self.msg_type = msg_type
-        self._pub = session.declare_publisher(
+        self._pub = Guarded(session.declare_publisher(
             key, encoding=msg_type.ENCODING, **(qos_profile or qos.STREAM)
-        )
+        ))
 
     def put(self, msg: M) -> None:
         """Publish ``msg`` (already validated when it was built)."""
@@ -53,15 +54,18 @@ class Publisher(Generic[M]):
             raise TypeError(
                 f"{self.key}: expected {self.msg_type.__name__}, got {type(msg).__name__}"
             )
-        self._pub.put(msg.encode())
+        self.put_bytes(msg.encode())
 
     def put_bytes(self, data: bytes) -> None:
-        """Publish pre-encoded bytes (for a driver that encodes once and publishes twice)."""
-        self._pub.put(data)
+        """Publish pre-encoded bytes (for a driver that encodes once and publishes twice);
+        after :meth:`close` (another thread's shutdown) nothing is sent."""
+        with self._pub.lock:
+            if not self._pub.closed:
+                self._pub.entity.put(data)
 
     def close(self) -> None:
-        """Undeclare the publisher."""
-        self._pub.undeclare()
+        """Undeclare the publisher (after a put in progress; idempotent)."""
+        self._pub.close()
 
     def __enter__(self) -> Publisher[M]:
         return self
@@ -174,14 +178,14 @@ class StatePublisher(Generic[M]):
         self.key = key
         self.msg_type = msg_type
         self.latest: M | None = None
-        self._pub = zenoh.ext.declare_advanced_publisher(
+        self._pub = Guarded(zenoh.ext.declare_advanced_publisher(
             session,
             key,
             encoding=msg_type.ENCODING,
             cache=zenoh.ext.CacheConfig(max_samples=history),
             publisher_detection=True,
             **qos.STATE,
-        )
+        ))
 
     def put(self, msg: M) -> None:
         """Publish ``msg`` and keep it as the current state."""
@@ -189,12 +193,15 @@ class StatePublisher(Generic[M]):
             raise TypeError(
                 f"{self.key}: expected {self.msg_type.__name__}, got {type(msg).__name__}"
             )
-        self._pub.put(msg.encode())
+        with self._pub.lock:
+            if self._pub.closed:  # another thread's shutdown
+                return
+            self._pub.entity.put(msg.encode())
         self.latest = msg
 
     def close(self) -> None:
-        """Undeclare the publisher (its cache goes with it)."""
-        self._pub.undeclare()
+        """Undeclare the publisher (its cache goes with it; idempotent)."""
+        self._pub.close()
 
     def __enter__(self) -> StatePublisher[M]:
         return self

@@ -40,7 +40,8 @@ import zenoh
 
 from bus import qos
 from bus.codec import JsonMessage, Message, as_bytes, decode_any, parse_json, replace
-from bus.errors import BusTimeout, CommandError, CommandRejected, MessageError
+from bus.errors import BusError, BusTimeout, CommandError, CommandRejected, MessageError
+from bus.guarded import Guarded
 from bus.messages.common import ERROR_CODES, Ack, ErrorReply
 from bus.messages.hw import Command
 
@@ -234,9 +235,16 @@ class CommandClient:
         self.key = key
         self.timeout = timeout
         self._session = session
-        self._querier = session.declare_querier(
+        self._querier = Guarded(session.declare_querier(
             key, target=zenoh.QueryTarget.BEST_MATCHING, timeout=timeout, **qos.COMMAND
-        )
+        ))
+
+    def _get(self, **kwargs: Any) -> Any:
+        # under the lock close() takes: undeclaring mid-get fails in zenoh-python (bus.guarded)
+        with self._querier.lock:
+            if self._querier.closed:
+                raise BusError(f"{self.key}: the command client was closed")
+            return self._querier.entity.get(**kwargs)
 
     def _prepare(self, cmd: JsonMessage) -> tuple[JsonMessage, int | None]:
         cid = getattr(cmd, "id", None)
@@ -265,7 +273,7 @@ class CommandClient:
         payload = cmd.encode()
         attachment = t_ack_attachment(t_ack) if t_ack is not None else None
         if timeout is None or timeout == self.timeout:
-            replies = self._querier.get(payload=payload, encoding=cmd.ENCODING, attachment=attachment)
+            replies = self._get(payload=payload, encoding=cmd.ENCODING, attachment=attachment)
         else:
             replies = self._session.get(
                 self.key, payload=payload, encoding=cmd.ENCODING, timeout=timeout, attachment=attachment,
@@ -311,15 +319,16 @@ class CommandClient:
         def on_end() -> None:
             deliver(BusTimeout(f"{self.key}: no reply within {self.timeout} s"))
 
-        self._querier.get(
-            zenoh.handlers.Callback(on_one, on_end), payload=cmd.encode(), encoding=cmd.ENCODING,
+        self._get(
+            handler=zenoh.handlers.Callback(on_one, on_end), payload=cmd.encode(), encoding=cmd.ENCODING,
             attachment=t_ack_attachment(t_ack) if t_ack is not None else None,
         )
         return int(cid) if cid is not None else 0
 
     def close(self) -> None:
-        """Undeclare the querier."""
-        self._querier.undeclare()
+        """Undeclare the querier (after a query being sent; idempotent): later calls raise
+        :class:`BusError`."""
+        self._querier.close()
 
     def __enter__(self) -> CommandClient:
         return self
