@@ -50,3 +50,15 @@ def session(endpoint: str) -> Iterator[object]:
         yield s
     finally:
         s.close()
+
+
+@pytest.fixture(scope="module")
+def module_session(endpoint: str) -> Iterator[object]:
+    """One session to ``endpoint`` for a whole module (its tests reuse it)."""
+    from bus.session import open_session
+
+    s = open_session({"endpoint": endpoint})
+    try:
+        yield s
+    finally:
+        s.close()

@@ -22,7 +22,6 @@ from bus.keys import CellKeys
 from bus.messages import ArmState, ControllerCommand
 from bus.pubsub import subscribe
 from bus.rpc import CommandClient
-from bus.session import open_session
 from controller.cellfile import SkillSpec, load_cell
 from controller.controller import Controller
 from skills.learning import quaternion as quat
@@ -240,12 +239,9 @@ class ArmRecorder:
 
 
 @pytest.fixture(scope="module")
-def session(endpoint: str) -> Iterator[object]:
-    s = open_session({"endpoint": endpoint})
-    try:
-        yield s
-    finally:
-        s.close()
+def session(module_session: object) -> object:
+    """One session for the module (conftest's ``module_session``): the tests reuse it."""
+    return module_session
 
 
 @pytest.fixture(scope="module")

@@ -6,13 +6,11 @@ A chain net runs the given skill instances one after another (each on the previo
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 import skills
-from bus.session import open_session
 from controller.cellfile import SkillSpec, load_cell
 from controller.controller import Controller
 
@@ -23,13 +21,9 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def session(endpoint: str) -> Iterator[object]:
-    """One session for the module (the conftest's sim ``endpoint``): the chains reuse it."""
-    s = open_session({"endpoint": endpoint})
-    try:
-        yield s
-    finally:
-        s.close()
+def session(module_session: object) -> object:
+    """One session for the module (conftest's ``module_session``): the tests reuse it."""
+    return module_session
 
 
 def chain(tmp_path: Path, steps: list[tuple[str, str, dict]], session, offset=(0.0, 0.0)) -> list[dict]:
