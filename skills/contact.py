@@ -134,8 +134,25 @@ class MoveMax(_Guarded):
     def limit(self) -> float:
         return self.params.f_max
 
+    def on_start(self, ctx: SkillContext) -> None:
+        self._pressing: int | None = None  # the press command, once the contact is made
+        super().on_start(ctx)
+
+    def on_pause(self, ctx: SkillContext) -> None:
+        if self._pressing is None:
+            super().on_pause(ctx)
+
+    def on_resume(self, ctx: SkillContext) -> None:
+        # Paused while pressing: the contact is made, so press again towards the same target.
+        # (The guarded move again would wait for a contact that is already there, and the
+        # press it replaced would never settle: seen as a cycle that timed out after resume.)
+        if self._pressing is not None:
+            self._press(ctx)
+        else:
+            super().on_resume(ctx)
+
     def on_update(self, ctx: SkillContext) -> Outcome | None:
-        if getattr(self, "_pressing", None) is not None:
+        if self._pressing is not None:
             return self._press_done(ctx)
         outcome = super().on_update(ctx)
         p = self.params
@@ -147,11 +164,16 @@ class MoveMax(_Guarded):
         d = p.frame().approach if p.direction is None else geometry.direction(p.direction)
         k = p.stiffness or STIFFNESS
         along = float(np.dot(np.abs(d), k[:3]))
-        target = link.pose.copy()
-        target[:3] += d * (p.hold_n / max(along, 1.0))
-        self._pressing = link.impedance(target, k, p.damping or DAMPING, ramp_s=0.05, primitive=p.primitive)
+        self._press_target = link.pose.copy()
+        self._press_target[:3] += d * (p.hold_n / max(along, 1.0))
         self._contact = outcome
+        self._press(ctx)
         return None
+
+    def _press(self, ctx: SkillContext) -> None:
+        p = self.params
+        self._pressing = ctx.arm(self.arm_name).impedance(
+            self._press_target, p.stiffness or STIFFNESS, p.damping or DAMPING, ramp_s=0.05, primitive=p.primitive)
 
     def _press_done(self, ctx: SkillContext) -> Outcome | None:
         status = ctx.arm(self.arm_name).settled(self._pressing)
@@ -481,10 +503,23 @@ class Center(Skill):
         if p.move != "insert":
             goal[:3] += frame.axis(p.move) * p.step_m
         goal[:3] -= frame.approach * p.lift_m
-        ramp = max((p.step_m + p.lift_m) / p.speed_mps, 0.01)
-        self._goal, self._held = goal, None
-        self._cmd = link.impedance(goal, p.stiffness or p.compliant(), p.damping or DAMPING, ramp_s=ramp,
-                                   primitive="insertion")
+        self._goal = goal
+        self._go(ctx, max((p.step_m + p.lift_m) / p.speed_mps, 0.01))
+
+    def _go(self, ctx: SkillContext, ramp_s: float) -> None:
+        p = self.params
+        self._held = None
+        self._cmd = ctx.arm(self.arm_name).impedance(
+            self._goal, p.stiffness or p.compliant(), p.damping or DAMPING, ramp_s=ramp_s, primitive="insertion")
+
+    def on_resume(self, ctx: SkillContext) -> None:
+        if self._cmd is None:  # paused while unloading: unloading again is harmless
+            self.on_start(ctx)
+            return
+        # paused mid-step: on to the same goal (a new step from here would overshoot it)
+        self._since = ctx.now
+        left = float(np.linalg.norm(ctx.arm(self.arm_name).pose[:3] - self._goal[:3]))
+        self._go(ctx, max(left / self.params.speed_mps, 0.01))
 
     def on_update(self, ctx: SkillContext) -> Outcome | None:
         link = ctx.arm(self.arm_name)

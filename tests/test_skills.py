@@ -6,13 +6,17 @@ A chain net runs the given skill instances one after another (each on the previo
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
 import skills
+from bus.messages import ControllerCommand
 from controller.cellfile import SkillSpec, load_cell
 from controller.controller import Controller
+from waiting import wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "cells" / "pih_single_arm.yaml"
@@ -26,8 +30,10 @@ def session(module_session: object) -> object:
     return module_session
 
 
-def chain(tmp_path: Path, steps: list[tuple[str, str, dict]], session, offset=(0.0, 0.0)) -> list[dict]:
-    """Run ``steps`` (instance name, skill type, params) in order; return the skill results."""
+def chain(tmp_path: Path, steps: list[tuple[str, str, dict]], session, offset=(0.0, 0.0),
+          during: Callable[[Controller], None] | None = None) -> list[dict]:
+    """Run ``steps`` (instance name, skill type, params) in order; return the skill results.
+    ``during(controller)``: called on this thread while the cycle runs on another."""
     cell = load_cell(CELL)
     cell.spec.skills = {name: SkillSpec(type=kind, params=params) for name, kind, params in steps}
     cell.spec.classifiers = {}
@@ -47,7 +53,18 @@ def chain(tmp_path: Path, steps: list[tuple[str, str, dict]], session, offset=(0
     with Controller(cell, session, {}, runs_root=tmp_path / "runs", net=net) as ctl:
         assert ctl.wait_for_driver(30)
         ctl.lifecycle.apply("start")
-        result = ctl.run_cycle(0, 11, offset)
+        if during is None:
+            result = ctl.run_cycle(0, 11, offset)
+        else:
+            box: list = []
+            th = threading.Thread(target=lambda: box.append(ctl.run_cycle(0, 11, offset)), daemon=True)
+            th.start()
+            try:
+                during(ctl)
+            finally:
+                th.join(120)
+            assert box, "the cycle did not end"
+            result = box[0]
     # every chain here runs each skill to skill.done (the net's end place): anything else,
     # a failed skill or a timeout, is a failure of the skill under test
     assert result.outcome == "success", result
@@ -130,6 +147,25 @@ def test_move_max_then_wait_stable_then_move_min(session, tmp_path: Path) -> Non
     assert release["data"]["travelled_m"] < 0.01
 
 
+def test_move_max_paused_while_pressing_presses_on_after_resume(session, tmp_path: Path) -> None:
+    """A pause between the contact and the settled press: on resume the skill presses again
+    (re-issuing the guarded move made it wait for the press it replaced: a cycle timeout)."""
+    def pause_while_pressing(ctl: Controller) -> None:
+        def pressing() -> bool:
+            with ctl.runtime.lock:
+                return any(getattr(a.skill, "_pressing", None) is not None for a in ctl.runtime.host.active)
+
+        wait_until(pressing, 60, "the approach pressing after its contact", every=0.001)
+        assert ctl.runtime.on_command(ControllerCommand(id=1, command="pause"))["lifecycle"] == "paused"
+        t = ctl.runtime.t
+        wait_until(lambda: ctl.runtime.t >= t + 0.2 or ctl.runtime.lifecycle.state.value != "paused", 30,
+                   "0.2 s of driver time paused")
+        ctl.runtime.on_command(ControllerCommand(id=2, command="resume"))
+
+    (approach,) = chain(tmp_path, [APPROACH], session, offset=(0.004, 0.0), during=pause_while_pressing)
+    assert approach["data"]["contact"] and approach["data"]["force"] > 7.0
+
+
 def test_spiral_search_finds_a_nearby_hole_and_insert_goes_in(session, tmp_path: Path) -> None:
     out = chain(tmp_path, [APPROACH, ("spiral", "spiral_search", {"pitch_m": 0.001, "max_radius_m": 0.004}),
                            ("insert", "insert", {"depth_m": 0.0185})], session, offset=(0.0025, 0.0))
@@ -174,6 +210,29 @@ def test_center_step_moves_the_chosen_way(session, tmp_path: Path) -> None:
     y0, y1 = out[0]["data"]["pose"][1], out[1]["data"]["pose"][1]
     assert out[1]["event"] == "done" and out[1]["data"]["move"] == "-y"
     assert y1 - y0 == pytest.approx(-0.002, abs=0.0007)
+
+
+def test_center_step_paused_mid_step_ends_at_the_same_goal(session, tmp_path: Path) -> None:
+    """Resumed mid-step, the step goes on to its goal (a new step from the paused pose, as a
+    restart made, would overshoot it)."""
+    def pause_mid_step(ctl: Controller) -> None:
+        def stepping() -> bool:
+            with ctl.runtime.lock:
+                return any(a.skill.kind == "center" and getattr(a.skill, "_cmd", None) is not None
+                           and abs(ctl.runtime.links["arm"].pose[1] - a.skill._goal[1]) < 0.0025
+                           for a in ctl.runtime.host.active)
+
+        wait_until(stepping, 60, "the centering step 1.5 mm under way", every=0.001)
+        assert ctl.runtime.on_command(ControllerCommand(id=1, command="pause"))["lifecycle"] == "paused"
+        t = ctl.runtime.t
+        wait_until(lambda: ctl.runtime.t >= t + 0.2, 30, "0.2 s of driver time paused")
+        ctl.runtime.on_command(ControllerCommand(id=2, command="resume"))
+
+    out = chain(tmp_path, [("up", "move_to", {"offset": [0.0, 0.0, 0.01]}),
+                           ("step", "center", {"move": "-y", "step_m": 0.004, "lift_m": 0.0, "speed_mps": 0.01})],
+                session, during=pause_mid_step)
+    y0, y1 = out[0]["data"]["pose"][1], out[1]["data"]["pose"][1]
+    assert out[1]["event"] == "done" and y1 - y0 == pytest.approx(-0.004, abs=0.0007)
 
 
 def test_center_step_unloads_by_force_before_it_steps(session, tmp_path: Path) -> None:
