@@ -40,9 +40,7 @@ def endpoint(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
         sim.stop()
 
 
-@pytest.fixture
-def session(endpoint: str) -> Iterator[object]:
-    """A Zenoh session connected to ``endpoint``, closed after the test."""
+def _session_to(endpoint: str) -> Iterator[object]:
     from bus.session import open_session
 
     s = open_session({"endpoint": endpoint})
@@ -50,15 +48,15 @@ def session(endpoint: str) -> Iterator[object]:
         yield s
     finally:
         s.close()
+
+
+@pytest.fixture
+def session(endpoint: str) -> Iterator[object]:
+    """A Zenoh session connected to ``endpoint``, closed after the test."""
+    yield from _session_to(endpoint)
 
 
 @pytest.fixture(scope="module")
 def module_session(endpoint: str) -> Iterator[object]:
     """One session to ``endpoint`` for a whole module (its tests reuse it)."""
-    from bus.session import open_session
-
-    s = open_session({"endpoint": endpoint})
-    try:
-        yield s
-    finally:
-        s.close()
+    yield from _session_to(endpoint)
