@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import logging
 import threading
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -99,8 +98,8 @@ class ArmChannel:
         self._inflight: dict[int, float] = {}  # command id -> the t_ack it was sent with
 
     def send(self, cmd: Any, on_reply: Callable[[Any], None] | None = None) -> int:
-        # the driver time the command was decided at goes with it: a lock-stepped driver times
-        # it by that, whatever order it hears the command and the heartbeats in (bus.rpc)
+        # the acknowledged driver time goes with the command: a lock-stepped driver times it
+        # by that, whatever order it hears the command and the heartbeats in (bus.rpc)
         t_ack = self._ack_time() if self._ack_time is not None else None
         cmd = self.client.with_id(cmd)
         cid = int(cmd.id)
@@ -153,21 +152,10 @@ class HeldAck:
         self.heartbeat = heartbeat
         self._floor = floor
         self.wanted = 0.0  #: the driver time processed
-        self.ceiling: float | None = None  #: nothing past this is acknowledged (:meth:`hold`)
 
     def restart(self, t: float) -> None:
         """The driver clock restarted at ``t``."""
         self.wanted = t
-
-    def hold(self, t: float) -> None:
-        """Acknowledge nothing past ``t`` until :meth:`unhold`: a lock-stepped driver waits at
-        ``t`` + its lookahead (how a cycle starts at the same driver time every run)."""
-        self.ceiling = t
-
-    def unhold(self) -> None:
-        """Acknowledge what :meth:`hold` held back."""
-        self.ceiling = None
-        self.release()
 
     def processed(self, t: float) -> None:
         self.wanted = max(self.wanted, t)
@@ -176,8 +164,6 @@ class HeldAck:
     def release(self) -> None:
         floor = self._floor()
         t = self.wanted if floor is None else min(self.wanted, floor)
-        if self.ceiling is not None:
-            t = min(t, self.ceiling)
         if t > self.heartbeat.t_ack:
             self.heartbeat.processed(t)
 
@@ -262,14 +248,10 @@ class BusAdapter:
         self.simulated = simulated
         self._on_truth = on_truth
         self.epoch = EpochFilter()
-        self._clock: SimClock | None = None  #: the newest sim clock tick of this epoch
         self._closing = False
         spec = runtime.spec
         self.heartbeat = HeartbeatSender(session, self.keys)
-        # A command's t_ack is the driver time of the tick that decided it (never behind what
-        # was acknowledged): the heartbeat's own value at the moment of sending depends on
-        # whether the previous command's reply came back yet, so two runs of a seed differed.
-        outputs.ack_time = lambda: runtime.t
+        outputs.ack_time = lambda: self.heartbeat.t_ack
         self.ack = HeldAck(self.heartbeat, outputs.inflight_floor)
         outputs.on_settled = self.ack.release
         # One ordered subscription for the streams: the sim publishes a batch's samples before
@@ -329,36 +311,9 @@ class BusAdapter:
         runtime's lock, before asking a simulator for the reset, so a heartbeat still carrying
         the old epoch's time cannot let the reset sim run that far ahead)."""
         self.epoch.restart(t)
-        self._clock = None
         self.ack.restart(t)
         self.heartbeat.restart(t)
         self.heartbeat.beat()
-
-    def hold_at(self, t: float) -> None:
-        """Acknowledge nothing past driver time ``t`` until :meth:`release_hold` (call under
-        the runtime's lock)."""
-        self.ack.hold(t)
-
-    def release_hold(self) -> None:
-        """Acknowledge what :meth:`hold_at` held back (call under the runtime's lock)."""
-        self.ack.unhold()
-        self.heartbeat.beat()
-
-    def wait_held(self, timeout: float) -> bool:
-        """Wait until a lock-stepped driver stands where :meth:`hold_at` stops it (its clock at
-        the hold plus its lookahead, processed): from there what happens next is the same every
-        run, whatever the wall-clock timing. True at once without a hold or lock-step."""
-        deadline = time.monotonic() + timeout
-        while True:
-            with self.runtime.lock:
-                ceiling, clock = self.ack.ceiling, self._clock
-                if ceiling is None or clock is None or not clock.lockstep:
-                    return True
-                if self.runtime.t >= ceiling + clock.lookahead_s - 1e-9:
-                    return True
-            if time.monotonic() >= deadline:
-                return False
-            time.sleep(0.002)
 
     def acknowledge(self, t: float) -> None:
         """Everything up to driver time ``t`` is processed (call under the runtime's lock)."""
@@ -394,7 +349,6 @@ class BusAdapter:
             if self._closing or not self.epoch.fresh(t, advance=True):
                 return
             self.epoch.live.set()
-            self._clock = msg
             self.runtime.on_clock(t)
             self.ack.processed(t)
 

@@ -1,5 +1,5 @@
 """controller.busadapter's arm channel over real Zenoh on loopback: every arm command carries
-the driver time it was decided at, and is "in flight" until its reply, which the
+the controller's acknowledged driver time, and is "in flight" until its reply, which the
 adapter's heartbeat waits for (so no heartbeat can overtake a command, docs/protocol.md 10)."""
 
 from __future__ import annotations
@@ -74,33 +74,5 @@ def test_the_acknowledgement_waits_behind_a_command_in_flight() -> None:
             heartbeat.restart(0.0)
             ack.processed(0.01)
             assert heartbeat.t_ack == 0.01
-        finally:
-            heartbeat.close()
-
-
-def test_a_hold_keeps_the_acknowledgement_at_the_cycle_start_until_released() -> None:
-    """After a reset the controller holds its acknowledgement at the reset's time (a lock-stepped
-    sim then waits at its lookahead) until the cycle has started: the cycle's first commands
-    land at the same sim time in every run of a seed."""
-    from bus.lockstep import HeartbeatSender
-    from controller.busadapter import HeldAck
-
-    with loopback_pair() as (_driver, controller, _port):
-        heartbeat = HeartbeatSender(controller, KEYS)
-        try:
-            floor: list[float] = []
-            ack = HeldAck(heartbeat, lambda: min(floor, default=None))
-            ack.hold(0.0)
-            ack.processed(0.01)
-            ack.processed(0.02)
-            assert heartbeat.t_ack == 0.0 and ack.wanted == 0.02
-            floor.append(0.02)  # the cycle's first command, decided at the tick of 0.02
-            ack.unhold()
-            assert heartbeat.t_ack == 0.02 and ack.ceiling is None  # up to the command's time
-            ack.processed(0.03)
-            assert heartbeat.t_ack == 0.02  # and no further while it is in flight
-            floor.clear()
-            ack.release()
-            assert heartbeat.t_ack == 0.03
         finally:
             heartbeat.close()
