@@ -22,8 +22,7 @@ from bus.keys import CellKeys
 from bus.messages import ArmState, ControllerCommand
 from bus.pubsub import subscribe
 from bus.rpc import CommandClient
-from controller.cellfile import SkillSpec, load_cell
-from controller.controller import Controller
+from chains import run_chain
 from skills.learning import quaternion as quat
 from skills.learning.demonstrator import DemonstratorError, DemoStyle, demonstrate
 from skills.learning.dmp import CartesianDemo, CartesianDmp
@@ -251,39 +250,6 @@ def recorder(session) -> Iterator[ArmRecorder]:
         yield r
     finally:
         r.sub.close()
-
-
-def run_chain(tmp_path: Path, session, steps: list[tuple[str, str, dict]], offset=(0.0, 0.0), during=None):
-    """Run skill instances (name, type, params) one after another through the controller, from
-    the cell's home pose, the hole ``offset`` (m) from where the arm believes it is;
-    ``during(ctl)`` is called while the cycle runs (it runs in a thread then)."""
-    cell = load_cell(CELL)
-    cell.spec.skills = {name: SkillSpec(type=kind, params=params) for name, kind, params in steps}
-    cell.spec.classifiers = {}
-    # a loaded machine can stall the lock-stepped sim for seconds of wall time (a stale-sensor
-    # fault at the shipped cell's 2 s): not what these tests are about
-    cell.spec.safety.stale_sensor_s = 30.0
-    places: dict = {f"p{i}": {"action": name} for i, (name, _k, _p) in enumerate(steps)}
-    places["p0"]["tokens"] = 1
-    places["end"], places["broken"] = {"final": "success"}, {"final": "failed"}
-    transitions = {}
-    for i in range(len(steps)):
-        transitions[f"t{i}"] = {"in": [f"p{i}"], "out": [f"p{i + 1}" if i + 1 < len(steps) else "end"], "on": "skill.done"}
-        transitions[f"f{i}"] = {"in": [f"p{i}"], "out": ["broken"], "on": "skill.failed"}
-    net = tmp_path / "chain.yaml"
-    net.write_text(yaml.safe_dump({"net": "chain", "places": places, "transitions": transitions}))
-    with Controller(cell, session, {}, runs_root=tmp_path / "runs", net=net) as ctl:
-        assert ctl.wait_for_driver(30)
-        ctl.lifecycle.apply("start")
-        if during is None:
-            return ctl.run_cycle(0, 11, offset)
-        out: list = []
-        th = threading.Thread(target=lambda: out.append(ctl.run_cycle(0, 11, offset)), daemon=True)
-        th.start()
-        during(ctl)
-        th.join(timeout=120)
-        assert out, "the cycle did not end"
-        return out[0]
 
 
 def run_strategy(tmp_path: Path, session, params: dict, offset=(0.0, 0.0), during=None):

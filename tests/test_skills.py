@@ -6,7 +6,6 @@ A chain net runs the given skill instances one after another (each on the previo
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable
 from pathlib import Path
 
@@ -14,12 +13,9 @@ import pytest
 
 import skills
 from bus.messages import ControllerCommand
-from controller.cellfile import SkillSpec, load_cell
+from chains import run_chain
 from controller.controller import Controller
 from waiting import wait_until
-
-ROOT = Path(__file__).resolve().parents[1]
-CELL = ROOT / "cells" / "pih_single_arm.yaml"
 
 pytestmark = pytest.mark.slow
 
@@ -32,39 +28,9 @@ def session(module_session: object) -> object:
 
 def chain(tmp_path: Path, steps: list[tuple[str, str, dict]], session, offset=(0.0, 0.0),
           during: Callable[[Controller], None] | None = None) -> list[dict]:
-    """Run ``steps`` (instance name, skill type, params) in order; return the skill results.
-    ``during(controller)``: called on this thread while the cycle runs on another."""
-    cell = load_cell(CELL)
-    cell.spec.skills = {name: SkillSpec(type=kind, params=params) for name, kind, params in steps}
-    cell.spec.classifiers = {}
-    places = {f"p{i}": {"action": name} for i, (name, _k, _p) in enumerate(steps)}
-    places["p0"]["tokens"] = 1
-    places["end"] = {"final": "success"}
-    places["broken"] = {"final": "failed"}
-    transitions = {}
-    for i in range(len(steps)):
-        nxt = f"p{i + 1}" if i + 1 < len(steps) else "end"
-        transitions[f"t{i}"] = {"in": [f"p{i}"], "out": [nxt], "on": "skill.done"}
-        transitions[f"f{i}"] = {"in": [f"p{i}"], "out": ["broken"], "on": "skill.failed"}
-    import yaml
-
-    net = tmp_path / "chain.yaml"
-    net.write_text(yaml.safe_dump({"net": "chain", "places": places, "transitions": transitions}))
-    with Controller(cell, session, {}, runs_root=tmp_path / "runs", net=net) as ctl:
-        assert ctl.wait_for_driver(30)
-        ctl.lifecycle.apply("start")
-        if during is None:
-            result = ctl.run_cycle(0, 11, offset)
-        else:
-            box: list = []
-            th = threading.Thread(target=lambda: box.append(ctl.run_cycle(0, 11, offset)), daemon=True)
-            th.start()
-            try:
-                during(ctl)
-            finally:
-                th.join(120)
-            assert box, "the cycle did not end"
-            result = box[0]
+    """Run ``steps`` (instance name, skill type, params) in order (tests/chains.py); return
+    the skill results."""
+    result = run_chain(tmp_path, session, steps, offset, during)
     # every chain here runs each skill to skill.done (the net's end place): anything else,
     # a failed skill or a timeout, is a failure of the skill under test
     assert result.outcome == "success", result
