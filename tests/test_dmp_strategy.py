@@ -30,7 +30,6 @@ from skills.learning.execute import strategy_params
 from waiting import eventually
 
 ROOT = Path(__file__).resolve().parents[1]
-CELL = ROOT / "cells" / "pih_single_arm.yaml"
 TOOL_DOWN = (0.0, 1.0, 0.0, 0.0)  # w-first: the cell's tool points down
 HOME = (0.0, 0.0, 0.085)  # the cell's home TCP position: the peg tip 40 mm above the plate
 
