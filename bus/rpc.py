@@ -16,7 +16,7 @@ Client side (skills, the controller, a monitor)::
     ack = client.call(Stop(id=0))            # raises CommandError / BusTimeout
     client.send(Stop(id=0), on_reply=print)  # non-blocking, for the hot path
 
-Lock-step (docs/protocol.md 6.2): a controller passes ``t_ack=`` its acknowledged driver time
+Lock-step (docs/protocol.md 10, item 5): a controller passes ``t_ack=`` its acknowledged driver time
 when it sends an arm command; it travels as the query's attachment (:func:`t_ack_attachment`)
 and a server built with ``info=True`` hands it to its handler (:class:`CommandInfo`). Zenoh
 orders neither a query against a publication nor the reverse, so a heartbeat sent before a
