@@ -23,6 +23,12 @@ class Guarded:
         self.lock = threading.Lock()
         self.closed = False
 
+    def put(self, data: bytes) -> None:
+        """``entity.put(data)``, unless closed (another thread's shutdown: nothing is sent)."""
+        with self.lock:
+            if not self.closed:
+                self.entity.put(data)
+
     def close(self) -> None:
         """Undeclare once, after any use in progress (idempotent)."""
         with self.lock:

@@ -59,9 +59,7 @@ class Publisher(Generic[M]):
     def put_bytes(self, data: bytes) -> None:
         """Publish pre-encoded bytes (for a driver that encodes once and publishes twice);
         after :meth:`close` (another thread's shutdown) nothing is sent."""
-        with self._pub.lock:
-            if not self._pub.closed:
-                self._pub.entity.put(data)
+        self._pub.put(data)
 
     def close(self) -> None:
         """Undeclare the publisher (after a put in progress; idempotent)."""
@@ -193,10 +191,7 @@ class StatePublisher(Generic[M]):
             raise TypeError(
                 f"{self.key}: expected {self.msg_type.__name__}, got {type(msg).__name__}"
             )
-        with self._pub.lock:
-            if self._pub.closed:  # another thread's shutdown
-                return
-            self._pub.entity.put(msg.encode())
+        self._pub.put(msg.encode())  # nothing after another thread's close
         self.latest = msg
 
     def close(self) -> None:

@@ -3,8 +3,10 @@
 A handler that calls ``threading.Event.set()`` can deadlock the process: Python runs
 handlers in the main thread between bytecodes, so the handler may interrupt the main thread
 while it holds that Event's own (non-reentrant) lock, inside ``set``, ``wait`` or ``clear``,
-and then wait for it forever. Seen live: a sim whose parent died got SIGTERM while its loop
-was setting its wake event, and hung in the handler. :class:`StopFlag` takes no lock: ``set``
+and then wait for it forever; a handler is interrupted by the next signal the same way.
+Seen live (faulthandler stack of a sim orphaned by its parent's SIGKILL): the stop handler,
+inside ``Event.set()``, was interrupted by another signal, whose handler called ``set()`` again
+and waited for good for the lock the first one held. :class:`StopFlag` takes no lock: ``set``
 writes one byte to a pipe, which wakes every :meth:`StopFlag.wait` at once.
 """
 

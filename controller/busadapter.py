@@ -191,8 +191,7 @@ class BusOutputs:
 
     def arm(self, name: str) -> ArmChannel:
         if name not in self._clients:
-            self._clients[name] = ArmChannel(self.session, self.keys, name, lambda: self._ack(),
-                                             lambda: self._settled())
+            self._clients[name] = ArmChannel(self.session, self.keys, name, self._ack, self._settled)
         return self._clients[name]
 
     def _ack(self) -> float | None:

@@ -270,8 +270,8 @@ def test_sigterm_exits_cleanly() -> None:
 
 def test_a_burst_of_signals_still_exits_cleanly() -> None:
     """Handlers interrupt handlers: one that set a threading.Event could wait forever for the
-    Event's lock, held by the code it interrupted (seen: a sim orphaned by its parent's SIGKILL
-    got PR_SET_PDEATHSIG's SIGTERM mid-loop and hung; bus.stopflag)."""
+    Event's lock, held by the code it interrupted (seen: the stop handler of a sim orphaned by
+    its parent's SIGKILL, nested inside its own Event.set(); bus.stopflag)."""
     s = Sim("pih_single_arm.yaml")
     try:
         assert s.get(KEYS.arm_state("arm")).status in ("holding", "watchdog")
