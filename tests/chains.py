@@ -60,3 +60,20 @@ def run_chain(tmp_path: Path, session: object, steps: list[tuple[str, str, dict]
             th.join(timeout=120)
         assert out, "the cycle did not end"
         return out[0]
+
+
+def pause_when(ctl: Controller, ready: Callable[[], bool], what: str, paused_s: float = 0.2) -> None:
+    """A ``during`` body: once ``ready()`` holds (checked under the runtime's lock every 1 ms),
+    pause the cell as an operator would, let ``paused_s`` of driver time pass, and resume."""
+    from bus.messages import ControllerCommand
+    from waiting import wait_until
+
+    def locked() -> bool:
+        with ctl.runtime.lock:
+            return ready()
+
+    wait_until(locked, 60, what, every=0.001)
+    assert ctl.runtime.on_command(ControllerCommand(id=1, command="pause"))["lifecycle"] == "paused"
+    t = ctl.runtime.t
+    wait_until(lambda: ctl.runtime.t >= t + paused_s, 30, f"{paused_s} s of driver time paused")
+    ctl.runtime.on_command(ControllerCommand(id=2, command="resume"))

@@ -12,10 +12,8 @@ from pathlib import Path
 import pytest
 
 import skills
-from bus.messages import ControllerCommand
-from chains import run_chain
+from chains import pause_when, run_chain
 from controller.controller import Controller
-from waiting import wait_until
 
 pytestmark = pytest.mark.slow
 
@@ -117,16 +115,8 @@ def test_move_max_paused_while_pressing_presses_on_after_resume(session, tmp_pat
     """A pause between the contact and the settled press: on resume the skill presses again
     (re-issuing the guarded move made it wait for the press it replaced: a cycle timeout)."""
     def pause_while_pressing(ctl: Controller) -> None:
-        def pressing() -> bool:
-            with ctl.runtime.lock:
-                return any(getattr(a.skill, "_pressing", None) is not None for a in ctl.runtime.host.active)
-
-        wait_until(pressing, 60, "the approach pressing after its contact", every=0.001)
-        assert ctl.runtime.on_command(ControllerCommand(id=1, command="pause"))["lifecycle"] == "paused"
-        t = ctl.runtime.t
-        wait_until(lambda: ctl.runtime.t >= t + 0.2 or ctl.runtime.lifecycle.state.value != "paused", 30,
-                   "0.2 s of driver time paused")
-        ctl.runtime.on_command(ControllerCommand(id=2, command="resume"))
+        pause_when(ctl, lambda: any(getattr(a.skill, "_pressing", None) is not None for a in ctl.runtime.host.active),
+                   "the approach pressing after its contact")
 
     (approach,) = chain(tmp_path, [APPROACH], session, offset=(0.004, 0.0), during=pause_while_pressing)
     assert approach["data"]["contact"] and approach["data"]["force"] > 7.0
@@ -182,17 +172,10 @@ def test_center_step_paused_mid_step_ends_at_the_same_goal(session, tmp_path: Pa
     """Resumed mid-step, the step goes on to its goal (a new step from the paused pose, as a
     restart made, would overshoot it)."""
     def pause_mid_step(ctl: Controller) -> None:
-        def stepping() -> bool:
-            with ctl.runtime.lock:
-                return any(a.skill.kind == "center" and getattr(a.skill, "_cmd", None) is not None
-                           and abs(ctl.runtime.links["arm"].pose[1] - a.skill._goal[1]) < 0.0025
-                           for a in ctl.runtime.host.active)
-
-        wait_until(stepping, 60, "the centering step 1.5 mm under way", every=0.001)
-        assert ctl.runtime.on_command(ControllerCommand(id=1, command="pause"))["lifecycle"] == "paused"
-        t = ctl.runtime.t
-        wait_until(lambda: ctl.runtime.t >= t + 0.2, 30, "0.2 s of driver time paused")
-        ctl.runtime.on_command(ControllerCommand(id=2, command="resume"))
+        pause_when(ctl, lambda: any(a.skill.kind == "center" and getattr(a.skill, "_cmd", None) is not None
+                                    and abs(ctl.runtime.links["arm"].pose[1] - a.skill._goal[1]) < 0.0025
+                                    for a in ctl.runtime.host.active),
+                   "the centering step 1.5 mm under way")
 
     out = chain(tmp_path, [("up", "move_to", {"offset": [0.0, 0.0, 0.01]}),
                            ("step", "center", {"move": "-y", "step_m": 0.004, "lift_m": 0.0, "speed_mps": 0.01})],
