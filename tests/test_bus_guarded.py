@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import contextlib
 import threading
-import time
 from collections.abc import Callable, Iterator
 
 import pytest
@@ -19,6 +18,7 @@ from bus.messages import Ack, Stop
 from bus.pubsub import Publisher, StatePublisher
 from bus.rpc import CommandClient
 from bus.testing import loopback_pair
+from waiting import wait_until
 
 KEYS = CellKeys("guarded")
 
@@ -32,11 +32,10 @@ def session() -> Iterator[zenoh.Session]:
 def _close_while_used(use: Callable[[], None], close: Callable[[], None]) -> list[BaseException]:
     """Run ``use`` in a loop on a thread, close mid-use; the errors either side raised."""
     errors: list[BaseException] = []
-    started = threading.Event()
+    calls = [0]
     done = threading.Event()
 
     def loop() -> None:
-        started.set()
         while not done.is_set():
             try:
                 use()
@@ -45,11 +44,11 @@ def _close_while_used(use: Callable[[], None], close: Callable[[], None]) -> lis
             except BaseException as exc:  # what the test looks for
                 errors.append(exc)
                 return
+            calls[0] += 1
 
     t = threading.Thread(target=loop)
     t.start()
-    started.wait(5)
-    time.sleep(0.002)
+    wait_until(lambda: calls[0] >= 3 or not t.is_alive(), 10, "the thread using it", every=0.0005)
     try:
         close()
     except BaseException as exc:
