@@ -237,11 +237,15 @@ class _Stream:
         return self.last
 
 
-def _recorded_up_to(path: Path, sensor: str, last: int) -> None:
-    """The recording holds ``sensor``'s batches without a gap, up to the last one sent."""
+def _recorded_up_to(path: Path, sensor: str, last: int, first: int) -> None:
+    """The recording holds ``sensor``'s batches without a gap from ``first`` (the first sent
+    after the recorder said ready: what it promises) up to the last one sent. Before ready the
+    links Zenoh is still meshing may lose one (seen under CI load: batch 80 of 79-197)."""
     s = reader.ft_streams(path)[sensor]
     seqs = sorted(set(s.seq.tolist()))
-    assert seqs and seqs[-1] == last and seqs == list(range(seqs[0], last + 1)), (seqs[:3], seqs[-3:], last)
+    assert seqs and seqs[0] <= first and seqs[-1] == last, (seqs[:3], seqs[-3:], first, last)
+    after = [q for q in seqs if q >= first]
+    assert after == list(range(first, last + 1)), (after[:3], after[-3:], first, last)
     assert len(s.t) == 10 * len(seqs)
 
 
@@ -250,18 +254,22 @@ def test_the_recorder_process_closes_its_file_on_sigterm_and_when_its_parent_die
     with loopback_pair() as (cell, _tool, port):
         stream = _Stream(cell)
         rec = RecorderProcess(f"tcp/127.0.0.1:{port}", CELL, tmp_path / "a.mcap", log_path=tmp_path / "a.log").start()
+        first = stream.last + 1
+        wait_until(lambda: stream.last >= first + 20, 10, "20 batches sent after ready")
         last = stream.stop()
         assert rec.stop() == 0  # stopped without the controller's seqs: drains until F/T is quiet
-        _recorded_up_to(tmp_path / "a.mcap", "wrist", last)
+        _recorded_up_to(tmp_path / "a.mcap", "wrist", last, first)
         assert "recorded" in (tmp_path / "a.log").read_text()
         # the parent's pipe closes (cell run killed): the recorder still closes its file
         stream = _Stream(cell)
         proc = _recorder_cli(port, tmp_path / "b.mcap", "--stdin-control")
         assert proc.stdout.readline().strip() == b"ready"
+        first = stream.last + 1
+        wait_until(lambda: stream.last >= first + 20, 10, "20 batches sent after ready")
         last = stream.stop()
         proc.stdin.close()
         assert proc.wait(15) == 0
-        _recorded_up_to(tmp_path / "b.mcap", "fixture", last)
+        _recorded_up_to(tmp_path / "b.mcap", "fixture", last, first)
         from mcap.reader import make_reader
         with open(tmp_path / "b.mcap", "rb") as f:
             assert make_reader(f).get_summary() is not None  # closed properly: summary and index
@@ -269,13 +277,15 @@ def test_the_recorder_process_closes_its_file_on_sigterm_and_when_its_parent_die
         stream = _Stream(cell)
         proc = _recorder_cli(port, tmp_path / "c.mcap")
         assert proc.stdout.readline().strip() == b"ready"
+        first = stream.last + 1
+        wait_until(lambda: stream.last >= first + 20, 10, "20 batches sent after ready")
         last = stream.stop()
         for _ in range(300):
             if proc.poll() is not None:
                 break
             proc.send_signal(signal.SIGTERM)
         assert proc.wait(15) == 0
-        _recorded_up_to(tmp_path / "c.mcap", "fixture", last)
+        _recorded_up_to(tmp_path / "c.mcap", "fixture", last, first)
 
 
 def test_a_recording_cut_short_reads_up_to_the_cut(tmp_path: Path) -> None:
