@@ -19,6 +19,7 @@ import pytest
 from bus.errors import CommandError
 from bus.keys import CellKeys
 from bus.liveliness import declare_token
+from bus.lockstep import HeartbeatSender
 from bus.messages import (
     ArmState,
     FtTare,
@@ -176,6 +177,10 @@ def test_commands_and_sim_keys_are_answered_per_the_protocol(recorded: Path) -> 
                 subscribe(b, KEYS.sim_clock, SimClock, lambda _k, m: clocks.append(m))]
         subscriber_known(a, KEYS.arm_state("arm"))
         subscriber_known(a, KEYS.sim_clock)
+        # heartbeats keep the driver's watchdog fed, as a controller's do: without them the
+        # replay holds 0.1 s of driver time after our command, before the recorded states that
+        # show it when the recorded controller sent it later in its cycle (seen under load)
+        heart = HeartbeatSender(b, KEYS).start()
         done = CommandClient(b, KEYS.sim_reset, timeout=5.0).call(ResetRequest(id=0, seed=None))
         assert (done.t, done.cycle) == (0.0, 1) and done.injection == Injection.from_dict(want)
         first = node.rec.cycles[0].commands["arm"][0]
@@ -187,6 +192,7 @@ def test_commands_and_sim_keys_are_answered_per_the_protocol(recorded: Path) -> 
         assert mine.status == "guarded" and mine.t < 0.5
         assert all(s.cmd_id in (0, ack.id) for s in states)  # never a recorded id
         assert clocks and min(c.t for c in clocks if c.t <= mine.t) == pytest.approx(0.01)
+        heart.close()
         for s in subs:
             s.close()
         reset = CommandClient(b, KEYS.sim_reset, timeout=5.0)
