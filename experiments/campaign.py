@@ -23,7 +23,8 @@ ones going to worker ``j % N``. A sample depends only on its own seed and offset
 rebuilt from scratch for every cycle), so the dataset holds the same samples whatever N (same
 ids, labels and cycles; the F/T values equal up to sensor noise when a command races a
 heartbeat in the lock-step, docs/sim.md); this process stores each as it arrives (resumable the
-same way) and reports progress. A cycle ending in a safety fault is run again
+same way) and reports progress. :func:`experiments.cluster.collect_on` runs them on a Dask
+cluster's workers instead, on this machine or others. A cycle ending in a safety fault is run again
 (:data:`FAULT_RETRIES`).
 """
 
@@ -242,7 +243,8 @@ class Campaign:
         """Run the cell (its simulator started) for every pending sample and store it; what
         ``cell collect`` prints: ``{"dataset", "samples", "stored_now", "missed", "counts",
         "wall_s", "run_dir"}`` (``workers`` > 1: ``"workers"`` and ``"run_dirs"`` instead of
-        ``"run_dir"``; see the module doc)."""
+        ``"run_dir"``; see the module doc; :func:`experiments.cluster.collect_on` runs them on
+        a Dask cluster)."""
         if workers > 1:
             return self._collect_parallel(workers, endpoint, runs_root, record, on_sample)
         from controller.runner import CellRun
@@ -343,7 +345,7 @@ def worker_endpoints(n: int, endpoint: str | None) -> list[str]:
     return out
 
 
-def _with_profile(cell: Any, name: str | None) -> Any:
+def with_profile(cell: Any, name: str | None) -> Any:
     """``cell`` running profile ``name``, already checked by the parent's cell (experiments
     reach the controller through controller.runner alone, so not controller.simproc's)."""
     sim = cell.spec.hardware.sim
@@ -361,7 +363,7 @@ def _worker(job: dict[str, Any], endpoint: str, share: list[tuple[int, int, int,
     try:
         from controller.runner import CellRun, load
 
-        cell = _with_profile(load(job["cell"]), job["profile"])
+        cell = with_profile(load(job["cell"]), job["profile"])
         with CellRun(cell, endpoint=endpoint, runs_root=job["runs_root"], record=job["record"],
                      net=cell.base_dir / NET) as cell_run:
             def one(index: int, seed: int, offset: tuple[float, float]) -> Any:

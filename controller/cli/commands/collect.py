@@ -43,6 +43,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=positive_int, default=1,
                    help="simulator + controller pairs run in parallel, each in its own process on its "
                         "own port (--endpoint's port + i, else free loopback ports); default 1")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the samples on the workers of this Dask scheduler (tcp://HOST:PORT; "
+                        "the distributed extra; workers need the cell's files at the same path)")
     p.add_argument("--record", action="store_true",
                    help="also record the campaign's streams into runs/<run-id>/run.mcap (off: a "
                         "2000-sample campaign is hours of 1 kHz F/T, most of a gigabyte)")
@@ -62,9 +65,10 @@ def handler(args: argparse.Namespace) -> int:
                                  name=args.campaign)
         # SIGTERM ends a campaign as Ctrl-C does: the sim and the recorder stopped, every sample
         # stored so far kept (a later run goes on from there)
+        collect = campaign.collect if args.scheduler is None else _on_cluster(campaign, args)
         with stop_on_signals(), _Bar(campaign.todo, campaign.stored_before) as bar:
-            counts = campaign.collect(endpoint=args.endpoint, runs_root=args.runs, record=args.record,
-                                      on_sample=bar.update, workers=args.workers)
+            counts = collect(endpoint=args.endpoint, runs_root=args.runs, record=args.record,
+                             on_sample=bar.update, workers=args.workers)
     except (CampaignError, RunError, CellError) as exc:
         raise CliError(str(exc)) from None
     except RunInterrupted as exc:
@@ -75,6 +79,26 @@ def handler(args: argparse.Namespace) -> int:
     json.dump(counts, sys.stdout, indent=2)
     print()
     return 0
+
+
+def _on_cluster(campaign: Any, args: argparse.Namespace) -> Any:
+    """``campaign.collect``'s signature, run on the Dask cluster of ``--scheduler``."""
+    if args.workers > 1:
+        raise CliError("--workers and --scheduler: the cluster's workers are the workers; give one")
+    if args.endpoint is not None:
+        raise CliError("--endpoint and --scheduler: each cluster worker picks a free loopback port")
+    try:
+        from experiments.cluster import check_address, collect_on
+    except ModuleNotFoundError as exc:
+        if (exc.name or "").split(".")[0] not in ("distributed", "dask"):
+            raise
+        raise CliError("--scheduler needs Dask's distributed package: pip install 'petricell[distributed]'") from None
+    address = check_address(args.scheduler)
+
+    def collect(*, endpoint: Any, runs_root: Any, record: bool, on_sample: Any, workers: int) -> dict[str, Any]:
+        return collect_on(campaign, address, runs_root=runs_root, record=record, on_sample=on_sample)
+
+    return collect
 
 
 class _Bar:

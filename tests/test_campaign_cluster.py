@@ -1,0 +1,115 @@
+"""``cell collect --scheduler ADDRESS``: a real Dask scheduler and two worker processes on
+loopback collect a small campaign, the same samples as a local collection of the same seeds
+(ids, labels and cycles; the F/T rows equal up to sensor noise, as with ``--workers``)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bus.testing import free_port
+from experiments import cluster
+from experiments.campaign import Campaign, CampaignError
+
+ROOT = Path(__file__).resolve().parents[1]
+CELL = ROOT / "cells" / "pih_single_arm.yaml"
+
+pytestmark = pytest.mark.slow
+
+
+def _by_id(path: Path) -> dict[int, tuple[int, int, tuple[float, ...]]]:
+    ds = Campaign.open(CELL, task="orientation", samples=3, seed=5, out=path).writer.load()
+    return {int(i): (int(y), int(c), tuple(x)) for i, y, c, x in zip(ds.sample_id, ds.y, ds.extra["cycle"], ds.X, strict=True)}
+
+
+@contextmanager
+def dask_cluster(workers: int, tmp: Path) -> Iterator[str]:
+    """A ``dask scheduler`` and ``workers`` ``dask worker`` processes (one thread each) on loopback."""
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    procs: list[subprocess.Popen[bytes]] = []
+    logs = []
+    try:
+        log = open(tmp / "scheduler.log", "wb")  # noqa: SIM115 - closed below with the others
+        logs.append(log)
+        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                                       "--port", str(port), "--no-dashboard"], cwd=ROOT, stdout=log, stderr=log))
+        for i in range(workers):
+            log = open(tmp / f"worker{i}.log", "wb")  # noqa: SIM115
+            logs.append(log)
+            procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
+                                           "--no-nanny", "--no-dashboard", "--host", "127.0.0.1", "--death-timeout", "60"],
+                                          cwd=ROOT, stdout=log, stderr=log))
+        yield address
+    finally:
+        for p in reversed(procs):  # workers first: each stops its simulator as it goes (the plugin)
+            p.terminate()
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        for log in logs:
+            log.close()
+
+
+def _wait_workers(address: str, n: int) -> None:
+    import distributed
+
+    with distributed.Client(address, timeout=30, set_as_default=False) as client:
+        client.wait_for_workers(n, timeout=60)
+
+
+def test_a_dask_cluster_collects_the_same_samples_as_one_local_pair(tmp_path: Path) -> None:
+    local = Campaign.open(CELL, task="orientation", samples=3, seed=5, out=tmp_path / "local")
+    assert local.collect(endpoint=f"tcp/127.0.0.1:{free_port()}", runs_root=tmp_path / "runs")["stored_now"] == 3
+    with dask_cluster(2, tmp_path) as address:
+        _wait_workers(address, 2)
+        seen: list[int] = []
+        remote = Campaign.open(CELL, task="orientation", samples=3, seed=5, out=tmp_path / "remote")
+        out = cluster.collect_on(remote, address, runs_root=tmp_path / "runs",
+                                 on_sample=lambda s, ok: seen.append(s.sample_id))
+        assert out["stored_now"] == 3 and out["workers"] == 2 and out["scheduler"] == address
+        assert sorted(seen) == sorted(s.sample_id for s in local.samples)
+        # resumed: nothing left to run, nothing stored twice
+        again = Campaign.open(CELL, task="orientation", samples=3, seed=5, out=tmp_path / "remote")
+        assert again.todo == 0 and cluster.collect_on(again, address)["stored_now"] == 0
+    # both workers ran pairs of their own (one run directory each)
+    assert len([p for p in (tmp_path / "runs").iterdir() if p.is_dir()]) == 3
+    a, b = _by_id(tmp_path / "local"), _by_id(tmp_path / "remote")
+    assert a.keys() == b.keys() and len(a) == 3
+    for sid in a:
+        assert a[sid][:2] == b[sid][:2]
+        x, y = np.array(a[sid][2]), np.array(b[sid][2])
+        force = np.r_[x[0:3] - y[0:3], x[6:9] - y[6:9]]
+        torque = np.r_[x[3:6] - y[3:6], x[9:12] - y[9:12]]
+        assert np.abs(force).max() < 2.5 and np.abs(torque).max() < 0.08, (sid, x, y)
+
+
+def test_a_bad_or_absent_scheduler_is_a_one_line_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    c = Campaign.open(CELL, task="orientation", samples=1, seed=5, out=tmp_path / "ds")
+    with pytest.raises(CampaignError, match=r"--scheduler 'localhost': not a Dask scheduler address"):
+        cluster.collect_on(c, "localhost")
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT_S", 2.0)
+    with pytest.raises(CampaignError, match=r"--scheduler tcp://127\.0\.0\.1:\d+: cannot connect") as err:
+        cluster.collect_on(c, f"tcp://127.0.0.1:{free_port()}")
+    assert "\n" not in str(err.value)
+    assert len(c.writer.load()) == 0
+
+
+def test_cell_collect_refuses_a_bad_scheduler_address_in_one_line(tmp_path: Path) -> None:
+    p = subprocess.run([sys.executable, "-m", "controller.cli.main", "collect", str(CELL), "--campaign", "seed002",
+                        "--out", str(tmp_path / "ds"), "--samples", "1", "--scheduler", "nowhere"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert p.returncode != 0
+    assert p.stderr.count("\n") == 1 and "--scheduler 'nowhere': not a Dask scheduler address" in p.stderr, p.stderr
+    p = subprocess.run([sys.executable, "-m", "controller.cli.main", "collect", str(CELL), "--campaign", "seed002",
+                        "--out", str(tmp_path / "ds"), "--samples", "1", "--scheduler", "tcp://127.0.0.1:1", "--workers", "2"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert p.returncode != 0 and p.stderr.count("\n") == 1 and "--workers and --scheduler" in p.stderr, p.stderr
