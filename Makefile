@@ -63,13 +63,15 @@ bench: setup bench-setup
 # minutes of collection per cell here (ORIENT_SAMPLES=240 for a quick set: 10 minutes, ~95 %).
 ORIENT_SAMPLES ?= 2000
 CENTER_SAMPLES ?= 100
+# simulator + controller pairs per collection (cell collect --workers): one per core
+WORKERS ?= $(shell nproc 2>/dev/null || echo 1)
 models: setup
 	@set -e; port=7460; for cell in pih_single_arm pih_dual_arm; do \
 	  port=$$((port + 2)); \
 	  $(BIN)/cell collect cells/$$cell.yaml --campaign seed002 --task orientation --seed 0 \
-	    --samples $(ORIENT_SAMPLES) --out data/$$cell/orientation --endpoint tcp/127.0.0.1:$$port; \
+	    --samples $(ORIENT_SAMPLES) --out data/$$cell/orientation --endpoint tcp/127.0.0.1:$$port --workers $(WORKERS); \
 	  $(BIN)/cell collect cells/$$cell.yaml --campaign seed002 --task centering --seed 0 \
-	    --samples $(CENTER_SAMPLES) --out data/$$cell/centering --endpoint tcp/127.0.0.1:$$((port + 1)); \
+	    --samples $(CENTER_SAMPLES) --out data/$$cell/centering --endpoint tcp/127.0.0.1:$$((port + 1)) --workers $(WORKERS); \
 	  for task in orientation centering; do \
 	    $(BIN)/cell train --model threshold --data data/$$cell/$$task --out models/$$cell/threshold_$$task > /dev/null; \
 	    cp data/$$cell/$$task/manifest.json models/$$cell/threshold_$$task/data_manifest.json; \
@@ -83,9 +85,10 @@ models: setup
 	  cp data/$$cell/centering/manifest.json models/$$cell/dnn_centering/data_manifest.json; \
 	done
 
-# Seed 002's Tables 3, 4 and 6 on the sim -> docs/results.md (experiments/report.py). Datasets go
-# to data/report (cell collect, resumable: a re-run reuses them). The paper's scale by default,
-# which takes over an hour here; smaller: make report REPORT_TRAIN=320 REPORT_CYCLES=24 ...
+# Seed 002's Tables 3, 4 and 6 on the sim, per cell and profile -> docs/results.md and
+# docs/results.json (experiments/report.py). Datasets go to data/report (cell collect, resumable: a
+# re-run reuses them); Table 4 validates on each cell's `drifted` profile. The paper's scale by
+# default, which takes hours here; smaller: make report REPORT_TRAIN=320 REPORT_CYCLES=24 ...
 REPORT_CELLS ?= pih_single_arm,pih_dual_arm
 REPORT_TRAIN ?= 2000
 REPORT_CENTERING ?= 400
@@ -94,10 +97,12 @@ REPORT_CYCLES ?= 40
 # A part of the report (e.g. REPORT_TABLES=6 after a change to the cells), the other tables kept
 # from data/report/results.json
 REPORT_TABLES ?= 3,4,6
+REPORT_PROFILES ?= nominal,realistic
 report: setup
-	$(BIN)/python -m experiments.report --cells $(REPORT_CELLS) --train-samples $(REPORT_TRAIN) \
-	  --centering-samples $(REPORT_CENTERING) --validation-samples $(REPORT_VALIDATION) \
-	  --cycles $(REPORT_CYCLES) --tables $(REPORT_TABLES) --json data/report/results.json --out docs/results.md
+	$(BIN)/python -m experiments.report --cells $(REPORT_CELLS) --profiles $(REPORT_PROFILES) \
+	  --train-samples $(REPORT_TRAIN) --centering-samples $(REPORT_CENTERING) \
+	  --validation-samples $(REPORT_VALIDATION) --cycles $(REPORT_CYCLES) --tables $(REPORT_TABLES) \
+	  --workers $(WORKERS) --json data/report/results.json --results-json docs/results.json --out docs/results.md
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache build *.egg-info

@@ -8,16 +8,27 @@ assembly cycles with the DNNs as the guards of the orientation decision and of S
 :func:`controller.runner.run_cell` with the DNNs bound in memory), and renders the tables next to the paper's figures. Nothing here adjusts a figure: what the sim
 measures is what is written.
 
+Every table is measured per cell and per simulator **profile** (``--profiles``, default
+``nominal,realistic``: ``hardware.sim.profiles``, docs/sim.md): the datasets are collected, the
+models trained and the cycles run under that profile. Table 4's validation sets come from
+``--validation-profile`` (default: the cell's ``drifted`` profile where it has one, "the same
+cell weeks later", as the paper's validation sets were recorded later; else the section's own
+profile), with campaign seeds 1..5.
+
 Datasets and the models trained for the report live under ``--data`` (default
-``data/report``, gitignored), one directory per cell:
+``data/report``, gitignored), one directory per cell and profile:
 
 ```
-data/report/<cell>/orientation      seed 0, the Table 3 training set (first N samples used)
-data/report/<cell>/centering        seed 0, for the S8 centering DNNs of Table 6
-data/report/<cell>/validation-seedK seeds 1..5, Table 4
-data/report/<cell>/models/...       the models the tables come from
-data/report/<cell>/runs/...         the Table 6 run logs
+data/report/<cell>/<profile>/orientation             seed 0, the Table 3 training set (first N samples used)
+data/report/<cell>/<profile>/centering               seed 0, for the S8 centering DNNs of Table 6
+data/report/<cell>/<profile>/validation-<vp>-seedK   seeds 1..5 under validation profile <vp>, Table 4
+data/report/<cell>/<profile>/models/...              the models the tables come from
+data/report/<cell>/<profile>/runs/...                the Table 6 run logs
 ```
+
+``--results-json`` writes the figures keyed ``seed002.<cell>.<profile>.table3.dnn_two.accuracy``
+(and the like, fractions in 0..1), each table with the command, commit and date that measured
+it (:func:`public_results`; ``docs/results.json``).
 """
 
 from __future__ import annotations
@@ -25,6 +36,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -40,7 +52,9 @@ import classifiers
 from classifiers.dataset import Dataset, load_dataset
 from classifiers.spec import split_feature
 from classifiers.training import evaluate_dataset, train
-from controller.runner import RunError, run_cell
+from controller.cellfile import Cell, CellError
+from controller.runner import RunError, load, run_cell
+from controller.simproc import with_profile
 from experiments.campaign import Campaign, CampaignError
 from petri.durable import atomic_write_text
 
@@ -68,7 +82,11 @@ PAPER_TABLE4 = ((159, 63.0, 93.0), (130, 53.0, 81.0), (240, 36.0, 84.0), (120, 3
 PAPER_TABLE6 = {"one": (40, 17.65, 68.0), "two": (40, 14.975, 98.0)}
 VALIDATION_SIZES = tuple(n for n, _, _ in PAPER_TABLE4)
 DEFAULT_CELLS = ("pih_single_arm", "pih_dual_arm")
+DEFAULT_PROFILES = ("nominal", "realistic")
+#: Table 4's validation profile when the cell has it (and none is given)
+DRIFTED = "drifted"
 CONFIGS = ("one", "two")
+TABLE_KEYS = ("table3", "table4", "table6", "notes")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -126,20 +144,23 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def collect(cell: Path, task: str, samples: int, seed: int, out: Path, log: Callable[[str], None], *,
-            record: bool = False) -> Dataset:
+def collect(cell: Path | Cell, task: str, samples: int, seed: int, out: Path, log: Callable[[str], None], *,
+            record: bool = False, workers: int = 1) -> Dataset:
     """Campaign seed002 (resumable) until ``out`` has ``samples`` planned samples; loads it.
-    Its run logs go beside ``out`` (``runs/``)."""
+    ``cell``: a cell file or a loaded cell (e.g. with a profile); ``workers``: simulator +
+    controller pairs in parallel. Its run logs go beside ``out`` (``runs/``)."""
     have = 0
     if (out / "manifest.json").exists():
         have = len(load_dataset(out))
+    name = Path(cell.path if isinstance(cell, Cell) else cell).stem
     if have < samples:
-        log(f"collect {cell.stem} {task} seed {seed}: {have} -> {samples} samples into {out}")
+        log(f"collect {name} {task} seed {seed}: {have} -> {samples} samples into {out}")
         try:
             campaign = Campaign.open(cell, task=task, samples=samples, seed=seed, out=out)
-            campaign.collect(endpoint=f"tcp/127.0.0.1:{free_port()}", runs_root=out.parent / "runs", record=record)
+            campaign.collect(endpoint=None if workers > 1 else f"tcp/127.0.0.1:{free_port()}",
+                             runs_root=out.parent / "runs", record=record, workers=workers)
         except (CampaignError, RunError, classifiers.DatasetError) as exc:
-            raise ReportError(f"collect {cell.stem} {task} seed {seed} into {out}: {exc}") from None
+            raise ReportError(f"collect {name} {task} seed {seed} into {out}: {exc}") from None
     ds = load_dataset(out)
     return first_samples(ds, samples)
 
@@ -192,7 +213,7 @@ def guard_models(orientation_model: Path, centering_model: Path) -> tuple[dict[s
     return models, {"t1_classified": "report_orientation", "r_classified": "report_centering"}
 
 
-def run_cycles(cell: Path, cycles: int, runs: Path, *, models: Mapping[str, Path] | None = None,
+def run_cycles(cell: Path | Cell, cycles: int, runs: Path, *, models: Mapping[str, Path] | None = None,
                bindings: Mapping[str, str] | None = None, record: bool = True) -> dict[str, Any]:
     """``cycles`` assembly cycles of ``cell`` with ``models`` bound as ``bindings`` say (the cell
     file untouched); the run's summary (``cell run``'s JSON)."""
@@ -200,7 +221,7 @@ def run_cycles(cell: Path, cycles: int, runs: Path, *, models: Mapping[str, Path
         summary = run_cell(cell, cycles=cycles, endpoint=f"tcp/127.0.0.1:{free_port()}", runs_root=runs,
                            record=record, models=models, bindings=bindings)
     except RunError as exc:
-        raise ReportError(f"run {cell}: {exc}") from None
+        raise ReportError(f"run {cell.path if isinstance(cell, Cell) else cell}: {exc}") from None
     return summary.to_dict()
 
 
@@ -222,8 +243,20 @@ def failure_causes(run_dir: Path) -> dict[str, int]:
     return causes
 
 
+def sections(results: dict[str, Any]) -> list[tuple[str, str, dict[str, Any]]]:
+    """``(cell, profile, tables)`` of every measured section. Results from before profiles
+    (the tables right under the cell) read as the cell's ``nominal`` section."""
+    out = []
+    for cell, r in results.get("cells", {}).items():
+        if not r or any(k in r for k in TABLE_KEYS):
+            out.append((cell, "nominal", r))
+        else:
+            out.extend((cell, profile, sec) for profile, sec in r.items())
+    return out
+
+
 def _add_failure_causes(results: dict[str, Any]) -> None:
-    for r in results["cells"].values():
+    for _cell, _profile, r in sections(results):
         for row in r.get("table6", {}).values():
             run_dir = row.get("run_dir")
             if "failures_by" not in row and run_dir and (Path(run_dir) / "events.jsonl").is_file():
@@ -309,15 +342,16 @@ def render(results: dict[str, Any]) -> str:
         "resp. `hole_wrist`). Figures are what the sim measured; the paper's are beside them, "
         "never adjusted.",
     ]
-    for cell, r in results["cells"].items():
-        parts += ["", f"## {cell}", ""]
+    for cell, profile, r in sections(results):
+        parts += ["", f"## {cell}, profile `{profile}`", "", _profile_line(profile, r), ""]
         if "table3" in r:
             n = r["table3"][0]["two"] if r["table3"] else {}
             parts += [f"### Table 3: held-out accuracy and F1 (macro), {n.get('n_train', '?')} train / "
                       f"{n.get('n_test', '?')} test samples", "", render_table3(r["table3"])]
         if "table4" in r:
-            parts += ["", "### Table 4: exact match ratio of the DNNs on validation sets (other seeds)", "",
-                      render_table4(r["table4"])]
+            vp = r.get("validation_profile", profile)
+            parts += ["", f"### Table 4: exact match ratio of the DNNs on validation sets (other seeds, profile `{vp}`)",
+                      "", render_table4(r["table4"])]
         if "table6" in r:
             parts += ["", "### Table 6: full assembly cycles with the DNNs as guards (orientation and S8)", "",
                       "Success is the simulator's ground truth (full insertion); steps are the net's firings "
@@ -327,6 +361,15 @@ def render(results: dict[str, Any]) -> str:
             parts += ["", *r["notes"]]
     parts += ["", "## Where the sim and the paper differ, and why", "", *discussion(results)]
     return "\n".join(parts) + "\n"
+
+
+def _profile_line(profile: str, r: dict[str, Any]) -> str:
+    if profile == "nominal":
+        return ("Profile `nominal`: nothing drawn per episode (one contact model, the injected offset, "
+                "seed jitter and Gaussian sensor noise).")
+    return (f"Profile `{profile}`: friction, restitution, clearance, fixture and grasp pose, grasp slip, "
+            "arm stiffness and damping, F/T bias, drift, scale error, coloured noise, latency and jitter "
+            "drawn per episode from its seed (`hardware.sim.profiles`, ranges and sources in docs/sim.md).")
 
 
 def _provenance_lines(results: dict[str, Any]) -> list[str]:
@@ -343,7 +386,7 @@ def _provenance_lines(results: dict[str, Any]) -> list[str]:
         sc = p.get("scale") or {}
         by_cell: dict[str, list[str]] = {}
         for w in whats:
-            cell, _, t = w.rpartition(" ")
+            cell, _, t = w.rpartition(" ")  # "<cell> <profile> <table>" ("<cell> <table>" before profiles)
             by_cell.setdefault(cell, []).append(t)
         which = "; ".join(f"{c} Table {', '.join(ts)}" for c, ts in by_cell.items())
         lines.append(f"- {which}: {p.get('generated')} at commit `{p.get('commit')}`, "
@@ -355,7 +398,8 @@ def _provenance_lines(results: dict[str, Any]) -> list[str]:
 def discussion(results: dict[str, Any]) -> list[str]:
     """Where the sim and the paper differ, from the measured figures (and why, from the sim)."""
     out: list[str] = []
-    for cell, r in results["cells"].items():
+    for name, profile, r in sections(results):
+        cell = f"{name} ({profile})"
         t3 = {row["algorithm"]: row for row in r.get("table3", [])}
         if "dnn" in t3:
             d = t3["dnn"]
@@ -366,19 +410,25 @@ def discussion(results: dict[str, Any]) -> list[str]:
                        f"7 points); the two-sensor DNN {goal} the paper's 98%.")
         if "threshold" in t3:
             t = t3["threshold"]
+            why = ("one contact model, no grasp slip, Gaussian sensor noise only" if profile == "nominal" else
+                   "even with friction, grasp, slip and sensor errors drawn per episode")
             out.append(f"- **{cell}, threshold (Table 3).** {_pct(t['one']['accuracy'])} / "
                        f"{_pct(t['two']['accuracy'])} (one / two sensors) against the paper's 22% / 31%. "
                        "The sim's contact at a 4 mm offset gives each of the 8 directions its own Mx/My sign "
-                       "pattern with little spread (one rigid contact model, no grasp slip, Gaussian sensor "
-                       "noise only); the paper's boxes of classes 0, 6 and 7 nearly coincide (Table 2).")
+                       f"pattern with little spread ({why}); the paper's boxes of classes 0, 6 and 7 nearly "
+                       "coincide (Table 2).")
         if r.get("table4"):
             one = [row["one"] for row in r["table4"]]
             two = [row["two"] for row in r["table4"]]
             out.append(f"- **{cell}, validation (Table 4).** Exact match ratio {_pct(min(one))}-{_pct(max(one))} "
                        f"with one sensor, {_pct(min(two))}-{_pct(max(two))} with two (paper: 30-63% and 81-93%). "
                        "The paper's validation sets were recorded later on the real robot and drift from its "
-                       "training data; ours come from the same simulator with other campaign seeds, so they "
-                       "differ from the training set only by the seeds' offset jitter and sensor noise.")
+                       "training data; "
+                       + (f"ours are drawn from the `{r['validation_profile']}` profile (shifted friction, a worn "
+                          "hole, F/T bias and gain moved one way: the same cell weeks later) with other "
+                          "campaign seeds." if r.get("validation_profile", profile) != profile else
+                          "ours come from the same profile with other campaign seeds, so they differ from "
+                          "the training set only by what the profile draws per episode."))
         if r.get("table6"):
             t6 = r["table6"]
             parts = [f"{c} sensor(s) {_pct(t6[c]['success_ratio'])} in {t6[c]['mean_steps']:.2f} steps"
@@ -403,13 +453,10 @@ def discussion(results: dict[str, Any]) -> list[str]:
                "`insert` for nearly every S8 contact (Fz outside its training range), so the centering "
                "DNNs read the Mx/My moments only, the channels the threshold rule uses. A centering "
                "campaign that records the jammed-insertion state itself would remove the mismatch.")
-    out.append("- **Few steps, and S8 rarely.** The simulated hole has a flat about 0.6 mm wide at the foot "
-               "of each chamfer (the chamfer pieces are built smaller to allow for pybullet's collision "
-               "margin, `sim/parts.py`): a peg tip 0.25-0.8 mm off centre rests on it 1.5 mm down instead "
-               "of sliding in. The shipped cells' lateral search therefore goes on 2.5 mm after the rim "
-               "drops away, so the peg slides past the flat into the hole; most cycles then need no "
-               "centering (S8) at all, which is why our average steps are far below the paper's. S8's "
-               "remaining failures are pegs left on that flat, 0.3-0.9 mm off.")
+    out.append("- **Few steps, and S8 rarely.** The shipped cells' lateral search goes on 2.5 mm after the "
+               "rim drops away (`after_drop_m`), so the peg slides over the chamfer into the hole; most "
+               "cycles then need no centering (S8) at all, which is why our average steps are far below "
+               "the paper's.")
     return out
 
 
@@ -421,45 +468,64 @@ ALL_TABLES = (3, 4, 6)
 
 def build(cells: Sequence[str], scale: Scale, data: Path, *, cells_dir: Path = Path("cells"),
           log: Callable[[str], None] = print, tables: Sequence[int] = ALL_TABLES,
-          record: bool = True) -> dict[str, Any]:
-    """Collect, train, evaluate and run everything in ``tables``; the results to :func:`render`.
+          record: bool = True, profiles: Sequence[str] = ("nominal",), validation_profile: str | None = None,
+          workers: int = 1) -> dict[str, Any]:
+    """Collect, train, evaluate and run everything in ``tables``, for every cell and profile;
+    the results to :func:`render` (``results["cells"][cell][profile]``).
 
     Table 4 without Table 3 and Table 6 use the orientation DNNs an earlier Table 3 trained
-    (``data/<cell>/models``). ``record``: the Table 6 runs record their streams (``run.mcap``)
-    as ``cell run`` does."""
+    (``data/<cell>/<profile>/models``). ``validation_profile``: Table 4's (module doc).
+    ``record``: the Table 6 runs record their streams (``run.mcap``) as ``cell run`` does.
+    ``workers``: simulator + controller pairs per collection."""
     wanted = set(tables)
     results: dict[str, Any] = {"scale": dataclasses.asdict(scale), "cells": {}}
     for cell in cells:
         cell_file = cells_dir / f"{cell}.yaml"
         if not cell_file.is_file():
             raise ReportError(f"{cell_file}: no such cell file")
-        root = data / cell
-        models = root / "models"
-        r: dict[str, Any] = {}
-        if 3 in wanted:
-            train_ds = collect(cell_file, "orientation", scale.train_samples, 0, root / "orientation", log)
-            log(f"{cell}: Table 3 on {len(train_ds)} samples")
-            r["table3"] = table3(train_ds, models, epochs=scale.epochs)
-        if wanted & {4, 6} and not all((models / f"dnn_{c}" / "model.json").is_file() for c in CONFIGS):
-            raise ReportError(f"{models}: no orientation DNNs; measure Table 3 first (--tables 3,...)")
-        if 4 in wanted:
-            validation = [collect(cell_file, "orientation", n, k + 1, root / f"validation-seed{k + 1}", log)
-                          for k, n in enumerate(scale.validation)]
-            dnns = {c: classifiers.load(models / f"dnn_{c}") for c in CONFIGS}
-            r["table4"] = table4(dnns, validation)
-        if 6 in wanted:
-            centering = collect(cell_file, "centering", scale.centering_samples, 0, root / "centering", log)
-            r["table6"] = {}
-            for config in CONFIGS:
-                train_centering(centering, models / f"centering_dnn_{config}", config, epochs=scale.epochs)
-                override, bindings = guard_models(models / f"dnn_{config}", models / f"centering_dnn_{config}")
-                log(f"{cell}: Table 6, {config} sensor(s), {scale.cycles} cycles")
-                summary = run_cycles(cell_file, scale.cycles, root / "runs", models=override, bindings=bindings,
-                                     record=record)
-                r["table6"][config] = {k: summary[k] for k in ("cycles", "success_ratio", "mean_steps")}
-                r["table6"][config]["run_dir"] = summary.get("run_dir")
-        results["cells"][cell] = r
+        try:
+            base = load(cell_file)
+            sim = base.spec.hardware.sim
+            vp = validation_profile or (DRIFTED if sim is not None and DRIFTED in sim.profiles else None)
+            profiled = {p: with_profile(base, p) for p in {*profiles, *([vp] if vp else [])}}
+        except (RunError, CellError) as exc:
+            raise ReportError(str(exc).splitlines()[0] if isinstance(exc, RunError) else exc.problems[0]) from None
+        for profile in profiles:
+            results["cells"].setdefault(cell, {})[profile] = _section(
+                cell, profile, profiled[profile], profiled[vp or profile], vp or profile, scale, data / cell / profile,
+                wanted, log, record, workers)
     return results
+
+
+def _section(cell: str, profile: str, profiled: Cell, validating: Cell, vp: str, scale: Scale, root: Path, wanted: set[int],
+             log: Callable[[str], None], record: bool, workers: int) -> dict[str, Any]:
+    """One cell's tables under one profile (``profiled``); Table 4 validates on ``validating``."""
+    models = root / "models"
+    r: dict[str, Any] = {}
+    if 3 in wanted:
+        train_ds = collect(profiled, "orientation", scale.train_samples, 0, root / "orientation", log, workers=workers)
+        log(f"{cell} ({profile}): Table 3 on {len(train_ds)} samples")
+        r["table3"] = table3(train_ds, models, epochs=scale.epochs)
+    if wanted & {4, 6} and not all((models / f"dnn_{c}" / "model.json").is_file() for c in CONFIGS):
+        raise ReportError(f"{models}: no orientation DNNs; measure Table 3 first (--tables 3,...)")
+    if 4 in wanted:
+        validation = [collect(validating, "orientation", n, k + 1, root / f"validation-{vp}-seed{k + 1}", log,
+                              workers=workers) for k, n in enumerate(scale.validation)]
+        dnns = {c: classifiers.load(models / f"dnn_{c}") for c in CONFIGS}
+        r["table4"] = table4(dnns, validation)
+        r["validation_profile"] = vp
+    if 6 in wanted:
+        centering = collect(profiled, "centering", scale.centering_samples, 0, root / "centering", log, workers=workers)
+        r["table6"] = {}
+        for config in CONFIGS:
+            train_centering(centering, models / f"centering_dnn_{config}", config, epochs=scale.epochs)
+            override, bindings = guard_models(models / f"dnn_{config}", models / f"centering_dnn_{config}")
+            log(f"{cell} ({profile}): Table 6, {config} sensor(s), {scale.cycles} cycles")
+            summary = run_cycles(profiled, scale.cycles, root / "runs", models=override, bindings=bindings,
+                                 record=record)
+            r["table6"][config] = {k: summary[k] for k in ("cycles", "success_ratio", "mean_steps")}
+            r["table6"][config]["run_dir"] = summary.get("run_dir")
+    return r
 
 
 def merge_results(old: dict[str, Any], new: dict[str, Any], tables: Sequence[int]) -> dict[str, Any]:
@@ -468,15 +534,23 @@ def merge_results(old: dict[str, Any], new: dict[str, Any], tables: Sequence[int
     out = json.loads(json.dumps(old))
     prov = out.get("provenance")
     if prov is None:
-        prov = {f"{cell} {t}": _provenance_of(old) for cell, r in old.get("cells", {}).items()
+        prov = {f"{cell} {profile} {t}": _provenance_of(old) for cell, profile, r in sections(old)
                 for t in ALL_TABLES if f"table{t}" in r}
-        out["provenance"] = prov
-    for cell, r in new["cells"].items():
-        dst = out.setdefault("cells", {}).setdefault(cell, {})
+    else:  # keys of results from before profiles name no profile: theirs are nominal
+        prov = {(k if len(k.split(" ")) == 3 else "{} nominal {}".format(*k.split(" "))): v for k, v in prov.items()}
+    out["provenance"] = prov
+    copied = sections(out)  # of the copy: nothing of ``old`` is changed below
+    out["cells"] = {}
+    for cell, profile, r in copied:
+        out["cells"].setdefault(cell, {})[profile] = r
+    for cell, profile, r in sections(new):
+        dst = out["cells"].setdefault(cell, {}).setdefault(profile, {})
         for t in tables:
             if f"table{t}" in r:
                 dst[f"table{t}"] = r[f"table{t}"]
-                prov[f"{cell} {t}"] = _provenance_of(new)
+                prov[f"{cell} {profile} {t}"] = _provenance_of(new)
+        if "table4" in r and "validation_profile" in r:
+            dst["validation_profile"] = r["validation_profile"]
     for k in ("generated", "commit", "command", "wall_s", "scale"):
         if k in new:
             out[k] = new[k]
@@ -485,6 +559,35 @@ def merge_results(old: dict[str, Any], new: dict[str, Any], tables: Sequence[int
 
 def _provenance_of(results: dict[str, Any]) -> dict[str, Any]:
     return {k: results.get(k) for k in ("generated", "commit", "command", "wall_s", "scale")}
+
+
+def public_results(results: dict[str, Any]) -> dict[str, Any]:
+    """The figures as ``docs/results.json`` carries them: ``seed002.<cell>.<profile>.table3.
+    <algorithm>_<one|two>.{accuracy,f1}``, ``...table4.sets[i].{one,two}`` (exact match ratio),
+    ``...table6.<one|two>.{success_ratio,mean_steps,cycles}``; fractions in 0..1; every table
+    with ``measured``: the command, commit and date of the run that measured it."""
+    prov = results.get("provenance") or {}
+    top = _provenance_of(results)
+    out: dict[str, Any] = {"generated": results.get("generated"), "commit": results.get("commit"),
+                           "command": results.get("command"), "scale": results.get("scale"), "seed002": {}}
+    for cell, profile, r in sections(results):
+        dst: dict[str, Any] = out["seed002"].setdefault(cell, {}).setdefault(profile, {})
+        if "table3" in r:
+            dst["table3"] = {f"{row['algorithm']}_{c}": {k: row[c][k] for k in ("accuracy", "f1", "n_train", "n_test")
+                                                         if k in row[c]}
+                             for row in r["table3"] for c in CONFIGS if c in row}
+        if "table4" in r:
+            dst["table4"] = {"validation_profile": r.get("validation_profile", profile),
+                             "sets": [{"samples": row["samples"], "seeds": row.get("seeds", []),
+                                       **{c: row[c] for c in CONFIGS if c in row}} for row in r["table4"]]}
+        if "table6" in r:
+            dst["table6"] = {c: {k: v for k, v in row.items() if k != "run_dir"} for c, row in r["table6"].items()}
+        for t in ALL_TABLES:
+            if f"table{t}" in dst:
+                p = prov.get(f"{cell} {profile} {t}") or prov.get(f"{cell} {t}") or top
+                dst[f"table{t}"]["measured"] = {"command": p.get("command"), "commit": p.get("commit"),
+                                                "date": p.get("generated")}
+    return out
 
 
 def write_results(results: dict[str, Any], out: Path) -> Path:
@@ -518,6 +621,13 @@ def _sizes(text: str) -> tuple[int, ...]:
     return sizes
 
 
+def _names(text: str) -> tuple[str, ...]:
+    names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
+    if not names:
+        raise argparse.ArgumentTypeError(f"expected comma-separated profile names, got {text!r}")
+    return names
+
+
 def _tables(text: str) -> tuple[int, ...]:
     try:
         tables = tuple(sorted({int(t) for t in text.split(",") if t.strip()}))
@@ -540,7 +650,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--epochs", type=_positive_int, default=Scale.epochs)
     p.add_argument("--data", type=Path, default=Path("data/report"))
     p.add_argument("--out", type=Path, default=Path("docs/results.md"))
+    p.add_argument("--profiles", type=_names, default=DEFAULT_PROFILES, metavar="nominal,realistic",
+                   help="the simulator profiles to measure each table under (default: nominal,realistic)")
+    p.add_argument("--validation-profile", metavar="NAME",
+                   help=f"Table 4's validation sets' profile (default: the cell's {DRIFTED!r} where it has one)")
+    p.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
+                   help="simulator + controller pairs per collection (default: one per core)")
     p.add_argument("--json", type=Path, help="also write the raw results as JSON")
+    p.add_argument("--results-json", type=Path, metavar="PATH",
+                   help="also write the figures keyed per cell, profile and table (docs/results.json)")
     p.add_argument("--tables", type=_tables, default=ALL_TABLES, metavar="3,4,6",
                    help="measure only these tables; with --json naming an earlier run's results, the "
                         "other tables are kept from it (default: all)")
@@ -553,6 +671,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             _add_failure_causes(results)
             results["rendered"] = "python -m experiments.report " + " ".join(sys.argv[1:] if argv is None else argv)
             write_results(results, args.out)
+            if args.results_json:
+                atomic_write_text(args.results_json, json.dumps(public_results(results), indent=2, default=str) + "\n")
         except (OSError, ValueError, KeyError, TypeError) as exc:
             print(f"report: error: {args.render_only}: cannot render: {exc!r}", file=sys.stderr)
             return 2
@@ -570,7 +690,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             except (OSError, ValueError) as exc:
                 raise ReportError(f"{args.json}: cannot read the earlier results: {exc}") from None
         results = build([c for c in args.cells.split(",") if c], scale, args.data, tables=args.tables,
-                        log=lambda m: print(f"report: {m}", file=sys.stderr, flush=True))
+                        log=lambda m: print(f"report: {m}", file=sys.stderr, flush=True), profiles=args.profiles,
+                        validation_profile=args.validation_profile, workers=args.workers)
     except (ReportError, classifiers.ClassifierError) as exc:
         print(f"report: error: {exc}", file=sys.stderr)
         return 2
@@ -584,6 +705,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     write_results(results, args.out)
     if args.json:
         atomic_write_text(args.json, json.dumps(results, indent=2, default=str))
+    if args.results_json:
+        atomic_write_text(args.results_json, json.dumps(public_results(results), indent=2, default=str) + "\n")
     print(f"report: wrote {args.out}", file=sys.stderr)
     return 0
 

@@ -103,7 +103,7 @@ def test_a_tiny_report_runs_in_process(trained: tuple[list[dict], Path, Path], t
     validation set, two real runs use the DNNs bound in memory; no cell file is written."""
     _, models, _ = trained
     data = tmp_path / "data"
-    root = data / "pih_single_arm"
+    root = data / "pih_single_arm" / "nominal"
     shutil.copytree(models, root / "models")
     # the centering set is on disk already (synthetic): the report resumes it instead of collecting
     labels = ["+x", "-x", "+y", "-y", "insert"]
@@ -115,12 +115,16 @@ def test_a_tiny_report_runs_in_process(trained: tuple[list[dict], Path, Path], t
     scale = report.Scale(train_samples=1, centering_samples=len(y), validation=(3,), cycles=1, epochs=5)
     results = report.build(["pih_single_arm"], scale, data, cells_dir=REPO / "cells", tables=(4, 6),
                            log=lines.append, record=False)
-    r = results["cells"]["pih_single_arm"]
+    r = results["cells"]["pih_single_arm"]["nominal"]
+    # Table 4 validates on the cell's drifted profile ("the same cell weeks later")
     assert [ln for ln in lines if ln.startswith("collect")] == [
-        f"collect pih_single_arm orientation seed 1: 0 -> 3 samples into {root / 'validation-seed1'}"]
-    val = load_dataset(root / "validation-seed1")
+        f"collect pih_single_arm orientation seed 1: 0 -> 3 samples into {root / 'validation-drifted-seed1'}"]
+    val = load_dataset(root / "validation-drifted-seed1")
     assert len(val) == 3 and val.manifest["protocol"]["campaign"] == "seed002"
+    drawn = [json.loads(line) for line in (root / "validation-drifted-seed1" / "profile_draws.jsonl").read_text().splitlines()]
+    assert len(drawn) == 3 and all(0.4 <= d["draws"]["friction"][0] <= 0.6 for d in drawn)
     assert r["table4"][0]["samples"] == 3 and 0.0 <= r["table4"][0]["two"] <= 1.0
+    assert r["validation_profile"] == "drifted"
     for config in report.CONFIGS:
         row = r["table6"][config]
         assert row["cycles"] == 1 and 0.0 <= row["success_ratio"] <= 1.0 and row["mean_steps"] > 0
@@ -133,7 +137,7 @@ def test_a_tiny_report_runs_in_process(trained: tuple[list[dict], Path, Path], t
     # a second report resumes: nothing more to collect
     lines.clear()
     assert len(report.collect(REPO / "cells" / "pih_single_arm.yaml", "orientation", 3, 1,
-                              root / "validation-seed1", lines.append)) == 3
+                              root / "validation-drifted-seed1", lines.append)) == 3
     assert lines == []
 
 
@@ -224,14 +228,27 @@ def test_a_report_measured_in_parts_keeps_the_other_tables_and_says_which_run_ma
     new = {"scale": scale, "generated": "t2", "commit": "bbb", "command": "second", "wall_s": 5.0,
            "cells": {"c1": {"table6": {"two": {"cycles": 40, "success_ratio": 0.9, "mean_steps": 14.0}}}}}
     merged = report.merge_results(old, new, (6,))
-    c1 = merged["cells"]["c1"]
+    c1 = merged["cells"]["c1"]["nominal"]  # results from before profiles are the nominal section
     assert c1["table4"] == old["cells"]["c1"]["table4"]
     assert c1["table6"]["two"]["success_ratio"] == 0.9
-    assert merged["provenance"]["c1 4"]["commit"] == "aaa" and merged["provenance"]["c1 6"]["commit"] == "bbb"
+    assert merged["provenance"]["c1 nominal 4"]["commit"] == "aaa"
+    assert merged["provenance"]["c1 nominal 6"]["commit"] == "bbb"
     out = tmp_path / "r.md"
     report.write_results(merged, out)
     text = out.read_text()
-    assert "Measured in parts:" in text and "- c1 Table 6: t2 at commit `bbb`" in text and "- c1 Table 3, 4: t1 at commit `aaa`" in text
+    assert "Measured in parts:" in text and "- c1 nominal Table 6: t2 at commit `bbb`" in text
+    assert "- c1 nominal Table 3, 4: t1 at commit `aaa`" in text
+    # a later run measures the realistic profile: the nominal section stays
+    newer = {"scale": scale, "generated": "t3", "commit": "ccc", "command": "third", "wall_s": 5.0,
+             "cells": {"c1": {"realistic": {"table6": {"two": {"cycles": 40, "success_ratio": 0.7, "mean_steps": 16.0}}}}}}
+    again = report.merge_results(merged, newer, (6,))
+    assert again["cells"]["c1"]["nominal"]["table6"]["two"]["success_ratio"] == 0.9
+    assert again["cells"]["c1"]["realistic"]["table6"]["two"]["success_ratio"] == 0.7
+    assert again["provenance"]["c1 realistic 6"]["commit"] == "ccc"
+    pub = report.public_results(again)["seed002"]["c1"]
+    assert pub["nominal"]["table6"]["measured"] == {"command": "second", "commit": "bbb", "date": "t2"}
+    assert pub["nominal"]["table4"]["measured"]["commit"] == "aaa"
+    assert pub["realistic"]["table6"]["two"]["mean_steps"] == 16.0
     assert old["cells"]["c1"]["table6"]["two"]["success_ratio"] == 0.5  # the earlier results untouched
 
 
@@ -241,3 +258,44 @@ def test_tables_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     assert exc.value.code == 2 and "tables must be among 3, 4, 6" in capsys.readouterr().err
     assert report.main(["--tables", "6", "--json", str(tmp_path / "none.json")]) == 2
     assert "needs --json naming an earlier run's results" in capsys.readouterr().err
+
+
+def test_results_json_keys_every_cell_profile_and_table(trained: tuple[list[dict], Path, Path], tmp_path: Path) -> None:
+    """docs/results.json: seed002.CELL.PROFILE.table3.dnn_two.accuracy and the like, fractions,
+    each table with the command, commit and date that measured it; results.md has both profiles."""
+    rows, _, _ = trained
+    section = {"table3": rows, "table4": [{"samples": 32, "seeds": [1], "one": 0.5, "two": 0.75}],
+               "validation_profile": "drifted",
+               "table6": {"one": {"cycles": 3, "success_ratio": 2 / 3, "mean_steps": 17.0, "run_dir": "/x"},
+                          "two": {"cycles": 3, "success_ratio": 1.0, "mean_steps": 14.0, "run_dir": "/y"}}}
+    results = {"scale": {"train_samples": 120, "centering_samples": 10, "validation": [32], "cycles": 3, "epochs": 40},
+               "generated": "2026-12-18 12:00 UTC", "commit": "abc", "wall_s": 1.0, "command": "python -m experiments.report",
+               "cells": {"pih_single_arm": {"nominal": section, "realistic": section}}}
+    src = tmp_path / "raw.json"
+    src.write_text(json.dumps(results))
+    assert report.main(["--render-only", str(src), "--out", str(tmp_path / "r.md"),
+                        "--results-json", str(tmp_path / "results.json")]) == 0
+    pub = json.loads((tmp_path / "results.json").read_text())
+    dnn = next(r for r in rows if r["algorithm"] == "dnn")
+    for profile in ("nominal", "realistic"):
+        t = pub["seed002"]["pih_single_arm"][profile]
+        assert t["table3"]["dnn_two"]["accuracy"] == dnn["two"]["accuracy"]
+        assert t["table3"]["dnn_one"]["accuracy"] == dnn["one"]["accuracy"]
+        assert t["table6"]["two"] == {"cycles": 3, "success_ratio": 1.0, "mean_steps": 14.0}
+        assert t["table6"]["measured"] == {"command": "python -m experiments.report", "commit": "abc",
+                                           "date": "2026-12-18 12:00 UTC"}
+        assert t["table4"]["validation_profile"] == "drifted" and t["table4"]["sets"][0]["two"] == 0.75
+        assert all(0.0 <= v["accuracy"] <= 1.0 for k, v in t["table3"].items() if k != "measured")
+    text = (tmp_path / "r.md").read_text()
+    assert "## pih_single_arm, profile `nominal`" in text and "## pih_single_arm, profile `realistic`" in text
+    assert "validation sets (other seeds, profile `drifted`)" in text
+    assert "drawn from the `drifted` profile" in text
+
+
+def test_an_unknown_profile_is_a_one_line_error(capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(REPO)  # --cells are names under ./cells
+    assert report.main(["--cells", "pih_single_arm", "--profiles", "nominal,windy", "--data", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--profile windy: no such profile" in err and "realistic" in err, err
+    assert not any(tmp_path.iterdir())  # nothing collected before the check
