@@ -211,7 +211,7 @@ def sample_messages() -> list[Message]:
             messages={"arm.impedance": 1, "arm.state": 1},
         ),
         injection,
-        ResetDone(id=10, t=0.0, cycle=2, injection=injection),
+        ResetDone(id=10, t=0.0, cycle=2, injection=injection, step=41230),
         GroundTruth(
             t=0.03,
             cycle=2,

@@ -46,6 +46,8 @@ log = logging.getLogger(__name__)
 EPOCH_GAP_S = 0.25
 #: ... unless this many come in a row: then the driver clock really jumped
 RESYNC = 1000
+#: clock ticks kept while a reset is in flight (a lock-step sim sends two before it waits)
+HELD_TICKS = 64
 
 
 class EpochFilter:
@@ -55,18 +57,55 @@ class EpochFilter:
     is a sample from before a reset that Zenoh delivered after the reset's reply
     (acknowledging it would let the sim run that far ahead, or deadlock its lock-step). A
     driver clock that really jumped is followed after :data:`RESYNC` such samples.
+
+    A simulator's clock ticks are told apart exactly: their physics step count never goes
+    back, and the reset's reply says at which step its epoch began. From :meth:`restart` (sent
+    before the reset) to :meth:`begin` (its reply) a tick cannot be placed, so it is held
+    (:meth:`hold`); :meth:`begin` hands back those of the new epoch. A small time is not
+    enough: an old epoch that had only just begun (the sim's start, a reset sent again) has
+    times as small as the new one's.
     """
 
     def __init__(self) -> None:
         self.seen: float | None = None  #: newest driver time of the epoch (None: none yet)
         self._rejected = 0
         self.live = threading.Event()  #: a clock tick of the current epoch arrived
+        #: the physics step the epoch began after (a tick at or before it is older)
+        self.first_step: int | None = None
+        self._awaiting = False
+        self._held: list[tuple[float, int]] = []
 
     def restart(self, t: float) -> None:
-        """A new epoch begins at driver time ``t``."""
+        """A new epoch begins at driver time ``t`` (a reset is about to be sent): clock ticks
+        are held until :meth:`begin`."""
         self.seen = t
         self._rejected = 0
         self.live.clear()
+        self._awaiting = True
+        self._held = []
+        self.first_step = None
+
+    def hold(self, t: float, step: int) -> bool:
+        """Keep a clock tick that arrived while the reset is in flight; False when none is."""
+        if not self._awaiting:
+            return False
+        if len(self._held) < HELD_TICKS:
+            self._held.append((t, step))
+        return True
+
+    def begin(self, step: int | None) -> list[float]:
+        """The reset's reply: its epoch began after physics step ``step`` (None: the driver
+        did not say; times alone decide). The held ticks of the new epoch, in order."""
+        self._awaiting = False
+        self.first_step = step
+        held, self._held = self._held, []
+        return [t for t, s in held if self.tick_fresh(t, s)]
+
+    def tick_fresh(self, t: float, step: int) -> bool:
+        """Whether a clock tick is of the current epoch (it then becomes the newest time)."""
+        if self.first_step is not None and step <= self.first_step:
+            return False
+        return self.fresh(t, advance=True)
 
     def fresh(self, t: float, advance: bool = False) -> bool:
         """Whether ``t`` is of the current epoch; ``advance`` makes it the newest time seen."""
@@ -314,6 +353,13 @@ class BusAdapter:
         self.heartbeat.restart(t)
         self.heartbeat.beat()
 
+    def begin_epoch(self, step: int | None) -> None:
+        """The reset's reply came: its epoch began after physics ``step`` (``ResetDone.step``);
+        the clock ticks held since :meth:`restart_epoch` that are of it are processed now
+        (call under the runtime's lock)."""
+        for t in self.epoch.begin(step):
+            self._tick(t)
+
     def acknowledge(self, t: float) -> None:
         """Everything up to driver time ``t`` is processed (call under the runtime's lock)."""
         self.epoch.seen = max(self.epoch.seen or 0.0, t)
@@ -345,11 +391,14 @@ class BusAdapter:
         # checked, processed and acknowledged under the lock, so that a reset (which restarts
         # the acknowledgement under the same lock) never sees an old epoch's time acknowledged
         with self.runtime.lock:
-            if self._closing or not self.epoch.fresh(t, advance=True):
+            if self._closing or self.epoch.hold(t, int(msg.step)) or not self.epoch.tick_fresh(t, int(msg.step)):
                 return
-            self.epoch.live.set()
-            self.runtime.on_clock(t)
-            self.ack.processed(t)
+            self._tick(t)
+
+    def _tick(self, t: float) -> None:
+        self.epoch.live.set()
+        self.runtime.on_clock(t)
+        self.ack.processed(t)
 
     def _on_truth_msg(self, _key: str, msg: GroundTruth) -> None:
         if self.epoch.fresh(float(msg.t)) and self._on_truth is not None:

@@ -98,6 +98,8 @@ class SimEpisode:
                 self._inject.call(InjectRequest(id=0, seed=int(seed), hole_offset_m=offset))
                 done = self._reset.call(ResetRequest(id=0, seed=int(seed)))
             except BusError as exc:
+                with rt.lock:
+                    adapter.begin_epoch(None)  # no reply: times alone tell the epochs apart again
                 # a sim that is gone answers nothing at once: say so, not "no reply within 5 s"
                 if not adapter.wait_for_driver(timeout=0.0):
                     driver = spec.hardware.driver
@@ -106,6 +108,7 @@ class SimEpisode:
                 raise EpisodeError(f"sim reset failed: {exc}") from None
             with rt.lock:
                 rt.t = max(rt.t, float(done.t))
+                adapter.begin_epoch(done.step)
                 adapter.acknowledge(rt.t)
             # The new epoch must be ticking before the cycle starts; a sim that stays silent
             # (a lock-step handshake lost in the reset) gets the reset again.

@@ -286,7 +286,8 @@ class SimNode(DriverNode):
             if errors.draw is not None:  # the profile's draws beyond the injection's fields, in sim.log
                 log.info("cycle %d profile draw: %s", self.cycle, json.dumps(errors.draw.to_dict()))
             self._reset_history()
-            return ResetDone(id=cmd.id, t=self.world.time, cycle=self.cycle, injection=self._injection(errors))
+            return ResetDone(id=cmd.id, t=self.world.time, cycle=self.cycle, injection=self._injection(errors),
+                             step=self.total_steps)
 
         return apply
 

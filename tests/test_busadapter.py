@@ -76,3 +76,24 @@ def test_the_acknowledgement_waits_behind_a_command_in_flight() -> None:
             assert heartbeat.t_ack == 0.01
         finally:
             heartbeat.close()
+
+
+def test_the_epoch_filter_tells_clock_ticks_apart_by_their_step() -> None:
+    """Ticks that arrive while a reset is in flight are held; the reply's step says which are
+    of the new epoch, even when the old epoch's times are as small (a reset sent again)."""
+    from controller.busadapter import EpochFilter
+
+    f = EpochFilter()
+    assert f.tick_fresh(0.01, 4010) and f.tick_fresh(0.02, 4020)  # the old epoch, just begun
+    f.restart(0.0)
+    assert f.hold(0.03, 4030)  # old epoch, delivered late
+    assert f.hold(0.01, 4040)  # new epoch: the sim reset after step 4030
+    assert f.hold(0.02, 4050)
+    assert f.begin(4030) == [0.01, 0.02]
+    assert not f.hold(0.03, 4060)  # the reply came: nothing is held any more
+    assert f.tick_fresh(0.03, 4060)
+    assert not f.tick_fresh(0.04, 4030)  # at or before the epoch's first step: older
+    # a driver that does not say: times alone decide, as before
+    f.restart(0.0)
+    assert f.hold(5.0, 10) and f.hold(0.01, 20)
+    assert f.begin(None) == [0.01]

@@ -115,13 +115,19 @@ class InjectRequest(Command):
 @register
 @dataclass(frozen=True)
 class ResetDone(JsonMessage):
-    """Reply to a reset: the sim time after reset, the cycle number and the injection applied."""
+    """Reply to a reset: the sim time after reset, the cycle number and the injection applied.
+
+    ``step``: the :attr:`SimClock.step` the new epoch began after (the clock's step count never
+    goes back; a tick at or before it is of an earlier epoch, however small its time); None
+    from a driver that does not say, and the controller then tells epochs apart by time.
+    """
 
     TYPE: ClassVar[str] = "sim.reset_done"
     id: int = fld(ID)
     t: float = fld(Float(lo=0.0))
     cycle: int = fld(Int(0, 2**32 - 1))
     injection: Injection = fld(Nested(Injection))
+    step: int | None = fld(Opt(Int(0, 2**64 - 1)), default=None)
 
 
 @register

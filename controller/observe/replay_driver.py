@@ -534,7 +534,7 @@ class ReplayDriver(DriverNode):
             self._gate_since, self._gate_open, self._held, self._anchor = None, False, False, None
             if self.cycle_started is not None:
                 self.cycle_started(cyc.index)
-            return ResetDone(id=cmd.id, t=0.0, cycle=cyc.sim_cycle, injection=inj)
+            return ResetDone(id=cmd.id, t=0.0, cycle=cyc.sim_cycle, injection=inj, step=self._steps)
 
         return apply
 
