@@ -268,7 +268,7 @@ class Campaign:
         todo = list(pending(self.samples, self.writer))
         endpoints = worker_endpoints(workers, endpoint)
         sim = self.cell.spec.hardware.sim
-        job = {"cell": str(self.cell.path), "profile": sim.profile if sim is not None else None,
+        job = {"parent": os.getpid(), "cell": str(self.cell.path), "profile": sim.profile if sim is not None else None,
                "name": self.name, "task": self.task, "runs_root": None if runs_root is None else str(runs_root),
                "record": record, "sensors": self.sensors}
         ctx = mp.get_context("spawn")  # a fresh interpreter: no Zenoh session or thread inherited
@@ -370,6 +370,8 @@ def _worker(job: dict[str, Any], endpoint: str, share: list[tuple[int, int, int,
                 return cell_run.cycle(index, seed, offset, reason=f"campaign {job['name']}/{job['task']}")
 
             for sid, index, seed, offset in share:
+                if os.getppid() != job["parent"]:
+                    return  # the collecting process died (SIGKILL): nobody stores what we would collect
                 row, draws = sample_of(one, index, seed, tuple(offset), job["sensors"])
                 results.put(("sample", sid, None if row is None else row.tolist(), draws))
             results.put(("done", str(cell_run.run_dir)))

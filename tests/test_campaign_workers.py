@@ -69,3 +69,43 @@ def test_a_profiled_campaign_keeps_each_samples_draws(tmp_path: Path) -> None:
         assert kept[s.sample_id]["seed"] == s.seed
         want = sim.sim.profile.draw(s.seed, [x.name for x in sim.sensors]).flat()
         assert kept[s.sample_id]["draws"] == {k: list(v) for k, v in want.items()}
+
+
+def test_the_workers_of_a_killed_collection_stop(tmp_path: Path) -> None:
+    """SIGKILL of ``cell collect --workers 2`` (no handler runs): each worker sees its parent gone
+    before its next sample and stops its simulator; nothing of the campaign keeps running."""
+    import contextlib
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    from classifiers.dataset import DatasetWriter
+    from tests.waiting import wait_until
+
+    out = tmp_path / "ds"
+    family: list[psutil.Process] = []
+    p = subprocess.Popen([sys.executable, "-m", "controller.cli.main", "collect", str(CELL), "--campaign", "seed002",
+                          "--out", str(out), "--samples", "200", "--seed", "3", "--workers", "2",
+                          "--runs", str(tmp_path / "runs")], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        wait_until(lambda: (out / "manifest.json").exists() and len(DatasetWriter.open(out).load()) >= 2, 120,
+                   "two stored samples")
+        family = psutil.Process(p.pid).children(recursive=True)
+        assert len(family) >= 4  # two workers, each with its simulator (and maybe a recorder)
+        p.send_signal(signal.SIGKILL)
+        p.wait(10)
+        deadline = time.monotonic() + 60
+        alive = family
+        while alive and time.monotonic() < deadline:
+            alive = [q for q in alive if q.is_running() and q.status() != psutil.STATUS_ZOMBIE]
+            time.sleep(0.2)
+        assert not alive, [q.cmdline() for q in alive]
+    finally:
+        if p.poll() is None:
+            p.kill()
+        for q in family:
+            with contextlib.suppress(psutil.Error):
+                q.kill()
