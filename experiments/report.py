@@ -53,7 +53,7 @@ from classifiers.dataset import Dataset, load_dataset
 from classifiers.spec import split_feature
 from classifiers.training import evaluate_dataset, train
 from controller.cellfile import Cell, CellError
-from controller.runner import RunError, load, run_cell
+from controller.runner import RunError, RunInterrupted, load, run_cell, stop_on_signals
 from controller.simproc import with_profile
 from experiments.campaign import Campaign, CampaignError
 from petri.durable import atomic_write_text
@@ -689,12 +689,19 @@ def main(argv: Sequence[str] | None = None) -> int:
                 earlier = json.loads(args.json.read_text())
             except (OSError, ValueError) as exc:
                 raise ReportError(f"{args.json}: cannot read the earlier results: {exc}") from None
-        results = build([c for c in args.cells.split(",") if c], scale, args.data, tables=args.tables,
-                        log=lambda m: print(f"report: {m}", file=sys.stderr, flush=True), profiles=args.profiles,
-                        validation_profile=args.validation_profile, workers=args.workers)
+        # SIGTERM stops a report as Ctrl-C does: the simulators and campaign workers stopped, the
+        # samples stored so far kept for the next run
+        with stop_on_signals():
+            results = build([c for c in args.cells.split(",") if c], scale, args.data, tables=args.tables,
+                            log=lambda m: print(f"report: {m}", file=sys.stderr, flush=True), profiles=args.profiles,
+                            validation_profile=args.validation_profile, workers=args.workers)
     except (ReportError, classifiers.ClassifierError) as exc:
         print(f"report: error: {exc}", file=sys.stderr)
         return 2
+    except RunInterrupted as exc:
+        print(f"report: interrupted ({exc}); the datasets collected so far are kept: run it again to go on",
+              file=sys.stderr)
+        return 1
     results["wall_s"] = time.monotonic() - started
     results["generated"] = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
     results["commit"] = _commit()
