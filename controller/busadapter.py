@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -73,7 +74,7 @@ class EpochFilter:
         #: the physics step the epoch began after (a tick at or before it is older)
         self.first_step: int | None = None
         self._awaiting = False
-        self._held: list[tuple[float, int]] = []
+        self._held: list[SimClock] = []
 
     def restart(self, t: float) -> None:
         """A new epoch begins at driver time ``t`` (a reset is about to be sent): clock ticks
@@ -85,27 +86,27 @@ class EpochFilter:
         self._held = []
         self.first_step = None
 
-    def hold(self, t: float, step: int) -> bool:
+    def hold(self, tick: SimClock) -> bool:
         """Keep a clock tick that arrived while the reset is in flight; False when none is."""
         if not self._awaiting:
             return False
         if len(self._held) < HELD_TICKS:
-            self._held.append((t, step))
+            self._held.append(tick)
         return True
 
-    def begin(self, step: int | None) -> list[float]:
+    def begin(self, step: int | None) -> list[SimClock]:
         """The reset's reply: its epoch began after physics step ``step`` (None: the driver
         did not say; times alone decide). The held ticks of the new epoch, in order."""
         self._awaiting = False
         self.first_step = step
         held, self._held = self._held, []
-        return [t for t, s in held if self.tick_fresh(t, s)]
+        return [tick for tick in held if self.tick_fresh(tick)]
 
-    def tick_fresh(self, t: float, step: int) -> bool:
+    def tick_fresh(self, tick: SimClock) -> bool:
         """Whether a clock tick is of the current epoch (it then becomes the newest time)."""
-        if self.first_step is not None and step <= self.first_step:
+        if self.first_step is not None and tick.step <= self.first_step:
             return False
-        return self.fresh(t, advance=True)
+        return self.fresh(float(tick.t), advance=True)
 
     def fresh(self, t: float, advance: bool = False) -> bool:
         """Whether ``t`` is of the current epoch; ``advance`` makes it the newest time seen."""
@@ -137,8 +138,8 @@ class ArmChannel:
         self._inflight: dict[int, float] = {}  # command id -> the t_ack it was sent with
 
     def send(self, cmd: Any, on_reply: Callable[[Any], None] | None = None) -> int:
-        # the acknowledged driver time goes with the command: a lock-stepped driver times it
-        # by that, whatever order it hears the command and the heartbeats in (bus.rpc)
+        # the driver time the command was decided at goes with it: a lock-stepped driver times
+        # it by that, whatever order it hears the command and the heartbeats in (bus.rpc)
         t_ack = self._ack_time() if self._ack_time is not None else None
         cmd = self.client.with_id(cmd)
         cid = int(cmd.id)
@@ -191,10 +192,21 @@ class HeldAck:
         self.heartbeat = heartbeat
         self._floor = floor
         self.wanted = 0.0  #: the driver time processed
+        self.ceiling: float | None = None  #: nothing past this is acknowledged (:meth:`hold`)
 
     def restart(self, t: float) -> None:
         """The driver clock restarted at ``t``."""
         self.wanted = t
+
+    def hold(self, t: float) -> None:
+        """Acknowledge nothing past ``t`` until :meth:`unhold`: a lock-stepped driver waits at
+        ``t`` + its lookahead (how a cycle starts at the same driver time every run)."""
+        self.ceiling = t
+
+    def unhold(self) -> None:
+        """Acknowledge what :meth:`hold` held back."""
+        self.ceiling = None
+        self.release()
 
     def processed(self, t: float) -> None:
         self.wanted = max(self.wanted, t)
@@ -203,6 +215,8 @@ class HeldAck:
     def release(self) -> None:
         floor = self._floor()
         t = self.wanted if floor is None else min(self.wanted, floor)
+        if self.ceiling is not None:
+            t = min(t, self.ceiling)
         if t > self.heartbeat.t_ack:
             self.heartbeat.processed(t)
 
@@ -286,10 +300,14 @@ class BusAdapter:
         self.simulated = simulated
         self._on_truth = on_truth
         self.epoch = EpochFilter()
+        self._clock: SimClock | None = None  #: the newest sim clock tick of this epoch
         self._closing = False
         spec = runtime.spec
         self.heartbeat = HeartbeatSender(session, self.keys)
-        outputs.ack_time = lambda: self.heartbeat.t_ack
+        # A command's t_ack is the driver time of the tick that decided it (never behind what
+        # was acknowledged): the heartbeat's own value at the moment of sending depends on
+        # whether the previous command's reply came back yet, so two runs of a seed differed.
+        outputs.ack_time = lambda: runtime.t
         self.ack = HeldAck(self.heartbeat, outputs.inflight_floor)
         outputs.on_settled = self.ack.release
         # One ordered subscription for the streams: the sim publishes a batch's samples before
@@ -349,6 +367,7 @@ class BusAdapter:
         runtime's lock, before asking a simulator for the reset, so a heartbeat still carrying
         the old epoch's time cannot let the reset sim run that far ahead)."""
         self.epoch.restart(t)
+        self._clock = None
         self.ack.restart(t)
         self.heartbeat.restart(t)
         self.heartbeat.beat()
@@ -357,8 +376,34 @@ class BusAdapter:
         """The reset's reply came: its epoch began after physics ``step`` (``ResetDone.step``);
         the clock ticks held since :meth:`restart_epoch` that are of it are processed now
         (call under the runtime's lock)."""
-        for t in self.epoch.begin(step):
-            self._tick(t)
+        for tick in self.epoch.begin(step):
+            self._tick(tick)
+
+    def hold_at(self, t: float) -> None:
+        """Acknowledge nothing past driver time ``t`` until :meth:`release_hold` (call under
+        the runtime's lock)."""
+        self.ack.hold(t)
+
+    def release_hold(self) -> None:
+        """Acknowledge what :meth:`hold_at` held back (call under the runtime's lock)."""
+        self.ack.unhold()
+        self.heartbeat.beat()
+
+    def wait_held(self, timeout: float) -> bool:
+        """Wait until a lock-stepped driver stands where :meth:`hold_at` stops it (its clock at
+        the hold plus its lookahead, processed): from there what happens next is the same every
+        run, whatever the wall-clock timing. True at once without a hold or lock-step."""
+        deadline = time.monotonic() + timeout
+        while True:
+            with self.runtime.lock:
+                ceiling, clock = self.ack.ceiling, self._clock
+                if ceiling is None or clock is None or not clock.lockstep:
+                    return True
+                if self.runtime.t >= ceiling + clock.lookahead_s - 1e-9:
+                    return True
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.002)
 
     def acknowledge(self, t: float) -> None:
         """Everything up to driver time ``t`` is processed (call under the runtime's lock)."""
@@ -387,18 +432,18 @@ class BusAdapter:
         return on_state
 
     def _on_sim_clock(self, _key: str, msg: SimClock) -> None:
-        t = float(msg.t)
         # checked, processed and acknowledged under the lock, so that a reset (which restarts
         # the acknowledgement under the same lock) never sees an old epoch's time acknowledged
         with self.runtime.lock:
-            if self._closing or self.epoch.hold(t, int(msg.step)) or not self.epoch.tick_fresh(t, int(msg.step)):
+            if self._closing or self.epoch.hold(msg) or not self.epoch.tick_fresh(msg):
                 return
-            self._tick(t)
+            self._tick(msg)
 
-    def _tick(self, t: float) -> None:
+    def _tick(self, msg: SimClock) -> None:
         self.epoch.live.set()
-        self.runtime.on_clock(t)
-        self.ack.processed(t)
+        self._clock = msg
+        self.runtime.on_clock(float(msg.t))
+        self.ack.processed(float(msg.t))
 
     def _on_truth_msg(self, _key: str, msg: GroundTruth) -> None:
         if self.epoch.fresh(float(msg.t)) and self._on_truth is not None:

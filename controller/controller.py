@@ -157,7 +157,11 @@ class Controller:
             deadline = time.monotonic() + FIRST_SAMPLE_S
             while not self.adapter.epoch.seen and time.monotonic() < deadline:
                 time.sleep(0.005)
-        self.runtime.begin_cycle(index, seed, injection)
+        try:
+            self.runtime.begin_cycle(index, seed, injection)
+        finally:
+            with self.runtime.lock:
+                self.adapter.release_hold()  # held since the reset (SimEpisode.prepare)
         wall_limit = self.spec.run.cycle_timeout_s * 20 + 30
         if not self.runtime.wait_cycle(wall_limit):
             self.runtime.end_cycle("timeout", f"no end after {wall_limit:.0f} s of wall time")

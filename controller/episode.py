@@ -92,6 +92,8 @@ class SimEpisode:
             with rt.lock:
                 rt.new_epoch(0.0)
                 adapter.restart_epoch(0.0)
+                # the cycle starts where the held sim waits (Controller.run_cycle releases it)
+                adapter.hold_at(0.0)
             with self._lock:
                 self._truth = None
             try:
@@ -116,6 +118,10 @@ class SimEpisode:
                 break
             log.warning("no sim clock after reset (attempt %d): resetting again", attempt + 1)
             rt.emit("log", "reset.retry", {"attempt": attempt + 1})
+        # The sim runs on to the hold plus its lookahead and waits there: the tare and the
+        # cycle's first commands then land at the same sim time in every run of the seed.
+        if not adapter.wait_held(LIVE_AFTER_RESET_S):
+            log.warning("the sim did not reach the cycle's start in %s s", LIVE_AFTER_RESET_S)
         inj = as_dict(done.injection) if done is not None else {}
         if spec.run.errors.pattern == "ring" and drawn:
             inj["error_class"] = index % spec.run.errors.directions

@@ -133,7 +133,7 @@ class CellRuntime:
         self._seq: dict[str, int] = {}
         self._finished_skills: list[dict[str, Any]] = []
         self._cycle_over = threading.Event()
-        self._cycle_end: tuple[str, str] | None = None
+        self._cycle_end: tuple[str, str, float] | None = None  #: outcome, reason, driver time
         self._cycle_t0 = 0.0
         self._inputs: dict[str, dict[str, int]] = {}
         self._last_seq: dict[str, int] = {}
@@ -261,14 +261,16 @@ class CellRuntime:
                 self.end_cycle("timeout", "no end in the cycle's wall-time limit")
             self.safety.watch(False)
             self.host.cancel_all()
-            outcome, reason = self._cycle_end or ("timeout", "")
+            # the driver time the cycle ended at, not this call's: the caller's thread gets here
+            # a tick or so later, by the wall clock's timing
+            outcome, reason, t_end = self._cycle_end or ("timeout", "", self.t)
             steps = self.engine.firings if self.engine else 0
             truth = dict(truth or {})
             success = judge(outcome, truth) if judge is not None else outcome == "success"
-            result = CycleResult(self.cycle, outcome, success, steps, self.t - self._cycle_t0,
+            result = CycleResult(self.cycle, outcome, success, steps, t_end - self._cycle_t0,
                                  time.monotonic() - wall0, reason, dict(injection or {}), truth,
                                  list(self._finished_skills))
-            self.log.write("cycle.end", t=self.t, cycle=self.cycle, outcome=outcome, success=success,
+            self.log.write("cycle.end", t=t_end, cycle=self.cycle, outcome=outcome, success=success,
                            steps=steps, reason=reason, truth=truth, inputs=self.input_counts())
             self.log.sync()
         return result
@@ -278,7 +280,7 @@ class CellRuntime:
         with self.lock:
             if self._cycle_over.is_set():
                 return
-            self._cycle_end = (outcome, reason)
+            self._cycle_end = (outcome, reason, self.t)
             self.host.cancel_all()
             self._publish_skills()
             self._cycle_over.set()

@@ -20,9 +20,8 @@ the dataset are skipped, and each sample is appended atomically (no loss, no dup
 ``workers=N`` runs N independent simulator + controller pairs, each in a process of its own on
 its own endpoint (``endpoint``'s port + i, or free loopback ports), sample ``j`` of the pending
 ones going to worker ``j % N``. A sample depends only on its own seed and offset (the sim is
-rebuilt from scratch for every cycle), so the dataset holds the same samples whatever N (same
-ids, labels and cycles; the F/T values equal up to sensor noise when a command races a
-heartbeat in the lock-step, docs/sim.md); this process stores each as it arrives (resumable the
+rebuilt from scratch for every cycle, and lock-step makes a cycle's run independent of
+timing: docs/sim.md), so the dataset holds the same samples whatever N, bit for bit; this process stores each as it arrives (resumable the
 same way) and reports progress. :func:`experiments.cluster.collect_on` runs them on a Dask
 cluster's workers instead, on this machine or others. A cycle ending in a safety fault is run again
 (:data:`FAULT_RETRIES`).

@@ -7,8 +7,8 @@ simulator + controller pair warm across the tasks it runs (:class:`CellRuns`, a 
 that closes it when the worker stops), so a cluster of N worker processes runs N pairs. This
 process stores every sample as its task finishes, as the local collection does: a campaign cut
 short (Ctrl-C, a lost scheduler) keeps what it stored and resumes from there. A sample depends
-only on its seed and offset, so the dataset holds the same samples as a local collection
-(docs/sim.md: equal up to sensor noise when a command races a heartbeat in the lock-step).
+only on its seed and offset, so the dataset holds the same samples as a local collection, bit
+for bit.
 
 What the workers need: petricell installed with the ``distributed`` extra, and the cell's
 files at the same path as here (one checkout on a shared filesystem, or the same checkout on

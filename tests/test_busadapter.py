@@ -1,5 +1,5 @@
 """controller.busadapter's arm channel over real Zenoh on loopback: every arm command carries
-the controller's acknowledged driver time, and is "in flight" until its reply, which the
+the driver time it was decided at, and is "in flight" until its reply, which the
 adapter's heartbeat waits for (so no heartbeat can overtake a command, docs/protocol.md 10)."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ from __future__ import annotations
 import threading
 
 from bus.keys import CellKeys
-from bus.messages import ARM_COMMANDS, Stop
+from bus.messages import ARM_COMMANDS, SimClock, Stop
 from bus.rpc import CommandServer
 from bus.testing import loopback_pair
 from controller.busadapter import BusOutputs
@@ -78,22 +78,54 @@ def test_the_acknowledgement_waits_behind_a_command_in_flight() -> None:
             heartbeat.close()
 
 
+def _tick(t: float, step: int) -> SimClock:
+    return SimClock(t=t, step=step, dt=0.001, lookahead_s=0.02, realtime=False, lockstep=True)
+
+
 def test_the_epoch_filter_tells_clock_ticks_apart_by_their_step() -> None:
     """Ticks that arrive while a reset is in flight are held; the reply's step says which are
     of the new epoch, even when the old epoch's times are as small (a reset sent again)."""
     from controller.busadapter import EpochFilter
 
     f = EpochFilter()
-    assert f.tick_fresh(0.01, 4010) and f.tick_fresh(0.02, 4020)  # the old epoch, just begun
+    assert f.tick_fresh(_tick(0.01, 4010)) and f.tick_fresh(_tick(0.02, 4020))  # the old epoch, just begun
     f.restart(0.0)
-    assert f.hold(0.03, 4030)  # old epoch, delivered late
-    assert f.hold(0.01, 4040)  # new epoch: the sim reset after step 4030
-    assert f.hold(0.02, 4050)
-    assert f.begin(4030) == [0.01, 0.02]
-    assert not f.hold(0.03, 4060)  # the reply came: nothing is held any more
-    assert f.tick_fresh(0.03, 4060)
-    assert not f.tick_fresh(0.04, 4030)  # at or before the epoch's first step: older
+    assert f.hold(_tick(0.03, 4030))  # old epoch, delivered late
+    assert f.hold(_tick(0.01, 4040))  # new epoch: the sim reset after step 4030
+    assert f.hold(_tick(0.02, 4050))
+    assert [k.t for k in f.begin(4030)] == [0.01, 0.02]
+    assert not f.hold(_tick(0.03, 4060))  # the reply came: nothing is held any more
+    assert f.tick_fresh(_tick(0.03, 4060))
+    assert not f.tick_fresh(_tick(0.04, 4030))  # at or before the epoch's first step: older
     # a driver that does not say: times alone decide, as before
     f.restart(0.0)
-    assert f.hold(5.0, 10) and f.hold(0.01, 20)
-    assert f.begin(None) == [0.01]
+    assert f.hold(_tick(5.0, 10)) and f.hold(_tick(0.01, 20))
+    assert [k.t for k in f.begin(None)] == [0.01]
+
+
+def test_a_hold_keeps_the_acknowledgement_at_the_cycle_start_until_released() -> None:
+    """After a reset the controller holds its acknowledgement at the reset's time (a lock-stepped
+    sim then waits at its lookahead) until the cycle has started: the cycle's first commands
+    land at the same sim time in every run of a seed."""
+    from bus.lockstep import HeartbeatSender
+    from controller.busadapter import HeldAck
+
+    with loopback_pair() as (_driver, controller, _port):
+        heartbeat = HeartbeatSender(controller, KEYS)
+        try:
+            floor: list[float] = []
+            ack = HeldAck(heartbeat, lambda: min(floor, default=None))
+            ack.hold(0.0)
+            ack.processed(0.01)
+            ack.processed(0.02)
+            assert heartbeat.t_ack == 0.0 and ack.wanted == 0.02
+            floor.append(0.02)  # the cycle's first command, decided at the tick of 0.02
+            ack.unhold()
+            assert heartbeat.t_ack == 0.02 and ack.ceiling is None  # up to the command's time
+            ack.processed(0.03)
+            assert heartbeat.t_ack == 0.02  # and no further while it is in flight
+            floor.clear()
+            ack.release()
+            assert heartbeat.t_ack == 0.03
+        finally:
+            heartbeat.close()

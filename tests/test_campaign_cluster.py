@@ -1,6 +1,6 @@
 """``cell collect --scheduler ADDRESS``: a real Dask scheduler and two worker processes on
 loopback collect a small campaign, the same samples as a local collection of the same seeds
-(ids, labels and cycles; the F/T rows equal up to sensor noise, as with ``--workers``)."""
+(ids, labels, cycles and F/T rows, bit for bit)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from bus.testing import free_port
@@ -84,12 +83,8 @@ def test_a_dask_cluster_collects_the_same_samples_as_one_local_pair(tmp_path: Pa
     assert len([p for p in (tmp_path / "runs").iterdir() if p.is_dir()]) == 3
     a, b = _by_id(tmp_path / "local"), _by_id(tmp_path / "remote")
     assert a.keys() == b.keys() and len(a) == 3
-    for sid in a:
-        assert a[sid][:2] == b[sid][:2]
-        x, y = np.array(a[sid][2]), np.array(b[sid][2])
-        force = np.r_[x[0:3] - y[0:3], x[6:9] - y[6:9]]
-        torque = np.r_[x[3:6] - y[3:6], x[9:12] - y[9:12]]
-        assert np.abs(force).max() < 2.5 and np.abs(torque).max() < 0.08, (sid, x, y)
+    for sid in a:  # bit for bit: the same seeds give the same samples wherever they run
+        assert a[sid] == b[sid], (sid, a[sid], b[sid])
 
 
 def test_a_bad_or_absent_scheduler_is_a_one_line_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

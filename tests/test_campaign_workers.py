@@ -34,14 +34,10 @@ def test_two_workers_collect_the_same_samples_as_one_and_resume(tmp_path: Path) 
     assert a.keys() == b.keys() and len(a) == 3
     for sid in a:
         assert a[sid][0] == b[sid][0]
-        # the same cycle (seed, offset) on another sim process: equal up to the sensor noise of
-        # the sample the settle step ended on (the sim is deterministic per seed and command
-        # time, but a command can land one 10 ms batch later when it races a heartbeat:
-        # docs/sim.md "Time, lock-step, watchdog"), so not always bit for bit
-        x, y = np.array(a[sid][1]), np.array(b[sid][1])
-        force = np.r_[x[0:3] - y[0:3], x[6:9] - y[6:9]]
-        torque = np.r_[x[3:6] - y[3:6], x[9:12] - y[9:12]]
-        assert np.abs(force).max() < 2.5 and np.abs(torque).max() < 0.08, (sid, x, y)
+        # the same cycle (seed, offset) on another sim process, bit for bit: every command
+        # lands at the driver time of the tick that decided it, and each cycle starts where the
+        # reset sim is held (docs/sim.md "Time, lock-step, watchdog")
+        assert np.array_equal(np.array(a[sid][1]), np.array(b[sid][1])), (sid, a[sid], b[sid])
     again = Campaign.open(CELL, task="orientation", samples=3, seed=5, out=tmp_path / "two")
     assert again.todo == 0 and again.collect(workers=2)["stored_now"] == 0
 
