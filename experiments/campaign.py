@@ -261,6 +261,18 @@ class Campaign:
                     "counts": ds.manifest["counts"], "wall_s": round(time.monotonic() - t0, 1),
                     "run_dir": str(cell_run.run_dir)}
 
+    def store_result(self, s: Sample, row: Any, draws: dict[str, Any],
+                     on_sample: Callable[[Sample, bool], None] | None = None) -> bool:
+        """Store a sample a worker collected (``row``: its feature row, None: missed), with its
+        profile draws; tell ``on_sample``. Whether it was stored."""
+        if row is not None:
+            self.writer.append(np.asarray(row)[None, :], [s.label], [s.sample_id], seeds=[s.seed],
+                               seed=[s.seed], cycle=[s.index])
+            keep_draws(self.out, s, draws)
+        if on_sample:
+            on_sample(s, row is not None)
+        return row is not None
+
     def _collect_parallel(self, workers: int, endpoint: str | None, runs_root: str | Path | None,
                           record: bool, on_sample: Callable[[Sample, bool], None] | None) -> dict[str, Any]:
         t0 = time.monotonic()
@@ -296,16 +308,10 @@ class Campaign:
                 kind = msg[0]
                 if kind == "sample":
                     _, sid, row, draws = msg
-                    s = by_id[sid]
-                    if row is None:
-                        missed += 1
-                    else:
-                        self.writer.append(np.asarray(row)[None, :], [s.label], [s.sample_id], seeds=[s.seed],
-                                           seed=[s.seed], cycle=[s.index])
-                        keep_draws(self.out, s, draws)
+                    if self.store_result(by_id[sid], row, draws, on_sample):
                         stored += 1
-                    if on_sample:
-                        on_sample(s, row is not None)
+                    else:
+                        missed += 1
                 elif kind == "done":
                     done_workers += 1
                     run_dirs.append(msg[1])

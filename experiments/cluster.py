@@ -31,13 +31,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import distributed
-import numpy as np
 
 from experiments.campaign import (
     NET,
     CampaignError,
     Sample,
-    keep_draws,
     pending,
     sample_of,
     with_profile,
@@ -172,16 +170,10 @@ def collect_on(campaign: Campaign, address: str, *, runs_root: str | Path | None
                 except Exception as exc:
                     raise CampaignError(f"{campaign.out}: a worker failed ({type(exc).__name__}: {exc}); "
                                         "the samples stored so far are kept") from None
-                s = by_id[sid]
-                if row is None:
-                    missed += 1
-                else:
-                    campaign.writer.append(np.asarray(row)[None, :], [s.label], [s.sample_id], seeds=[s.seed],
-                                           seed=[s.seed], cycle=[s.index])
-                    keep_draws(campaign.out, s, draws)
+                if campaign.store_result(by_id[sid], row, draws, on_sample):
                     stored += 1
-                if on_sample:
-                    on_sample(s, row is not None)
+                else:
+                    missed += 1
         finally:
             client.cancel([f for f in futures if not f.done()])
     finally:
