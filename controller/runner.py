@@ -128,6 +128,19 @@ def load(path: str | Path) -> Cell:
         raise RunError(one_line(exc.problems)) from None
 
 
+def with_profile(cell: Cell, name: str | None) -> Cell:
+    """``cell`` running the simulator's randomisation profile ``name`` (``hardware.sim.profiles``;
+    ``nominal`` or None: nothing drawn); :class:`RunError` naming the cell's profiles if it has
+    no such profile."""
+    from controller.cellfile import CellError
+    from controller.simproc import with_profile as profiled
+
+    try:
+        return profiled(cell, name)
+    except CellError as exc:
+        raise RunError(one_line(exc.problems)) from None
+
+
 def with_overrides(
     cell: Cell,
     *,

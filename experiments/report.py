@@ -52,9 +52,14 @@ import classifiers
 from classifiers.dataset import Dataset, load_dataset
 from classifiers.spec import split_feature
 from classifiers.training import evaluate_dataset, train
-from controller.cellfile import Cell, CellError
-from controller.runner import RunError, RunInterrupted, load, run_cell, stop_on_signals
-from controller.simproc import with_profile
+from controller.runner import (
+    RunError,
+    RunInterrupted,
+    load,
+    run_cell,
+    stop_on_signals,
+    with_profile,
+)
 from experiments.campaign import Campaign, CampaignError
 from petri.durable import atomic_write_text
 
@@ -144,15 +149,15 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def collect(cell: Path | Cell, task: str, samples: int, seed: int, out: Path, log: Callable[[str], None], *,
+def collect(cell: Path | Any, task: str, samples: int, seed: int, out: Path, log: Callable[[str], None], *,
             record: bool = False, workers: int = 1) -> Dataset:
     """Campaign seed002 (resumable) until ``out`` has ``samples`` planned samples; loads it.
-    ``cell``: a cell file or a loaded cell (e.g. with a profile); ``workers``: simulator +
+    ``cell``: a cell file or a loaded cell (``controller.runner.load``, e.g. with a profile); ``workers``: simulator +
     controller pairs in parallel. Its run logs go beside ``out`` (``runs/``)."""
     have = 0
     if (out / "manifest.json").exists():
         have = len(load_dataset(out))
-    name = Path(cell.path if isinstance(cell, Cell) else cell).stem
+    name = Path(cell if isinstance(cell, str | Path) else cell.path).stem
     if have < samples:
         log(f"collect {name} {task} seed {seed}: {have} -> {samples} samples into {out}")
         try:
@@ -213,7 +218,7 @@ def guard_models(orientation_model: Path, centering_model: Path) -> tuple[dict[s
     return models, {"t1_classified": "report_orientation", "r_classified": "report_centering"}
 
 
-def run_cycles(cell: Path | Cell, cycles: int, runs: Path, *, models: Mapping[str, Path] | None = None,
+def run_cycles(cell: Path | Any, cycles: int, runs: Path, *, models: Mapping[str, Path] | None = None,
                bindings: Mapping[str, str] | None = None, record: bool = True) -> dict[str, Any]:
     """``cycles`` assembly cycles of ``cell`` with ``models`` bound as ``bindings`` say (the cell
     file untouched); the run's summary (``cell run``'s JSON)."""
@@ -221,7 +226,7 @@ def run_cycles(cell: Path | Cell, cycles: int, runs: Path, *, models: Mapping[st
         summary = run_cell(cell, cycles=cycles, endpoint=f"tcp/127.0.0.1:{free_port()}", runs_root=runs,
                            record=record, models=models, bindings=bindings)
     except RunError as exc:
-        raise ReportError(f"run {cell.path if isinstance(cell, Cell) else cell}: {exc}") from None
+        raise ReportError(f"run {cell if isinstance(cell, str | Path) else cell.path}: {exc}") from None
     return summary.to_dict()
 
 
@@ -243,6 +248,49 @@ def failure_causes(run_dir: Path) -> dict[str, int]:
     return causes
 
 
+def _draw_values(truth: dict[str, Any]) -> dict[str, float]:
+    """A cycle's drawn parameters (``truth.injection.profile``) and its injected offset, one
+    number each: a 1-vector's value, a longer one's magnitude (``|name|``)."""
+    inj = truth.get("injection") or {}
+    out: dict[str, float] = {}
+    for name, v in {**(inj.get("profile") or {}), "hole_offset_m": inj.get("hole_offset_m")}.items():
+        arr = np.asarray(v if v is not None else [], dtype=float).ravel()
+        if arr.size == 1:
+            out[name] = float(arr[0])
+        elif arr.size > 1:
+            out[f"|{name}|"] = float(np.linalg.norm(arr))
+    return out
+
+
+def failure_draws(run_dir: Path, top: int = 3) -> list[dict[str, Any]]:
+    """The drawn parameters that set a run's failed cycles apart from its successful ones,
+    most first: ``{"parameter", "failed_mean", "succeeded_mean", "effect"}`` (``effect``: the
+    difference of the means over the pooled standard deviation). Empty without both kinds of
+    cycle."""
+    failed: list[dict[str, float]] = []
+    succeeded: list[dict[str, float]] = []
+    with (run_dir / "events.jsonl").open() as f:
+        for line in f:
+            e = json.loads(line)
+            if e.get("type") == "cycle.end" and isinstance(e.get("truth"), dict):
+                (succeeded if e.get("success") else failed).append(_draw_values(e["truth"]))
+    if not failed or not succeeded:
+        return []
+    rows = []
+    for name in sorted(set().union(*failed, *succeeded)):
+        a = np.array([d[name] for d in failed if name in d])
+        b = np.array([d[name] for d in succeeded if name in d])
+        if not a.size or not b.size:
+            continue
+        pooled = float(np.sqrt((a.var() * a.size + b.var() * b.size) / (a.size + b.size)))
+        if pooled <= 1e-15:
+            continue  # not drawn (the same in every cycle)
+        rows.append({"parameter": name, "failed_mean": float(a.mean()), "succeeded_mean": float(b.mean()),
+                     "effect": float((a.mean() - b.mean()) / pooled)})
+    rows.sort(key=lambda r: -abs(r["effect"]))
+    return rows[:top]
+
+
 def sections(results: dict[str, Any]) -> list[tuple[str, str, dict[str, Any]]]:
     """``(cell, profile, tables)`` of every measured section. Results from before profiles
     (the tables right under the cell) read as the cell's ``nominal`` section."""
@@ -261,6 +309,8 @@ def _add_failure_causes(results: dict[str, Any]) -> None:
             run_dir = row.get("run_dir")
             if "failures_by" not in row and run_dir and (Path(run_dir) / "events.jsonl").is_file():
                 row["failures_by"] = failure_causes(Path(run_dir))
+            if "failure_draws" not in row and run_dir and (Path(run_dir) / "events.jsonl").is_file():
+                row["failure_draws"] = failure_draws(Path(run_dir))
 
 
 # -- rendering ---------------------------------------------------------------------------------
@@ -444,6 +494,11 @@ def discussion(results: dict[str, Any]) -> list[str]:
                           "lateral search found no hole after both retries, `t9_centered` = the net "
                           "judged the peg in, the sim's ground truth did not: on the dual arm the "
                           "insertion's travel is partly spent pushing the yielding hole arm back)." if causes else "")
+                       + "".join(f" Where {c} sensor(s) failed, the cycles differed most in "
+                                 + "; ".join(f"`{d['parameter']}` ({d['failed_mean']:.4g} failed vs "
+                                             f"{d['succeeded_mean']:.4g} succeeded, {d['effect']:+.1f} sd)"
+                                             for d in t6[c]["failure_draws"]) + "."
+                                 for c in CONFIGS if t6.get(c, {}).get("failure_draws"))
                        + ("" if "two" not in t6 else
                           " The issue's goal with two sensors (success >= 98% in fewer than 14.975 steps) is "
                           + ("met." if t6["two"]["success_ratio"] >= 0.98 and t6["two"]["mean_steps"] < 14.975
@@ -488,8 +543,8 @@ def build(cells: Sequence[str], scale: Scale, data: Path, *, cells_dir: Path = P
             sim = base.spec.hardware.sim
             vp = validation_profile or (DRIFTED if sim is not None and DRIFTED in sim.profiles else None)
             profiled = {p: with_profile(base, p) for p in {*profiles, *([vp] if vp else [])}}
-        except (RunError, CellError) as exc:
-            raise ReportError(str(exc).splitlines()[0] if isinstance(exc, RunError) else exc.problems[0]) from None
+        except RunError as exc:
+            raise ReportError(str(exc)) from None
         for profile in profiles:
             results["cells"].setdefault(cell, {})[profile] = _section(
                 cell, profile, profiled[profile], profiled[vp or profile], vp or profile, scale, data / cell / profile,
@@ -497,7 +552,7 @@ def build(cells: Sequence[str], scale: Scale, data: Path, *, cells_dir: Path = P
     return results
 
 
-def _section(cell: str, profile: str, profiled: Cell, validating: Cell, vp: str, scale: Scale, root: Path, wanted: set[int],
+def _section(cell: str, profile: str, profiled: Any, validating: Any, vp: str, scale: Scale, root: Path, wanted: set[int],
              log: Callable[[str], None], record: bool, workers: int) -> dict[str, Any]:
     """One cell's tables under one profile (``profiled``); Table 4 validates on ``validating``."""
     models = root / "models"

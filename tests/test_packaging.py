@@ -74,13 +74,17 @@ def _undeclared(paths: list[Path], declared: set[str], local: set[str], root: Pa
 def test_every_import_of_our_packages_is_a_declared_dependency() -> None:
     packages = _our_packages()
     assert {"petri", "bus", "controller", "skills", "classifiers", "sim"} <= set(packages)
-    declared = _names(PYPROJECT["project"]["dependencies"])
+    # a runtime extra's package may be imported where the feature lives (its users are told
+    # which extra to install when it is missing): `distributed` by experiments/cluster.py
+    extras = PYPROJECT["project"]["optional-dependencies"]
+    runtime_extras = set().union(*(_names(v) for k, v in extras.items() if k not in ("dev", "bench")))
+    declared = _names(PYPROJECT["project"]["dependencies"]) | runtime_extras
     assert _undeclared([ROOT / p for p in packages], declared, set()) == []
 
 
 def test_tests_and_benchmarks_import_only_dependencies_and_their_extras() -> None:
     extras = PYPROJECT["project"]["optional-dependencies"]
-    declared = _names(PYPROJECT["project"]["dependencies"]) | _names(extras["dev"]) | _names(extras["bench"])
+    declared = set().union(_names(PYPROJECT["project"]["dependencies"]), *(_names(v) for v in extras.values()))
     # their own helper modules (tests/waiting.py, conftest, a benchmark's sibling module)
     local = {"tests", "bench"} | {f.stem for d in ("tests", "bench") for f in (ROOT / d).rglob("*.py")}
     assert _undeclared([ROOT / "tests", ROOT / "bench"], declared, local) == []

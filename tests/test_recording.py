@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bus import qos
 from bus.keys import CellKeys
 from bus.messages import ControllerState, Event, Marking, WrenchBatch
 from bus.pubsub import EVENTS_HISTORY, Publisher, StatePublisher, subscribe
@@ -217,7 +218,11 @@ class _Stream:
     def __init__(self, session) -> None:
         self.last = 0
         self._stop = threading.Event()
-        self._pubs = [Publisher(session, KEYS.ft(s), WrenchBatch) for s in ("wrist", "fixture")]
+        # blocking, as a lock-stepped sim publishes: the real-time streams' DROP may lose a batch
+        # on a starved machine before it reaches the recorder (seen at load 6: 436 of 434-456),
+        # which is not the recorder's loss
+        self._pubs = [Publisher(session, KEYS.ft(s), WrenchBatch, qos_profile=qos.STREAM_LOCKSTEP)
+                      for s in ("wrist", "fixture")]
         self._th = threading.Thread(target=self._run, daemon=True)
         self._th.start()
 

@@ -299,3 +299,19 @@ def test_an_unknown_profile_is_a_one_line_error(capsys: pytest.CaptureFixture[st
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--profile windy: no such profile" in err and "realistic" in err, err
     assert not any(tmp_path.iterdir())  # nothing collected before the check
+
+
+def test_failure_draws_name_the_parameters_that_set_failed_cycles_apart(tmp_path: Path) -> None:
+    def end(cycle: int, success: bool, friction: float, bias: list[float]) -> dict:
+        return {"type": "cycle.end", "cycle": cycle, "success": success, "truth": {"injection": {
+            "hole_offset_m": [0.004, 0.0], "profile": {"friction": [friction], "ft_bias_force_n": bias,
+                                                       "restitution": [0.1]}}}}
+    events = [end(0, False, 0.5, [1.0, 0.0, 0.0]), end(1, False, 0.48, [1.0, 0.1, 0.0]),
+              end(2, True, 0.21, [1.0, 0.0, 0.1]), end(3, True, 0.25, [0.9, 0.0, 0.0])]
+    (tmp_path / "events.jsonl").write_text("".join(json.dumps(e) + "\n" for e in events))
+    rows = report.failure_draws(tmp_path)
+    assert rows[0]["parameter"] == "friction" and rows[0]["failed_mean"] == pytest.approx(0.49)
+    assert rows[0]["succeeded_mean"] == pytest.approx(0.23) and rows[0]["effect"] > 1.0
+    assert {r["parameter"] for r in rows} <= {"friction", "|ft_bias_force_n|"}  # equal in all: not drawn
+    (tmp_path / "events.jsonl").write_text(json.dumps(end(0, True, 0.3, [0.0, 0.0, 0.0])) + "\n")
+    assert report.failure_draws(tmp_path) == []  # nothing failed
