@@ -103,6 +103,10 @@ class Controller:
         """The ``seq`` of the last message published on each ``ctl`` key."""
         return self.runtime.published_seqs()
 
+    def received_seqs(self) -> dict[str, int]:
+        """The runtime's :meth:`~controller.runtime.CellRuntime.received_seqs`."""
+        return self.runtime.received_seqs()
+
     def wait_for_driver(self, timeout: float) -> bool:
         """Whether the cell's driver is on the bus, waiting up to ``timeout`` s."""
         return self.adapter.wait_for_driver(timeout)

@@ -474,8 +474,10 @@ def recorder(ctl: Controller, cell: Cell, bus: Mapping[str, Any], *, enabled: bo
     try:
         yield
     finally:
-        # the recorder stops as soon as it has every message the controller published
-        status = rec.stop(ctl.published_seqs())
+        # the recorder stops as soon as it has every message the controller published, and the
+        # driver's samples it received (without those a recording can miss the batches that
+        # decided the run's last firing: a replay of it then stops short, seen in CI)
+        status = rec.stop({**ctl.published_seqs(), **ctl.received_seqs()})
         if status not in (0, None):
             ctl.log.write("recorder.failed", status=status)
 

@@ -137,6 +137,7 @@ class CellRuntime:
         self._cycle_t0 = 0.0
         self._inputs: dict[str, dict[str, int]] = {}
         self._last_seq: dict[str, int] = {}
+        self._arm_seq: dict[str, int] = {}  #: the seq of the newest state received per arm
 
         # a net given in place of the cell's (a campaign's own) may use its own directory too
         roots = cell.roots if net is None else (*cell.roots, Path(net).resolve().parent)
@@ -329,6 +330,7 @@ class CellRuntime:
 
     def on_arm_state(self, arm: str, state: ArmState) -> None:
         """The newest state of ``arm``."""
+        self._arm_seq[arm] = int(state.seq)  # a dict store: atomic, no lock on this hot path
         link = self.links.get(arm)
         if link is not None:
             link.on_state(state)
@@ -488,6 +490,15 @@ class CellRuntime:
         ``marking``, ``skills``, ``events``): a recorder stops once it has them all."""
         with self.lock:
             return dict(self._seq)
+
+    def received_seqs(self) -> dict[str, int]:
+        """The ``seq`` of the newest F/T batch (``ft/<sensor>``) and arm state (``arm/<arm>``)
+        that reached the runtime: a recorder that also has these holds every input the
+        controller acted on (a replay of the run needs them)."""
+        with self.lock:
+            out = {f"ft/{s}": q for s, q in self._last_seq.items()}
+        out.update({f"arm/{a}": q for a, q in dict(self._arm_seq).items()})
+        return out
 
     def _next_seq(self, key: str) -> int:
         self._seq[key] = self._seq.get(key, 0) + 1

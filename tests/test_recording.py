@@ -69,8 +69,10 @@ def test_decision_rows_carry_label_and_confidence() -> None:
 
 def _publish_cell(session, stop: threading.Event, batches: int = 40) -> None:
     """A cell's traffic: two F/T streams, its state, a marking, events (one decision)."""
-    with Publisher(session, KEYS.ft("wrist"), WrenchBatch) as wrist, \
-            Publisher(session, KEYS.ft("fixture"), WrenchBatch) as fixture:
+    # blocking, as a lock-stepped sim publishes (the real-time DROP may lose a batch before it
+    # reaches the recorder on a starved machine: seen in CI, 380 of 400 samples)
+    with Publisher(session, KEYS.ft("wrist"), WrenchBatch, qos_profile=qos.STREAM_LOCKSTEP) as wrist, \
+            Publisher(session, KEYS.ft("fixture"), WrenchBatch, qos_profile=qos.STREAM_LOCKSTEP) as fixture:
         for seq in range(1, batches + 1):
             wrist.put(batch(seq))
             fixture.put(batch(seq))
@@ -192,6 +194,43 @@ def test_record_refuses_to_overwrite(tmp_path: Path) -> None:
     with loopback_pair() as (_cell, tool, _port), pytest.raises(FileExistsError, match="never overwrites"):
         record(tool, CELL, out, threading.Event())
     assert out.read_bytes() == b"precious"
+
+
+def test_a_recorder_told_the_last_batches_waits_for_them_and_no_longer(tmp_path: Path) -> None:
+    """``expect`` may name the driver's streams (``ft/<sensor>``, the seq of the newest batch the
+    controller received): the recorder stops once it has those, so the recording holds every
+    input the controller acted on, and does not wait for the streams to go quiet."""
+    out = tmp_path / "run.mcap"
+    with loopback_pair() as (cell, tool, _port):
+        stop = threading.Event()
+        ready = threading.Event()
+        result: list = []
+        expect: dict[str, int] = {}
+        th = threading.Thread(target=lambda: result.append(record(tool, CELL, out, stop, ready=ready.set,
+                                                                  expect=expect)))
+        th.start()
+        assert ready.wait(10)
+        with Publisher(cell, KEYS.ft("wrist"), WrenchBatch, qos_profile=qos.STREAM_LOCKSTEP) as wrist, \
+                Publisher(cell, KEYS.ft("fixture"), WrenchBatch, qos_profile=qos.STREAM_LOCKSTEP) as fixture:
+            for seq in range(1, 41):
+                wrist.put(batch(seq))
+                fixture.put(batch(seq))
+            # the controller's view: it received batch 40 of each; a stream that goes on after it
+            # (a driver outlives the run) must not hold the recorder up
+            expect.update({"ft/wrist": 40, "ft/fixture": 40})
+            t0 = time.monotonic()
+            stop.set()
+            for seq in range(41, 400):
+                wrist.put(batch(seq))
+                time.sleep(0.002)
+                if not th.is_alive():
+                    break
+            th.join(15)
+            took = time.monotonic() - t0
+    assert took < 3.0, took  # once it had batch 40 (DRAIN_MAX_S is 5 s)
+    streams = reader.ft_streams(out)
+    for name in ("wrist", "fixture"):
+        assert set(range(1, 41)) <= set(streams[name].seq.tolist()), name
 
 
 def test_reader_names_the_file_of_bad_input(tmp_path: Path) -> None:

@@ -129,6 +129,7 @@ class CellLogger:
         if len(parts) < 2:
             return
         topic = topics.ft_topic(parts[-2])
+        self._seen("ft/" + parts[-2], msg.seq)
         ch = self._channel(topic, topics.FT_SAMPLE)
         rows = topics.ft_json(msg)
         now = self._clock()
@@ -144,6 +145,7 @@ class CellLogger:
 
     def _on_arm(self, key: str, msg: ArmState) -> None:
         parts = key.split("/")
+        self._seen("arm/" + parts[-2], msg.seq)
         self._log(topics.arm_topic(parts[-2]), topics.ARM_STATE, topics.arm_row(msg))
 
     def _on_truth(self, key: str, msg: GroundTruth) -> None:
@@ -176,7 +178,8 @@ class CellLogger:
     # -- lifecycle ------------------------------------------------------------------------------
 
     def has_seen(self, seqs: dict[str, int]) -> bool:
-        """Whether every ctl key's message up to ``seqs[key]`` has arrived."""
+        """Whether every key's message up to ``seqs[key]`` has arrived: the ctl keys
+        (``state``, ``marking``, ``skills``, ``events``), ``ft/<sensor>`` and ``arm/<arm>``."""
         return all(self.last_seq.get(k, 0) >= int(v) for k, v in seqs.items())
 
     def quiet_for(self) -> float:
