@@ -460,13 +460,18 @@ def discussion(results: dict[str, Any]) -> list[str]:
                        f"7 points); the two-sensor DNN {goal} the paper's 98%.")
         if "threshold" in t3:
             t = t3["threshold"]
-            why = ("one contact model, no grasp slip, Gaussian sensor noise only" if profile == "nominal" else
-                   "even with friction, grasp, slip and sensor errors drawn per episode")
-            out.append(f"- **{cell}, threshold (Table 3).** {_pct(t['one']['accuracy'])} / "
-                       f"{_pct(t['two']['accuracy'])} (one / two sensors) against the paper's 22% / 31%. "
-                       "The sim's contact at a 4 mm offset gives each of the 8 directions its own Mx/My sign "
-                       f"pattern with little spread ({why}); the paper's boxes of classes 0, 6 and 7 nearly "
-                       "coincide (Table 2).")
+            head = (f"- **{cell}, threshold (Table 3).** {_pct(t['one']['accuracy'])} / "
+                    f"{_pct(t['two']['accuracy'])} (one / two sensors) against the paper's 22% / 31%. ")
+            if t["two"]["accuracy"] >= 0.5:
+                why = ("one contact model, no grasp slip, Gaussian sensor noise only" if profile == "nominal" else
+                       "even with friction, grasp, slip and sensor errors drawn per episode")
+                out.append(head + "The sim's contact at a 4 mm offset gives each of the 8 directions its own "
+                           f"Mx/My sign pattern with little spread ({why}); the paper's boxes of classes 0, 6 "
+                           "and 7 nearly coincide (Table 2).")
+            else:
+                out.append(head + "As in the paper, fixed Mx/My boxes no longer separate the directions: the "
+                           "friction, grasp pose, slip and sensor errors drawn per episode spread each class "
+                           "over its neighbours'.")
         if r.get("table4"):
             one = [row["one"] for row in r["table4"]]
             two = [row["two"] for row in r["table4"]]
@@ -494,7 +499,7 @@ def discussion(results: dict[str, Any]) -> list[str]:
                           "lateral search found no hole after both retries, `t9_centered` = the net "
                           "judged the peg in, the sim's ground truth did not: on the dual arm the "
                           "insertion's travel is partly spent pushing the yielding hole arm back)." if causes else "")
-                       + "".join(f" Where {c} sensor(s) failed, the cycles differed most in "
+                       + "".join(f" The failed {c}-sensor cycles differed most from the successful ones in "
                                  + "; ".join(f"`{d['parameter']}` ({d['failed_mean']:.4g} failed vs "
                                              f"{d['succeeded_mean']:.4g} succeeded, {d['effect']:+.1f} sd)"
                                              for d in t6[c]["failure_draws"]) + "."
