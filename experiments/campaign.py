@@ -29,7 +29,6 @@ cluster's workers instead, on this machine or others. A cycle ending in a safety
 
 from __future__ import annotations
 
-import copy
 import json
 import math
 import multiprocessing as mp
@@ -350,23 +349,11 @@ def worker_endpoints(n: int, endpoint: str | None) -> list[str]:
     return out
 
 
-def with_profile(cell: Any, name: str | None) -> Any:
-    """``cell`` running profile ``name``, already checked by the parent's cell (experiments
-    reach the controller through controller.runner alone, so not controller.simproc's)."""
-    sim = cell.spec.hardware.sim
-    if sim is None or name is None or name == sim.profile:
-        return cell
-    hw = cell.spec.hardware
-    out = copy.copy(cell)
-    out.spec = cell.spec.model_copy(update={"hardware": hw.model_copy(update={"sim": sim.model_copy(update={"profile": name})})})
-    return out
-
-
 def _worker(job: dict[str, Any], endpoint: str, share: list[tuple[int, int, int, tuple[float, float]]],
             results: Any) -> None:
     """One worker process: its own simulator and controller, its share of the samples."""
     try:
-        from controller.runner import CellRun, load
+        from controller.runner import CellRun, load, with_profile
 
         cell = with_profile(load(job["cell"]), job["profile"])
         with CellRun(cell, endpoint=endpoint, runs_root=job["runs_root"], record=job["record"],

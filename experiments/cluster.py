@@ -38,7 +38,6 @@ from experiments.campaign import (
     Sample,
     pending,
     sample_of,
-    with_profile,
     worker_endpoints,
 )
 
@@ -95,7 +94,7 @@ class CellRuns(distributed.WorkerPlugin):
         if self._key == key:
             return self._run
         self.drop()
-        from controller.runner import CellRun, load
+        from controller.runner import CellRun, load, with_profile
 
         path = Path(job["cell"])
         if not path.is_file():
