@@ -17,8 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import socket
-import subprocess
 import sys
 import tempfile
 import time
@@ -42,33 +40,14 @@ def rate(cell: Path, samples: int, seed: int, workers: int, out: Path) -> dict:
 def dask_rate(cell: Path, samples: int, seed: int, out: Path) -> dict | None:
     """The same campaign through a local Dask scheduler and two single-thread workers."""
     try:
-        import distributed
+        from experiments.cluster import collect_on, local_cluster
     except ImportError:
         return None
-    from experiments.cluster import collect_on
-
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        port = sock.getsockname()[1]
-    address = f"tcp://127.0.0.1:{port}"
-    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
-                               "--port", str(port), "--no-dashboard"], cwd=ROOT, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)]
-    try:
-        for _ in range(2):
-            procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
-                                           "--no-nanny", "--no-dashboard", "--host", "127.0.0.1"], cwd=ROOT,
-                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        with distributed.Client(address, timeout=30, set_as_default=False) as client:
-            client.wait_for_workers(2, timeout=60)
+    with local_cluster(2, out, cwd=ROOT) as address:
         c = Campaign.open(cell, task="orientation", samples=samples, seed=seed, out=out / "dask2")
         t0 = time.monotonic()
         counts = collect_on(c, address, runs_root=out / "runs")
         wall = time.monotonic() - t0
-    finally:
-        for p in reversed(procs):
-            p.terminate()
-            p.wait(timeout=30)
     return {"workers": counts["workers"], "stored": counts["stored_now"], "missed": counts["missed"],
             "wall_s": round(wall, 1), "samples_per_s": round(counts["stored_now"] / wall, 4)}
 

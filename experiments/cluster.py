@@ -23,10 +23,14 @@ keep others out. Tasks here carry only plain data (paths, seeds, offsets; rows a
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import socket
+import subprocess
+import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -181,3 +185,38 @@ def collect_on(campaign: Campaign, address: str, *, runs_root: str | Path | None
     return {"dataset": str(campaign.out), "samples": len(ds), "stored_now": stored, "missed": missed,
             "counts": ds.manifest["counts"], "wall_s": round(time.monotonic() - t0, 1),
             "scheduler": address, "workers": workers}
+
+
+@contextlib.contextmanager
+def local_cluster(workers: int, log_dir: Path, *, cwd: Path | None = None) -> Iterator[str]:
+    """A ``dask scheduler`` and ``workers`` single-thread ``dask worker`` processes on loopback,
+    each logging into ``log_dir``; yields the scheduler's address once every worker has joined
+    (for tests and benchmarks: a real cluster on one machine). Workers are stopped first, so
+    each closes its simulator (:class:`CellRuns`)."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    procs: list[subprocess.Popen[bytes]] = []
+    with contextlib.ExitStack() as logs:
+        def start(name: str, args: list[str]) -> None:
+            log = logs.enter_context(open(Path(log_dir) / f"{name}.log", "wb"))
+            procs.append(subprocess.Popen([sys.executable, "-m", *args], cwd=cwd, stdout=log, stderr=log))
+
+        try:
+            start("scheduler", ["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", str(port),
+                                "--no-dashboard"])
+            for i in range(workers):
+                start(f"worker{i}", ["distributed.cli.dask_worker", address, "--nthreads", "1", "--no-nanny",
+                                     "--no-dashboard", "--host", "127.0.0.1", "--death-timeout", "60"])
+            with distributed.Client(address, timeout=30, set_as_default=False) as client:
+                client.wait_for_workers(workers, timeout=60)
+            yield address
+        finally:
+            for p in reversed(procs):
+                p.terminate()
+                try:
+                    p.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()

@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -27,49 +25,10 @@ def _by_id(path: Path) -> dict[int, tuple[int, int, tuple[float, ...]]]:
     return {int(i): (int(y), int(c), tuple(x)) for i, y, c, x in zip(ds.sample_id, ds.y, ds.extra["cycle"], ds.X, strict=True)}
 
 
-@contextmanager
-def dask_cluster(workers: int, tmp: Path) -> Iterator[str]:
-    """A ``dask scheduler`` and ``workers`` ``dask worker`` processes (one thread each) on loopback."""
-    port = free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    procs: list[subprocess.Popen[bytes]] = []
-    logs = []
-    try:
-        log = open(tmp / "scheduler.log", "wb")  # noqa: SIM115 - closed below with the others
-        logs.append(log)
-        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
-                                       "--port", str(port), "--no-dashboard"], cwd=ROOT, stdout=log, stderr=log))
-        for i in range(workers):
-            log = open(tmp / f"worker{i}.log", "wb")  # noqa: SIM115
-            logs.append(log)
-            procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
-                                           "--no-nanny", "--no-dashboard", "--host", "127.0.0.1", "--death-timeout", "60"],
-                                          cwd=ROOT, stdout=log, stderr=log))
-        yield address
-    finally:
-        for p in reversed(procs):  # workers first: each stops its simulator as it goes (the plugin)
-            p.terminate()
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-        for log in logs:
-            log.close()
-
-
-def _wait_workers(address: str, n: int) -> None:
-    import distributed
-
-    with distributed.Client(address, timeout=30, set_as_default=False) as client:
-        client.wait_for_workers(n, timeout=60)
-
-
 def test_a_dask_cluster_collects_the_same_samples_as_one_local_pair(tmp_path: Path) -> None:
     local = Campaign.open(CELL, task="orientation", samples=3, seed=5, out=tmp_path / "local")
     assert local.collect(endpoint=f"tcp/127.0.0.1:{free_port()}", runs_root=tmp_path / "runs")["stored_now"] == 3
-    with dask_cluster(2, tmp_path) as address:
-        _wait_workers(address, 2)
+    with cluster.local_cluster(2, tmp_path, cwd=ROOT) as address:
         seen: list[int] = []
         remote = Campaign.open(CELL, task="orientation", samples=3, seed=5, out=tmp_path / "remote")
         out = cluster.collect_on(remote, address, runs_root=tmp_path / "runs",
