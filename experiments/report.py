@@ -393,7 +393,7 @@ def render(results: dict[str, Any]) -> str:
         "never adjusted.",
     ]
     for cell, profile, r in sections(results):
-        parts += ["", f"## {cell}, profile `{profile}`", "", _profile_line(profile, r), ""]
+        parts += ["", f"## {cell}, profile `{profile}`", "", _profile_line(profile), ""]
         if "table3" in r:
             n = r["table3"][0]["two"] if r["table3"] else {}
             parts += [f"### Table 3: held-out accuracy and F1 (macro), {n.get('n_train', '?')} train / "
@@ -413,13 +413,12 @@ def render(results: dict[str, Any]) -> str:
     return "\n".join(parts) + "\n"
 
 
-def _profile_line(profile: str, r: dict[str, Any]) -> str:
+def _profile_line(profile: str) -> str:
     if profile == "nominal":
         return ("Profile `nominal`: nothing drawn per episode (one contact model, the injected offset, "
                 "seed jitter and Gaussian sensor noise).")
-    return (f"Profile `{profile}`: friction, restitution, clearance, fixture and grasp pose, grasp slip, "
-            "arm stiffness and damping, F/T bias, drift, scale error, coloured noise, latency and jitter "
-            "drawn per episode from its seed (`hardware.sim.profiles`, ranges and sources in docs/sim.md).")
+    return (f"Profile `{profile}`: the parameters `hardware.sim.profiles.{profile}` of the cell file names "
+            "are drawn per episode from its seed (ranges and their sources in docs/sim.md).")
 
 
 def _provenance_lines(results: dict[str, Any]) -> list[str]:
