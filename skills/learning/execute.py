@@ -31,7 +31,7 @@ from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from skills.base import Outcome, Skill, SkillContext, SkillParams
 from skills.contact import wrenches
@@ -42,7 +42,7 @@ from skills.registry import SKILLS
 if TYPE_CHECKING:
     from skills.learning.dmp import CartesianDmp
 
-__all__ = ["DmpStrategy", "DmpStrategyParams", "StrategyArrays", "strategy_params"]
+__all__ = ["DmpStrategy", "DmpStrategyParams", "FollowParams", "StrategyArrays", "strategy_params"]
 
 _DEMO_KEYS = ("demo_times", "demo_positions", "demo_quaternions")
 
@@ -101,8 +101,9 @@ class StrategyArrays(BaseModel):
             raise ValueError(str(exc)) from None
 
 
-class DmpStrategyParams(SkillParams):
-    strategy: StrategyArrays = Field(description="the DMP's arrays (strategy_params(dmp)); the controller fills it")
+class FollowParams(SkillParams):
+    """How a Cartesian path is executed: speeds, the force guard, tolerances, gains."""
+
     frame: Literal["relative", "world"] = Field(
         default="relative", description="relative: the path moved to start at the arm's pose; world: the DMP's goal")
     speed_scale: float = Field(default=1.0, gt=0.0, le=4.0, description="1: as demonstrated; tau = tau0 / speed_scale")
@@ -117,18 +118,23 @@ class DmpStrategyParams(SkillParams):
     stiffness: Gains | None = None
     damping: Gains | None = None
     primitive: Primitive = "free_air"
-    # last: its check needs the strategy and the speed scale
     dt: float = Field(default=0.01, ge=0.001, le=0.05, description="reproduction step and set-point period (s)")
 
-    @field_validator("dt")
-    @classmethod
-    def _enough_samples(cls, dt: float, info: ValidationInfo) -> float:
+
+class DmpStrategyParams(FollowParams):
+    strategy: StrategyArrays = Field(description="the DMP's arrays (strategy_params(dmp)); the controller fills it")
+
+    @model_validator(mode="after")
+    def _enough_samples(self) -> DmpStrategyParams:
         from skills.learning.dmp import MIN_SAMPLES
 
-        strategy, scale = info.data.get("strategy"), info.data.get("speed_scale")
-        if strategy is not None and scale is not None and dt > strategy.tau0 / scale / (MIN_SAMPLES - 1):
-            raise ValueError(f"{dt:g} s gives fewer than {MIN_SAMPLES} samples over tau = {strategy.tau0 / scale:g} s")
-        return dt
+        tau = self.strategy.tau0 / self.speed_scale
+        if self.dt > tau / (MIN_SAMPLES - 1):
+            # keyed dt (a model validator's own errors have no key, read as "still incomplete")
+            problem = ValueError(f"{self.dt:g} s gives fewer than {MIN_SAMPLES} samples over tau = {tau:g} s")
+            raise ValidationError.from_exception_data(type(self).__name__, [
+                {"type": "value_error", "loc": ("dt",), "input": self.dt, "ctx": {"error": problem}}])
+        return self
 
 
 def _wfirst(pose: np.ndarray) -> np.ndarray:
@@ -149,18 +155,27 @@ class DmpStrategy(Skill):
     Params = DmpStrategyParams
 
     def on_start(self, ctx: SkillContext) -> None:
-        p = self.params
+        if self._check_start(ctx):
+            self._start_dmp(ctx, self.params.strategy.dmp())
+
+    def _check_start(self, ctx: SkillContext) -> bool:
+        """Whether the arm has a pose and the guarded sensor exists; else the refusal is kept
+        for the first update (on_start has no outcome)."""
         link = ctx.arm(self.arm_name)
-        sensor = p.sensor or link.wrist_sensor
-        # refused at the first update (on_start has no outcome): without a pose the path's start
-        # is unknown, and a guard on a sensor that does not exist would never trip
+        sensor = self.params.sensor or link.wrist_sensor
+        # without a pose the path's start is unknown, and a guard on a sensor that does not
+        # exist would never trip
         self._refused = (
             f"{self.arm_name}: no arm state yet, the strategy's start is unknown" if link.state is None
             else f"no F/T sensor {sensor!r} to guard the strategy (sensors: {', '.join(ctx.readings.sensors)})"
             if sensor is None or not ctx.readings.has(sensor) else None)
-        if self._refused is not None:
-            return
-        dmp = p.strategy.dmp()
+        return self._refused is None
+
+    def _start_dmp(self, ctx: SkillContext, dmp: CartesianDmp) -> None:
+        """Reproduce ``dmp`` from the arm's pose (``frame``, ``speed_scale``, speed limits) and
+        start following it."""
+        p = self.params
+        link = ctx.arm(self.arm_name)
         p0, q0 = link.pose[:3].copy(), _wfirst(link.pose)
         q0 /= np.linalg.norm(q0)  # a driver's float32-ish quaternion is not refused as non-unit
         if p.frame == "relative":
@@ -172,15 +187,24 @@ class DmpStrategy(Skill):
         ref = dmp.reproduce(dt=p.dt, goal_position=goal_p, goal_orientation=goal_q, tau=tau,
                             start_position=p0, start_orientation=q0)
         # the DMP is time-invariant in tau: a path's speeds scale as 1 / tau
-        steps = np.diff(ref.times)
-        lin = float(np.max(np.linalg.norm(np.diff(ref.positions, axis=0), axis=1) / steps))
-        ang = float(np.max(_angles(ref.quaternions[1:], ref.quaternions[:-1]) / steps))
-        slow = max(lin / p.max_speed_mps, ang / p.max_angular_speed)
-        self._slowed = slow > 1.0
-        if self._slowed:
+        slow = self._slowdown(ref)
+        if slow > 1.0:
             tau *= slow * 1.001
             ref = dmp.reproduce(dt=p.dt, goal_position=goal_p, goal_orientation=goal_q, tau=tau,
                                 start_position=p0, start_orientation=q0)
+        self._follow(ctx, ref, tau, slowed=slow > 1.0)
+
+    def _slowdown(self, ref: Any) -> float:
+        """How many times faster than ``max_speed_mps`` / ``max_angular_speed`` ``ref`` is."""
+        p = self.params
+        steps = np.diff(ref.times)
+        lin = float(np.max(np.linalg.norm(np.diff(ref.positions, axis=0), axis=1) / steps))
+        ang = float(np.max(_angles(ref.quaternions[1:], ref.quaternions[:-1]) / steps))
+        return max(lin / p.max_speed_mps, ang / p.max_angular_speed)
+
+    def _follow(self, ctx: SkillContext, ref: Any, tau: float, *, slowed: bool) -> None:
+        """Stream ``ref`` (times from 0 every ``dt``, positions, w-first quaternions)."""
+        self._slowed = slowed
         self._tau = tau
         self._ref = ref
         self._xyzw = np.hstack((ref.positions, ref.quaternions[:, [1, 2, 3, 0]]))
