@@ -95,6 +95,14 @@ skills:                           # named skill instances the nets' places run
   # over the chamfer's foot): with every cycle sent through S8 (after_drop_m 0), S8 recovered
   # 55/60 cycles this way vs 30/40 with a 1 mm lift and compliant steps (docs/cells.md)
   center_step: {type: center, params: {step_m: 0.0005, lift_m: 0.0003, unload_n: 2.0, speed_mps: 0.01, stiffness: [2000, 2000, 2000, 150, 150, 150]}}
+  # seed 001's exception-learning loop (nets/exception_learning.yaml, run by `cell run --learning`);
+  # the places supply what is missing here (the wrench, the context, the pose, the outcome)
+  recall: {type: recall_strategy, params: {f_max: 40.0}}   # it starts where the insert jammed, at up to 25 N
+  demonstrate: {type: sim_demonstration}
+  count: {type: strategy_outcome}
+  lift: {type: retract, params: {distance_m: 0.015}}
+  back: {type: move_to, params: {speed_mps: 0.02}}
+  press: {type: move_max, params: {speed_mps: 0.01, f_max: 8.0, hold_n: 10.0, max_distance_m: 0.03, timeout_s: 10}}
 classifiers:                      # named classifier instances the guards call
   orientation: {type: threshold, model: ../models/pih_single_arm/threshold_orientation}
   centering: {type: threshold, model: ../models/pih_single_arm/threshold_centering}
@@ -107,8 +115,14 @@ classifiers:                      # named classifier instances the guards call
 bindings: {t1_classified: orientation_dnn, r_classified: centering_dnn}
 nets:
   main: nets/pih_insert.yaml      # its recovery subnet: nets/pih_recovery.yaml
+  learning: nets/pih_learn.yaml   # cell run --learning: seed 001's straight insertion + nets/exception_learning.yaml
 paths:                            # the trained models live beside cells/ (docs/cells.md, paths)
   roots: [../models]
+learning:                         # seed 001's exception strategies (docs/learning.md)
+  store: strategies/pih_single_arm.sqlite   # beside the cell file; made on first use, kept across runs
+  task: insert
+  h: 0.8                          # LWR kernel radius in context units (N; torques x10): docs/learning.md
+  demonstrator: sim               # the simulated operator knows where the hole is
 safety:
   force_limit_n: 120.0
   torque_limit_nm: 12.0

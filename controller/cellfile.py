@@ -9,7 +9,7 @@ checked by :mod:`controller.validate`.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
@@ -29,7 +29,7 @@ from petri.yamlpos import Located, YamlError, compose, load_located, read_text
 
 # the hardware and bus blocks live in controller.cellschema; their models are this module's too
 __all__ = ["NAME_PATTERN", "ArmSpec", "BusSpec", "CameraSpec", "Cell", "CellError", "CellSpec", "ClassifierSpec",
-           "ErrorSpec", "HardwareSpec", "NetsSpec", "PathsSpec", "RunSpec", "SafetySpec", "SensorLimits", "SensorSpec", "SimSpec",
+           "ErrorSpec", "HardwareSpec", "LearningSpec", "NetsSpec", "PathsSpec", "RunSpec", "SafetySpec", "SensorLimits", "SensorSpec", "SimSpec",
            "SkillSpec", "is_cell_file", "load_cell"]
 
 
@@ -67,6 +67,7 @@ class ClassifierSpec(Strict):
 
 class NetsSpec(Strict):
     main: str = Field(description="the main net file, relative to the cell file")
+    learning: str | None = Field(default=None, description="the net `cell run --learning` runs instead of main")
 
 
 class PathsSpec(Strict):
@@ -91,13 +92,47 @@ class SafetySpec(Strict):
 
 
 class ErrorSpec(Strict):
-    """The injected hole offset of each simulated cycle."""
+    """The error injected into each simulated cycle: a hole offset (``none``, ``ring``,
+    ``fixed``), or a grasp offset along one TCP axis (``grasp_line``: ``values_m`` in turn, or
+    uniform in ``range_m`` when no values are given; seed 001 section VI)."""
 
-    pattern: Literal["none", "ring", "fixed"] = "ring"
+    pattern: Literal["none", "ring", "fixed", "grasp_line"] = "ring"
     radius_m: float = Field(default=0.004, ge=0.0, le=0.05)
     directions: int = Field(default=8, ge=1, le=360)
     jitter_m: float = Field(default=0.0, ge=0.0, le=0.01, description="uniform radius jitter")
     offset_m: tuple[float, float] = (0.0, 0.0)
+    axis: Literal["x", "y"] = Field(default="y", description="grasp_line: the TCP axis of the grasp offset")
+    values_m: list[Annotated[float, Field(ge=-0.02, le=0.02, allow_inf_nan=False)]] = Field(
+        default_factory=list, max_length=1000, description="grasp_line: the offsets, cycle by cycle")
+    range_m: tuple[float, float] = Field(default=(-0.0045, 0.0045), description="grasp_line: uniform range")
+
+    @field_validator("range_m")
+    @classmethod
+    def _range(cls, value: tuple[float, float]) -> tuple[float, float]:
+        lo, hi = value
+        if not (-0.02 <= lo <= hi <= 0.02):
+            raise ValueError(f"{list(value)}: needs -0.02 <= low <= high <= 0.02 (m)")
+        return value
+
+
+class LearningSpec(Strict):
+    """Seed 001's exception-strategy loop (docs/learning.md): where the strategies are kept,
+    what they are for, and how near a stored one must be to be generalised from."""
+
+    store: str = Field(description="the strategy store (SQLite), relative to the cell file; created if missing")
+    task: str = Field(default="insert", pattern=NAME_PATTERN, description="the store's task key")
+    h: float = Field(gt=0.0, le=1e6, allow_inf_nan=False,
+                     description="LWR kernel radius in context units (N, torques x torque_scale)")
+    sensors: list[str] | None = Field(default=None, min_length=1, max_length=16,
+                                      description="the F/T sensors whose wrenches at the failure are the context; "
+                                                  "None: every sensor of the cell, in its order")
+    torque_scale: float = Field(default=10.0, gt=0.0, le=1e3, allow_inf_nan=False,
+                                description="seed 001: torques x10 against forces")
+    pca_min: int = Field(default=3, ge=2, le=1000, description="strategies before the context is a PCA projection")
+    energy: float = Field(default=0.95, gt=0.0, le=1.0, description="PCA: the singular-value energy kept")
+    n_weights: int = Field(default=30, ge=2, le=200, description="DMP basis functions per dimension")
+    demonstrator: Literal["sim", "operator", "none"] = Field(
+        default="sim", description="who answers a request for a demonstration")
 
 
 class RunSpec(Strict):
@@ -125,6 +160,7 @@ class CellSpec(Strict):
     paths: PathsSpec = Field(default_factory=PathsSpec)
     safety: SafetySpec = Field(default_factory=SafetySpec)
     run: RunSpec = Field(default_factory=RunSpec)
+    learning: LearningSpec | None = None
 
     @field_validator("skills", "classifiers")
     @classmethod
@@ -244,6 +280,8 @@ def _path_problems(path: Path, spec: CellSpec, located: Located) -> list[str]:
     base = path.resolve().parent
     roots = (base, *((base / r).resolve() for r in spec.paths.roots))
     named: list[tuple[tuple[str, ...], str]] = [(("nets", "main"), spec.nets.main)]
+    if spec.nets.learning is not None:
+        named.append((("nets", "learning"), spec.nets.learning))
     named += [(("classifiers", n, "model"), c.model) for n, c in spec.classifiers.items() if c.model]
     problems = []
     shown = ", ".join(str(r) for r in roots)

@@ -21,7 +21,7 @@ from controller.busadapter import BusAdapter, BusOutputs
 from controller.cellfile import Cell
 from controller.episode import EpisodeError, SimEpisode
 from controller.runlog import RunLog, sha256_of
-from controller.runtime import CellRuntime, CycleResult
+from controller.runtime import CellRuntime, CycleResult, as_dict
 
 __all__ = ["Controller", "CycleResult", "EpisodeError"]
 
@@ -68,6 +68,7 @@ class Controller:
     def _on_truth(self, msg: Any) -> None:
         if self.episode is not None:
             self.episode.on_truth(msg)
+        self.runtime.on_truth(as_dict(msg))
 
     # -- what callers and tools look at -----------------------------------------------------
 

@@ -53,6 +53,19 @@ def draw_offset(spec: CellSpec, index: int, seed: int) -> tuple[float, float]:
     return (float(r * math.cos(angle)), float(r * math.sin(angle)))
 
 
+def draw_grasp(spec: CellSpec, index: int, seed: int) -> tuple[float, float, float] | None:
+    """Cycle ``index``'s grasp offset (m, TCP frame) for ``run.errors.pattern: grasp_line``:
+    ``values_m`` in turn, else uniform in ``range_m`` from the cycle's seed; None otherwise."""
+    err = spec.run.errors
+    if err.pattern != "grasp_line":
+        return None
+    if err.values_m:
+        v = float(err.values_m[index % len(err.values_m)])
+    else:
+        v = float(np.random.default_rng(seed).uniform(*err.range_m))
+    return (v, 0.0, 0.0) if err.axis == "x" else (0.0, v, 0.0)
+
+
 class SimEpisode:
     """Reset, injection and ground truth of a simulated cell's cycles."""
 
@@ -84,8 +97,9 @@ class SimEpisode:
         the sim; returns the injection as the sim reports it. Raises :class:`EpisodeError`."""
         spec = self.runtime.spec
         drawn = offset is None
+        grasp = draw_grasp(spec, index, seed) if drawn else None
         if offset is None:
-            offset = draw_offset(spec, index, seed)
+            offset = (0.0, 0.0) if grasp is not None else draw_offset(spec, index, seed)
         rt, adapter = self.runtime, self.adapter
         done: ResetDone | None = None
         for attempt in range(RESET_ATTEMPTS):
@@ -97,7 +111,7 @@ class SimEpisode:
             with self._lock:
                 self._truth = None
             try:
-                self._inject.call(InjectRequest(id=0, seed=int(seed), hole_offset_m=offset))
+                self._inject.call(InjectRequest(id=0, seed=int(seed), hole_offset_m=offset, grasp_offset_m=grasp))
                 done = self._reset.call(ResetRequest(id=0, seed=int(seed)))
             except BusError as exc:
                 with rt.lock:

@@ -141,6 +141,30 @@ def with_profile(cell: Cell, name: str | None) -> Cell:
         raise RunError(one_line(exc.problems)) from None
 
 
+def with_learning(cell: Cell) -> Cell:
+    """``cell`` running its ``nets.learning`` net (seed 001's exception-learning loop) instead
+    of ``nets.main``; :class:`RunError` if the cell file names none, or has no ``learning:``
+    block for it to learn into."""
+    spec = cell.spec
+    if spec.nets.learning is None or spec.learning is None:
+        missing = "nets.learning" if spec.nets.learning is None else "a learning: block"
+        raise RunError(f"{cell.path}: --learning needs {missing} in the cell file (docs/learning.md)")
+    import petri
+
+    try:
+        net = petri.load(cell.resolve(spec.nets.learning), roots=cell.roots)
+    except (petri.NetError, OSError) as exc:
+        raise RunError(f"{cell.where('nets', 'learning')}: nets.learning: {exc}") from None
+    # the bindings of the main net's transitions mean nothing to this one
+    from controller.validate import net_tree
+
+    known = {t for n in net_tree(net) for t in n.transitions}
+    out = copy.copy(cell)
+    out.spec = spec.model_copy(update={"nets": spec.nets.model_copy(update={"main": spec.nets.learning}),
+                                       "bindings": {t: c for t, c in spec.bindings.items() if t in known}})
+    return out
+
+
 def with_overrides(
     cell: Cell,
     *,
@@ -238,6 +262,8 @@ class RunSummary:
     reason: str | None = None
     #: cycles ended by a stop (:data:`STOPS`: e-stop, abort, safety fault, driver lost)
     stopped: int = 0
+    #: the exception-learning loop's counts (:func:`learning_counts`); None: it never ran
+    learning: dict[str, Any] | None = None
 
     @property
     def exit_status(self) -> int:
@@ -249,7 +275,28 @@ class RunSummary:
         return {"ended": self.ended, "reason": self.reason, "cycles": self.cycles,
                 "success_ratio": self.success_ratio, "mean_steps": self.mean_steps,
                 "mean_cycle_s": self.mean_cycle_s, "wall_s": self.wall_s, "failures": self.failures,
-                "stopped": self.stopped, "outcomes": self.outcomes, "run_dir": str(self.run_dir)}
+                "stopped": self.stopped, "outcomes": self.outcomes, "run_dir": str(self.run_dir),
+                **(self.learning or {})}
+
+
+def learning_counts(results: list[CycleResult]) -> dict[str, Any] | None:
+    """What seed 001's loop did over ``results`` (None if it never ran): ``failures`` (cycles
+    that reached it), ``demonstrations`` (stored), ``strategies_used`` (generalised and
+    executed), ``solved_without_demonstration`` and ``autonomy`` (their fraction of the failures)."""
+    failures = demos = used = autonomous = 0
+    for r in results:
+        ran = [s for s in r.skills if s["kind"] == "recall_strategy"]
+        if not ran:
+            continue
+        failures += 1
+        taught = sum(1 for s in r.skills if s["kind"] == "sim_demonstration" and s["event"] == "done")
+        demos += taught
+        used += sum(1 for s in ran if s["data"].get("found"))
+        autonomous += int(r.success and not taught)
+    if not failures:
+        return None
+    return {"failures": failures, "demonstrations": demos, "strategies_used": used,
+            "solved_without_demonstration": autonomous, "autonomy": round(autonomous / failures, 4)}
 
 
 def summarise(results: list[CycleResult], wall_s: float, run_dir: Path, *, ended: str = "completed",
@@ -270,6 +317,7 @@ def summarise(results: list[CycleResult], wall_s: float, run_dir: Path, *, ended
         ended=ended,
         reason=reason,
         stopped=sum(r.outcome in STOPS for r in results),
+        learning=learning_counts(results),
     )
 
 

@@ -162,7 +162,8 @@ class CellRuntime:
             arm: ArmLink(arm, outputs.arm(arm), spec.wrist_sensor(arm), on_command=self._on_command_sent)
             for arm in spec.arm_names()
         }
-        self.ctx = Context(self.links, self.readings)
+        self.book = _open_book(cell)
+        self.ctx = Context(self.links, self.readings, strategies=self.book)
         default_arm = spec.arm_names()[0]
         self.host = SkillHost(
             {n: SkillInstance(n, s.type, s.arm or default_arm, s.params) for n, s in spec.skills.items()},
@@ -188,6 +189,8 @@ class CellRuntime:
             self._closing = True
             self.host.cancel_all()
         self.safety.close()
+        if self.book is not None:
+            self.book.close()
 
     # -- the run and its cycles (the caller's thread) ----------------------------------------
 
@@ -213,6 +216,7 @@ class CellRuntime:
         with self.lock:
             self.engine = None
             self.t = t
+            self.ctx.set_truth(None)
 
     def begin_cycle(self, index: int, seed: int, injection: Mapping[str, Any] | None = None) -> None:
         """Start cycle ``index``: a fresh engine on the net from its initial marking."""
@@ -341,6 +345,12 @@ class CellRuntime:
         with self.lock:
             if not self._closing:
                 self._tick(t)
+
+    def on_truth(self, truth: Mapping[str, Any]) -> None:
+        """A simulator's ground truth of the current epoch (the learning loop's demonstrator
+        knows where the hole is from it)."""
+        with self.lock:
+            self.ctx.set_truth(dict(truth))
 
     def on_driver_lost(self, driver: str) -> None:
         """The driver's liveliness went: a fault unless the cell is idle or done."""
@@ -597,6 +607,26 @@ class CellRuntime:
         # arm commands are frequent (streamed targets): the log keeps them, with their ids
         self.log.write("command", t=self.t, name=self._keys.arm_cmd(arm), msg=cmd.TYPE,
                        id=self.links[arm].last_cmd_id)
+
+
+def _open_book(cell: Cell) -> Any:
+    """The strategy book of the cell's ``learning:`` block (None without one); the store's
+    directory is made if missing. ``ValueError`` naming the store if it cannot be opened."""
+    from skills.learning.book import StrategyBook
+    from skills.learning.store import StoreError
+
+    spec = cell.spec.learning
+    if spec is None:
+        return None
+    path = cell.resolve(spec.store)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return StrategyBook.open(path, cell=cell.spec.cell, task=spec.task, h=spec.h,
+                                 sensors=spec.sensors or cell.spec.sensor_names(),
+                                 torque_scale=spec.torque_scale, pca_min=spec.pca_min, energy=spec.energy,
+                                 n_weights=spec.n_weights, demonstrator=spec.demonstrator)
+    except (OSError, StoreError) as exc:
+        raise ValueError(f"{cell.where('learning', 'store')}: learning.store: {exc}") from None
 
 
 def _limits(spec: CellSpec, sensor: str) -> Limits:

@@ -34,15 +34,26 @@ class SkillInstance:
 
 
 class Context:
-    """What skills see: the clock, the readings, the arms (``skills.SkillContext``)."""
+    """What skills see: the clock, the readings, the arms (``skills.SkillContext``); for the
+    learning loop's skills, the cell's strategy book (None without a ``learning:`` block) and
+    the simulator's newest ground truth (None on a real cell)."""
 
-    def __init__(self, links: Mapping[str, ArmLink], readings: Readings) -> None:
+    def __init__(self, links: Mapping[str, ArmLink], readings: Readings, strategies: Any = None) -> None:
         self._links = links
         self.readings = readings
         self.now = 0.0
+        self.strategies = strategies
+        self._truth: Mapping[str, Any] | None = None
 
     def arm(self, name: str) -> ArmLink:
         return self._links[name]
+
+    def truth(self) -> Mapping[str, Any] | None:
+        """The newest ground truth of this epoch (``/sim/truth`` as a dict), or None."""
+        return self._truth
+
+    def set_truth(self, truth: Mapping[str, Any] | None) -> None:
+        self._truth = truth
 
 
 @dataclass

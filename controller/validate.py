@@ -96,6 +96,7 @@ def check_loaded(cell: Cell) -> tuple[dict[str, Any], list[str]]:
             problems.append(f"{cell.where(*key)}: skills.{name}: {exc}")
 
     problems += _check_runs_dir(cell)
+    problems += _check_learning(cell)
     for name, sk in spec.skills.items():
         problems += _check_forces(
             cell, name, sk.params,
@@ -113,6 +114,12 @@ def check_loaded(cell: Cell) -> tuple[dict[str, Any], list[str]]:
         return models, problems
     net = petri.load(net_path, roots=cell.roots)
     problems += _check_actions(cell, net)
+    if spec.nets.learning is not None:  # the net `cell run --learning` runs: checked the same way
+        learning_path = cell.resolve(spec.nets.learning)
+        learning_problems = [str(p) for p in petri.validate(learning_path, env, roots=cell.roots)]
+        problems += learning_problems
+        if not learning_problems:
+            problems += _check_actions(cell, petri.load(learning_path, roots=cell.roots))
     streams = {n: m for n, m in models.items() if isinstance(m, classifiers.SequenceModel)}
     try:
         stream_bank = StreamBank(streams, inputs={n: c.inputs for n, c in spec.classifiers.items()})
@@ -122,7 +129,7 @@ def check_loaded(cell: Cell) -> tuple[dict[str, Any], list[str]]:
     bank = GuardBank({n: m for n, m in models.items() if n not in streams}, Readings(sensors),
                      inputs={n: c.inputs for n, c in spec.classifiers.items()}, bindings=spec.bindings)
     calls = scan(net)
-    known_t = {t for n in _nets(net) for t in n.transitions}
+    known_t = {t for n in net_tree(net) for t in n.transitions}
     for tid, classifier in spec.bindings.items():
         if tid not in known_t:
             problems.append(f"{cell.where('bindings', tid, key=True)}: bindings.{tid}: the nets have no "
@@ -163,7 +170,8 @@ def _check_bus(cell: Cell) -> list[str]:
     return problems
 
 
-def _nets(net: petri.Net) -> list[petri.Net]:
+def net_tree(net: petri.Net) -> list[petri.Net]:
+    """``net`` and every subnet under it, each once."""
     out, stack, seen = [], [net], set()
     while stack:
         n = stack.pop()
@@ -178,7 +186,7 @@ def _nets(net: petri.Net) -> list[petri.Net]:
 def _check_actions(cell: Cell, net: petri.Net) -> list[str]:
     """Every place's action is a skill instance, and the merged literal parameters are valid."""
     problems = []
-    for n in _nets(net):
+    for n in net_tree(net):
         for place in n.places.values():
             action = place.action
             if action is None:
@@ -225,6 +233,43 @@ def _check_forces(cell: Cell, name: str, params: dict[str, Any], locate: Callabl
         problems.append(f"{locate(over.key)}: {over.text}; lower it, raise safety limits, or set "
                         f"skills.{name}.allow_over_limit: REASON")
     return problems
+
+
+#: the skills that need the cell file's learning: block (skills/learning/loop.py)
+LEARNING_SKILLS = frozenset({"recall_strategy", "sim_demonstration", "strategy_outcome"})
+
+
+def learning_store(cell: Cell) -> Path | None:
+    """The strategy store the cell's ``learning.store`` names (None: no learning block)."""
+    return cell.resolve(cell.spec.learning.store) if cell.spec.learning is not None else None
+
+
+def _check_learning(cell: Cell) -> list[str]:
+    """The learning block's store lies inside the cell's directories (it is written to) and
+    is a file or can be made one; skills of the loop need the block."""
+    spec = cell.spec
+    if spec.learning is None:
+        return [f"{cell.where('skills', name, 'type')}: skills.{name}: a {sk.type} skill needs the cell "
+                "file's learning: block (the strategy store)" for name, sk in spec.skills.items()
+                if sk.type in LEARNING_SKILLS]
+    known = spec.sensor_names()
+    unknown = [s for s in spec.learning.sensors or () if s not in known]
+    if unknown:
+        return [f"{cell.where('learning', 'sensors')}: learning.sensors: no F/T sensor {unknown[0]!r} "
+                f"(sensors: {', '.join(known)})"]
+    where = f"{cell.where('learning', 'store')}: learning.store"
+    path = learning_store(cell)
+    assert path is not None
+    if not any(path == r or r in path.parents for r in cell.roots):
+        return [f"{where}: {spec.learning.store!r} is outside the cell's directories (its own and paths.roots)"]
+    if path.exists() and not path.is_file():
+        return [f"{where}: {path} exists and is not a file"]
+    probe = path.parent
+    while not probe.exists() and probe.parent != probe:
+        probe = probe.parent
+    if not probe.is_dir():
+        return [f"{where}: {probe} is not a directory"]
+    return []
 
 
 def _check_runs_dir(cell: Cell) -> list[str]:

@@ -10,7 +10,7 @@ the built-in ones::
 from skills import contact, motion  # noqa: F401  (registers the built-in skills)
 from skills.arm import ArmLink
 from skills.base import DONE, FAILED, Outcome, Phase, Skill, SkillContext, SkillError, SkillParams
-from skills.learning import execute  # noqa: F401  (registers dmp_strategy)
+from skills.learning import execute, loop  # noqa: F401  (registers dmp_strategy and the learning loop's skills)
 from skills.readings import Readings
 from skills.registry import SKILLS, check_params, create, get, names, register, schema
 

@@ -67,3 +67,9 @@ def cmdline(pid: int) -> str:
         return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
     except OSError:
         return ""
+
+
+def shipped_cell_text(cell: Path = CELL) -> str:
+    """The shipped cell's text without its ``nets.learning`` line: a copy that makes only
+    ``nets.main`` reachable from elsewhere (as most tests' copies do) cannot reach that net."""
+    return "".join(ln for ln in cell.read_text().splitlines(keepends=True) if not ln.startswith("  learning: nets/"))

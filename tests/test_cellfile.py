@@ -8,6 +8,7 @@ import pytest
 
 from controller.cellfile import CellError, is_cell_file, load_cell
 from controller.cellschema.bus import parse_endpoint
+from fastcell import shipped_cell_text
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -134,7 +135,7 @@ def test_classifier_params_are_refused_with_the_reason(tmp_path: Path) -> None:
 def test_a_real_arm_may_carry_driver_keys_a_simulated_one_may_not(tmp_path: Path) -> None:
     real = GOOD.replace("    - name: arm\n", "    - name: arm\n      robot_ip: 10.0.0.2\n")
     assert load_cell(write(tmp_path, real)).spec.hardware.arms[0].model_extra == {"robot_ip": "10.0.0.2"}
-    sim = (ROOT / "cells" / "pih_single_arm.yaml").read_text().replace("holds: peg", "holds: peg\n      robot_ip: x")
+    sim = shipped_cell_text().replace("holds: peg", "holds: peg\n      robot_ip: x")
     path = write(tmp_path, sim.replace("nets/pih_insert.yaml", "n.yaml"))
     with pytest.raises(CellError) as err:
         load_cell(path)

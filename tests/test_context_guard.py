@@ -10,6 +10,7 @@ import classifiers
 import petri
 from classifiers.pct import PCTClassifier, pih_hierarchy
 from controller.guards import CONTEXT, GuardBank, scan
+from fastcell import shipped_cell_text
 from petri.expr import EvalContext
 from skills import Readings
 
@@ -168,7 +169,7 @@ def test_cell_validate_checks_context_guards(models, tmp_path, compare, ok) -> N
         'guard: "event.contact"}', f'guard: "event.contact and context(\'failure\', event.features).{compare}"}}', 1)
     (tmp_path / "pih_recovery.yaml").write_text((ROOT / "cells/nets/pih_recovery.yaml").read_text())
     (tmp_path / "net.yaml").write_text(net)
-    text = (ROOT / "cells/pih_single_arm.yaml").read_text()
+    text = shipped_cell_text()
     assert "main: nets/pih_insert.yaml" in text and "classifiers:" in text
     text = text.replace("main: nets/pih_insert.yaml", f"main: {tmp_path / 'net.yaml'}")
     text = text.replace("../models/", str(ROOT / "models") + "/").replace("roots: [../models]", f"roots: [{ROOT}]")

@@ -23,6 +23,7 @@ from bus.messages import ArmState, ControllerCommand
 from bus.pubsub import subscribe
 from bus.rpc import CommandClient
 from chains import run_chain
+from fastcell import shipped_cell_text
 from skills.learning import quaternion as quat
 from skills.learning.demonstrator import DemonstratorError, DemoStyle, demonstrate
 from skills.learning.dmp import CartesianDemo, CartesianDmp
@@ -171,7 +172,7 @@ def test_bad_skill_parameters_name_the_key(params: dict, match: str) -> None:
 
 def _cell_with(tmp_path: Path, instance: str) -> Path:
     """The single-arm cell, with one more skill instance (YAML text), written to ``tmp_path``."""
-    text = (ROOT / "cells" / "pih_single_arm.yaml").read_text()
+    text = shipped_cell_text()
     head = "skills:                           # named skill instances the nets' places run\n"
     assert head in text
     text = text.replace(head, head + f"  fix: {instance}\n")

@@ -17,6 +17,7 @@ from controller.ports import LocalPorts
 from controller.runlog import RunLog
 from controller.runtime import CellRuntime
 from controller.validate import check_loaded
+from fastcell import shipped_cell_text
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -37,7 +38,7 @@ transitions:
 
 def cell_with_net(tmp_path: Path, force: float, allow: str | None = None) -> Path:
     tmp_path.mkdir(parents=True, exist_ok=True)
-    text = (ROOT / "cells" / "pih_single_arm.yaml").read_text()
+    text = shipped_cell_text()
     text = text.replace("nets/pih_insert.yaml", "net.yaml").replace("../models/", f"{ROOT / 'models'}/")
     text = text.replace("roots: [../models]", f"roots: [{ROOT / 'models'}]")
     text = text.replace("bindings: {t1_classified: orientation_dnn, r_classified: centering_dnn}", "")

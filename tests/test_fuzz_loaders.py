@@ -26,6 +26,7 @@ from bus.errors import MessageError
 from bus.testing import sample_messages
 from classifiers.errors import ClassifierError
 from controller.cellfile import CellError, load_cell
+from fastcell import shipped_cell_text
 from petri import limits
 from petri.errors import NetError
 from petri.pnml import loads_pnml
@@ -35,7 +36,7 @@ from petri.yamlpos import YamlError, loads_located
 ROOT = Path(__file__).resolve().parent.parent
 MODEL = ROOT / "models" / "pih_single_arm" / "threshold_orientation"
 NET_TEXT = (ROOT / "cells" / "nets" / "pih_insert.yaml").read_text()
-CELL_TEXT = (ROOT / "cells" / "pih_single_arm.yaml").read_text()
+CELL_TEXT = shipped_cell_text()
 
 FUZZ = settings(max_examples=60, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])

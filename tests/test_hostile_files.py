@@ -29,6 +29,7 @@ from classifiers.errors import DatasetError
 from classifiers.synthetic import error_position_wrenches
 from classifiers.training import train
 from controller.cellfile import CellError, load_cell
+from fastcell import shipped_cell_text
 
 ROOT = Path(__file__).resolve().parent.parent
 MODEL = ROOT / "models" / "pih_single_arm" / "threshold_orientation"
@@ -95,7 +96,7 @@ def write(path: Path, text: str | bytes) -> Path:
 def minimal_cell(tmp_path: Path, extra: str = "", main: str = "net.yaml") -> Path:
     """The shipped single-arm cell, copied beside a copy of its nets so that paths stay inside."""
     tmp_path.mkdir(parents=True, exist_ok=True)
-    text = (ROOT / "cells" / "pih_single_arm.yaml").read_text().replace("nets/pih_insert.yaml", main)
+    text = shipped_cell_text().replace("nets/pih_insert.yaml", main)
     text = text.replace("roots: [../models]", f"roots: [{ROOT / 'models'}]")
     text = text.replace("../models/", f"{ROOT / 'models'}/")
     for name in ("pih_insert.yaml", "pih_recovery.yaml"):

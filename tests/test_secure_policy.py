@@ -10,6 +10,7 @@ import pytest
 
 from bus.testing import free_port
 from controller.security.policy import insecure_listen, is_loopback
+from fastcell import shipped_cell_text
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -53,7 +54,7 @@ def test_a_cell_files_key_directory_is_relative_to_the_cell_file(tmp_path: Path,
     from controller.validate import check_cell
 
     here = tmp_path / "cellhome"
-    text = (ROOT / "cells" / "pih_single_arm.yaml").read_text()
+    text = shipped_cell_text()
     text = text.replace("nets/pih_insert.yaml", str(ROOT / "cells" / "nets" / "pih_insert.yaml"))
     text = text.replace("../models/", f"{ROOT / 'models'}/").replace("roots: [../models]", f"roots: [{ROOT}]")
     text = text.replace("  endpoint: tcp/127.0.0.1:7447\n", "  endpoint: tcp/127.0.0.1:7447\n  security: {keys: keys}\n")

@@ -10,6 +10,7 @@ import pytest
 
 import petri
 from controller.validate import check_cell
+from fastcell import shipped_cell_text
 
 ROOT = Path(__file__).resolve().parents[1]
 CELLS = ["pih_single_arm.yaml", "pih_dual_arm.yaml"]
@@ -20,14 +21,15 @@ def test_shipped_cells_validate(name: str) -> None:
     assert check_cell(ROOT / "cells" / name) == []
 
 
-@pytest.mark.parametrize("name", ["pih_insert.yaml", "pih_recovery.yaml", "collect_contact.yaml"])
+@pytest.mark.parametrize("name", ["pih_insert.yaml", "pih_recovery.yaml", "collect_contact.yaml", "pih_learn.yaml",
+                                  "exception_learning.yaml"])
 def test_shipped_nets_are_bounded_and_sound(name: str) -> None:
     r = petri.reachability(petri.load(ROOT / "cells" / "nets" / name))
     assert r.bounded and r.sound and r.num_deadlocks == 0
 
 
 def broken_copy(tmp_path: Path, old: str, new: str) -> Path:
-    text = (ROOT / "cells" / "pih_single_arm.yaml").read_text()
+    text = shipped_cell_text()
     assert old in text
     text = text.replace(old, new).replace("nets/pih_insert.yaml", str(ROOT / "cells/nets/pih_insert.yaml"))
     text = text.replace("../models/", str(ROOT / "models") + "/").replace("roots: [../models]", f"roots: [{ROOT}]")

@@ -46,6 +46,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--profile", help="the simulator's randomisation profile (hardware.sim.profiles; default nominal)")
     p.add_argument("--no-record", action="store_true",
                    help="no MCAP recording (runs/<run-id>/run.mcap) of the run's streams")
+    p.add_argument("--learning", action="store_true",
+                   help="run the cell's nets.learning net: failures go to seed 001's exception-learning "
+                        "loop, which reuses the strategies in learning.store or asks for a demonstration")
     p.add_argument("--driver", choices=("auto", "external"), default="auto",
                    help="auto: start the simulator for a simulated cell; external: use the driver "
                         "already on the bus (e.g. cell replay-driver RUN), also for a simulated cell")
@@ -71,7 +74,7 @@ def handler(args: argparse.Namespace) -> int:
 
     with stop_on_signals() as signals:
         try:
-            run = CellRun(_with_profile(args), endpoint=args.endpoint, runs_root=args.runs, record=not args.no_record,
+            run = CellRun(_cell_to_run(args), endpoint=args.endpoint, runs_root=args.runs, record=not args.no_record,
                           external_driver=args.driver == "external", keys=args.keys)
             _check_listen(run, args)
         except RunError as exc:
@@ -97,18 +100,15 @@ def handler(args: argparse.Namespace) -> int:
     return summary.exit_status
 
 
-def _with_profile(args: argparse.Namespace) -> Any:
-    """The cell to run: its path, or with ``--profile`` the loaded cell running that profile."""
-    if not args.profile:
+def _cell_to_run(args: argparse.Namespace) -> Any:
+    """The cell to run: its path, or the loaded cell running ``--profile`` and, with
+    ``--learning``, its learning net."""
+    if not args.profile and not getattr(args, "learning", False):
         return args.cell
-    from controller.cellfile import CellError
-    from controller.runner import RunError, load
-    from controller.simproc import with_profile
+    from controller.runner import load, with_learning, with_profile
 
-    try:
-        return with_profile(load(args.cell), args.profile)
-    except CellError as exc:
-        raise RunError(str(exc)) from None
+    cell = with_profile(load(args.cell), args.profile) if args.profile else load(args.cell)
+    return with_learning(cell) if getattr(args, "learning", False) else cell
 
 
 def _check_listen(run: Any, args: argparse.Namespace) -> None:
