@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fastcell import fast_cell
 
 from controller import runner
+from fastcell import fast_cell
 from skills.learning.store import SqliteStore, Strategy
 
 pytestmark = pytest.mark.slow

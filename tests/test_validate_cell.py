@@ -55,6 +55,17 @@ def broken_copy(tmp_path: Path, old: str, new: str) -> Path:
         ("  endpoint: tcp/127.0.0.1:7447", "  endpoint: tcp/127.0.0.1:7447\n  zenoh: {no_such_section: {key: 1}}",
          "bus.zenoh.no_such_section/key: unknown Zenoh config key"),
         ("- {name: fixture, mount: fixture}", "- {name: fixture, mount: table}", "mount 'table'"),
+        # the learning block: the store is written to, so it stays inside the cell's directories
+        ("  store: strategies/pih_single_arm.sqlite", "  store: /tmp/elsewhere/s.sqlite",
+         "learning.store: '/tmp/elsewhere/s.sqlite' is outside the cell's directories"),
+        ("  task: insert\n", "  task: insert\n  sensors: [wrist, elbow]\n", "learning.sensors: no F/T sensor 'elbow'"),
+        ("  h: 0.8 ", "  h: -0.8 ", "learning.h: Input should be greater than 0"),
+        ("  demonstrator: sim ", "  demonstrator: robot ", "learning.demonstrator: Input should be 'sim'"),
+        ("  errors: {pattern: ring,", "  errors: {pattern: grasp_line, range_m: [0.01, -0.01],",
+         "run.errors.range_m: Value error, [0.01, -0.01]: needs -0.02 <= low <= high"),
+        ("  recall: {type: recall_strategy, params: {f_max: 40.0}}",
+         "  recall: {type: recall_strategy, params: {f_max: 40.0, wrench: {wrist: [1, 2]}}}",
+         "skills.recall: recall_strategy: wrench.wrist: List should have at least 6 items"),
     ],
 )
 def test_problems_are_located(tmp_path: Path, old: str, new: str, words: str) -> None:
@@ -113,3 +124,22 @@ def test_cli_rejects_bad_sim_and_bus_blocks_with_positions(tmp_path: Path, old: 
     assert file == str(path) and row.isdigit() and col.isdigit()
     written = path.read_text().splitlines()[int(row) - 1]
     assert any(part.strip() and part.strip() in written for part in new.splitlines()), (line, written)
+
+
+def test_learning_skills_need_the_learning_block(tmp_path: Path) -> None:
+    text = broken_copy(tmp_path, "learning:", "unlearning:").read_text()
+    start = text.index("unlearning:")
+    end = text.index("\n", text.index("demonstrator:", start))
+    path = tmp_path / "cell.yaml"
+    path.write_text(text[:start] + text[end + 1:])
+    problems = check_cell(path)
+    for name, kind in (("recall", "recall_strategy"), ("demonstrate", "sim_demonstration"), ("count", "strategy_outcome")):
+        assert any(f"skills.{name}: a {kind} skill needs the cell file's learning: block" in p for p in problems), problems
+
+
+def test_cell_run_learning_needs_a_learning_net(tmp_path: Path) -> None:
+    path = broken_copy(tmp_path, "learning:", "learning:")  # its copy has no nets.learning line
+    proc = subprocess.run([sys.executable, "-m", "controller.cli.main", "run", str(path), "--learning", "--cycles", "1"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+    assert "--learning needs nets.learning in the cell file" in proc.stderr and "Traceback" not in proc.stderr
