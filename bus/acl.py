@@ -36,7 +36,7 @@ OPERATOR_ROLES = ("viewer", "operator", "engineer")
 ROLE_COMMANDS: dict[str, tuple[str, ...]] = {
     "viewer": (),
     "operator": ("pause", "resume", "step", "abort", "estop"),
-    "engineer": ("pause", "resume", "step", "abort", "estop", "swap"),
+    "engineer": ("pause", "resume", "step", "abort", "estop", "swap", "teach"),
 }
 #: the roles whose command key a role may query (an engineer may also use the operator key)
 _COMMAND_KEYS = {"viewer": (), "operator": ("operator",), "engineer": ("operator", "engineer")}

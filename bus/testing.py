@@ -91,6 +91,7 @@ def sample_messages() -> list[Message]:
         SimClock,
         SkillInfo,
         Stop,
+        TeachCommand,
         WrenchBatch,
     )
 
@@ -138,6 +139,7 @@ def sample_messages() -> list[Message]:
         ResetRequest(id=10, seed=None),
         ControllerCommand(id=11, command="swap", transition="t_contact", classifier="dnn"),
         ControllerCommand(id=12, command="pause", reason="operator"),
+        TeachCommand(id=13, op="move", velocity=(0.01, 0.0, -0.005, 0.0, 0.0, 0.1), hold_s=0.25),
         Ack(id=1, t=1.25, detail={"note": "ok"}),
         ErrorReply(code="rejected", reason="stiffness[0]: above this arm's 3000 N/m", id=1),
         Heartbeat(seq=3, t_ack=0.03, wall=1.7e9),

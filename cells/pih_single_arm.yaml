@@ -98,7 +98,7 @@ skills:                           # named skill instances the nets' places run
   # seed 001's exception-learning loop (nets/exception_learning.yaml, run by `cell run --learning`);
   # the places supply what is missing here (the wrench, the context, the pose, the outcome)
   recall: {type: recall_strategy, params: {f_max: 40.0}}   # it starts where the insert jammed, at up to 25 N
-  demonstrate: {type: sim_demonstration}
+  demonstrate: {type: demonstration}      # by learning.demonstrator: the sim operator, or a person (cell teach)
   count: {type: strategy_outcome}
   lift: {type: retract, params: {distance_m: 0.015}}
   back: {type: move_to, params: {speed_mps: 0.02}}

@@ -34,6 +34,7 @@ from bus.messages import (
     Marking,
     SimClock,
     Stop,
+    TeachCommand,
     WrenchBatch,
 )
 from bus.pubsub import Publisher, StatePublisher, subscribe_ordered
@@ -324,7 +325,7 @@ class BusAdapter:
         # who sent a command (the ACL-authenticated ctl/cmd/<role>/<name> key when the cell is
         # secure), may they, not too often, and an audit event for each (controller.security.gate)
         self.gate = CommandGate(runtime.on_command, runtime.emit, runtime.lock)
-        self._commands = AuditedCommandServer(session, self.keys, (ControllerCommand,), self.gate,
+        self._commands = AuditedCommandServer(session, self.keys, (ControllerCommand, TeachCommand), self.gate,
                                               secure=spec.bus.security is not None,
                                               clock=lambda: runtime.t)
         self._token = declare_token(session, self.keys.alive_controller)

@@ -4,6 +4,7 @@
 
     idle -> starting -> running <-> paused -> stopping -> done
                  \\________\\___________\\________\\___> faulted (from anywhere)
+                          running <-> teaching (an operator demonstrates: cell teach)
 
 A fault the net handles returns to ``running`` (``recover``); one it does not handle ends the
 cycle, and the next cycle goes through ``starting`` again (``restart``).
@@ -24,6 +25,7 @@ class State(StrEnum):
     STARTING = "starting"
     RUNNING = "running"
     PAUSED = "paused"
+    TEACHING = "teaching"
     STOPPING = "stopping"
     DONE = "done"
     FAULTED = "faulted"
@@ -34,12 +36,14 @@ _TRANSITIONS = [
     {"trigger": "started", "source": State.STARTING, "dest": State.RUNNING},
     {"trigger": "pause", "source": State.RUNNING, "dest": State.PAUSED},
     {"trigger": "resume", "source": State.PAUSED, "dest": State.RUNNING},
-    {"trigger": "stop", "source": [State.STARTING, State.RUNNING, State.PAUSED, State.FAULTED],
+    {"trigger": "teach", "source": State.RUNNING, "dest": State.TEACHING},
+    {"trigger": "taught", "source": State.TEACHING, "dest": State.RUNNING},
+    {"trigger": "stop", "source": [State.STARTING, State.RUNNING, State.PAUSED, State.TEACHING, State.FAULTED],
      "dest": State.STOPPING},
     {"trigger": "finished", "source": State.STOPPING, "dest": State.DONE},
     {"trigger": "fault", "source": "*", "dest": State.FAULTED},
     {"trigger": "recover", "source": State.FAULTED, "dest": State.RUNNING},
-    {"trigger": "restart", "source": [State.FAULTED, State.RUNNING], "dest": State.STARTING},
+    {"trigger": "restart", "source": [State.FAULTED, State.RUNNING, State.TEACHING], "dest": State.STARTING},
 ]
 
 
@@ -54,8 +58,8 @@ class Lifecycle:
     fsync and the bus can publish it.
     """
 
-    TRIGGERS = ("start", "started", "pause", "resume", "stop", "finished", "fault", "recover",
-                "restart")
+    TRIGGERS = ("start", "started", "pause", "resume", "teach", "taught", "stop", "finished", "fault",
+                "recover", "restart")
 
     def __init__(self, on_change: Callable[[State, State, str], None] | None = None) -> None:
         self.state: State = State.IDLE

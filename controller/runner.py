@@ -165,6 +165,19 @@ def with_learning(cell: Cell) -> Cell:
     return out
 
 
+def with_demonstrator(cell: Cell, who: str) -> Cell:
+    """``cell`` with ``learning.demonstrator`` set to ``who`` (``sim``, ``operator``, ``none``);
+    :class:`RunError` if it has no ``learning:`` block."""
+    spec = cell.spec
+    if spec.learning is None:
+        raise RunError(f"{cell.path}: --demonstrator needs a learning: block in the cell file (docs/learning.md)")
+    if who not in ("sim", "operator", "none"):
+        raise RunError(f"--demonstrator {who!r}: one of sim, operator, none")
+    out = copy.copy(cell)
+    out.spec = spec.model_copy(update={"learning": spec.learning.model_copy(update={"demonstrator": who})})
+    return out
+
+
 def with_overrides(
     cell: Cell,
     *,
@@ -289,7 +302,7 @@ def learning_counts(results: list[CycleResult]) -> dict[str, Any] | None:
         if not ran:
             continue
         failures += 1
-        taught = sum(1 for s in r.skills if s["kind"] == "sim_demonstration" and s["event"] == "done")
+        taught = sum(1 for s in r.skills if s["kind"] == "demonstration" and s["event"] == "done")
         demos += taught
         used += sum(1 for s in ran if s["data"].get("found"))
         autonomous += int(r.success and not taught)

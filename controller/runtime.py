@@ -41,6 +41,7 @@ from bus.messages import (
     Event,
     Marking,
     SkillInfo,
+    TeachCommand,
 )
 from classifiers import GuardModel, SequenceModel
 from controller.cellfile import Cell, CellSpec
@@ -135,6 +136,8 @@ class CellRuntime:
         self._cycle_over = threading.Event()
         self._cycle_end: tuple[str, str, float] | None = None  #: outcome, reason, driver time
         self._cycle_t0 = 0.0
+        self._teaching_s = 0.0  #: driver time the current cycle spent teaching (not held against its timeout)
+        self._teaching_since: float | None = None
         self._inputs: dict[str, dict[str, int]] = {}
         self._last_seq: dict[str, int] = {}
         self._arm_seq: dict[str, int] = {}  #: the seq of the newest state received per arm
@@ -227,8 +230,9 @@ class CellRuntime:
             self._finished_skills = []
             self._cycle_over.clear()
             self._cycle_end = None
-            if self.lifecycle.state is State.FAULTED or self.lifecycle.state is State.RUNNING:
+            if self.lifecycle.state in (State.FAULTED, State.RUNNING, State.TEACHING):
                 self.lifecycle.apply("restart", f"cycle {index}")
+            self._teaching_s, self._teaching_since = 0.0, None
             self.engine = petri.Engine(self.cnet, self.env, petri.VirtualClock(self.t),
                                        observers=[_Observer(self)])
             self._cycle_t0 = self.t
@@ -362,6 +366,8 @@ class CellRuntime:
         """An operator command (already decoded and validated as a message) from ``sender``
         with ``role`` (the authenticated identity, when the cell is secure); returns the
         reply's detail or raises :class:`~bus.errors.CommandRejected` with the reason."""
+        if isinstance(cmd, TeachCommand):
+            return self._cmd_teach(cmd, sender, role)
         with self.lock:
             self.emit("command", cmd.command, {"id": cmd.id, "transition": cmd.transition,
                                                "classifier": cmd.classifier, "reason": cmd.reason,
@@ -385,7 +391,7 @@ class CellRuntime:
         if engine is None or self._cycle_over.is_set():
             return
         self.guards.new_snapshot()
-        if self.lifecycle.state is State.RUNNING:
+        if self.lifecycle.state in (State.RUNNING, State.TEACHING):
             self.host.update()
             before = engine.firings
             engine.run(until=t)
@@ -400,7 +406,9 @@ class CellRuntime:
             return
         if engine.outcome is not None:
             self.end_cycle(engine.outcome, "")
-        elif self.t - self._cycle_t0 > self.spec.run.cycle_timeout_s:
+        elif self._teaching_since is None and \
+                self.t - self._cycle_t0 - self._teaching_s > self.spec.run.cycle_timeout_s:
+            # a person's demonstration takes its own time (the skill has its own limit)
             self.end_cycle("timeout", f"no outcome after {self.spec.run.cycle_timeout_s:g} s")
 
     # -- safety -----------------------------------------------------------------------------
@@ -423,7 +431,7 @@ class CellRuntime:
             if self._closing:
                 return
             self.emit("error", "safety", {"reason": reason, **detail})
-            if self.lifecycle.state in (State.RUNNING, State.PAUSED, State.STARTING):
+            if self.lifecycle.state in (State.RUNNING, State.PAUSED, State.STARTING, State.TEACHING):
                 self.lifecycle.apply("fault", reason)
             engine = self.engine
             if engine is None or self._cycle_over.is_set():
@@ -439,6 +447,23 @@ class CellRuntime:
                 self.end_cycle("fault", reason)
 
     # -- commands ---------------------------------------------------------------------------
+
+    def _cmd_teach(self, cmd: TeachCommand, sender: str | None, role: str | None) -> dict[str, Any]:
+        """A teleoperation step for the demonstration being taught (a move is not written to
+        the run log one by one: the demonstration is; its start, end and refusals are)."""
+        with self.lock:
+            who = {**({"sender": sender} if sender else {}), **({"role": role} if role else {})}
+            teaching = [a.skill for a in self.host.active if getattr(a.skill, "kind", None) == "demonstration"
+                        and getattr(a.skill, "_mode", None) == "operator"]
+            if cmd.op != "move":
+                self.emit("command", "teach", {"id": cmd.id, "op": cmd.op, "reason": cmd.reason, **who})
+            try:
+                if not teaching or self.lifecycle.state is not State.TEACHING:
+                    raise ValueError(f"no demonstration is being taught (lifecycle {self.lifecycle.state})")
+                return teaching[0].teach(cmd.op, cmd.velocity, cmd.hold_s)
+            except ValueError as exc:
+                self.emit("error", "teach", {"refused": str(exc), "op": cmd.op, **who})
+                raise CommandRejected(f"teach: {exc}") from None
 
     def _cmd_pause(self, cmd: ControllerCommand) -> dict[str, Any]:
         if not self.lifecycle.allows("pause"):
@@ -581,6 +606,8 @@ class CellRuntime:
                                                 "message": message})
 
     def _on_skill(self, what: str, place: str, skill: Any, data: dict[str, Any]) -> None:
+        if getattr(skill, "kind", None) == "demonstration" and getattr(skill, "_mode", None) == "operator":
+            self._teaching(what == "started", skill.name)
         small = {k: v for k, v in data.items() if k not in ("wrench",)}
         self.emit("skill", skill.name, {"what": what, "place": place, "kind": skill.kind, **small})
         if what in ("done", "failed"):
@@ -588,6 +615,18 @@ class CellRuntime:
                                           "event": what, "data": json_safe(data)})
         if what == "started":
             self._publish_skills()
+
+    def _teaching(self, begins: bool, name: str) -> None:
+        """An operator's demonstration began or ended: the lifecycle says ``teaching`` while it
+        runs (monitors and ``cell teach`` show it), and its time is not the cycle's."""
+        if begins and self.lifecycle.allows("teach"):
+            self.lifecycle.apply("teach", f"{name}: waiting for a demonstration (cell teach {self.spec.cell})")
+            self._teaching_since = self.t
+        elif not begins and self._teaching_since is not None:
+            self._teaching_s += self.t - self._teaching_since
+            self._teaching_since = None
+            if self.lifecycle.allows("taught"):
+                self.lifecycle.apply("taught", f"{name}: demonstration over")
 
     def _refuse_skill(self, inst: SkillInstance, params: dict[str, Any]) -> str | None:
         """Why a skill must not start with ``params`` (computed from tokens: validation saw only

@@ -236,7 +236,7 @@ def _check_forces(cell: Cell, name: str, params: dict[str, Any], locate: Callabl
 
 
 #: the skills that need the cell file's learning: block (skills/learning/loop.py)
-LEARNING_SKILLS = frozenset({"recall_strategy", "sim_demonstration", "strategy_outcome"})
+LEARNING_SKILLS = frozenset({"recall_strategy", "demonstration", "strategy_outcome"})
 
 
 def learning_store(cell: Cell) -> Path | None:

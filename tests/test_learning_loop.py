@@ -43,7 +43,7 @@ def test_a_failure_is_demonstrated_once_then_solved_from_the_store(tmp_path: Pat
     assert summary.ended == "completed" and summary.success_ratio == 1.0, summary.to_dict()
     first, *later = summary.results
     # the first failure: nothing stored, so the simulated operator demonstrates it
-    assert _kinds(first) == ["recall_strategy:done", "sim_demonstration:done", "insert:done"]
+    assert _kinds(first) == ["recall_strategy:done", "demonstration:done", "insert:done"]
     for r in later:  # the same failure again: generalised from the store, no demonstration
         assert _kinds(r) == ["recall_strategy:done", "insert:done", "strategy_outcome:done"], _kinds(r)
         recall = next(s for s in r.skills if s["kind"] == "recall_strategy")
@@ -76,7 +76,7 @@ def test_a_strategy_that_fails_is_counted_rolled_back_and_demonstrated_again(tmp
     (r,) = _run(path, endpoint, tmp_path / "runs2").results
     assert r.success, r.reason
     assert _kinds(r) == ["recall_strategy:done", "insert:done", "strategy_outcome:done", "retract:done",
-                         "move_to:done", "move_max:done", "sim_demonstration:done", "insert:done"], _kinds(r)
+                         "move_to:done", "move_max:done", "demonstration:done", "insert:done"], _kinds(r)
     with SqliteStore(store, create=False) as s:
         counts = {i.id: (i.successes, i.failures) for i in s.list()}
     assert counts.pop(wrong.id) == (0, 1) and list(counts.values()) == [(0, 0)]  # and the new demonstration

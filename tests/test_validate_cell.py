@@ -133,7 +133,7 @@ def test_learning_skills_need_the_learning_block(tmp_path: Path) -> None:
     path = tmp_path / "cell.yaml"
     path.write_text(text[:start] + text[end + 1:])
     problems = check_cell(path)
-    for name, kind in (("recall", "recall_strategy"), ("demonstrate", "sim_demonstration"), ("count", "strategy_outcome")):
+    for name, kind in (("recall", "recall_strategy"), ("demonstrate", "demonstration"), ("count", "strategy_outcome")):
         assert any(f"skills.{name}: a {kind} skill needs the cell file's learning: block" in p for p in problems), problems
 
 

@@ -12,6 +12,7 @@ from bus.messages.ctl import (
     Event,
     Marking,
     SkillInfo,
+    TeachCommand,
 )
 from bus.messages.hw import (
     ARM_COMMANDS,
@@ -89,6 +90,7 @@ __all__ = [
     "SimClock",
     "SkillInfo",
     "Stop",
+    "TeachCommand",
     "WrenchBatch",
     "decode_any",
     "incompatible",

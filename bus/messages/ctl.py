@@ -12,9 +12,9 @@ from bus.codec import JsonMessage, register
 from bus.errors import MessageError
 from bus.messages.common import ID
 from bus.messages.hw import NAME, Command
-from bus.schema import Enum, Float, Json, List, Map, Nested, Opt, Record, Str, fld
+from bus.schema import Enum, Float, Json, List, Map, Nested, Opt, Record, Str, Vec, fld
 
-LIFECYCLE = ("idle", "starting", "running", "paused", "stopping", "done", "faulted")
+LIFECYCLE = ("idle", "starting", "running", "paused", "teaching", "stopping", "done", "faulted")
 EVENT_KINDS = ("firing", "decision", "command", "skill", "lifecycle", "swap", "error", "log")
 """``firing`` (a transition fired: name = transition), ``decision`` (a classifier decided a
 guard: name = transition), ``command`` (a command sent to hardware: name = key), ``skill``
@@ -22,6 +22,13 @@ guard: name = transition), ``command`` (a command sent to hardware: name = key),
 ``error``, ``log``."""
 CONTROLLER_COMMANDS = ("pause", "resume", "abort", "step", "swap", "estop")
 MAX_TOKENS = 100_000
+#: a teleoperated demonstration's steps (``cell teach``): move at a velocity, hold still, end it
+#: (stored as the demonstration) or abandon it
+TEACH_OPS = ("move", "hold", "done", "abort")
+#: the most a teach step may ask for: the demonstration skill's own limits are lower
+MAX_TEACH_SPEED = 0.25  # m/s
+MAX_TEACH_TURN = 1.0  # rad/s
+MAX_TEACH_HOLD_S = 1.0  # s a velocity applies unless renewed (the dead man's interval)
 
 
 @register
@@ -109,3 +116,33 @@ class ControllerCommand(Command):
             for name in ("transition", "classifier"):
                 if getattr(self, name) is not None:
                     raise MessageError(f"{name}: only allowed with command 'swap'")
+
+
+@register
+@dataclass(frozen=True)
+class TeachCommand(Command):
+    """One step of a teleoperated demonstration (``cell teach``), sent to the controller's
+    command key like a :class:`ControllerCommand` (so the same role check, rate limit and audit
+    apply: only an ``engineer`` may teach on a secure cell).
+
+    ``move``: the TCP at ``velocity`` (vx, vy, vz m/s, then wx, wy, wz rad/s, world frame) for
+    ``hold_s`` unless the next step comes first (a lost connection stops the arm); ``hold``:
+    still; ``done``: the demonstration is over and is stored; ``abort``: it is abandoned.
+    """
+
+    TYPE: ClassVar[str] = "ctl.teach"
+    #: what the role check and the audit call it
+    command: ClassVar[str] = "teach"
+    id: int = fld(ID)
+    op: str = fld(Enum(*TEACH_OPS))
+    velocity: tuple[float, ...] = fld(Vec(6, -MAX_TEACH_TURN, MAX_TEACH_TURN), default=(0.0,) * 6)
+    hold_s: float = fld(Float(0.0, MAX_TEACH_HOLD_S), default=0.25)
+    reason: str | None = fld(Opt(Str(1000)), default=None)
+
+    def validate(self) -> None:
+        speed = sum(v * v for v in self.velocity[:3]) ** 0.5
+        if speed > MAX_TEACH_SPEED:
+            raise MessageError(f"velocity: {speed:.3g} m/s is above {MAX_TEACH_SPEED:g} m/s")
+        if self.op != "move" and any(self.velocity):
+            raise MessageError(f"velocity: only allowed with op 'move', not {self.op!r}")
+

@@ -5,7 +5,7 @@
 #   none close -> ask for a demonstration, store it, insert.
 # At most one demonstration per failure. Outcomes: `solved` or `unsolved`. The cell file's
 # `learning:` block names the store and h (docs/learning.md); the actions are its skill
-# instances: recall (recall_strategy), demonstrate (sim_demonstration, or the operator's),
+# instances: recall (recall_strategy), demonstrate (demonstration: the sim operator or cell teach),
 # count (strategy_outcome), insert, lift (retract), back (move_to), press (move_max).
 net: exception_learning
 uses:

@@ -5,12 +5,12 @@
     strategies within ``h`` (:class:`~skills.learning.book.StrategyBook`), and, if there are
     any, the one generalised from them by LWR, executed like ``dmp_strategy``. Done with
     ``found: false`` (and the context) at once when none is close enough.
-``sim_demonstration``
-    the simulated operator: knows the ground truth (where the hole is against the peg),
-    performs a corrective motion with a person's variability
-    (:func:`~skills.learning.demonstrator.demonstrate`), records it from the arm state at
-    ``rate_hz`` and stores it for the context it was asked for. A real cell is taught with
-    ``cell teach`` instead.
+``demonstration``
+    a demonstration for the context it was asked for, recorded from the arm state at
+    ``rate_hz`` and stored: by the simulated operator, who knows the ground truth (where the
+    hole is against the peg) and performs a corrective motion with a person's variability
+    (:func:`~skills.learning.demonstrator.demonstrate`), or by a person teleoperating the arm
+    with ``cell teach`` (the cell file's ``learning.demonstrator`` says which).
 ``strategy_outcome``
     counts a success or failure for the strategies a generalisation was weighted from; moves
     nothing.
@@ -23,6 +23,7 @@ the simulator's ``/sim/truth``; a skill refuses to start without what it needs.
 from __future__ import annotations
 
 import math
+import time
 from typing import Annotated, Any
 
 import numpy as np
@@ -32,7 +33,7 @@ from skills.base import Outcome, Skill, SkillContext, SkillParams
 from skills.learning.execute import DmpStrategy, FollowParams, _wfirst
 from skills.registry import SKILLS
 
-__all__ = ["RecallParams", "RecallStrategy", "SimDemonstration", "SimDemonstrationParams", "StrategyOutcome"]
+__all__ = ["Demonstration", "DemonstrationParams", "RecallParams", "RecallStrategy", "StrategyOutcome"]
 
 NO_BOOK = "the cell has no learning: block (no strategy store)"
 Label = Annotated[str, Field(min_length=1, max_length=64)]
@@ -110,33 +111,57 @@ class RecallStrategy(_LoopSkill):
             super().on_resume(ctx)
 
 
-class SimDemonstrationParams(FollowParams):
+class DemonstrationParams(FollowParams):
     context: list[Finite] = Field(min_length=6, max_length=96, description="the failure's context (recall's answer)")
     labels: list[Label] = Field(default_factory=list, max_length=16)
-    seed: int = Field(default=0, ge=0, le=2**31 - 1, description="the operator's variability (e.g. =cycle)")
+    seed: int = Field(default=0, ge=0, le=2**31 - 1, description="sim: the operator's variability (e.g. =cycle)")
     rate_hz: float = Field(default=100.0, ge=100.0, le=1000.0, description="recording rate from the arm state")
     up: tuple[float, float, float] = (0.0, 0.0, 1.0)
     f_max: float = Field(default=40.0, gt=0.0)
     tolerance_m: float = Field(default=0.003, gt=0.0, le=0.05)
+    # an operator's teleoperation (cell teach): what a step may ask for, and how long to wait
+    teach_speed_mps: float = Field(default=0.02, gt=0.0, le=0.25, description="operator: fastest TCP speed")
+    teach_turn: float = Field(default=0.2, gt=0.0, le=1.0, description="operator: fastest turn, rad/s")
+    teach_lead_m: float = Field(default=0.005, gt=0.0, le=0.05,
+                                description="operator: how far the target may run ahead of the measured TCP")
+    teach_timeout_s: float = Field(default=300.0, gt=0.0, le=3600.0,
+                                   description="operator: wall time to wait for the demonstration's end")
 
 
 @SKILLS.register
-class SimDemonstration(_LoopSkill):
-    """The simulated operator's corrective demonstration, recorded and stored."""
+class Demonstration(_LoopSkill):
+    """A demonstration for the failure's context, recorded from the arm state and stored.
 
-    kind = "sim_demonstration"
-    Params = SimDemonstrationParams
+    Who demonstrates is the book's ``demonstrator`` (the cell file's ``learning.demonstrator``):
+    ``sim``, the simulated operator, who knows from the ground truth where the hole is and
+    moves the arm there with a person's variability; ``operator``, a person teleoperating the
+    arm with ``cell teach`` (:meth:`teach` takes each validated step; the controller holds the
+    cell in ``teaching`` meanwhile); ``none``, nobody: the skill fails at once.
+    """
+
+    kind = "demonstration"
+    Params = DemonstrationParams
 
     def on_start(self, ctx: SkillContext) -> None:
-        from skills.learning.demonstrator import demonstrate
-
         self._record: list[tuple[float, np.ndarray]] = []
         self._last_seq: int | None = None
+        self._mode = "none"
+        self._correction: list[float] | None = None
         if not self._begin(ctx):
             return
-        if _book(ctx).demonstrator != "sim":
-            self._refused = f"no simulated operator (learning.demonstrator: {_book(ctx).demonstrator})"
-            return
+        self._mode = _book(ctx).demonstrator
+        if self._mode == "sim":
+            self._start_sim(ctx)
+        elif self._mode == "operator":
+            self._start_operator(ctx)
+        else:
+            self._refused = "nobody to demonstrate (learning.demonstrator: none)"
+
+    # -- the simulated operator -------------------------------------------------------------------
+
+    def _start_sim(self, ctx: SkillContext) -> None:
+        from skills.learning.demonstrator import demonstrate
+
         p = self.params
         truth_of = getattr(ctx, "truth", None)
         truth = truth_of() if truth_of is not None else None
@@ -152,7 +177,101 @@ class SimDemonstration(_LoopSkill):
         self._follow(ctx, demo, float(demo.times[-1]), slowed=False)
         self._sample(ctx)
 
+    # -- a person, through cell teach ---------------------------------------------------------------
+
+    def _start_operator(self, ctx: SkillContext) -> None:
+        # a person's steps are in wall time (a simulator's clock may run faster or slower):
+        # the target moves at the speed asked for per wall second, and stops hold_s of wall time
+        # after the last step
+        link = ctx.arm(self.arm_name)
+        self._target = link.pose.astype(float).copy()
+        self._pose = self._target.copy()
+        self._velocity = np.zeros(6)
+        now = time.monotonic()
+        self._until = now
+        self._moved = False
+        self._ended: str | None = None  # "done" / "abort" once the operator said so
+        self._t_last = now
+        self._sent = -math.inf
+        self._waiting_since = now
+
+    def teach(self, op: str, velocity: Any, hold_s: float) -> dict[str, Any]:
+        """One teleoperation step (a validated :class:`~bus.messages.TeachCommand`'s fields,
+        ``hold_s`` of wall time); the reply's detail. ``ValueError`` (one line) refuses it: not teaching, or faster than
+        this skill's ``teach_speed_mps`` / ``teach_turn``."""
+        from skills.base import Phase
+
+        if self._mode != "operator" or self.phase is not Phase.RUNNING or self._ended is not None:
+            raise ValueError("no demonstration is being taught now")
+        p = self.params
+        v = np.asarray(velocity, dtype=float).reshape(6)
+        if not np.isfinite(v).all():
+            raise ValueError("velocity: not finite")
+        speed, turn = float(np.linalg.norm(v[:3])), float(np.linalg.norm(v[3:]))
+        if speed > p.teach_speed_mps * (1 + 1e-9):
+            raise ValueError(f"velocity: {speed:.3g} m/s is above this demonstration's {p.teach_speed_mps:g} m/s")
+        if turn > p.teach_turn * (1 + 1e-9):
+            raise ValueError(f"velocity: {turn:.3g} rad/s is above this demonstration's {p.teach_turn:g} rad/s")
+        now = time.monotonic()
+        self._advance(now)  # the velocity so far applies up to now
+        if op == "move":
+            self._velocity, self._until = v, now + float(hold_s)
+            self._moved = self._moved or bool(speed or turn)
+        elif op == "hold":
+            self._velocity, self._until = np.zeros(6), now
+        elif op in ("done", "abort"):
+            self._velocity, self._until = np.zeros(6), now
+            self._ended = op
+        else:
+            raise ValueError(f"op: {op!r} is not a teach step")
+        return {"op": op, "samples": len(self._record)}
+
+    def _advance(self, now: float) -> None:
+        """Move the target by the velocity over the wall time since the last advance (up to
+        the step's end)."""
+        from skills.learning import quaternion as quat
+
+        dt = max(0.0, min(now, self._until) - self._t_last)
+        self._t_last = now
+        if dt > 0.0 and np.any(self._velocity):
+            target = self._target.copy()
+            target[:3] += self._velocity[:3] * dt
+            q = quat.mul(quat.exp_rotvec(self._velocity[3:] * dt), _wfirst(target))
+            target[3:] = q[[1, 2, 3, 0]] / np.linalg.norm(q)
+            # the target never runs further ahead of the measured TCP than teach_lead_m: an arm
+            # held back by a contact is not wound up to jump when it comes free
+            here = self._pose[:3]
+            lead = target[:3] - here
+            if np.linalg.norm(lead) > self.params.teach_lead_m:
+                target[:3] = here + lead * (self.params.teach_lead_m / np.linalg.norm(lead))
+            self._target = target
+
+    def _operator_update(self, ctx: SkillContext) -> Outcome | None:
+        p = self.params
+        link = ctx.arm(self.arm_name)
+        self._pose = link.pose.astype(float)
+        if self._ended == "abort":
+            link.stop()
+            return Outcome.failed("the operator abandoned the demonstration")
+        if self._ended == "done":
+            link.stop()
+            return None  # stored by on_update
+        now = time.monotonic()
+        self._advance(now)
+        if ctx.now - self._sent >= p.dt:
+            k, d = self._gains()
+            self._cmd = link.impedance(self._target, k, d, ramp_s=p.dt, primitive=p.primitive)
+            self._sent = ctx.now
+        if now - self._waiting_since > p.teach_timeout_s:
+            link.stop()
+            return Outcome.failed(f"no demonstration within {p.teach_timeout_s:g} s")
+        return None
+
+    # -- both ---------------------------------------------------------------------------------------
+
     def _sample(self, ctx: SkillContext) -> None:
+        if self._mode == "operator" and not self._moved:
+            return  # the demonstration starts with the operator's first move
         state = ctx.arm(self.arm_name).state
         if state is not None and state.seq != self._last_seq:
             self._last_seq = state.seq
@@ -163,22 +282,42 @@ class SimDemonstration(_LoopSkill):
         if self._refused is not None:
             return Outcome.failed(self._refused)
         self._sample(ctx)
-        out = super().on_update(ctx)
-        if out is None or out.event != "skill.done":
-            return out
+        if self._mode == "operator":
+            out = self._operator_update(ctx)
+            if out is not None or self._ended != "done":
+                return out
+            out = Outcome.done(pose=ctx.arm(self.arm_name).pose.tolist())
+        else:
+            out = super().on_update(ctx)
+            if out is None or out.event != "skill.done":
+                return out
         try:
             demo = self._recorded()
-            sid = _book(ctx).add(self.params.context, demo, self.params.labels,
-                                 meta={"source": "sim_demonstration", "correction_m": self._correction,
-                                       "seed": int(self.params.seed)})
+            meta = {"source": f"{self._mode}_demonstration", "seed": int(self.params.seed)}
+            if self._correction is not None:
+                meta["correction_m"] = self._correction
+            sid = _book(ctx).add(self.params.context, demo, self.params.labels, meta=meta)
         except ValueError as exc:  # a BookError or the store's StrategyError: one line
             return Outcome.failed(f"demonstration not stored: {exc}")
-        return Outcome.done(**out.data, demonstrated=True, strategy_id=sid, samples=demo.samples,
-                            correction_m=self._correction)
+        return Outcome.done(**out.data, demonstrated=True, by=self._mode, strategy_id=sid, samples=demo.samples,
+                            **({"correction_m": self._correction} if self._correction is not None else {}))
+
+    def on_pause(self, ctx: SkillContext) -> None:
+        if self._mode == "operator":
+            self._velocity, self._until = np.zeros(6), time.monotonic()
+        else:
+            super().on_pause(ctx)
+
+    def on_resume(self, ctx: SkillContext) -> None:
+        if self._mode == "operator":
+            self._target = ctx.arm(self.arm_name).pose.astype(float).copy()
+            self._t_last = time.monotonic()
+        elif self._refused is None:
+            super().on_resume(ctx)
 
     def _recorded(self) -> Any:
         """The arm states recorded, resampled on a uniform ``rate_hz`` grid from the first."""
-        from skills.learning.store import Demonstration
+        from skills.learning.store import Demonstration as Recorded
 
         if len(self._record) < 2:
             raise ValueError("fewer than two arm states recorded")
@@ -191,7 +330,7 @@ class SimDemonstration(_LoopSkill):
         q = _continuous(poses[:, [6, 3, 4, 5]])  # the bus's xyzw, w-first; interpolated then normalised
         qi = np.stack([np.interp(grid, t, q[:, k]) for k in range(4)], axis=1)
         qi /= np.linalg.norm(qi, axis=1, keepdims=True)
-        return Demonstration(times=grid - grid[0], positions=pos, quaternions=qi)
+        return Recorded(times=grid - grid[0], positions=pos, quaternions=qi)
 
 
 def _continuous(q: np.ndarray) -> np.ndarray:

@@ -49,6 +49,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--learning", action="store_true",
                    help="run the cell's nets.learning net: failures go to seed 001's exception-learning "
                         "loop, which reuses the strategies in learning.store or asks for a demonstration")
+    p.add_argument("--demonstrator", choices=("sim", "operator", "none"),
+                   help="who answers the learning loop's requests for a demonstration (default: "
+                        "learning.demonstrator): the simulated operator, a person with cell teach, nobody")
     p.add_argument("--driver", choices=("auto", "external"), default="auto",
                    help="auto: start the simulator for a simulated cell; external: use the driver "
                         "already on the bus (e.g. cell replay-driver RUN), also for a simulated cell")
@@ -101,13 +104,16 @@ def handler(args: argparse.Namespace) -> int:
 
 
 def _cell_to_run(args: argparse.Namespace) -> Any:
-    """The cell to run: its path, or the loaded cell running ``--profile`` and, with
-    ``--learning``, its learning net."""
-    if not args.profile and not getattr(args, "learning", False):
+    """The cell to run: its path, or the loaded cell running ``--profile``, with
+    ``--demonstrator`` and, with ``--learning``, its learning net."""
+    demonstrator = getattr(args, "demonstrator", None)
+    if not args.profile and not getattr(args, "learning", False) and demonstrator is None:
         return args.cell
-    from controller.runner import load, with_learning, with_profile
+    from controller.runner import load, with_demonstrator, with_learning, with_profile
 
     cell = with_profile(load(args.cell), args.profile) if args.profile else load(args.cell)
+    if demonstrator is not None:
+        cell = with_demonstrator(cell, demonstrator)
     return with_learning(cell) if getattr(args, "learning", False) else cell
 
 
