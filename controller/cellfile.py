@@ -92,11 +92,13 @@ class SafetySpec(Strict):
 
 
 class ErrorSpec(Strict):
-    """The error injected into each simulated cycle: a hole offset (``none``, ``ring``,
-    ``fixed``), or a grasp offset along one TCP axis (``grasp_line``: ``values_m`` in turn, or
-    uniform in ``range_m`` when no values are given; seed 001 section VI)."""
+    """The error injected into each simulated cycle: a hole offset (``none``, ``ring``: seed
+    002's directions in turn, ``random``: a uniform direction and a radius uniform within
+    ``jitter_m`` of ``radius_m``, ``fixed``), or a grasp offset along one TCP axis
+    (``grasp_line``: ``values_m`` in turn, or uniform in ``range_m`` when no values are given;
+    seed 001 section VI)."""
 
-    pattern: Literal["none", "ring", "fixed", "grasp_line"] = "ring"
+    pattern: Literal["none", "ring", "random", "fixed", "grasp_line"] = "ring"
     radius_m: float = Field(default=0.004, ge=0.0, le=0.05)
     directions: int = Field(default=8, ge=1, le=360)
     jitter_m: float = Field(default=0.0, ge=0.0, le=0.01, description="uniform radius jitter")

@@ -40,15 +40,19 @@ class EpisodeError(RuntimeError):
 
 
 def draw_offset(spec: CellSpec, index: int, seed: int) -> tuple[float, float]:
-    """Cycle ``index``'s hole offset (m) from the cell's ``run.errors``: none, a fixed one, or
-    seed 002's ring (direction ``index mod directions``, radius with seeded jitter)."""
+    """Cycle ``index``'s hole offset (m) from the cell's ``run.errors``: none, a fixed one,
+    seed 002's ring (direction ``index mod directions``, radius with seeded jitter), or a
+    random direction (drawn from the cycle's seed) at such a radius."""
     err = spec.run.errors
     if err.pattern == "none":
         return (0.0, 0.0)
     if err.pattern == "fixed":
         return (float(err.offset_m[0]), float(err.offset_m[1]))
     rng = np.random.default_rng(seed)
-    angle = 2 * math.pi * (index % err.directions) / err.directions
+    if err.pattern == "random":
+        angle = float(rng.uniform(0.0, 2 * math.pi))
+    else:
+        angle = 2 * math.pi * (index % err.directions) / err.directions
     r = err.radius_m + (rng.uniform(-err.jitter_m, err.jitter_m) if err.jitter_m else 0.0)
     return (float(r * math.cos(angle)), float(r * math.sin(angle)))
 

@@ -16,8 +16,6 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from fastcell import fast_cell
-from waiting import wait_until
 
 from bus.acl import ROLE_COMMANDS
 from bus.errors import CommandError, CommandRejected, MessageError
@@ -30,7 +28,9 @@ from controller import runner
 from controller.cli.commands.teach import parse_script
 from controller.cli.errors import CliError
 from controller.security.gate import CommandGate
+from fastcell import fast_cell
 from skills.learning.store import SqliteStore
+from waiting import wait_until
 
 # the correction for a hole 4 mm off along +x: up 8 mm, across, down again (10 steps a second)
 SCRIPT = """\
@@ -74,7 +74,7 @@ def test_only_an_engineer_may_teach() -> None:
 
 
 def test_a_step_the_bus_cannot_carry_is_refused_before_it_is_sent() -> None:
-    with pytest.raises(MessageError, match="velocity: 0.3 m/s is above 0.25"):
+    with pytest.raises(MessageError, match=r"velocity: 0\.3 m/s is above 0\.25"):
         TeachCommand(id=0, op="move", velocity=(0.3, 0.0, 0.0, 0.0, 0.0, 0.0))
     with pytest.raises(MessageError, match="velocity\\[1\\]: must be finite"):
         TeachCommand(id=0, op="move", velocity=(0.0, float("nan"), 0.0, 0.0, 0.0, 0.0))
