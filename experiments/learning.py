@@ -211,6 +211,10 @@ def public_results(figures: dict[str, Any]) -> dict[str, Any]:
         f = figures["seed001"]
         out["seed001"] = {"success_rate": f["success_rate"], "trials": f["trials"], "demonstrations": f["demonstrations"],
                           "profile": f["profile"], "paper": f["paper"]}
+    for key, f in figures.items():  # the same under other profiles: seed001_<profile>
+        if key.startswith("seed001_"):
+            out.setdefault("seed001", {})[f["profile"]] = {"success_rate": f["success_rate"], "trials": f["trials"],
+                                                           "demonstrations": f["demonstrations"]}
     if "seed000" in figures:
         out["seed000_sec43"] = {"solved": figures["seed000"]["solved"],
                                 "steps": [s["step"] for s in figures["seed000"]["steps"]]}
@@ -224,9 +228,12 @@ def public_results(figures: dict[str, Any]) -> dict[str, Any]:
 
 def section(figures: dict[str, Any]) -> str:
     """The markdown of the experiments, each figure beside the paper's."""
-    lines = ["## Learning exception strategies (issue 16; seeds 001 and 000)", ""]
-    if "seed001" in figures:
-        f = figures["seed001"]
+    lines = ["## Learning exception strategies (issue 16; seeds 001 and 000)", "",
+             "The single-arm cell's learning net (`cell run --learning`: seed 001's straight insertion, "
+             "failures to `cells/nets/exception_learning.yaml`), each experiment on a store of its own "
+             "(`experiments/learning.py`).", ""]
+    for key in sorted(k for k in figures if k == "seed001" or k.startswith("seed001_")):
+        f = figures[key]
         lines += [f"Seed 001 section VI ({f['profile']}): the peg grasped off along y, {f['demonstrations']} of the "
                   f"grasps at {', '.join(f'{v:+.1f}' for v in f['demonstrated_offsets_mm'])} mm demonstrated "
                   f"(hole chamfer {f['chamfer_mm']} mm), then {f['trials']} trials at uniform offsets in that range "
