@@ -734,3 +734,16 @@ def run_cell(
     with CellRun(cell, endpoint=endpoint, runs_root=runs_root, record=record, progress=progress,
                  models=models, bindings=bindings, keys=keys) as run:
         return run.run(cycles, seed)
+
+
+def run_completed(cell: str | Path | Cell, *, cycles: int, seed: int, each: Callable[[CycleResult], None] | None = None,
+                  **kwargs: Any) -> RunSummary:
+    """:func:`run_cell` for a campaign or an experiment, which needs every cycle: ``each(result)``
+    after each cycle; :class:`RunError` if the run could not start or ended early (its
+    ``summary.results`` are every cycle's results)."""
+    progress = None if each is None else (lambda result, _so_far: each(result))
+    summary = run_cell(cell, cycles=cycles, seed=seed, progress=progress, **kwargs)
+    if summary.ended != "completed":
+        raise RunError(f"{summary.run_dir}: the run ended {summary.ended}: {summary.reason}")
+    return summary
+

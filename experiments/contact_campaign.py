@@ -162,23 +162,14 @@ def extract(mcap: str | Path, sensor: str = SENSOR) -> list[Series]:
 def run_campaign(cell: Any, *, cycles: int, seed: int, runs_root: str | Path | None = None,
                  endpoint: str | None = None, progress: Any = None) -> tuple[Path, list[Any]]:
     """Run ``cycles`` cycles with the recording on; the run directory and the cycle results."""
-    from controller.runner import CellRun, RunError
-
-    results: list[Any] = []
-
-    def each(result: Any, _so_far: Any) -> None:
-        results.append(result)
-        if progress is not None:
-            progress(result)
+    from controller.runner import RunError, run_completed
 
     try:
-        with CellRun(cell, endpoint=endpoint, runs_root=runs_root, record=True, progress=each) as run:
-            summary = run.run(cycles, seed)
+        summary = run_completed(cell, cycles=cycles, seed=seed, each=progress, endpoint=endpoint,
+                                runs_root=runs_root, record=True)
     except RunError as exc:
         raise ContactCampaignError(str(exc)) from None
-    if summary.ended != "completed":
-        raise ContactCampaignError(f"{summary.run_dir}: the run ended {summary.ended}: {summary.reason}")
-    return Path(summary.run_dir), results
+    return Path(summary.run_dir), summary.results
 
 
 def store(out: str | Path, series: Sequence[Series], *, seed: int, clearance: float,

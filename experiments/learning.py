@@ -83,23 +83,12 @@ def configure(cell_path: str | Path, store: Path, *, errors: dict[str, Any], dem
 def run_cycles(cell: Any, cycles: int, seed: int, runs: Path,
                progress: Callable[[Any], None] | None = None) -> list[Any]:
     """Run ``cycles`` cycles of ``cell`` (seeds from ``seed``); their results."""
-    from controller.runner import CellRun, RunError
-
-    results: list[Any] = []
-
-    def each(result: Any, _so_far: Any) -> None:
-        results.append(result)
-        if progress is not None:
-            progress(result)
+    from controller.runner import RunError, run_completed
 
     try:
-        with CellRun(cell, runs_root=runs, record=False, progress=each) as run:
-            summary = run.run(cycles, seed)
+        return run_completed(cell, cycles=cycles, seed=seed, each=progress, runs_root=runs, record=False).results
     except RunError as exc:
         raise LearningExperimentError(str(exc)) from None
-    if summary.ended != "completed":
-        raise LearningExperimentError(f"{summary.run_dir}: the run ended {summary.ended}: {summary.reason}")
-    return results
 
 
 def episode(result: Any) -> dict[str, Any]:
