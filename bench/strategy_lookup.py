@@ -169,8 +169,73 @@ def main() -> None:
             "ratio_p50": round(b["p50_ms"] / v["p50_ms"], 1), "ratio_p99": round(b["p99_ms"] / v["p99_ms"], 1),
             "goal_p99_ms": GOAL_MS, "goal_met": v["p99_ms"] < GOAL_MS,
         }
+    out["book"] = book_case(dmps, rng, args, ctx_list)
     out["load_avg_end"] = [round(v, 2) for v in os.getloadavg()]
     print(json.dumps(out, indent=2))
+
+
+def book_case(dmps: list[CartesianDmp], rng: np.random.Generator, args: argparse.Namespace,
+              _ctx: list[list[float]]) -> dict:
+    """The lookup as a cell makes it: ``StrategyBook.lookup`` on a SQLite store of the same
+    strategies (12-D contexts: two sensors' wrenches), which reads the store's list (another
+    process may have taught something), projects on the stored contexts' principal directions
+    and generalises; and how soon a new demonstration is usable: ``add`` then the first lookup
+    (which rebuilds the table). Brute force on the same projected contexts, same queries."""
+    import tempfile
+
+    from skills.learning.book import StrategyBook
+    from skills.learning.store import Demonstration, Strategy
+
+    dim = 12
+    contexts = rng.uniform(-1.0, 1.0, (len(dmps), dim))
+    with tempfile.TemporaryDirectory() as tmp:
+        book = StrategyBook.open(Path(tmp) / "s.sqlite", cell="bench", task="insert", h=1.0,
+                                 sensors=("wrist", "fixture"))
+        keep = ("demo_times", "demo_positions", "demo_quaternions")
+        rows = []
+        for c, d in zip(contexts, dmps, strict=True):
+            arrays = {k: v for k, v in d.to_arrays().items() if k not in keep}
+            demo = Demonstration(times=d.demo.times, positions=d.demo.positions, quaternions=d.demo.quaternions)
+            rows.append(Strategy.new(cell="bench", task="insert", context=c, labels=[], dmp=arrays, demo=demo))
+        book.store.import_strategies(rows)
+        queries = rng.uniform(-1.0, 1.0, (args.queries, dim))
+        t0 = time.perf_counter()
+        book.lookup(queries[0])  # the first: builds the table
+        first_s = time.perf_counter() - t0
+        proj = book._proj
+        projected = book._table.contexts
+        qp = [(q - proj[0]) @ proj[1] if proj is not None else q for q in queries]
+        dists = np.sort(np.linalg.norm(projected[None] - np.array(qp)[:, None], axis=2), axis=1)
+        book.h = float(np.median(dists[:, args.neighbours - 1]))
+        vec, brute, found = [], [], 0
+        ctx_list = projected.tolist()
+        for q, p in zip(queries, qp, strict=True):
+            t0 = time.perf_counter()
+            a = book.lookup(q)
+            vec.append(time.perf_counter() - t0)
+            found += a is not None
+            t0 = time.perf_counter()
+            book.store.revision()  # the same check for another process's writes
+            brute_force(book._table, ctx_list, list(p), book.h)
+            brute.append(time.perf_counter() - t0)
+        # a new demonstration: stored, then usable by the next lookup
+        demo = Demonstration(times=dmps[0].demo.times, positions=dmps[0].demo.positions,
+                             quaternions=dmps[0].demo.quaternions)
+        t0 = time.perf_counter()
+        book.add(queries[0], demo)
+        added_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        answer = book.lookup(queries[0])
+        usable_s = time.perf_counter() - t0
+        book.close()
+    v, b = percentiles(vec), percentiles(brute)
+    return {"strategies": len(dmps), "context_dim": dim, "pca_dims": None if proj is None else int(proj[1].shape[1]),
+            "h": round(book.h, 4), "answered": found, "book_lookup": v, "brute_force": b,
+            "ratio_p50": round(b["p50_ms"] / v["p50_ms"], 1), "ratio_p99": round(b["p99_ms"] / v["p99_ms"], 1),
+            "goal_p99_ms": GOAL_MS, "goal_met": v["p99_ms"] < GOAL_MS,
+            "first_lookup_s": round(first_s, 3), "add_demonstration_s": round(added_s, 3),
+            "next_lookup_after_add_s": round(usable_s, 3), "usable_within_1s": added_s + usable_s < 1.0,
+            "new_strategy_found": answer is not None and len(answer.strategy_ids) >= 1}
 
 
 if __name__ == "__main__":

@@ -87,6 +87,10 @@ class StrategyBook:
         self._ids: tuple[str, ...] = ()
         self._contexts = np.zeros((0, self.dim))
         self._proj: tuple[np.ndarray, np.ndarray] | None = None
+        #: id -> (context, its table part): what has been read and prepared of the store
+        self._parts: dict[str, tuple[np.ndarray, Any]] = {}
+        self._revision: Any = None
+        self._prefix: tuple[str, ...] = ()
 
     @classmethod
     def open(cls, path: str | Path, **settings: Any) -> StrategyBook:
@@ -141,31 +145,45 @@ class StrategyBook:
     # -- lookup ------------------------------------------------------------------------------------
 
     def _refresh(self, labels: Sequence[str]) -> None:
-        # the store may be shared (another process taught something): the table is rebuilt when
-        # the ids of the task's strategies change, found from the store's list (no arrays read)
+        # The store may be shared (another process taught something): when its revision moved,
+        # its ids are read (one narrow query) and the table rebuilt if they changed, from the
+        # parts kept of the strategies already seen: only a new strategy is read and prepared.
         from skills.learning.dmp import CartesianDmp
-        from skills.learning.lwr import StrategyTable
+        from skills.learning.lwr import StrategyTable, TablePart
 
         prefix = tuple(labels)
-        ids = tuple(i.id for i in self.store.list(self.cell, self.task)
-                    if i.labels[: len(prefix)] == prefix and i.context.shape == (self.dim,))
+        revision = self.store.revision()
+        if revision is not None and revision == self._revision and prefix == self._prefix:
+            return  # nothing was written since the last look
+        rows = self.store.ids(self.cell, self.task)
+        ids = [sid for sid, path in rows if path[: len(prefix)] == prefix]
         key = (*prefix, "|", *ids)
         if key == self._table_key:
+            self._revision, self._prefix = revision, prefix
             return
-        found = [s for s in self.store.find(self.cell, self.task, labels=list(prefix) or None)
-                 if s.demo is not None and s.context.shape == (self.dim,)]
-        dmps = [CartesianDmp.from_arrays({**s.dmp, "demo_times": s.demo.times, "demo_positions": s.demo.positions,
-                                          "demo_quaternions": s.demo.quaternions}) for s in found if s.demo]
-        self._ids = tuple(s.id for s in found)
-        self._contexts = np.array([s.context for s in found]).reshape(-1, self.dim)
+        new = [sid for sid in ids if sid not in self._parts]
+        fresh = (self.store.find(self.cell, self.task, labels=list(prefix) or None) if len(new) > len(ids) // 2
+                 else [self.store.get(sid) for sid in new])
+        for st in fresh:
+            if st.id in self._parts or st.demo is None or st.context.shape != (self.dim,):
+                continue
+            dmp = CartesianDmp.from_arrays({**st.dmp, "demo_times": st.demo.times, "demo_positions": st.demo.positions,
+                                            "demo_quaternions": st.demo.quaternions})
+            self._parts[st.id] = (st.context, TablePart.of(dmp))
+        for sid in set(self._parts) - {sid for sid, _ in rows}:  # deleted from the store
+            del self._parts[sid]
+        kept = [sid for sid in ids if sid in self._parts]
+        self._ids = tuple(kept)
+        self._contexts = np.array([self._parts[sid][0] for sid in kept]).reshape(-1, self.dim)
         self._proj = self._projection(self._contexts)
         proj = self._proj
         projected = self._contexts if proj is None else (self._contexts - proj[0]) @ proj[1]
-        self._table = StrategyTable(projected, dmps) if dmps else None
+        self._table = StrategyTable.from_parts(projected, [self._parts[sid][1] for sid in kept]) if kept else None
         self._table_key = key
+        self._revision, self._prefix = revision, prefix
 
     def __len__(self) -> int:
-        return len(self.store.list(self.cell, self.task))
+        return len(self.store.ids(self.cell, self.task))
 
     def lookup(self, context: Any, labels: Sequence[str] = ()) -> Answer | None:
         """The strategy generalised to ``context`` (a scaled wrench, :meth:`context_of`) over

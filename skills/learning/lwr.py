@@ -37,7 +37,7 @@ import numpy as np
 from skills.learning import quaternion as quat
 from skills.learning.dmp import CartesianDmp, DmpError
 
-__all__ = ["Generalised", "LwrError", "StrategyTable", "generalise", "tricube"]
+__all__ = ["Generalised", "LwrError", "StrategyTable", "TablePart", "generalise", "tricube"]
 
 MIN_TOTAL_WEIGHT = 1e-9
 
@@ -101,12 +101,66 @@ def _weighted_unit_mean(q: np.ndarray, k: np.ndarray) -> np.ndarray:
     return mean / np.linalg.norm(mean)
 
 
+@dataclass(frozen=True, eq=False)
+class TablePart:
+    """One strategy's share of a :class:`StrategyTable`: its DMP's scalars and the regression
+    terms of eq. 13 that do not depend on a query (:meth:`of`). A table is the stack of its
+    parts, so a caller that keeps them (the strategy book) rebuilds a table after one more
+    strategy without recomputing the others'."""
+
+    n_weights: int
+    alpha_z: float
+    beta_z: float
+    tau0: float
+    goal_position: np.ndarray
+    goal_orientation: np.ndarray
+    start_position: np.ndarray
+    start_orientation: np.ndarray
+    gram: np.ndarray   # X^T X
+    xp: np.ndarray     # X^T (tau^2 p'' + az tau p' + az bz p)
+    xo: np.ndarray     # X^T (tau^2 w' + az tau w)
+    x1: np.ndarray     # X^T 1 (the goal position's part of the targets)
+    x: np.ndarray      # X, the basis rows of the demonstration
+    q: np.ndarray      # its quaternions
+
+    @classmethod
+    def of(cls, dmp: CartesianDmp) -> TablePart:
+        """The part of a fitted DMP with its demonstration (:class:`LwrError` without one)."""
+        if not isinstance(dmp, CartesianDmp):
+            raise LwrError(f"a CartesianDmp, not {type(dmp).__name__}")
+        if dmp.demo is None:
+            raise LwrError("carries no demonstration (eq. 13 regresses on it)")
+        terms = dmp.regression_terms()
+        x = terms.x
+        return cls(dmp.n_weights, dmp.alpha_z, dmp.beta_z, float(dmp.tau0), np.asarray(dmp.goal_position),
+                   np.asarray(dmp.goal_orientation), np.asarray(dmp.start_position), np.asarray(dmp.start_orientation),
+                   x.T @ x, x.T @ terms.fp, x.T @ terms.fo, x.sum(axis=0), x, terms.q)
+
+
 class StrategyTable:
     """The stored strategies prepared for lookup: contexts (M, d) and one fitted
     :class:`CartesianDmp` (with its demo) per row; all with one ``n_weights``, ``alpha_z``, ``beta_z``.
+    :meth:`from_parts` builds one from kept :class:`TablePart` s.
     """
 
     def __init__(self, contexts: np.ndarray, strategies: Sequence[CartesianDmp]) -> None:
+        strategies = list(strategies)
+        parts = []
+        for i, s in enumerate(strategies):
+            try:
+                parts.append(TablePart.of(s))
+            except LwrError as exc:
+                raise LwrError(f"strategies[{i}]: {exc}") from None
+        self._assemble(contexts, parts)
+
+    @classmethod
+    def from_parts(cls, contexts: np.ndarray, parts: Sequence[TablePart]) -> StrategyTable:
+        """The table of these parts (one per row of ``contexts``), nothing recomputed."""
+        table = cls.__new__(cls)
+        table._assemble(contexts, list(parts))
+        return table
+
+    def _assemble(self, contexts: np.ndarray, parts: list[TablePart]) -> None:
         try:
             c = np.array(contexts, dtype=float)
         except (TypeError, ValueError) as exc:
@@ -115,16 +169,10 @@ class StrategyTable:
             raise LwrError(f"contexts: shape {c.shape}, expected (strategies, context dimension)")
         if not np.all(np.isfinite(c)):
             raise LwrError(f"contexts: NaN or infinite value in row {int(np.argwhere(~np.isfinite(c))[0, 0])}")
-        strategies = list(strategies)
-        if len(strategies) != len(c):
-            raise LwrError(f"strategies: {len(strategies)} for {len(c)} contexts")
-        for i, s in enumerate(strategies):
-            if not isinstance(s, CartesianDmp):
-                raise LwrError(f"strategies[{i}]: a CartesianDmp, not {type(s).__name__}")
-            if s.demo is None:
-                raise LwrError(f"strategies[{i}]: carries no demonstration (eq. 13 regresses on it)")
-        first = strategies[0] if strategies else None
-        for i, s in enumerate(strategies):
+        if len(parts) != len(c):
+            raise LwrError(f"strategies: {len(parts)} for {len(c)} contexts")
+        first = parts[0] if parts else None
+        for i, s in enumerate(parts):
             assert first is not None
             if (s.n_weights, s.alpha_z, s.beta_z) != (first.n_weights, first.alpha_z, first.beta_z):
                 raise LwrError(
@@ -135,32 +183,22 @@ class StrategyTable:
         self.alpha_z = first.alpha_z if first else 0.0
         self.beta_z = first.beta_z if first else 0.0
         n = self.n_weights
-        m = len(strategies)
-        self.tau0 = np.array([s.tau0 for s in strategies]).reshape(m)
-        self.goal_position = np.array([s.goal_position for s in strategies]).reshape(m, 3)
-        self.goal_orientation = np.array([s.goal_orientation for s in strategies]).reshape(m, 4)
-        self.start_position = np.array([s.start_position for s in strategies]).reshape(m, 3)
-        self.start_orientation = np.array([s.start_orientation for s in strategies]).reshape(m, 4)
-        self.gram = np.empty((m, n, n))     # X_i^T X_i
-        self.xp = np.empty((m, n, 3))       # X_i^T (tau^2 p'' + az tau p' + az bz p)
-        self.xo = np.empty((m, n, 3))       # X_i^T (tau^2 w' + az tau w)
-        self.x1 = np.empty((m, n))          # X_i^T 1 (the goal position's part of the targets)
-        rows_x, rows_q, lengths = [], [], []
-        for i, s in enumerate(strategies):
-            terms = s.regression_terms()
-            x = terms.x
-            self.gram[i] = x.T @ x
-            self.xp[i] = x.T @ terms.fp
-            self.xo[i] = x.T @ terms.fo
-            self.x1[i] = x.sum(axis=0)
-            rows_x.append(x)
-            rows_q.append(terms.q)
-            lengths.append(len(x))
+        m = len(parts)
+        self.tau0 = np.array([s.tau0 for s in parts]).reshape(m)
+        self.goal_position = np.array([s.goal_position for s in parts]).reshape(m, 3)
+        self.goal_orientation = np.array([s.goal_orientation for s in parts]).reshape(m, 4)
+        self.start_position = np.array([s.start_position for s in parts]).reshape(m, 3)
+        self.start_orientation = np.array([s.start_orientation for s in parts]).reshape(m, 4)
+        self.gram = np.array([s.gram for s in parts]).reshape(m, n, n)
+        self.xp = np.array([s.xp for s in parts]).reshape(m, n, 3)
+        self.xo = np.array([s.xo for s in parts]).reshape(m, n, 3)
+        self.x1 = np.array([s.x1 for s in parts]).reshape(m, n)
         # the goal orientation's part of the targets, log(g_o * conj(q_ik)), is not linear in
         # g_o: the rows of every demo are kept (concatenated) and used for the neighbours only
-        self._x = np.concatenate(rows_x) if rows_x else np.empty((0, n))
-        self._q = np.concatenate(rows_q) if rows_q else np.empty((0, 4))
+        self._x = np.concatenate([s.x for s in parts]) if parts else np.empty((0, n))
+        self._q = np.concatenate([s.q for s in parts]) if parts else np.empty((0, 4))
         self._qc = quat.conj(self._q)
+        lengths = [len(s.x) for s in parts]
         cuts = np.cumsum(lengths)[:-1]
         self._xs = np.split(self._x, cuts)     # views, one per strategy
         self._qcs = np.split(self._qc, cuts)

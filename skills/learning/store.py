@@ -435,6 +435,18 @@ class StrategyStore(abc.ABC):
     def list(self, cell: str | None = None, task: str | None = None) -> list[StrategyInfo]:
         """Every strategy (of ``cell``, of ``task``) without its arrays, oldest first."""
 
+    def revision(self) -> Any:
+        """Something that changes whenever the store's content may have (any write, by anyone),
+        or None when the store cannot tell: a caller that keeps what it read compares it before
+        reading again. (Outcome counts are writes too.)"""
+        return None
+
+    def ids(self, cell: str, task: str) -> list[tuple[str, tuple[str, ...]]]:
+        """``(id, label path)`` of every strategy of ``cell``'s ``task``, oldest first: what a
+        caller that keeps strategies checks for changes (nothing else is read). A store may
+        override it with a narrower query."""
+        return [(i.id, i.labels) for i in self.list(cell, task)]
+
     @abc.abstractmethod
     def find(self, cell: str, task: str, labels: Sequence[str] | None = None, demos: bool = True) -> list[Strategy]:
         """Every strategy of ``cell``'s ``task``, oldest first: what LWR generalises over.
@@ -569,6 +581,7 @@ class SqliteStore(StrategyStore):
     def __init__(self, path: str | Path, *, create: bool = True, busy_timeout_ms: int = BUSY_TIMEOUT_MS) -> None:
         self.path = Path(path)
         self._lock = threading.Lock()
+        self._commits = 0
         if not create and not self.path.exists():
             raise StoreError(f"{self.path}: no such strategy store")
         if self.path.is_dir():
@@ -654,6 +667,13 @@ class SqliteStore(StrategyStore):
                 self._db.execute("ROLLBACK")
             raise
         self._db.execute("COMMIT")
+        self._commits += 1
+
+    def revision(self) -> tuple[int, int]:
+        """SQLite's ``data_version`` (it changes when another connection commits) and this
+        store's own commits."""
+        with self._lock, self._errors("read"):
+            return int(self._db.execute("PRAGMA data_version").fetchone()[0]), self._commits
 
     @contextlib.contextmanager
     def _read(self) -> Iterator[None]:
@@ -884,6 +904,21 @@ class SqliteStore(StrategyStore):
                 raise self._bad(info.id, "its context array is missing, of the wrong length or not finite")
             out.append(StrategyInfo(info.id, info.cell, info.task, info.created_at, info.labels, _frozen(context),
                                     info.meta, info.successes, info.failures))
+        return out
+
+    def ids(self, cell: str, task: str) -> list[tuple[str, tuple[str, ...]]]:
+        where, params = self._where(cell, task)
+        with self._lock, self._errors("list"), self._read():
+            rows = self._db.execute(f"SELECT id, labels FROM strategies{where} ORDER BY created_at, id",
+                                    params).fetchall()
+        out = []
+        for sid, labels in rows:
+            try:
+                _uuid(sid)
+                value = json.loads(labels) if isinstance(labels, str) else None
+                out.append((sid, _labels(value)))
+            except (StrategyError, ValueError, RecursionError):
+                raise self._bad(sid if isinstance(sid, str) else "?", "its id or labels are unreadable") from None
         return out
 
     def _arrays_of_context(self, ids: Sequence[str]) -> dict[str, np.ndarray]:
