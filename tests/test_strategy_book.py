@@ -110,3 +110,20 @@ def test_a_demonstration_too_short_to_fit_is_refused(tmp_path: Path) -> None:
     with pytest.raises(BookError, match=r"^demonstration: "):
         book.add(_context(book, 1.0), short)
     assert len(book) == 0
+
+
+def test_a_deleted_strategy_is_no_longer_used_and_only_new_ones_are_read(tmp_path: Path) -> None:
+    book, other = _book(tmp_path, h=1.0), _book(tmp_path, h=1.0)
+    a = book.add(_context(book, 0.10), _demo(0.004))
+    b = book.add(_context(book, 0.12), _demo(0.005))
+    assert set(other.lookup(_context(other, 0.11)).strategy_ids) == {a, b}  # type: ignore[union-attr]
+    kept = dict(other._parts)
+    c = book.add(_context(book, 0.11), _demo(0.0045))
+    assert set(other.lookup(_context(other, 0.11)).strategy_ids) == {a, b, c}  # type: ignore[union-attr]
+    assert other._parts[a] is kept[a] and other._parts[b] is kept[b]  # not read again
+    book.store.delete(a)
+    assert set(other.lookup(_context(other, 0.11)).strategy_ids) == {b, c}  # type: ignore[union-attr]
+    assert a not in other._parts
+    rev = other.store.revision()
+    other.lookup(_context(other, 0.11))
+    assert other.store.revision() == rev  # a lookup writes nothing
