@@ -53,6 +53,9 @@ if TYPE_CHECKING:  # the runtime's imports wait for a run: `cell --help` imports
 SIM_START_S = 60.0
 #: how long a cell without a simulator waits for its driver
 DRIVER_WAIT_S = 10.0
+#: how long a simulated cell looks for a driver of its cell id already on its bus before it
+#: starts its own simulator (a fresh session hears of the peers it connects to within ~50 ms)
+FOREIGN_DRIVER_S = 0.3
 
 Progress = Callable[["CycleResult", "list[CycleResult]"], None]
 
@@ -426,6 +429,13 @@ def driver(ctl: Controller, cell: Cell, bus: dict[str, Any], *, external: bool =
             raise RunError(f"no driver {spec.hardware.driver!r} on the bus (is it running?)")
         yield None
         return
+    # Another run of the same cell on the same endpoint (a second `cell run`, a campaign beside
+    # a report): our simulator could not listen there, and this controller would drive the other
+    # run's simulator beside its own controller. Refused before anything moves.
+    if ctl.wait_for_driver(timeout=FOREIGN_DRIVER_S):
+        raise RunError(f"{cell.path}: a driver {spec.hardware.driver!r} of cell {spec.cell!r} is already on "
+                       f"{bus.get('endpoint')} (another run?): stop it, or run this one on another endpoint "
+                       "(--endpoint tcp/127.0.0.1:PORT)")
     log_path = ctl.log.run_dir / "sim.log"
     sim = SimProcess(cell, cell_id=spec.cell, endpoint=bus.get("endpoint"), log_path=log_path,
                      tmp_dir=ctl.log.run_dir / ".sim-tmp")

@@ -82,11 +82,14 @@ def configure(cell_path: str | Path, store: Path, *, errors: dict[str, Any], dem
 
 def run_cycles(cell: Any, cycles: int, seed: int, runs: Path,
                progress: Callable[[Any], None] | None = None) -> list[Any]:
-    """Run ``cycles`` cycles of ``cell`` (seeds from ``seed``); their results."""
+    """Run ``cycles`` cycles of ``cell`` (seeds from ``seed``) on a free loopback port (never the
+    cell's own: another run may be using it); their results."""
+    from bus.testing import free_port
     from controller.runner import RunError, run_completed
 
     try:
-        return run_completed(cell, cycles=cycles, seed=seed, each=progress, runs_root=runs, record=False).results
+        return run_completed(cell, cycles=cycles, seed=seed, each=progress, runs_root=runs, record=False,
+                             endpoint=f"tcp/127.0.0.1:{free_port()}").results
     except RunError as exc:
         raise LearningExperimentError(str(exc)) from None
 

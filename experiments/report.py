@@ -543,6 +543,9 @@ class ExtraScale:
 
     learning_trials: int = 50
     autonomy_episodes: int = 200
+    #: seed 004: cycles per clearance of the contact-state campaign, and random splits
+    contact_cycles: int = 20
+    seed004_splits: int = 100
 
 
 def measure_extra(part: str, data: Path, scale: ExtraScale, log: Callable[[str], None],
@@ -568,7 +571,34 @@ def measure_extra(part: str, data: Path, scale: ExtraScale, log: Callable[[str],
         except learning.LearningExperimentError as exc:
             raise ReportError(f"learning: {exc}") from None
         return out
+    if part == "seed004":
+        return _seed004(data / "seed004", scale, log, cells_dir / "pih_single_arm.yaml")
     raise ReportError(f"no report part {part!r} (parts: {', '.join(map(str, (*ALL_TABLES, *EXTRA_PARTS)))})")
+
+
+def _seed004(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Path) -> dict[str, Any]:
+    """Seed 004's figures: the contact-state campaigns (tight clearance seeds from 0, loose from
+    1000; resumable: what is on disk counts) then :func:`experiments.seed004.run`."""
+    from experiments import contact_campaign, seed004
+
+    for clearance, first_seed in (("tight", 0), ("loose", 1000)):
+        out = root / clearance
+        have = len(contact_campaign.load_series(out)[0]) if (out / "manifest.json").is_file() else 0
+        if have < scale.contact_cycles:
+            need = scale.contact_cycles - have
+            log(f"seed004: {need} {clearance}-clearance cycles into {out}")
+            # one run of seed first_seed + have: the cycles' seeds follow on from those stored
+            code = contact_campaign.main(["collect", "--cell", str(cell), "--cycles", str(need), "--seed",
+                                          str(first_seed + have), "--clearance", clearance, "--out", str(out),
+                                          "--runs", str(root / "runs"), "--endpoint", f"tcp/127.0.0.1:{free_port()}"])
+            if code != 0:
+                raise ReportError(f"seed004: the {clearance}-clearance campaign failed (exit {code})")
+    try:
+        figures, section = seed004.run(root / "tight", root / "loose", splits=scale.seed004_splits,
+                                       log=lambda m: log(f"seed004: {m}"))
+    except seed004.Seed004Error as exc:
+        raise ReportError(f"seed004: {exc}") from None
+    return {"figures": figures, "section": section}
 
 
 def render_extra(part: str, figures: dict[str, Any]) -> str:
@@ -577,6 +607,8 @@ def render_extra(part: str, figures: dict[str, Any]) -> str:
         from experiments import learning
 
         return learning.section(figures)
+    if part == "seed004":
+        return str(figures.get("section", ""))
     return ""
 
 
@@ -586,6 +618,10 @@ def public_extra(part: str, figures: dict[str, Any]) -> dict[str, Any]:
         from experiments import learning
 
         return learning.public_results(figures)
+    if part == "seed004":
+        from experiments import seed004
+
+        return seed004.public_results(figures["figures"])
     return {}
 
 
@@ -804,6 +840,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="learning: seed 001's trials per profile (default: the paper's 50)")
     p.add_argument("--autonomy-episodes", type=_positive_int, default=ExtraScale.autonomy_episodes,
                    help="learning: episodes of the autonomy curve (default 200)")
+    p.add_argument("--contact-cycles", type=_positive_int, default=ExtraScale.contact_cycles,
+                   help="seed004: contact-state campaign cycles per clearance (default 20)")
+    p.add_argument("--seed004-splits", type=_positive_int, default=ExtraScale.seed004_splits,
+                   help="seed004: random splits (default: the paper's 100)")
     p.add_argument("--render-only", type=Path, metavar="JSON",
                    help="measure nothing: render --out from the results JSON of an earlier run")
     args = p.parse_args(argv)
@@ -842,7 +882,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             results = build([c for c in args.cells.split(",") if c] if numeric else [], scale, args.data,
                             tables=numeric, log=log, profiles=args.profiles,
                             validation_profile=args.validation_profile, workers=args.workers)
-            extra = ExtraScale(args.learning_trials, args.autonomy_episodes)
+            extra = ExtraScale(args.learning_trials, args.autonomy_episodes, args.contact_cycles, args.seed004_splits)
             for part in args.tables:
                 if part in EXTRA_PARTS:
                     t0 = time.monotonic()

@@ -155,3 +155,33 @@ def test_cli_collect_into_another_dataset_is_one_line(tmp_path: Path, capsys: py
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "not a orientation dataset" in err
     assert not (tmp_path / "runs").exists()  # refused before any run began
+
+
+@pytest.mark.slow
+def test_a_second_run_of_a_cell_on_its_endpoint_is_refused(tmp_path: Path) -> None:
+    """A driver of the same cell already on the endpoint (another run's simulator): the run
+    refuses before it starts a simulator of its own, instead of driving the other one."""
+    import subprocess
+    import sys
+
+    from fastcell import fast_cell
+    from waiting import wait_until
+
+    cell, endpoint = fast_cell(tmp_path)
+    other = subprocess.Popen([sys.executable, "-m", "controller.cli.main", "sim", str(cell), "--listen", endpoint],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        from bus.session import open_session
+
+        probe = open_session({"endpoint": endpoint})
+        try:
+            wait_until(lambda: bool(list(probe.liveliness().get("petricell/v1/pih_single_arm/alive/driver/*",
+                                                                  timeout=0.5))),
+                       timeout=60.0, what="the other simulator on the bus")
+        finally:
+            probe.close()
+        with pytest.raises(runner.RunError, match="a driver 'sim' of cell 'pih_single_arm' is already on"):
+            runner.run_cell(cell, cycles=1, endpoint=endpoint, runs_root=tmp_path / "runs", record=False)
+    finally:
+        other.terminate()
+        other.wait(timeout=30)
