@@ -5,11 +5,16 @@ failures to ``nets/exception_learning.yaml``) against the simulator, with its ow
 store, through :mod:`controller.runner` only:
 
 ``seed001``
-    seed 001 section VI: the peg grasped off along y; four grasps 3 mm apart are
-    demonstrated (the simulated operator), then trials at offsets uniform over that range with
-    no operator: the success rate of the generalised strategies (paper: 82% of 50). The hole's
-    chamfer is set to ``chamfer_m`` in memory (seed 001's Cranfield hole; with the shipped
-    1.5 mm chamfer the inner two grasps would slide in and never fail).
+    seed 001 section VI: the peg grasped off along y; four grasps are demonstrated (the
+    simulated operator), then trials at offsets uniform over their range with no operator: the
+    success rate of the generalised strategies (paper: 82% of 50). Seed 001's grasps were 3 mm
+    apart around the correct one (+-1.5, +-4.5 mm) and all four failed; here the compliant
+    insertion slides a peg up to about 1.7 mm off over the chamfer, so +-1.5 mm never fails
+    (measured: those two cycles inserted straight, leaving one demonstration per side and the
+    trials between 1.8 and 2.7 mm off failed). The four demonstrated grasps are therefore the
+    failing ones 3 mm apart on each side, +-2 and +-5 mm, and the trials uniform over +-5 mm.
+    The hole's chamfer is set to ``chamfer_m`` in memory (0.5 mm, seed 001's Cranfield hole:
+    with the shipped 1.5 mm one a peg 2 mm off slides in too).
 ``seed000``
     seed 000 section 4.3: the hole 6 mm off in -x is demonstrated, repeated (the stored
     strategy solves it), 4 mm off in +x demonstrated, then 5 mm in -x solved by LWR over
@@ -116,7 +121,7 @@ def _fresh(work: Path) -> Path:
 # -- seed 001, section VI -----------------------------------------------------------------------------
 
 
-def seed001(cell_path: str | Path, work: Path, *, demo_offsets_m: Sequence[float] = (-0.0045, -0.0015, 0.0015, 0.0045),
+def seed001(cell_path: str | Path, work: Path, *, demo_offsets_m: Sequence[float] = (-0.005, -0.002, 0.002, 0.005),
             trials: int = 50, seed: int = 0, chamfer_m: float | None = 0.0005, profile: str | None = None,
             progress: Callable[[Any], None] | None = None) -> dict[str, Any]:
     """Four grasps demonstrated, then ``trials`` at uniform offsets over their range, no operator."""
@@ -226,10 +231,12 @@ def section(figures: dict[str, Any]) -> str:
              "(`experiments/learning.py`).", ""]
     for key in sorted(k for k in figures if k == "seed001" or k.startswith("seed001_")):
         f = figures[key]
-        lines += [f"Seed 001 section VI ({f['profile']}): the peg grasped off along y, {f['demonstrations']} of the "
-                  f"grasps at {', '.join(f'{v:+.1f}' for v in f['demonstrated_offsets_mm'])} mm demonstrated "
-                  f"(hole chamfer {f['chamfer_mm']} mm), then {f['trials']} trials at uniform offsets in that range "
-                  "with no operator.", "",
+        lines += [f"Seed 001 section VI ({f['profile']}): the peg grasped off along y; the grasps at "
+                  f"{', '.join(f'{v:+.1f}' for v in f['demonstrated_offsets_mm'])} mm failed and were demonstrated "
+                  f"({f['demonstrations']} demonstrations; hole chamfer {f['chamfer_mm']} mm), then {f['trials']} "
+                  "trials at uniform offsets in that range with no operator. Seed 001's four grasps were 3 mm apart "
+                  "around the correct one; here a peg up to about 1.7 mm off slides in over the chamfer, so the "
+                  "four are the failing grasps 3 mm apart on each side (`experiments/learning.py`).", "",
                   "| | this sim | seed 001 |", "| --- | --- | --- |",
                   f"| success rate | {100 * f['success_rate']:.0f}% of {f['trials']} | {100 * f['paper']['success_rate']:.0f}% of "
                   f"{f['paper']['trials']} |",
