@@ -296,9 +296,9 @@ class RunSummary:
 
 
 def learning_counts(results: list[CycleResult]) -> dict[str, Any] | None:
-    """What seed 001's loop did over ``results`` (None if it never ran): ``failures`` (cycles
-    that reached it), ``demonstrations`` (stored), ``strategies_used`` (generalised and
-    executed), ``solved_without_demonstration`` and ``autonomy`` (their fraction of the failures)."""
+    """What seed 001's loop did over ``results`` (None if it never ran): ``learning_episodes``
+    (cycles that reached it), ``demonstrations`` (stored), ``strategies_used`` (generalised and
+    executed), ``solved_without_demonstration`` and ``autonomy`` (their fraction of the episodes)."""
     failures = demos = used = autonomous = 0
     for r in results:
         ran = [s for s in r.skills if s["kind"] == "recall_strategy"]
@@ -311,7 +311,7 @@ def learning_counts(results: list[CycleResult]) -> dict[str, Any] | None:
         autonomous += int(r.success and not taught)
     if not failures:
         return None
-    return {"failures": failures, "demonstrations": demos, "strategies_used": used,
+    return {"learning_episodes": failures, "demonstrations": demos, "strategies_used": used,
             "solved_without_demonstration": autonomous, "autonomy": round(autonomous / failures, 4)}
 
 

@@ -50,6 +50,7 @@ def test_a_failure_is_demonstrated_once_then_solved_from_the_store(tmp_path: Pat
         assert recall["data"]["found"] and len(recall["data"]["strategies"]) == 1
     assert summary.to_dict()["demonstrations"] == 1 and summary.to_dict()["strategies_used"] == 2
     assert summary.to_dict()["autonomy"] == pytest.approx(2 / 3, abs=1e-4)
+    assert summary.to_dict()["learning_episodes"] == 3 and summary.to_dict()["failures"] == {}
     with SqliteStore(store, create=False) as s:
         (info,) = s.list()
         assert (info.cell, info.task, info.successes, info.failures) == ("pih_single_arm", "insert", 2, 0)
