@@ -264,6 +264,13 @@ def _check_learning(cell: Cell) -> list[str]:
         return [f"{where}: {spec.learning.store!r} is outside the cell's directories (its own and paths.roots)"]
     if path.exists() and not path.is_file():
         return [f"{where}: {path} exists and is not a file"]
+    if path.exists():  # a store made by someone else, or a file that is no store: said here, not mid-run
+        from skills.learning.store import SqliteStore, StoreError
+
+        try:
+            SqliteStore(path, create=False).close()
+        except StoreError as exc:
+            return [f"{where}: {exc}"]
     probe = path.parent
     while not probe.exists() and probe.parent != probe:
         probe = probe.parent

@@ -143,3 +143,11 @@ def test_cell_run_learning_needs_a_learning_net(tmp_path: Path) -> None:
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
     assert "--learning needs nets.learning in the cell file" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_store_that_is_no_store_is_a_located_problem(tmp_path: Path) -> None:
+    path = broken_copy(tmp_path, "learning:", "learning:")
+    (tmp_path / "strategies").mkdir()
+    (tmp_path / "strategies" / "pih_single_arm.sqlite").write_text("not a database\n")
+    (problem,) = [p for p in check_cell(path) if "learning.store" in p]
+    assert problem.startswith(f"{path}:") and "not an SQLite database" in problem and "not a database" not in problem
