@@ -49,15 +49,17 @@ def test_a_script_is_checked_whole_with_line_numbers() -> None:
     steps = parse_script(SCRIPT, "s.txt")
     assert [s.op for s in steps] == ["move", "hold", "move", "hold", "move", "hold", "done"]
     assert steps[2].velocity == (0.01, 0.0, 0.0, 0.0, 0.0, 0.0) and steps[2].seconds == 0.4
-    for text, words in [("move 0 0 1\ndone\n", "s.txt:1: expected 'move VX VY VZ"),
+    for text, words in [("move 0 0 1\ndone\n", "s.txt:1: not a teach step: expected 'move VX VY VZ"),
                         ("hold nan\ndone\n", "s.txt:1: hold: arguments must be finite"),
                         ("hold x\ndone\n", "s.txt:1: hold: arguments must be numbers"),
                         ("hold 1\n", "must end with done or abort"),
                         ("done\nhold 1\ndone\n", "done or abort only as the last step"),
-                        ("jump 1\ndone\n", "s.txt:1: expected"),
+                        ("jump 1\ndone\n", "s.txt:1: not a teach step"),
+                        ("root:x:0:0:root:/root:/bin/bash\ndone\n", "s.txt:1: not a teach step"),
                         ("hold 99999\ndone\n", "s.txt:1: hold: SECONDS must be 0-3600")]:
-        with pytest.raises(CliError, match=re.escape(words)):
+        with pytest.raises(CliError, match=re.escape(words)) as err:
             parse_script(text, "s.txt")
+        assert "root" not in str(err.value) and "jump" not in str(err.value)  # the file is never quoted
 
 
 def test_only_an_engineer_may_teach() -> None:

@@ -89,12 +89,13 @@ def parse_script(text: str, where: str) -> list[Step]:
             continue
         words = line.split()
         op, args = words[0], words[1:]
+        known = op if op in ("move", "hold", "done", "abort") else "step"
         try:
             numbers = [float(a) for a in args]
         except ValueError:
-            raise CliError(f"{where}:{n}: {op}: arguments must be numbers") from None
+            raise CliError(f"{where}:{n}: {known}: arguments must be numbers") from None
         if not all(math.isfinite(x) for x in numbers):
-            raise CliError(f"{where}:{n}: {op}: arguments must be finite")
+            raise CliError(f"{where}:{n}: {known}: arguments must be finite")
         if op == "move" and len(numbers) in (4, 7):
             v = (*numbers[:-1], *(0.0,) * (7 - len(numbers)))
             step = Step("move", tuple(v), numbers[-1])
@@ -103,8 +104,9 @@ def parse_script(text: str, where: str) -> list[Step]:
         elif op in ("done", "abort") and not numbers:
             step = Step(op)
         else:
-            raise CliError(f"{where}:{n}: expected 'move VX VY VZ [WX WY WZ] SECONDS', 'hold SECONDS', "
-                           f"'done' or 'abort', got {line[:60]!r}")
+            # the line itself is not quoted: the file may be anything but a teach script
+            raise CliError(f"{where}:{n}: not a teach step: expected 'move VX VY VZ [WX WY WZ] SECONDS', "
+                           "'hold SECONDS', 'done' or 'abort'")
         if not 0.0 <= step.seconds <= 3600.0:
             raise CliError(f"{where}:{n}: {op}: SECONDS must be 0-3600, got {step.seconds:g}")
         steps.append(step)
