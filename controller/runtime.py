@@ -453,8 +453,7 @@ class CellRuntime:
         the run log one by one: the demonstration is; its start, end and refusals are)."""
         with self.lock:
             who = {**({"sender": sender} if sender else {}), **({"role": role} if role else {})}
-            teaching = [a.skill for a in self.host.active if getattr(a.skill, "kind", None) == "demonstration"
-                        and getattr(a.skill, "_mode", None) == "operator"]
+            teaching = [a.skill for a in self.host.active if getattr(a.skill, "by_operator", False)]
             if cmd.op != "move":
                 self.emit("command", "teach", {"id": cmd.id, "op": cmd.op, "reason": cmd.reason, **who})
             try:
@@ -606,7 +605,7 @@ class CellRuntime:
                                                 "message": message})
 
     def _on_skill(self, what: str, place: str, skill: Any, data: dict[str, Any]) -> None:
-        if getattr(skill, "kind", None) == "demonstration" and getattr(skill, "_mode", None) == "operator":
+        if getattr(skill, "by_operator", False):
             self._teaching(what == "started", skill.name)
         small = {k: v for k, v in data.items() if k not in ("wrench",)}
         self.emit("skill", skill.name, {"what": what, "place": place, "kind": skill.kind, **small})

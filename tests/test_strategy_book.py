@@ -127,3 +127,32 @@ def test_a_deleted_strategy_is_no_longer_used_and_only_new_ones_are_read(tmp_pat
     rev = other.store.revision()
     other.lookup(_context(other, 0.11))
     assert other.store.revision() == rev  # a lookup writes nothing
+
+
+def test_a_recall_the_book_cannot_answer_fails_the_skill_in_one_line(tmp_path: Path) -> None:
+    """A wrench without the book's sensors (a net passing the wrong one) or a store gone bad:
+    the skill fails with the reason, it never raises into the controller."""
+    import skills
+    from bus.messages import ArmState
+    from bus.testing import sample_messages
+    from controller.skillhost import Context
+    from skills.arm import ArmLink
+
+    book = _book(tmp_path)
+    readings = skills.Readings(list(SENSORS))
+    for s in SENSORS:
+        readings.add(s, np.array([0.0]), np.zeros((1, 6)))
+    link = ArmLink("arm", None, "wrist")  # type: ignore[arg-type]  # no command is sent: the skill fails first
+    link.on_state(next(m for m in sample_messages() if isinstance(m, ArmState)))
+    ctx = Context({"arm": link}, readings, strategies=book)
+    skill = skills.create("recall_strategy", name="recall", arm="arm", params={"wrench": {"elbow": [0.0] * 6}})
+    skill.start(ctx)
+    out = skill.update(ctx)
+    assert out is not None and out.event == skills.FAILED
+    assert out.data["reason"] == "no lookup: wrench: no wrench of sensor 'wrist' (the context needs wrist, fixture)"
+    assert out.data["strategies"] == []
+    book.close()
+    skill = skills.create("recall_strategy", name="recall", arm="arm", params={})
+    skill.start(ctx)  # the store is closed: a StoreError inside, a failed skill outside
+    out = skill.update(ctx)
+    assert out is not None and out.event == skills.FAILED and out.data["reason"].startswith("no lookup: ")

@@ -31,6 +31,7 @@ from pydantic import Field
 
 from skills.base import Outcome, Skill, SkillContext, SkillParams
 from skills.learning.execute import DmpStrategy, FollowParams, _wfirst
+from skills.learning.store import StoreError
 from skills.registry import SKILLS
 
 __all__ = ["Demonstration", "DemonstrationParams", "RecallParams", "RecallStrategy", "StrategyOutcome"]
@@ -83,9 +84,13 @@ class RecallStrategy(_LoopSkill):
             return
         book = _book(ctx)
         p = self.params
-        self._ctx_vec = (book.context_of(p.wrench).tolist() if p.wrench is not None
-                         else self._measured_context(ctx))
-        answer = book.lookup(self._ctx_vec, p.labels)
+        try:
+            self._ctx_vec = (book.context_of(p.wrench).tolist() if p.wrench is not None
+                             else self._measured_context(ctx))
+            answer = book.lookup(self._ctx_vec, p.labels)
+        except (ValueError, StoreError) as exc:  # a wrench without the book's sensors, a store gone bad
+            self._refused = f"no lookup: {exc}"
+            return
         if answer is None:
             self._answer = Outcome.done(found=False, context=self._ctx_vec, strategies=[], known=len(book),
                                         pose=ctx.arm(self.arm_name).pose.tolist())
@@ -142,6 +147,11 @@ class Demonstration(_LoopSkill):
     kind = "demonstration"
     Params = DemonstrationParams
 
+    @property
+    def by_operator(self) -> bool:
+        """Whether a person demonstrates (through ``cell teach``): the controller is teaching."""
+        return getattr(self, "_mode", None) == "operator"
+
     def on_start(self, ctx: SkillContext) -> None:
         self._record: list[tuple[float, np.ndarray]] = []
         self._last_seq: int | None = None
@@ -172,8 +182,12 @@ class Demonstration(_LoopSkill):
         self._correction = [float(hole[0] - peg[0]), float(hole[1] - peg[1])]
         link = ctx.arm(self.arm_name)
         q0 = _wfirst(link.pose)
-        demo = demonstrate(self._correction, int(p.seed), start_position=link.pose[:3], up=p.up,
-                           start_orientation=q0 / np.linalg.norm(q0), rate_hz=1.0 / p.dt)
+        try:
+            demo = demonstrate(self._correction, int(p.seed), start_position=link.pose[:3], up=p.up,
+                               start_orientation=q0 / np.linalg.norm(q0), rate_hz=1.0 / p.dt)
+        except ValueError as exc:  # the demonstrator refuses what it cannot perform (one line)
+            self._refused = f"no demonstration: {exc}"
+            return
         self._follow(ctx, demo, float(demo.times[-1]), slowed=False)
         self._sample(ctx)
 
@@ -297,7 +311,7 @@ class Demonstration(_LoopSkill):
             if self._correction is not None:
                 meta["correction_m"] = self._correction
             sid = _book(ctx).add(self.params.context, demo, self.params.labels, meta=meta)
-        except ValueError as exc:  # a BookError or the store's StrategyError: one line
+        except (ValueError, StoreError) as exc:  # the book's, the strategy's or the store's: one line
             return Outcome.failed(f"demonstration not stored: {exc}")
         return Outcome.done(**out.data, demonstrated=True, by=self._mode, strategy_id=sid, samples=demo.samples,
                             **({"correction_m": self._correction} if self._correction is not None else {}))
@@ -362,7 +376,7 @@ class StrategyOutcome(Skill):
             return
         try:
             book.record(self.params.strategies, self.params.success)
-        except (ValueError, KeyError) as exc:
+        except (ValueError, KeyError, StoreError) as exc:  # an unknown id, a store gone bad
             self._result = Outcome.failed(f"outcome not counted: {exc}")
             return
         self._result = Outcome.done(counted=len(self.params.strategies), success=self.params.success)
