@@ -212,8 +212,11 @@ def test_force_limit_fault_stops_and_fails_the_cycle(session, tmp_path: Path) ->
     sub.close()
 
 
-def test_kill_9_keeps_the_event_log(endpoint: str, tmp_path: Path) -> None:
+def test_kill_9_keeps_the_event_log(tmp_path: Path) -> None:
     runs = tmp_path / "runs"
+    # a port of its own: on the module's sim endpoint the run would refuse to start (another
+    # driver of the cell is there), as it should
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     proc = subprocess.Popen(
         [sys.executable, "-m", "controller.cli.main", "run", str(CELL), "--cycles", "20", "--endpoint",
          endpoint, "--runs", str(runs), "--no-progress"],
