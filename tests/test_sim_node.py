@@ -377,12 +377,23 @@ def test_same_seed_same_trajectory_in_lockstep(sim: Sim) -> None:
     assert diff.size == 0, f"first difference at sample {diff[0] if diff.size else None} of {len(a)}"
 
 
-def test_impedance_ramp_reaches_the_target_and_gripper_releases_and_grasps(sim: Sim) -> None:
+def test_impedance_ramp_reaches_the_target_and_gripper_releases_and_grasps() -> None:
+    # A real-time sim of its own: a free-running one feeds its 100 ms watchdog with sim time
+    # at each heartbeat's arrival, and at 10-20x real time a feeder thread stalled for 5-10 ms
+    # of wall time on a loaded machine let it trip (seen in CI: 'watchdog', not 'holding')
+    sim = Sim("pih_single_arm.yaml", "--realtime")
+    try:
+        _ramp_and_grip(sim)
+    finally:
+        sim.close()
+
+
+def _ramp_and_grip(sim: Sim) -> None:
     sim.reset(6)
     hb = Publisher(sim.session, KEYS.ctl_heartbeat, Heartbeat)
     stop = threading.Event()
 
-    def feed() -> None:  # keep the watchdog fed (free-running sim: fed at arrival)
+    def feed() -> None:  # keep the watchdog fed (a real-time sim: on the wall clock)
         while not stop.wait(0.005):
             hb.put(Heartbeat(seq=1, t_ack=0.0, wall=time.time()))
 
