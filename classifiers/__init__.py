@@ -32,6 +32,19 @@ from classifiers.sequence import (
 from classifiers.spec import WRENCH_CHANNELS, InputSpec, default_features, wrench_features
 from classifiers.storage import load, save
 
+
+def make(kind: str, /, **params: object) -> GuardClassifier | SequenceModel:
+    """A new model of type ``kind`` with ``params``: a sequence model (:data:`SEQUENCES`,
+    ``hmm_sax``, ``cnn_lstm``, ``window_rf``) or a snapshot classifier (:data:`CLASSIFIERS`);
+    :class:`UnknownClassifierError` naming both lists for a type neither has."""
+    if isinstance(kind, str) and kind in SEQUENCES:
+        return SEQUENCES.create(kind, **params)
+    if isinstance(kind, str) and kind in CLASSIFIERS:
+        return CLASSIFIERS.create(kind, **params)
+    raise UnknownClassifierError(f"no classifier or sequence model {kind!r} (classifiers: "
+                                 f"{', '.join(CLASSIFIERS.names())}; sequence models: {', '.join(SEQUENCES.names())})")
+
+
 __all__ = [
     "CLASSIFIERS",
     "SEQUENCES",
@@ -53,6 +66,7 @@ __all__ = [
     "get",
     "load",
     "load_sequence",
+    "make",
     "model_type",
     "names",
     "register",

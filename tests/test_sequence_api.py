@@ -33,6 +33,20 @@ def test_sequence_registry_is_separate_and_has_the_builtins() -> None:
         classifiers.SEQUENCES.create("hmm_sx")
 
 
+def test_make_builds_a_sequence_model_or_a_classifier(data) -> None:
+    """``classifiers.make`` (issue 17's name): either registry, one error naming both lists."""
+    (X, Y), (Xt, _) = data
+    hmm = classifiers.make("hmm_sax", sample_rate_hz=500.0)
+    assert isinstance(hmm, classifiers.SequenceModel)
+    out = hmm.fit(X, Y).predict(Xt)
+    assert [len(o) for o in out] == [len(x) for x in Xt]
+    assert isinstance(classifiers.make("threshold"), classifiers.GuardClassifier)
+    with pytest.raises(classifiers.UnknownClassifierError, match=r"sequence models: .*hmm_sax"):
+        classifiers.make("hmm_sx")
+    with pytest.raises(classifiers.ClassifierError, match="unknown parameter"):
+        classifiers.make("cnn_lstm", n_segmnets=3)
+
+
 @pytest.mark.parametrize(("series", "labels", "index", "message"), [
     ([np.zeros((5, 6)), np.zeros((5, 5))], None, 1, "5 channels, series.0. has 6"),
     ([np.zeros((5, 6)), np.array([[0.0] * 6, [0.0] * 5], dtype=object)], None, 1, "ragged|not numeric"),
