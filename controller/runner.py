@@ -295,24 +295,26 @@ class RunSummary:
                 **(self.learning or {})}
 
 
+def cycle_learning(result: CycleResult) -> dict[str, int]:
+    """What seed 001's loop did in one cycle: ``reached`` (1 if a failure went to it),
+    ``found`` (strategies generalised and executed), ``demonstrated`` (demonstrations stored)."""
+    recalls = [s for s in result.skills if s["kind"] == "recall_strategy"]
+    return {"reached": int(bool(recalls)), "found": sum(1 for s in recalls if s["data"].get("found")),
+            "demonstrated": sum(1 for s in result.skills if s["kind"] == "demonstration" and s["event"] == "done")}
+
+
 def learning_counts(results: list[CycleResult]) -> dict[str, Any] | None:
     """What seed 001's loop did over ``results`` (None if it never ran): ``learning_episodes``
     (cycles that reached it), ``demonstrations`` (stored), ``strategies_used`` (generalised and
     executed), ``solved_without_demonstration`` and ``autonomy`` (their fraction of the episodes)."""
-    failures = demos = used = autonomous = 0
-    for r in results:
-        ran = [s for s in r.skills if s["kind"] == "recall_strategy"]
-        if not ran:
-            continue
-        failures += 1
-        taught = sum(1 for s in r.skills if s["kind"] == "demonstration" and s["event"] == "done")
-        demos += taught
-        used += sum(1 for s in ran if s["data"].get("found"))
-        autonomous += int(r.success and not taught)
-    if not failures:
+    per = [(r, cycle_learning(r)) for r in results]
+    per = [(r, c) for r, c in per if c["reached"]]
+    if not per:
         return None
-    return {"learning_episodes": failures, "demonstrations": demos, "strategies_used": used,
-            "solved_without_demonstration": autonomous, "autonomy": round(autonomous / failures, 4)}
+    autonomous = sum(int(r.success and not c["demonstrated"]) for r, c in per)
+    return {"learning_episodes": len(per), "demonstrations": sum(c["demonstrated"] for _, c in per),
+            "strategies_used": sum(c["found"] for _, c in per),
+            "solved_without_demonstration": autonomous, "autonomy": round(autonomous / len(per), 4)}
 
 
 def summarise(results: list[CycleResult], wall_s: float, run_dir: Path, *, ended: str = "completed",

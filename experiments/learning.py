@@ -101,11 +101,12 @@ def run_cycles(cell: Any, cycles: int, seed: int, runs: Path,
 
 def episode(result: Any) -> dict[str, Any]:
     """What the loop did in one cycle: failed at all, found a strategy, was taught, succeeded."""
-    recalls = [s for s in result.skills if s["kind"] == "recall_strategy"]
-    taught = sum(1 for s in result.skills if s["kind"] == "demonstration" and s["event"] == "done")
+    from controller.runner import cycle_learning
+
+    c = cycle_learning(result)
     inj = result.injection
-    return {"cycle": result.cycle, "success": bool(result.success), "failed": bool(recalls),
-            "found": any(s["data"].get("found") for s in recalls), "demonstrated": taught,
+    return {"cycle": result.cycle, "success": bool(result.success), "failed": bool(c["reached"]),
+            "found": bool(c["found"]), "demonstrated": c["demonstrated"],
             "hole_offset_mm": [round(1000 * v, 3) for v in inj.get("hole_offset_m") or (0.0, 0.0)],
             "grasp_offset_mm": [round(1000 * v, 3) for v in inj.get("grasp_offset_m") or (0.0, 0.0, 0.0)],
             "steps": result.steps}

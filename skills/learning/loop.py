@@ -1,7 +1,8 @@
 """The skills of seed 001's learning loop (Fig. 2), run by ``cells/nets/exception_learning.yaml``.
 
 ``recall_strategy``
-    the failure's context (the wrist wrench the arm holds at the failure, or one given), the
+    the failure's context (the book's sensors' wrenches at the failure, given by the net or
+    measured at the start while the arm still holds it), the
     strategies within ``h`` (:class:`~skills.learning.book.StrategyBook`), and, if there are
     any, the one generalised from them by LWR, executed like ``dmp_strategy``. Done with
     ``found: false`` (and the context) at once when none is close enough.
