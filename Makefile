@@ -97,10 +97,10 @@ REPORT_VALIDATION ?= 159,130,240,120,35
 REPORT_CYCLES ?= 40
 # A part of the report (e.g. REPORT_TABLES=6 after a change to the cells, or =learning), the
 # others kept from data/report/results.json
-REPORT_TABLES ?= 3,4,6,learning,seed004
+REPORT_TABLES ?= 3,4,6,learning,seed004,seed000
 REPORT_PROFILES ?= nominal,realistic
 REPORT_SPLITS ?= 100
-report: setup
+report: bench-setup
 	$(BIN)/python -m experiments.report --cells $(REPORT_CELLS) --profiles $(REPORT_PROFILES) \
 	  --train-samples $(REPORT_TRAIN) --centering-samples $(REPORT_CENTERING) \
 	  --validation-samples $(REPORT_VALIDATION) --cycles $(REPORT_CYCLES) --tables $(REPORT_TABLES) \

@@ -534,7 +534,7 @@ def discussion(results: dict[str, Any]) -> list[str]:
 ALL_TABLES = (3, 4, 6)
 #: the report's parts beyond seed 002's tables (``--tables``): each measured by its own module
 #: and kept under ``results[part]`` with its own provenance
-EXTRA_PARTS = ("learning", "seed004")
+EXTRA_PARTS = ("learning", "seed004", "seed000")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -546,6 +546,10 @@ class ExtraScale:
     #: seed 004: cycles per clearance of the contact-state campaign, and random splits
     contact_cycles: int = 20
     seed004_splits: int = 100
+    #: seed 000: attempts per failure case and successes of the context campaign, random splits
+    seed000_attempts: int = 3
+    seed000_successes: int = 60
+    seed000_splits: int = 10
 
 
 def measure_extra(part: str, data: Path, scale: ExtraScale, log: Callable[[str], None],
@@ -573,6 +577,8 @@ def measure_extra(part: str, data: Path, scale: ExtraScale, log: Callable[[str],
         return out
     if part == "seed004":
         return _seed004(data / "seed004", scale, log, cells_dir / "pih_single_arm.yaml")
+    if part == "seed000":
+        return _seed000(data / "seed000", scale, log, cells_dir / "pih_single_arm.yaml")
     raise ReportError(f"no report part {part!r} (parts: {', '.join(map(str, (*ALL_TABLES, *EXTRA_PARTS)))})")
 
 
@@ -601,13 +607,33 @@ def _seed004(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Pa
     return {"figures": figures, "section": section}
 
 
+def _seed000(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Path) -> dict[str, Any]:
+    """Seed 000's figures: the PiH context campaign (resumable) then :func:`experiments.seed000.run`,
+    with the mask network's rows."""
+    from classifiers.segmentation import MaskNet
+
+    from experiments import context_campaign, seed000
+
+    out = root / "pih"
+    try:
+        counts = context_campaign.collect(
+            cell, out, attempts=scale.seed000_attempts, successes=scale.seed000_successes,
+            on_attempt=lambda a, ok: log(f"seed000: {a.index} {a.label} {'stored' if ok else 'missed'}"))
+        log(f"seed000: campaign {counts}")
+        figures, section = seed000.run(out, splits=scale.seed000_splits, log=lambda m: log(f"seed000: {m}"),
+                                       net_factory=lambda: MaskNet(classes=("arm", "peg", "plate"), random_state=0))
+    except (context_campaign.ContextCampaignError, seed000.Seed000Error) as exc:
+        raise ReportError(f"seed000: {exc}") from None
+    return {"figures": figures, "section": section}
+
+
 def render_extra(part: str, figures: dict[str, Any]) -> str:
     """The markdown section of an extra part."""
     if part == "learning":
         from experiments import learning
 
         return learning.section(figures)
-    if part == "seed004":
+    if part in ("seed004", "seed000"):
         return str(figures.get("section", ""))
     return ""
 
@@ -622,6 +648,10 @@ def public_extra(part: str, figures: dict[str, Any]) -> dict[str, Any]:
         from experiments import seed004
 
         return seed004.public_results(figures["figures"])
+    if part == "seed000":
+        from experiments import seed000
+
+        return seed000.public_results(figures["figures"])
     return {}
 
 
@@ -844,6 +874,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="seed004: contact-state campaign cycles per clearance (default 20)")
     p.add_argument("--seed004-splits", type=_positive_int, default=ExtraScale.seed004_splits,
                    help="seed004: random splits (default: the paper's 100)")
+    p.add_argument("--seed000-attempts", type=_positive_int, default=ExtraScale.seed000_attempts,
+                   help="seed000: attempts per failure case (default: the paper's 3)")
+    p.add_argument("--seed000-successes", type=_positive_int, default=ExtraScale.seed000_successes,
+                   help="seed000: attempts with no error (default: the paper's 60)")
+    p.add_argument("--seed000-splits", type=_positive_int, default=ExtraScale.seed000_splits,
+                   help="seed000: random 80/20 splits (default 10)")
     p.add_argument("--render-only", type=Path, metavar="JSON",
                    help="measure nothing: render --out from the results JSON of an earlier run")
     args = p.parse_args(argv)
@@ -882,7 +918,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             results = build([c for c in args.cells.split(",") if c] if numeric else [], scale, args.data,
                             tables=numeric, log=log, profiles=args.profiles,
                             validation_profile=args.validation_profile, workers=args.workers)
-            extra = ExtraScale(args.learning_trials, args.autonomy_episodes, args.contact_cycles, args.seed004_splits)
+            extra = ExtraScale(args.learning_trials, args.autonomy_episodes, args.contact_cycles, args.seed004_splits,
+                               args.seed000_attempts, args.seed000_successes, args.seed000_splits)
             for part in args.tables:
                 if part in EXTRA_PARTS:
                     t0 = time.monotonic()

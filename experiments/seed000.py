@@ -1,0 +1,471 @@
+"""Seed 000's failure-context figures (sections 4.1-4.2) on a context campaign (issue 15).
+
+Diana Kovač et al., "Determining exception context in assembly operations from multimodal
+data": a random forest of predictive clustering trees (``pct``, 50 trees) classifies the
+outcome of an insertion into the hierarchy ``none`` / ``x``, ``y`` -> ``x+`` .. ``y-`` ->
+1..10 mm from the F/T contact point (eq. 1-2) and the peg's mask features (eq. 3-10). One run
+measures, on one campaign (:mod:`experiments.context_campaign`):
+
+- ``levels``: per-level accuracy with all features, vision only and F/T only, on an 80/20 split
+  (the paper's section 4.2; stratified by the level-2 class, split seed ``seed``) and as mean
+  and sd over ``splits`` such splits; the level-3 accuracy of the x and of the y cases apart;
+- ``flat_rf``: scikit-learn's RandomForestClassifier(50) on the leaf labels, same features and
+  splits (its level-k answer is its leaf's ancestor);
+- ``unseen_5mm``: every 5 mm case left out of training (section 4.1): the direction at levels
+  1-2 of each left-out attempt, and RMSE_x, RMSE_y of the magnitude the full path gives;
+- ``clus``: CLUS on the main split where it can run (:func:`experiments.clus.run_clus`), else
+  the reason;
+- ``network_masks`` (when a mask network is given or ``train_masks`` asks for one): the vision
+  and all-features rows again with the masks of :class:`classifiers.segmentation.MaskNet`
+  trained on the training split's images, beside the simulator's masks (the ablation).
+
+Accuracy at level k is over the test attempts whose true path reaches k (level 1: all; levels
+2-3: the failures), a hit when the predicted path's first k classes are the true ones; the path
+descends to the most probable child at every level (:func:`experiments.clus.level_accuracy`).
+The mean no-error mask (eq. 8) is the training split's, never the test's.
+
+    python -m experiments.seed000 --campaign data/seed000/pih --splits 10 --out seed000.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from sklearn.ensemble import RandomForestClassifier
+from sklearn.model_selection import train_test_split
+
+from classifiers.context_features import peg_box
+from classifiers.context_input import ContextFeatures
+from classifiers.pct import Hierarchy, PCTClassifier, pih_hierarchy
+from experiments.clus import level_accuracy, run_clus, up_the_hierarchy
+from experiments.context_campaign import ContextCampaignError, Record, load
+
+FEATURE_SETS = ("all", "vision", "ft")
+#: the objects of interest of the PiH task (section 3.6: the peg only)
+OBJECTS = ("peg",)
+TREES = 50
+#: the paper's figures (section 4.1-4.2, Figures 12-14), fractions and mm
+PAPER: dict[str, Any] = {
+    "pih": {"all": [0.98, 1.0, 0.68], "vision": [0.98, 1.0, 0.68], "ft": [0.92, 0.95, 0.61],
+            "level3_x": {"all": 0.55, "vision": 0.5, "ft": 0.5}, "level3_y": {"all": 0.5, "vision": 0.55, "ft": 0.35}},
+    "ring": {"all": [0.88, 0.88, 0.81], "vision": [0.85, 0.85, 0.62], "ft": [0.81, 0.77, 0.77]},
+    "unseen_5mm": {"direction_accuracy": 1.0, "rmse_x_mm": 1.0, "rmse_y_mm": 1.91},
+}
+#: the issue's goals (PiH)
+GOALS = {"levels": [0.98, 1.0, 0.85], "unseen_direction": 1.0, "rmse_x_mm": 1.0, "rmse_y_mm": 1.91}
+
+
+class Seed000Error(Exception):
+    """The figures cannot be computed from this campaign; the message is one line."""
+
+
+# -- features -----------------------------------------------------------------------------------
+
+
+def recipe(records: Sequence[Record], kind: str, masks: MaskSource | None = None,
+           sensor: str = "wrist") -> ContextFeatures:
+    """The feature recipe of ``kind`` for these attempts' peg and wrist sensor; with ``masks``,
+    its mean masks (eq. 8) from the attempts among ``records`` with no error (the training
+    split's, never the test's)."""
+    r0 = records[0]
+    peg = r0.meta["peg"]
+    lo, hi = peg_box(peg["size"], peg["length"], peg["grasp_from_top"], r0.meta["sensor_origin"][sensor])
+    out = ContextFeatures(kind, lo, hi, sensor, OBJECTS)
+    if masks is None or not out.uses_vision:
+        return out
+    ok = [r for r in records if r.label == "none"]
+    if not ok:
+        raise Seed000Error("no attempt without error in the training split: no mean mask (eq. 8)")
+    return out.with_means({o: [masks(r, o) for r in ok] for o in OBJECTS})
+
+
+MaskSource = Callable[[Record, str], np.ndarray]
+
+
+def truth_masks(record: Record, part: str) -> np.ndarray:
+    """The simulator's instance mask of ``part`` (the ablation row's source)."""
+    return record.mask(part)
+
+
+def ft_features(records: Sequence[Record], sensor: str = "wrist") -> np.ndarray:
+    """Eq. 2 per attempt: the contact point ``(r_x, r_y, r_z)`` (mm, wrist sensor frame)."""
+    f = recipe(records, "ft", sensor=sensor)
+    return np.asarray([f.ft(r.wrench(sensor)) for r in records])
+
+
+def feature_names(kind: str) -> list[str]:
+    return ContextFeatures(kind, np.zeros(3), np.ones(3), objects=OBJECTS).names()
+
+
+def matrices(train: Sequence[Record], test: Sequence[Record], kind: str,
+             masks: MaskSource = truth_masks) -> tuple[np.ndarray, np.ndarray]:
+    """Feature matrices of a split for ``kind`` (``all``, ``vision``, ``ft``)."""
+    f = recipe(train, kind, masks)
+
+    def rows(records: Sequence[Record]) -> np.ndarray:
+        return np.asarray([f.vector(r.wrench(f.sensor), {o: masks(r, o) for o in f.objects} if f.uses_vision else None)
+                           for r in records])
+
+    return rows(train), rows(test)
+
+
+# -- models and scores --------------------------------------------------------------------------
+
+
+def fit_pct(X: np.ndarray, y: Sequence[str], h: Hierarchy, seed: int) -> PCTClassifier:
+    """Seed 000's forest: 50 PCTs, w0 = 0.75, floor(sqrt(features)) + 1 features per node."""
+    k = math.isqrt(X.shape[1]) + 1
+    return PCTClassifier(n_estimators=TREES, max_features=k, hierarchy=h.nodes, random_state=seed).fit(X, list(y))
+
+
+def flat_proba(h: Hierarchy, Xtr: np.ndarray, ytr: Sequence[str], Xte: np.ndarray, seed: int) -> np.ndarray:
+    """A flat RandomForestClassifier(50) on the leaf labels, its class probabilities lifted to
+    the hierarchy (each ancestor the sum of its leaves), so the same path rule reads it."""
+    rf = RandomForestClassifier(n_estimators=TREES, random_state=seed, n_jobs=1).fit(Xtr, list(ytr))
+    P = np.zeros((Xte.shape[0], len(h)))
+    P[:, [h.index[c] for c in rf.classes_]] = rf.predict_proba(Xte)
+    return up_the_hierarchy(h, P)
+
+
+def level3_by_axis(h: Hierarchy, P: np.ndarray, truth: Sequence[str]) -> dict[str, float | None]:
+    """Level-3 accuracy of the x cases and of the y cases apart (the paper gives both)."""
+    pred = [h.nodes[h.descend(p, 0.0)[-1]] for p in P.tolist()]
+    out: dict[str, float | None] = {}
+    for axis in "xy":
+        hits = [p == t for p, t in zip(pred, truth, strict=True) if t.startswith(f"{axis}/")]
+        out[axis] = round(float(np.mean(hits)), 4) if hits else None
+    return out
+
+
+def signed_mm(path: str, axis: str) -> float:
+    """The offset a label path says along ``axis`` (mm): ``x/x-/6`` -> -6 along x, 0 along y."""
+    parts = path.split("/")
+    if parts[0] != axis or len(parts) < 3:
+        return 0.0
+    return (1.0 if parts[1].endswith("+") else -1.0) * float(parts[2])
+
+
+def _split(records: Sequence[Record], seed: int, test_size: float = 0.2) -> tuple[list[Record], list[Record]]:
+    level2 = ["/".join(r.label.split("/")[:2]) for r in records]
+    idx = np.arange(len(records))
+    # at least one test attempt per level-2 class (a small campaign's 20% may be fewer)
+    n_test = max(len(set(level2)), round(test_size * len(records)))
+    tr, te = train_test_split(idx, test_size=n_test, random_state=seed, stratify=level2)
+    return [records[i] for i in sorted(tr)], [records[i] for i in sorted(te)]
+
+
+def _r4(v: Sequence[float]) -> list[float]:
+    return [round(float(x), 4) for x in v]
+
+
+def _mean_sd(rows: Sequence[Sequence[float]]) -> dict[str, list[float]]:
+    a = np.asarray(rows, dtype=float)
+    return {"mean": _r4(a.mean(axis=0)), "sd": _r4(a.std(axis=0, ddof=1) if len(a) > 1 else np.zeros(a.shape[1]))}
+
+
+def levels(records: Sequence[Record], h: Hierarchy, *, seed: int = 0, splits: int = 10,
+           log: Callable[[str], None] = lambda _m: None) -> dict[str, Any]:
+    """Section 4.2 on the simulator's masks: per feature set (and the flat forest on all
+    features) the main split's level accuracies and the mean and sd over ``splits``."""
+    out: dict[str, Any] = {k: {"splits": []} for k in (*FEATURE_SETS, "flat_rf")}
+    for i in range(max(1, splits)):
+        train, test = _split(records, seed if i == 0 else seed * 1000 + i)
+        ytr, yte = [r.label for r in train], np.asarray([r.label for r in test])
+        for kind in FEATURE_SETS:
+            Xtr, Xte = matrices(train, test, kind)
+            t0 = time.perf_counter()
+            model = fit_pct(Xtr, ytr, h, seed + i)
+            fit_s = time.perf_counter() - t0
+            P = model.predict_proba(Xte)
+            acc = level_accuracy(h, P, yte)
+            out[kind]["splits"].append(acc)
+            if i == 0:
+                out[kind].update(level_accuracy=_r4(acc), level3=level3_by_axis(h, P, list(yte)), fit_s=round(fit_s, 2),
+                                 features=feature_names(kind), train=len(train), test=len(test))
+            if kind == "all":
+                acc_rf = level_accuracy(h, flat_proba(h, Xtr, ytr, Xte, seed + i), yte)
+                out["flat_rf"]["splits"].append(acc_rf)
+                if i == 0:
+                    out["flat_rf"]["level_accuracy"] = _r4(acc_rf)
+        log(f"split {i + 1}/{splits}: all {_r4(out['all']['splits'][-1])}, ft {_r4(out['ft']['splits'][-1])}, "
+            f"vision {_r4(out['vision']['splits'][-1])}")
+    for k in out:
+        out[k]["over_splits"] = _mean_sd(out[k].pop("splits"))
+        out[k]["over_splits"]["n"] = max(1, splits)
+    return out
+
+
+def unseen_5mm(records: Sequence[Record], h: Hierarchy, *, seed: int = 0, kind: str = "all",
+               mm: int = 5) -> dict[str, Any]:
+    """Section 4.1: train without any ``mm`` (paper: 5) mm case, test on them."""
+    held = [r for r in records if r.label.endswith(f"/{mm}")]
+    train = [r for r in records if not r.label.endswith(f"/{mm}")]
+    if not held:
+        raise Seed000Error(f"the campaign has no {mm} mm case (its max_mm is below {mm})")
+    Xtr, Xte = matrices(train, held, kind)
+    P = fit_pct(Xtr, [r.label for r in train], h, seed).predict_proba(Xte)
+    pred = [h.nodes[h.descend(p, 0.0)[-1]] for p in P.tolist()]
+    direction = [p.split("/")[:2] == r.label.split("/")[:2] for p, r in zip(pred, held, strict=True)]
+    err: dict[str, list[float]] = {"x": [], "y": []}
+    for p, r in zip(pred, held, strict=True):
+        axis = r.label[0]
+        err[axis].append(signed_mm(p, axis) - signed_mm(r.label, axis))
+
+    def rmse(e: list[float]) -> float | None:
+        return round(float(np.sqrt(np.mean(np.square(e)))), 3) if e else None
+
+    return {"direction_accuracy": round(float(np.mean(direction)), 4), "rmse_x_mm": rmse(err["x"]),
+            "rmse_y_mm": rmse(err["y"]), "magnitude_mm": mm, "held_out": len(held), "train": len(train), "features": kind,
+            "predicted": dict(zip([f"{r.label}#{r.meta['id']}" for r in held], pred, strict=True))}
+
+
+def clus_row(records: Sequence[Record], h: Hierarchy, *, seed: int = 0) -> dict[str, Any]:
+    """CLUS on the main split with all features, or why it could not run."""
+    train, test = _split(records, seed)
+    Xtr, Xte = matrices(train, test, "all")
+    k = math.isqrt(Xtr.shape[1]) + 1
+    r = run_clus(h, Xtr, np.asarray([x.label for x in train]), Xte, trees=TREES, k=k, min_leaf=1, seed=seed)
+    if "skipped" in r:
+        return {"level_accuracy": None, "reason": r["skipped"]}
+    yte = np.asarray([x.label for x in test])
+    return {"level_accuracy": _r4(level_accuracy(h, up_the_hierarchy(h, r["P"]), yte)),
+            "fit_s": round(r["fit_s"], 2), "predict_s": round(r["predict_s"], 3),
+            "note": "CLUS's leaf probabilities, each ancestor the sum of its children (experiments.clus.up_the_hierarchy)"}
+
+
+def network_rows(records: Sequence[Record], h: Hierarchy, net_factory: Callable[[], Any], *, seed: int = 0,
+                 log: Callable[[str], None] = lambda _m: None) -> dict[str, Any]:
+    """The main split again, the vision features from a mask network trained on the training
+    split's images (the simulator's masks as its targets), with its IoU on the test images."""
+    from classifiers.segmentation import class_map, mask_iou
+
+    train, test = _split(records, seed)
+    classes = tuple(sorted({n for r in records for n in r.names.values()}))
+    net = net_factory()
+    t0 = time.perf_counter()
+    net.fit([r.rgb for r in train], [class_map(r.labels, r.names, classes) for r in train])
+    fit_s = time.perf_counter() - t0
+    log(f"mask network trained in {fit_s:.0f} s")
+    predicted: dict[int, dict[str, np.ndarray]] = {}
+    ious: list[dict[str, float]] = []
+    for r in records:
+        predicted[int(r.meta["id"])] = net.predict_masks(r.rgb)
+    for r in test:
+        pred_map = net.predict(r.rgb)
+        ious.append(mask_iou(pred_map, class_map(r.labels, r.names, classes), classes))
+
+    def from_net(record: Record, part: str) -> np.ndarray:
+        return predicted[int(record.meta["id"])][part]
+
+    ytr, yte = [r.label for r in train], np.asarray([r.label for r in test])
+    out: dict[str, Any] = {"fit_s": round(fit_s, 1), "train_images": len(train),
+                           "test_iou": {c: round(float(np.mean([i[c] for i in ious])), 4) for c in classes}}
+    for kind in ("vision", "all"):
+        Xtr, Xte = matrices(train, test, kind, masks=from_net)
+        out[kind] = {"level_accuracy": _r4(level_accuracy(h, fit_pct(Xtr, ytr, h, seed).predict_proba(Xte), yte))}
+    return out
+
+
+def run(campaign: str | Path, *, seed: int = 0, splits: int = 10, clus: bool = True, unseen_mm: int = 5,
+        net_factory: Callable[[], Any] | None = None,
+        log: Callable[[str], None] = lambda _m: None) -> tuple[dict[str, Any], str]:
+    """Every figure of the module doc on one PiH campaign; ``(figures, markdown section)``."""
+    try:
+        records = load(campaign)
+    except ContextCampaignError as exc:
+        raise Seed000Error(str(exc)) from None
+    if len(records) < 20:
+        raise Seed000Error(f"{campaign}: {len(records)} attempts: too few for an 80/20 split by class")
+    t0 = time.monotonic()
+    max_mm = max(int(r.label.split("/")[2]) for r in records if r.label != "none")
+    h = pih_hierarchy(max_mm)
+    figures: dict[str, Any] = {"campaign": str(campaign), "attempts": len(records),
+                               "inserted": sum(bool(r.meta["inserted"]) for r in records),
+                               "classes": len({r.label for r in records}), "seed": seed}
+    figures["levels"] = levels(records, h, seed=seed, splits=splits, log=log)
+    figures["unseen_5mm"] = unseen_5mm(records, h, seed=seed, mm=unseen_mm)
+    figures["clus"] = clus_row(records, h, seed=seed) if clus else {"level_accuracy": None, "reason": "not asked for (--no-clus)"}
+    if net_factory is not None:
+        figures["network_masks"] = network_rows(records, h, net_factory, seed=seed, log=log)
+    figures["wall_s"] = round(time.monotonic() - t0, 1)
+    return figures, section(figures)
+
+
+def train_model(campaign: str | Path, out: str | Path, *, kind: str = "all", seed: int = 0,
+                net: Any = None) -> Path:
+    """Fit seed 000's forest on every attempt of ``campaign`` and save it to ``out`` with its
+    feature recipe (:class:`classifiers.context_input.ContextFeatures`), so that a cell's
+    ``context`` guard computes the same features live from an ``observe`` skill's observation.
+    ``net``: a fitted mask network, saved with the model: live masks then come from it (the
+    training features too), else from the camera's own instance masks."""
+    from classifiers import storage
+
+    try:
+        records = load(campaign)
+    except ContextCampaignError as exc:
+        raise Seed000Error(str(exc)) from None
+    masks: MaskSource = truth_masks
+    if net is not None:
+        predicted = {int(r.meta["id"]): net.predict_masks(r.rgb) for r in records}
+
+        def masks(record: Record, part: str) -> np.ndarray:
+            return predicted[int(record.meta["id"])][part]
+
+    f = recipe(records, kind, masks)
+    if net is not None:
+        f.masks, f.net = "network", net
+    X = np.asarray([f.vector(r.wrench(f.sensor), {o: masks(r, o) for o in f.objects} if f.uses_vision else None)
+                    for r in records])
+    max_mm = max(int(r.label.split("/")[2]) for r in records if r.label != "none")
+    h = pih_hierarchy(max_mm)
+    model = PCTClassifier(n_estimators=TREES, max_features=math.isqrt(X.shape[1]) + 1, hierarchy=h.nodes,
+                          random_state=seed, features=f.names()).fit(X, [r.label for r in records])
+    target = storage.save(model, out, extra_files=f.files())
+    if net is not None:
+        from classifiers.context_input import NET_DIR
+
+        net.save(target / NET_DIR)
+    return target
+
+
+def public_results(figures: dict[str, Any]) -> dict[str, Any]:
+    """The ``seed000`` entry of ``docs/results.json`` for the PiH task (the issue's keys)."""
+    lv = figures["levels"]
+    pih: dict[str, Any] = {k: {"level_accuracy": lv[k]["level_accuracy"], "over_splits": lv[k]["over_splits"]}
+                           for k in FEATURE_SETS}
+    pih["flat_rf"] = {"level_accuracy": lv["flat_rf"]["level_accuracy"], "over_splits": lv["flat_rf"]["over_splits"]}
+    u = figures["unseen_5mm"]
+    pih["unseen_5mm"] = {k: u[k] for k in ("direction_accuracy", "rmse_x_mm", "rmse_y_mm")}
+    pih["clus"] = {k: v for k, v in figures["clus"].items() if k in ("level_accuracy", "reason")}
+    if "network_masks" in figures:
+        n = figures["network_masks"]
+        pih["network_masks"] = {"vision": {"level_accuracy": n["vision"]["level_accuracy"]},
+                                "all": {"level_accuracy": n["all"]["level_accuracy"]}, "test_iou": n["test_iou"]}
+    pih["attempts"] = figures["attempts"]
+    return {"seed000": {"pih": pih}}
+
+
+def _pct(v: float | None) -> str:
+    return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{100 * v:.1f}%"
+
+
+def _met(ok: bool) -> str:
+    return "met" if ok else "missed"
+
+
+def section(figures: dict[str, Any]) -> str:
+    """The markdown of docs/results.md's seed 000 section."""
+    lv, u = figures["levels"], figures["unseen_5mm"]
+    n = lv["all"]["over_splits"]["n"]
+    lines = [
+        "| features | level 1 | level 2 | level 3 | level 3, x / y | mean over splits (l1 / l2 / l3) | paper (l1 / l2 / l3) |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for kind in FEATURE_SETS:
+        r = lv[kind]
+        a, m, s = r["level_accuracy"], r["over_splits"]["mean"], r["over_splits"]["sd"]
+        paper = PAPER["pih"][kind]
+        lines.append(f"| {kind} | {_pct(a[0])} | {_pct(a[1])} | {_pct(a[2])} | {_pct(r['level3']['x'])} / "
+                     f"{_pct(r['level3']['y'])} | " + " / ".join(f"{_pct(mi)} +- {100 * si:.1f}" for mi, si in zip(m, s, strict=True))
+                     + f" | {' / '.join(_pct(p) for p in paper)} |")
+    rf = lv["flat_rf"]
+    lines.append(f"| all, flat RandomForest(50) | {' | '.join(_pct(v) for v in rf['level_accuracy'])} | | "
+                 + " / ".join(f"{_pct(mi)} +- {100 * si:.1f}" for mi, si in zip(rf["over_splits"]["mean"], rf["over_splits"]["sd"], strict=True))
+                 + " | |")
+    c = figures["clus"]
+    if c.get("level_accuracy") is not None:
+        lines.append(f"| all, CLUS | {' | '.join(_pct(v) for v in c['level_accuracy'])} | | | |")
+    if "network_masks" in figures:
+        nm = figures["network_masks"]
+        for kind in ("vision", "all"):
+            lines.append(f"| {kind}, network masks | {' | '.join(_pct(v) for v in nm[kind]['level_accuracy'])} | | | |")
+    a = lv["all"]["over_splits"]["mean"]  # the goals are judged on the mean: one split's 36 attempts vary a lot
+    goal = GOALS["levels"]
+    text = [
+        "## Seed 000: failure context from the contact point and the peg's mask (issue 15)",
+        "",
+        "Kovač et al., *Determining exception context in assembly operations from multimodal data* "
+        "(`python -m experiments.seed000`), the peg-in-hole task on the single-arm cell "
+        "(`experiments/context_campaign.py`: the hole displaced along x or y, stopped at 10 N).",
+        "",
+        f"{figures['attempts']} attempts ({figures['classes']} classes; {figures['inserted']} ended inserted by the "
+        f"simulator's ground truth), `pct` with {TREES} trees; the first split 80/20 stratified by the level-2 "
+        f"class (train {lv['all']['train']}, test {lv['all']['test']}), then {n} splits. Level k is right when "
+        "the predicted path's first k classes are the true ones, over the test attempts whose path reaches k "
+        "(the paper averages per-label accuracies by support, which counts true negatives: ours is the stricter).",
+        "",
+        *lines,
+        "",
+        f"- **Goals (issue 15, PiH), on the mean over the {n} splits with all features.** Level 1 >= 98%: "
+        f"{_met(a[0] >= goal[0])} ({_pct(a[0])}); level 2 = 100%: {_met(a[1] >= goal[1])} ({_pct(a[1])}); "
+        f"level 3 >= 85%: {_met(a[2] >= goal[2])} ({_pct(a[2])}).",
+        f"- **Unseen magnitude (section 4.1).** All {u['held_out']} {u['magnitude_mm']} mm attempts left out of training: direction "
+        f"(levels 1-2) right for {_pct(u['direction_accuracy'])} (paper 100%; goal 100%: "
+        f"{_met(u['direction_accuracy'] >= 1.0)}); RMSE_x {u['rmse_x_mm']} mm (paper 1, goal <= 1: "
+        f"{_met(u['rmse_x_mm'] is not None and u['rmse_x_mm'] <= GOALS['rmse_x_mm'])}), RMSE_y {u['rmse_y_mm']} mm "
+        f"(paper 1.91, goal < 1.91: {_met(u['rmse_y_mm'] is not None and u['rmse_y_mm'] < GOALS['rmse_y_mm'])}).",
+    ]
+    if c.get("level_accuracy") is None:
+        text.append(f"- **CLUS.** Not run: {c.get('reason')}.")
+    else:
+        ok = all(p >= q for p, q in zip(lv["all"]["level_accuracy"], c["level_accuracy"], strict=True))
+        text.append(f"- **CLUS** on the same split and features: {' / '.join(_pct(v) for v in c['level_accuracy'])} "
+                    f"({c['fit_s']} s to train; pct at least as accurate at every level: {_met(ok)}).")
+    if "network_masks" in figures:
+        nm = figures["network_masks"]
+        text.append(f"- **Masks from the network.** Trained on the {nm['train_images']} training images in "
+                    f"{nm['fit_s']} s; IoU on the test images " + ", ".join(f"{k} {v:.3f}" for k, v in nm["test_iou"].items())
+                    + "; the rows marked 'network masks' compute the vision features from its masks (the others "
+                    "from the simulator's, the ablation).")
+    return "\n".join(text)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m experiments.seed000", description=__doc__.splitlines()[0])
+    p.add_argument("--campaign", required=True, type=Path)
+    p.add_argument("--splits", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-clus", action="store_true")
+    p.add_argument("--masks", choices=("truth", "network"), default="truth",
+                   help="network: also train the mask network and add its rows")
+    p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--save-model", type=Path, default=None, metavar="DIR",
+                   help="instead: fit the forest on every attempt and save it with its feature recipe")
+    p.add_argument("--kind", choices=("all", "vision", "ft"), default="all", help="--save-model's features")
+    args = p.parse_args(argv)
+    if args.save_model is not None:
+        try:
+            print(train_model(args.campaign, args.save_model, kind=args.kind, seed=args.seed))
+        except Seed000Error as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        return 0
+    factory = None
+    if args.masks == "network":
+        from classifiers.segmentation import MaskNet
+
+        def factory() -> Any:
+            return MaskNet(classes=("arm", "peg", "plate"), random_state=args.seed)
+
+    try:
+        figures, text = run(args.campaign, seed=args.seed, splits=args.splits, clus=not args.no_clus,
+                            net_factory=factory, log=lambda m: print(m, file=sys.stderr, flush=True))
+    except Seed000Error as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(text)
+    if args.out:
+        args.out.write_text(json.dumps({"figures": figures, "public": public_results(figures)}, indent=1), encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,132 @@
+"""Seed 000's context campaign (experiments.context_campaign) and its figures (experiments.seed000),
+on a small real campaign: the single-arm cell's simulator on a free port, its camera."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from experiments import context_campaign as cc
+from experiments import seed000
+
+CELL = Path(__file__).resolve().parents[1] / "cells" / "pih_single_arm.yaml"
+
+
+def test_plan_covers_every_case_and_spreads_the_successes() -> None:
+    p = cc.plan(0, attempts=3, successes=60, max_mm=10)
+    assert len(p) == 180  # the paper's 40 cases x 3 + 60 successes
+    labels = [a.label for a in p]
+    assert labels.count("none") == 60
+    assert {lab for lab in labels if lab != "none"} == {f"{a}/{a}{s}/{m}" for a in "xy" for s in "+-" for m in range(1, 11)}
+    assert all(labels.count(f"x/x-/{m}") == 3 for m in range(1, 11))
+    assert len({a.attempt_id for a in p}) == 180 and p == cc.plan(0, attempts=3, successes=60, max_mm=10)
+    first_round = labels[:60]  # a campaign stopped after one round has every case once
+    assert len(set(first_round) - {"none"}) == 40 and first_round.count("none") == 20
+    x6 = next(a for a in p if a.label == "x/x-/6")
+    assert x6.offset == (-0.006, 0.0)
+    y3 = next(a for a in p if a.label == "y/y+/3")
+    assert y3.offset == (0.0, 0.003)
+    with pytest.raises(ValueError):
+        cc.plan(0, attempts=0)
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("seed000") / "pih"
+    counts = cc.collect(CELL, out, attempts=2, successes=4, max_mm=2)
+    assert counts["stored_now"] + counts["missed"] == 20
+    return out
+
+
+def test_the_campaign_keeps_wrenches_snapshot_and_truth(campaign: Path) -> None:
+    records = cc.load(campaign)
+    assert len(records) == 20
+    r = next(x for x in records if x.label == "x/x-/2")
+    assert set(r.meta["wrench"]) == {"wrist", "fixture"}
+    assert r.meta["peg"]["size"] == pytest.approx(0.030)
+    assert r.rgb.shape == (240, 320, 3) and r.rgb.dtype == np.uint8
+    assert r.labels.shape == (240, 320)
+    assert set(r.names.values()) == {"peg", "plate", "arm"}
+    assert r.mask("peg").sum() > 100
+    none = [x for x in records if x.label == "none"]
+    assert all(x.meta["inserted"] for x in none)  # no offset: the peg goes in
+    assert not any(x.meta["inserted"] for x in records if x.label.endswith("/2"))  # 2 mm: it does not
+    # the camera sees the outcome: a peg in the hole shows less of itself than one on the chamfer
+    shown_in = max(x.mask("peg").sum() for x in none)
+    assert all(x.mask("peg").sum() > shown_in + 50 for x in records if x.label.endswith("/2"))
+
+
+def test_a_campaign_resumes_and_survives_a_torn_line(campaign: Path, tmp_path: Path) -> None:
+    again = cc.collect(CELL, campaign, attempts=2, successes=4, max_mm=2)
+    assert again["stored_now"] == 0 and again["attempts"] == 20
+    with open(campaign / cc.ATTEMPTS_FILE, "a", encoding="utf-8") as f:
+        f.write('{"id": 12')  # a kill mid-append
+    assert len(cc.load(campaign)) == 20
+    assert len(cc.stored_ids(campaign)) == 20
+    with pytest.raises(cc.ContextCampaignError, match="holds another campaign"):
+        cc.collect(CELL, campaign, attempts=3, successes=4, max_mm=2)
+
+
+def _copy(campaign: Path, dest: Path) -> Path:
+    import shutil
+
+    shutil.copytree(campaign, dest)
+    text = (dest / cc.ATTEMPTS_FILE).read_text(encoding="utf-8")
+    (dest / cc.ATTEMPTS_FILE).write_text(text[: text.rfind("\n") + 1], encoding="utf-8")  # drop the torn line
+    return dest
+
+
+def test_bad_campaign_files_fail_in_one_line(campaign: Path, tmp_path: Path) -> None:
+    bad = _copy(campaign, tmp_path / "bad")
+    lines = (bad / cc.ATTEMPTS_FILE).read_text(encoding="utf-8").splitlines()
+    victim = json.loads(lines[3])["id"]
+    (bad / "attempts" / f"{victim}.npz").write_bytes(b"root:x:0:0:root:/root:/bin/bash\n")
+    with pytest.raises(cc.ContextCampaignError) as e:
+        cc.load(bad)
+    assert f"{victim}.npz" in str(e.value) and "root:" not in str(e.value) and "\n" not in str(e.value)
+    # an object array needs pickle to read: refused
+    np.savez(bad / "attempts" / f"{victim}.npz", header=np.frombuffer(b"{}", dtype=np.uint8),
+             rgb=np.array([{"a": 1}], dtype=object), labels=np.zeros((2, 2)))
+    with pytest.raises(cc.ContextCampaignError, match="not a campaign attempt"):
+        cc.load(bad)
+    bad2 = _copy(campaign, tmp_path / "bad2")
+    lines = (bad2 / cc.ATTEMPTS_FILE).read_text(encoding="utf-8").splitlines()
+    lines[2] = "secret line of another file"
+    (bad2 / cc.ATTEMPTS_FILE).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with pytest.raises(cc.ContextCampaignError, match=r"attempts.jsonl:3: not an attempt record") as e:
+        cc.load(bad2)
+    assert "secret" not in str(e.value)
+    with pytest.raises(cc.ContextCampaignError, match="not a context campaign"):
+        cc.load(tmp_path)
+
+
+def test_the_figures_come_out_with_the_issue_keys(campaign: Path) -> None:
+    figures, text = seed000.run(campaign, splits=2, clus=False, unseen_mm=2)
+    pub = seed000.public_results(figures)["seed000"]["pih"]
+    for kind in ("all", "vision", "ft"):
+        acc = pub[kind]["level_accuracy"]
+        assert len(acc) == 3 and all(0.0 <= a <= 1.0 for a in acc)
+        assert pub[kind]["over_splits"]["n"] == 2
+    u = pub["unseen_5mm"]
+    assert 0.0 <= u["direction_accuracy"] <= 1.0
+    assert u["rmse_x_mm"] is not None and u["rmse_x_mm"] >= 0.0
+    assert pub["clus"]["level_accuracy"] is None and "not asked" in pub["clus"]["reason"]
+    assert figures["levels"]["all"]["test"] >= 5  # one test attempt per level-2 class at least
+    assert "| all |" in text and "paper" in text
+    # pressed on the hole's bottom, the contact point is on the peg's end face (45 mm past the
+    # TCP, the sensor 105 mm behind it) near its axis
+    r = seed000.ft_features([x for x in cc.load(campaign) if x.label == "none"])
+    assert np.median(r[:, 2]) == pytest.approx(150.0, abs=1.0)
+    assert np.all(np.abs(r[:, :2]) < 6.0)
+    assert not any(math.isnan(v) for v in pub["all"]["level_accuracy"])
+
+
+def test_the_path_rules() -> None:
+    assert seed000.signed_mm("x/x-/6", "x") == -6.0
+    assert seed000.signed_mm("x/x-/6", "y") == 0.0
+    assert seed000.signed_mm("y/y+", "y") == 0.0
+    assert seed000.signed_mm("none", "x") == 0.0
