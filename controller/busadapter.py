@@ -237,6 +237,7 @@ class BusOutputs:
             "events": StatePublisher(session, keys.ctl_events, Event, history=256),
         }
         self._clients: dict[str, ArmChannel] = {}
+        self._cameras: dict[str, CommandClient] = {}
         self._lock = threading.Lock()
         #: the acknowledged driver time sent with each arm command, and what to do when one
         #: is answered (set by the BusAdapter, whose heartbeat knows it); None: nothing
@@ -247,6 +248,13 @@ class BusOutputs:
         if name not in self._clients:
             self._clients[name] = ArmChannel(self.session, self.keys, name, self._ack, self._settled)
         return self._clients[name]
+
+    def camera(self, name: str) -> CommandClient:
+        """The command client of camera ``name``'s snapshots (``observe``; 10 s: a large image
+        renders and travels in well under that)."""
+        if name not in self._cameras:
+            self._cameras[name] = CommandClient(self.session, self.keys.camera(name), timeout=10.0)
+        return self._cameras[name]
 
     def _ack(self) -> float | None:
         return self.ack_time() if self.ack_time is not None else None
@@ -277,6 +285,8 @@ class BusOutputs:
                 pub.close()
             for c in self._clients.values():
                 c.close()
+            for cam in self._cameras.values():
+                cam.close()
 
 
 class BusAdapter:

@@ -16,7 +16,10 @@ engine treats the guard as false and reports a fault, and a ``classifier.error``
 context, a label path with probabilities (``.path == 'x/x-/6'``, ``.level[1] == 'x'``,
 ``.prob[2]``, ``.proba['x/x-']``, ``.confidence``), or with ``level=k`` that level's label
 (``context('pct', level=1) == 'x'``). Load-time checks compare every path, level and label a
-guard uses with the model's hierarchy.
+guard uses with the model's hierarchy. A model saved with a feature recipe
+(:mod:`classifiers.context_input`) also takes an ``observe`` skill's observation,
+``context('pih_context', event.observation)``: the recipe turns its wrench and snapshot into the
+contact point and mask features the model was trained on.
 """
 
 from __future__ import annotations
@@ -358,6 +361,10 @@ class GuardBank:
     def _input(self, name: str, model: GuardModel, data: Any) -> tuple[np.ndarray, Any]:
         spec = model.input_spec
         mapping = self.inputs.get(name, {})
+        recipe = getattr(model, "context_recipe", None)
+        if recipe is not None and hasattr(data, "rgb") and hasattr(data, "wrench"):
+            # an observe skill's snapshot + wrenches: the model's own feature recipe (seed 000)
+            return recipe.from_observation(data), ("observation", id(data))
         if data is None:
             window = self.windows.get(name, 0.1)
             readings = {s: self.readings.mean(mapping.get(s, s), window) for s in spec.sensors}

@@ -56,6 +56,7 @@ from controller.sensorview import SensorView
 from controller.skillhost import Context, SkillHost, SkillInstance
 from controller.streams import StreamBank, scan_states
 from skills import ArmLink, Readings
+from skills.camera import CameraLink
 
 log = logging.getLogger(__name__)
 
@@ -166,7 +167,10 @@ class CellRuntime:
             for arm in spec.arm_names()
         }
         self.book = _open_book(cell)
-        self.ctx = Context(self.links, self.readings, strategies=self.book)
+        camera = getattr(outputs, "camera", None)  # in-process ports have no camera
+        cams = [spec.hardware.camera.name] if spec.hardware.camera is not None and camera is not None else []
+        self.ctx = Context(self.links, self.readings, strategies=self.book,
+                           cameras={c: CameraLink(c, camera(c)) for c in cams})
         default_arm = spec.arm_names()[0]
         self.host = SkillHost(
             {n: SkillInstance(n, s.type, s.arm or default_arm, s.params) for n, s in spec.skills.items()},

@@ -21,6 +21,7 @@ from typing import Any
 import skills
 from petri import ActionRun
 from skills import ArmLink, Outcome, Readings, Skill
+from skills.camera import CameraLink
 
 
 @dataclass
@@ -34,12 +35,14 @@ class SkillInstance:
 
 
 class Context:
-    """What skills see: the clock, the readings, the arms (``skills.SkillContext``); for the
-    learning loop's skills, the cell's strategy book (None without a ``learning:`` block) and
-    the simulator's newest ground truth (None on a real cell)."""
+    """What skills see: the clock, the readings, the arms (``skills.SkillContext``), the cell's
+    cameras (``observe``); for the learning loop's skills, the cell's strategy book (None
+    without a ``learning:`` block) and the simulator's newest ground truth (None on a real cell)."""
 
-    def __init__(self, links: Mapping[str, ArmLink], readings: Readings, strategies: Any = None) -> None:
+    def __init__(self, links: Mapping[str, ArmLink], readings: Readings, strategies: Any = None,
+                 cameras: Mapping[str, CameraLink] | None = None) -> None:
         self._links = links
+        self._cameras = dict(cameras or {})
         self.readings = readings
         self.now = 0.0
         self.strategies = strategies
@@ -47,6 +50,10 @@ class Context:
 
     def arm(self, name: str) -> ArmLink:
         return self._links[name]
+
+    def camera(self, name: str) -> CameraLink:
+        """Camera ``name``'s link (KeyError: the cell has no such camera)."""
+        return self._cameras[name]
 
     def truth(self) -> Mapping[str, Any] | None:
         """The newest ground truth of this epoch (``/sim/truth`` as a dict), or None."""

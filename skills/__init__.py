@@ -7,7 +7,7 @@ the built-in ones::
     skill = skills.create("move_max", name="approach", arm="panda", params={"f_max": 10})
 """
 
-from skills import contact, motion  # noqa: F401  (registers the built-in skills)
+from skills import camera, contact, motion  # noqa: F401  (registers the built-in skills)
 from skills.arm import ArmLink
 from skills.base import DONE, FAILED, Outcome, Phase, Skill, SkillContext, SkillError, SkillParams
 from skills.learning import execute, loop  # noqa: F401  (registers dmp_strategy and the learning loop's skills)

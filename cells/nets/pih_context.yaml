@@ -1,0 +1,55 @@
+# Seed 000's peg-in-hole (section 3.2, 4.3): the programmed policy goes straight down until the
+# force passes 10 N; at the stop the cell observes the outcome (a camera snapshot and the
+# wrenches) and a `pct` forest names its context, a label path of the cell's hierarchy
+# (none / x, y -> x+, x-, y+, y- -> 1..10 mm). `none`: the peg is in. Any other path: the
+# label says where the hole is, so the peg lifts, moves by the classified offset and goes down
+# again; at most two corrections. Each decision (the path and its confidence) is in the run log.
+# A peg that went more than 10 mm deep (TCP below z = 35 mm: the tip is 45 mm past the TCP) is
+# in whatever the camera says: the forest learnt its contexts with the hole where the policy
+# expects it, and after a correction the inserted peg stands where the hole really is, a view
+# no training attempt had.
+#   s1 press down to 10 N, s1 settle, s2 observe -> context; s3 lift, s4 shift by the context.
+net: pih_context
+uses:
+  events: [skill.done, skill.failed]
+  functions: [context]
+  actions: [approach, settle, observe, lift, shift]
+places:
+  s1_approach: {tokens: [{tries: 0, dx: 0.0, dy: 0.0, z: 1.0}], action: approach}
+  s1_settle: {action: settle}
+  s2_observe: {action: observe}
+  s3_lift: {action: lift}
+  s4_shift: {action: {name: shift, params: {offset: "=[token.dx, token.dy, 0.0]"}}}
+  inserted: {final: success}
+  failed: {final: failed}
+transitions:
+  t1_contact: {in: [s1_approach], out: [s1_settle], on: skill.done, guard: "event.contact", set: {z: "event.pose[2]"}}
+  t1_no_contact: {in: [s1_approach], out: [failed], on: skill.done, guard: "not event.contact"}
+  t1_settled: {in: [s1_settle], out: [s2_observe], on: skill.done}
+  t2_in:                              # the context says no error: the peg is in the hole
+    in: [s2_observe]
+    out: [inserted]
+    on: skill.done
+    guard: "token.z < 0.035 or context('failure_context', event.observation).path == 'none'"
+  t2_correct:                         # an error of known direction and size: move by it
+    in: [s2_observe]
+    out: [s3_lift]
+    on: skill.done
+    guard: "token.z >= 0.035 and context('failure_context', event.observation).path != 'none' and token.tries < 2"
+    set:
+      tries: "token.tries + 1"
+      # x/x-/6: the hole is 6 mm toward -x of where the policy expected it
+      dx: "(0.001 * float(context('failure_context', event.observation).level[3] or 0) * (1 if context('failure_context', event.observation).level[2] == 'x+' else -1)) if context('failure_context', event.observation).level[1] == 'x' else 0.0"
+      dy: "(0.001 * float(context('failure_context', event.observation).level[3] or 0) * (1 if context('failure_context', event.observation).level[2] == 'y+' else -1)) if context('failure_context', event.observation).level[1] == 'y' else 0.0"
+  t2_give_up:
+    in: [s2_observe]
+    out: [failed]
+    on: skill.done
+    guard: "token.z >= 0.035 and context('failure_context', event.observation).path != 'none' and token.tries >= 2"
+  t3_lifted: {in: [s3_lift], out: [s4_shift], on: skill.done}
+  t4_shifted: {in: [s4_shift], out: [s1_approach], on: skill.done}
+  f1: {in: [s1_approach], out: [failed], on: skill.failed}
+  f1b: {in: [s1_settle], out: [failed], on: skill.failed}
+  f2: {in: [s2_observe], out: [failed], on: skill.failed}
+  f3: {in: [s3_lift], out: [failed], on: skill.failed}
+  f4: {in: [s4_shift], out: [failed], on: skill.failed}
