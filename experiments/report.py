@@ -608,23 +608,29 @@ def _seed004(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Pa
 
 
 def _seed000(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Path) -> dict[str, Any]:
-    """Seed 000's figures: the PiH context campaign (resumable) then :func:`experiments.seed000.run`,
-    with the mask network's rows."""
+    """Seed 000's figures under ``nominal`` (with the mask network's rows) and ``realistic``: each
+    profile's PiH context campaign (resumable) then :func:`experiments.seed000.run`."""
     from classifiers.segmentation import MaskNet
 
     from experiments import context_campaign, seed000
 
-    out = root / "pih"
-    try:
-        counts = context_campaign.collect(
-            cell, out, attempts=scale.seed000_attempts, successes=scale.seed000_successes,
-            on_attempt=lambda a, ok: log(f"seed000: {a.index} {a.label} {'stored' if ok else 'missed'}"))
-        log(f"seed000: campaign {counts}")
-        figures, section = seed000.run(out, splits=scale.seed000_splits, log=lambda m: log(f"seed000: {m}"),
-                                       net_factory=lambda: MaskNet(classes=("arm", "peg", "plate"), random_state=0))
-    except (context_campaign.ContextCampaignError, seed000.Seed000Error) as exc:
-        raise ReportError(f"seed000: {exc}") from None
-    return {"figures": figures, "section": section}
+    out: dict[str, Any] = {}
+    for profile in ("nominal", "realistic"):
+        where = root / ("pih" if profile == "nominal" else f"pih-{profile}")
+        factory = (lambda: MaskNet(classes=("arm", "peg", "plate"), random_state=0)) if profile == "nominal" else None
+        try:
+            counts = context_campaign.collect(
+                cell, where, attempts=scale.seed000_attempts, successes=scale.seed000_successes,
+                profile=None if profile == "nominal" else profile,
+                on_attempt=lambda a, ok, p=profile: log(f"seed000 ({p}): {a.index} {a.label} {'stored' if ok else 'missed'}"))
+            log(f"seed000 ({profile}): campaign {counts}")
+            figures, _ = seed000.run(where, splits=scale.seed000_splits, net_factory=factory,
+                                     log=lambda m, p=profile: log(f"seed000 ({p}): {m}"))
+        except (context_campaign.ContextCampaignError, seed000.Seed000Error) as exc:
+            raise ReportError(f"seed000 ({profile}): {exc}") from None
+        figures["profile"] = profile
+        out[profile] = figures
+    return {"figures": out, "section": seed000.sections(out)}
 
 
 def render_extra(part: str, figures: dict[str, Any]) -> str:
@@ -651,7 +657,7 @@ def public_extra(part: str, figures: dict[str, Any]) -> dict[str, Any]:
     if part == "seed000":
         from experiments import seed000
 
-        return seed000.public_results(figures["figures"])
+        return seed000.public_results_profiles(figures["figures"])
     return {}
 
 

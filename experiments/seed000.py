@@ -162,6 +162,11 @@ def _split(records: Sequence[Record], seed: int, test_size: float = 0.2) -> tupl
     return [records[i] for i in sorted(tr)], [records[i] for i in sorted(te)]
 
 
+def split_seed(seed: int, i: int) -> int:
+    """The seed of split ``i`` (split 0 is the campaign's main split)."""
+    return seed if i == 0 else seed * 1000 + i
+
+
 def _r4(v: Sequence[float]) -> list[float]:
     return [round(float(x), 4) for x in v]
 
@@ -177,7 +182,7 @@ def levels(records: Sequence[Record], h: Hierarchy, *, seed: int = 0, splits: in
     features) the main split's level accuracies and the mean and sd over ``splits``."""
     out: dict[str, Any] = {k: {"splits": []} for k in (*FEATURE_SETS, "flat_rf")}
     for i in range(max(1, splits)):
-        train, test = _split(records, seed if i == 0 else seed * 1000 + i)
+        train, test = _split(records, split_seed(seed, i))
         ytr, yte = [r.label for r in train], np.asarray([r.label for r in test])
         for kind in FEATURE_SETS:
             Xtr, Xte = matrices(train, test, kind)
@@ -227,17 +232,21 @@ def unseen_5mm(records: Sequence[Record], h: Hierarchy, *, seed: int = 0, kind: 
             "predicted": dict(zip([f"{r.label}#{r.meta['id']}" for r in held], pred, strict=True))}
 
 
-def clus_row(records: Sequence[Record], h: Hierarchy, *, seed: int = 0) -> dict[str, Any]:
-    """CLUS on the main split with all features, or why it could not run."""
-    train, test = _split(records, seed)
-    Xtr, Xte = matrices(train, test, "all")
-    k = math.isqrt(Xtr.shape[1]) + 1
-    r = run_clus(h, Xtr, np.asarray([x.label for x in train]), Xte, trees=TREES, k=k, min_leaf=1, seed=seed)
-    if "skipped" in r:
-        return {"level_accuracy": None, "reason": r["skipped"]}
-    yte = np.asarray([x.label for x in test])
-    return {"level_accuracy": _r4(level_accuracy(h, up_the_hierarchy(h, r["P"]), yte)),
-            "fit_s": round(r["fit_s"], 2), "predict_s": round(r["predict_s"], 3),
+def clus_row(records: Sequence[Record], h: Hierarchy, *, seed: int = 0, splits: int = 1) -> dict[str, Any]:
+    """CLUS with all features on the same splits as :func:`levels`, or why it could not run."""
+    accs, fit_s, predict_s = [], 0.0, 0.0
+    for i in range(max(1, splits)):
+        train, test = _split(records, split_seed(seed, i))
+        Xtr, Xte = matrices(train, test, "all")
+        k = math.isqrt(Xtr.shape[1]) + 1
+        r = run_clus(h, Xtr, np.asarray([x.label for x in train]), Xte, trees=TREES, k=k, min_leaf=1, seed=seed + i)
+        if "skipped" in r:
+            return {"level_accuracy": None, "reason": r["skipped"]}
+        accs.append(level_accuracy(h, up_the_hierarchy(h, r["P"]), np.asarray([x.label for x in test])))
+        fit_s += r["fit_s"]
+        predict_s += r["predict_s"]
+    return {"level_accuracy": _r4(accs[0]), "over_splits": {**_mean_sd(accs), "n": len(accs)},
+            "fit_s": round(fit_s / len(accs), 2), "predict_s": round(predict_s / len(accs), 3),
             "note": "CLUS's leaf probabilities, each ancestor the sum of its children (experiments.clus.up_the_hierarchy)"}
 
 
@@ -292,7 +301,7 @@ def run(campaign: str | Path, *, seed: int = 0, splits: int = 10, clus: bool = T
                                "classes": len({r.label for r in records}), "seed": seed}
     figures["levels"] = levels(records, h, seed=seed, splits=splits, log=log)
     figures["unseen_5mm"] = unseen_5mm(records, h, seed=seed, mm=unseen_mm)
-    figures["clus"] = clus_row(records, h, seed=seed) if clus else {"level_accuracy": None, "reason": "not asked for (--no-clus)"}
+    figures["clus"] = clus_row(records, h, seed=seed, splits=splits) if clus else {"level_accuracy": None, "reason": "not asked for (--no-clus)"}
     if net_factory is not None:
         figures["network_masks"] = network_rows(records, h, net_factory, seed=seed, log=log)
     figures["wall_s"] = round(time.monotonic() - t0, 1)
@@ -339,18 +348,39 @@ def train_model(campaign: str | Path, out: str | Path, *, kind: str = "all", see
 def public_results(figures: dict[str, Any]) -> dict[str, Any]:
     """The ``seed000`` entry of ``docs/results.json`` for the PiH task (the issue's keys)."""
     lv = figures["levels"]
-    pih: dict[str, Any] = {k: {"level_accuracy": lv[k]["level_accuracy"], "over_splits": lv[k]["over_splits"]}
-                           for k in FEATURE_SETS}
-    pih["flat_rf"] = {"level_accuracy": lv["flat_rf"]["level_accuracy"], "over_splits": lv["flat_rf"]["over_splits"]}
+    # level_accuracy: the mean over the splits (one split's 36 test attempts vary by +-10 points)
+    pih: dict[str, Any] = {k: {"level_accuracy": lv[k]["over_splits"]["mean"], "split0": lv[k]["level_accuracy"],
+                               "over_splits": lv[k]["over_splits"]} for k in (*FEATURE_SETS, "flat_rf")}
     u = figures["unseen_5mm"]
     pih["unseen_5mm"] = {k: u[k] for k in ("direction_accuracy", "rmse_x_mm", "rmse_y_mm")}
-    pih["clus"] = {k: v for k, v in figures["clus"].items() if k in ("level_accuracy", "reason")}
+    c = figures["clus"]
+    pih["clus"] = ({"level_accuracy": c["over_splits"]["mean"], "split0": c["level_accuracy"], "over_splits": c["over_splits"]}
+                   if c.get("level_accuracy") is not None else {"level_accuracy": None, "reason": c.get("reason")})
     if "network_masks" in figures:
         n = figures["network_masks"]
         pih["network_masks"] = {"vision": {"level_accuracy": n["vision"]["level_accuracy"]},
                                 "all": {"level_accuracy": n["all"]["level_accuracy"]}, "test_iou": n["test_iou"]}
     pih["attempts"] = figures["attempts"]
     return {"seed000": {"pih": pih}}
+
+
+def public_results_profiles(by_profile: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """The ``seed000`` entry for figures under several profiles: ``seed000.pih`` is the nominal
+    profile's (the issue's keys), ``seed000.<profile>.pih`` each other's."""
+    out: dict[str, Any] = {}
+    for profile, figures in by_profile.items():
+        pih = public_results(figures)["seed000"]["pih"]
+        if profile == "nominal":
+            out["pih"] = pih
+        else:
+            out[profile] = {"pih": pih}
+    return {"seed000": out}
+
+
+def sections(by_profile: dict[str, dict[str, Any]]) -> str:
+    """The markdown of several profiles' figures: the first profile's section, then each
+    other's under its own heading."""
+    return "\n\n".join(section({"profile": p, **f}, intro=i == 0) for i, (p, f) in enumerate(by_profile.items()))
 
 
 def _pct(v: float | None) -> str:
@@ -361,44 +391,48 @@ def _met(ok: bool) -> str:
     return "met" if ok else "missed"
 
 
-def section(figures: dict[str, Any]) -> str:
-    """The markdown of docs/results.md's seed 000 section."""
+def section(figures: dict[str, Any], *, intro: bool = True) -> str:
+    """The markdown of docs/results.md's seed 000 section (``intro=False``: without its heading
+    and introduction, under a heading naming the figures' profile)."""
     lv, u = figures["levels"], figures["unseen_5mm"]
     n = lv["all"]["over_splits"]["n"]
+    def row(name: str, r: dict[str, Any], paper: Sequence[float] | None = None, by_axis: dict[str, Any] | None = None) -> str:
+        m, sd = r["over_splits"]["mean"], r["over_splits"]["sd"]
+        cells = [f"{_pct(mi)} +- {100 * si:.1f}" for mi, si in zip(m, sd, strict=True)]
+        first = " / ".join(_pct(v) for v in r["level_accuracy"])
+        axis = f"{_pct(by_axis['x'])} / {_pct(by_axis['y'])}" if by_axis else ""
+        return (f"| {name} | {' | '.join(cells)} | {first} | {axis} | "
+                f"{' / '.join(_pct(p) for p in paper) if paper else ''} |")
+
     lines = [
-        "| features | level 1 | level 2 | level 3 | level 3, x / y | mean over splits (l1 / l2 / l3) | paper (l1 / l2 / l3) |",
+        "| features | level 1 | level 2 | level 3 | split 0 (l1 / l2 / l3) | split 0 level 3, x / y | paper (l1 / l2 / l3) |",
         "| --- | --- | --- | --- | --- | --- | --- |",
+        *[row(kind, lv[kind], PAPER["pih"][kind], lv[kind]["level3"]) for kind in FEATURE_SETS],
+        row("all, flat RandomForest(50)", lv["flat_rf"]),
     ]
-    for kind in FEATURE_SETS:
-        r = lv[kind]
-        a, m, s = r["level_accuracy"], r["over_splits"]["mean"], r["over_splits"]["sd"]
-        paper = PAPER["pih"][kind]
-        lines.append(f"| {kind} | {_pct(a[0])} | {_pct(a[1])} | {_pct(a[2])} | {_pct(r['level3']['x'])} / "
-                     f"{_pct(r['level3']['y'])} | " + " / ".join(f"{_pct(mi)} +- {100 * si:.1f}" for mi, si in zip(m, s, strict=True))
-                     + f" | {' / '.join(_pct(p) for p in paper)} |")
-    rf = lv["flat_rf"]
-    lines.append(f"| all, flat RandomForest(50) | {' | '.join(_pct(v) for v in rf['level_accuracy'])} | | "
-                 + " / ".join(f"{_pct(mi)} +- {100 * si:.1f}" for mi, si in zip(rf["over_splits"]["mean"], rf["over_splits"]["sd"], strict=True))
-                 + " | |")
     c = figures["clus"]
     if c.get("level_accuracy") is not None:
-        lines.append(f"| all, CLUS | {' | '.join(_pct(v) for v in c['level_accuracy'])} | | | |")
+        lines.append(row("all, CLUS", c))
     if "network_masks" in figures:
         nm = figures["network_masks"]
         for kind in ("vision", "all"):
-            lines.append(f"| {kind}, network masks | {' | '.join(_pct(v) for v in nm[kind]['level_accuracy'])} | | | |")
+            lines.append(f"| {kind}, network masks (split 0) | | | | {' / '.join(_pct(v) for v in nm[kind]['level_accuracy'])} | | |")
     a = lv["all"]["over_splits"]["mean"]  # the goals are judged on the mean: one split's 36 attempts vary a lot
     goal = GOALS["levels"]
-    text = [
+    head = [
         "## Seed 000: failure context from the contact point and the peg's mask (issue 15)",
         "",
         "Kovač et al., *Determining exception context in assembly operations from multimodal data* "
         "(`python -m experiments.seed000`), the peg-in-hole task on the single-arm cell "
         "(`experiments/context_campaign.py`: the hole displaced along x or y, stopped at 10 N).",
         "",
+    ] if intro else [f"### Under the `{figures.get('profile', '?')}` profile", ""]
+    text = [
+        *head,
         f"{figures['attempts']} attempts ({figures['classes']} classes; {figures['inserted']} ended inserted by the "
-        f"simulator's ground truth), `pct` with {TREES} trees; the first split 80/20 stratified by the level-2 "
-        f"class (train {lv['all']['train']}, test {lv['all']['test']}), then {n} splits. Level k is right when "
+        f"simulator's ground truth), `pct` with {TREES} trees; {n} random 80/20 splits stratified by the level-2 "
+        f"class (train {lv['all']['train']}, test {lv['all']['test']}): mean +- sd over them, and split 0 alone. "
+        "Level k is right when "
         "the predicted path's first k classes are the true ones, over the test attempts whose path reaches k "
         "(the paper averages per-label accuracies by support, which counts true negatives: ours is the stricter).",
         "",
@@ -416,9 +450,12 @@ def section(figures: dict[str, Any]) -> str:
     if c.get("level_accuracy") is None:
         text.append(f"- **CLUS.** Not run: {c.get('reason')}.")
     else:
-        ok = all(p >= q for p, q in zip(lv["all"]["level_accuracy"], c["level_accuracy"], strict=True))
-        text.append(f"- **CLUS** on the same split and features: {' / '.join(_pct(v) for v in c['level_accuracy'])} "
-                    f"({c['fit_s']} s to train; pct at least as accurate at every level: {_met(ok)}).")
+        ok = all(p >= q for p, q in zip(a, c["over_splits"]["mean"], strict=True))
+        text.append(f"- **CLUS** on the same {c['over_splits']['n']} splits and features (pyclus 1.0.1; its leaf "
+                    "probabilities with each ancestor the sum of its children): mean "
+                    + " / ".join(_pct(v) for v in c["over_splits"]["mean"])
+                    + f", {c['fit_s']} s to train per split against pct's {lv['all']['fit_s']} s; pct at least as "
+                    f"accurate at every level (means): {_met(ok)}.")
     if "network_masks" in figures:
         nm = figures["network_masks"]
         text.append(f"- **Masks from the network.** Trained on the {nm['train_images']} training images in "
