@@ -18,7 +18,9 @@ store, through :mod:`controller.runner` only:
 ``seed000``
     seed 000 section 4.3: the hole 6 mm off in -x is demonstrated, repeated (the stored
     strategy solves it), 4 mm off in +x demonstrated, then 5 mm in -x solved by LWR over
-    the stored strategies with no operator: solved or not, per step.
+    the stored strategies with no operator: solved or not, per step. With a context forest
+    (``--context-model``: seed 000's, trained without the 5 mm cases) each failure is named and
+    the strategies of its direction are the candidates (``nets/pih_learn_context.yaml``).
 ``autonomy``
     episodes with the hole off in a random direction at a random radius (3-5 mm): per
     episode, whether the failure was solved without a demonstration and how many
@@ -56,14 +58,37 @@ class LearningExperimentError(RuntimeError):
 # -- the cell, configured in memory ---------------------------------------------------------------
 
 
+#: the learning net that also names each failure's context (seed 000 section 4.3)
+CONTEXT_NET = "nets/pih_learn_context.yaml"
+
+
+def with_context(cell: Any, model: Path) -> Any:
+    """``cell`` whose learning net names each failure with the ``pct`` forest in ``model``
+    (:data:`CONTEXT_NET`: an ``observe`` skill and a ``failure_context`` classifier added)."""
+    from controller.cellfile import ClassifierSpec, SkillSpec
+
+    spec = cell.spec
+    model = Path(model).resolve()
+    out = copy.copy(cell)
+    out.spec = spec.model_copy(update={
+        "nets": spec.nets.model_copy(update={"learning": CONTEXT_NET}),
+        "skills": {**spec.skills, "observe": SkillSpec(type="observe", params={"camera": spec.hardware.camera.name})},
+        "classifiers": {**spec.classifiers, "failure_context": ClassifierSpec(type="pct", model=str(model))},
+        "paths": spec.paths.model_copy(update={"roots": [*spec.paths.roots, str(model.parent)]}),
+    })
+    return out
+
+
 def configure(cell_path: str | Path, store: Path, *, errors: dict[str, Any], demonstrator: str = "sim",
-              chamfer_m: float | None = None, profile: str | None = None) -> Any:
+              chamfer_m: float | None = None, profile: str | None = None, context_model: Path | None = None) -> Any:
     """The cell running its learning net with ``errors`` (``run.errors``), its store at
-    ``store``, the demonstrator set and, if given, the hole's chamfer; the file is untouched."""
+    ``store``, the demonstrator set and, if given, the hole's chamfer and the context forest
+    that names each failure (:func:`with_context`); the file is untouched."""
     from controller.runner import RunError, load, with_learning, with_profile
 
     try:
-        cell = with_learning(with_profile(load(cell_path), profile))
+        base = with_profile(load(cell_path), profile)
+        cell = with_learning(base if context_model is None else with_context(base, context_model))
     except RunError as exc:
         raise LearningExperimentError(str(exc)) from None
     spec = cell.spec
@@ -154,18 +179,25 @@ SEED000_STEPS = (("x/-/6 demonstrated", (-0.006, 0.0), True), ("x/-/6 repeated",
 
 
 def seed000(cell_path: str | Path, work: Path, *, seed: int = 0, profile: str | None = None,
-            progress: Callable[[Any], None] | None = None) -> dict[str, Any]:
-    """Seed 000 section 4.3's sequence; each step its own cycle on the one store."""
+            context_model: Path | None = None, progress: Callable[[Any], None] | None = None) -> dict[str, Any]:
+    """Seed 000 section 4.3's sequence; each step its own cycle on the one store. With
+    ``context_model`` (a ``pct`` forest with its recipe, as the paper's trained without the 5 mm
+    cases) each failure is named by it and strategies are looked up by their direction
+    (``x``, ``x-``) before the context vector; without, by the context vector alone."""
     store = _fresh(work)
     steps = []
     for i, (what, offset, operator) in enumerate(SEED000_STEPS):
         cell = configure(cell_path, store, errors={"pattern": "fixed", "offset_m": list(offset)},
-                         demonstrator="sim" if operator else "none", profile=profile)
+                         demonstrator="sim" if operator else "none", profile=profile, context_model=context_model)
         (r,) = run_cycles(cell, 1, seed + i, work / "runs", progress)
         e = episode(r)
-        steps.append({"step": what, "solved": e["success"], "demonstrated": bool(e["demonstrated"]),
-                      "from_store": e["found"] and not e["demonstrated"], "hole_offset_mm": e["hole_offset_mm"]})
-    return {"steps": steps, "solved": [s["solved"] for s in steps], "profile": profile or "nominal"}
+        step = {"step": what, "solved": e["success"], "demonstrated": bool(e["demonstrated"]),
+                "from_store": e["found"] and not e["demonstrated"], "hole_offset_mm": e["hole_offset_mm"]}
+        if context_model is not None:
+            step["context"] = next((s["data"].get("labels") for s in r.skills if s["kind"] == "recall_strategy"), None)
+        steps.append(step)
+    return {"steps": steps, "solved": [s["solved"] for s in steps], "profile": profile or "nominal",
+            "context_model": None if context_model is None else str(context_model)}
 
 
 # -- the autonomy curve -----------------------------------------------------------------------------
@@ -215,7 +247,8 @@ def public_results(figures: dict[str, Any]) -> dict[str, Any]:
                                                            "demonstrations": f["demonstrations"]}
     if "seed000" in figures:
         out["seed000_sec43"] = {"solved": figures["seed000"]["solved"],
-                                "steps": [s["step"] for s in figures["seed000"]["steps"]]}
+                                "steps": [s["step"] for s in figures["seed000"]["steps"]],
+                                "directions": [s.get("context") for s in figures["seed000"]["steps"]]}
     if "autonomy" in figures:
         a = figures["autonomy"]
         out["autonomy"] = {"curve": [{"solved_without_demonstration": c["solved_without_demonstration"],
@@ -243,11 +276,17 @@ def section(figures: dict[str, Any]) -> str:
                   f"{f['paper']['trials']} |",
                   f"| trials that failed first and were generalised | {f['generalised']} of {f['failed_first']} | |", ""]
     if "seed000" in figures:
-        lines += ["Seed 000 section 4.3: each step one cycle on one store.", "", "| step | solved | how |",
-                  "| --- | --- | --- |"]
+        named = figures["seed000"].get("context_model") is not None
+        lines += ["Seed 000 section 4.3: each step one cycle on one store. "
+                  + ("Each failure is named by the `pct` forest of the seed 000 campaign trained without its 5 mm "
+                     "cases, as the paper's was (`nets/pih_learn_context.yaml`); strategies are looked up among "
+                     "those of the named direction (level 2), then by the context vector."
+                     if named else "Strategies are looked up by the context vector alone (no context forest)."),
+                  "", "| step | solved | how | direction named |", "| --- | --- | --- | --- |"]
         for s in figures["seed000"]["steps"]:
             how = "demonstrated" if s["demonstrated"] else "from the store" if s["from_store"] else "-"
-            lines.append(f"| {s['step']} | {'yes' if s['solved'] else 'no'} | {how} |")
+            ctx = "/".join(s.get("context") or []) or "-"
+            lines.append(f"| {s['step']} | {'yes' if s['solved'] else 'no'} | {how} | {ctx} |")
         lines.append("")
     if "autonomy" in figures:
         a = figures["autonomy"]
@@ -279,6 +318,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", type=Path, help="write the figures (JSON) here too")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--profile", default=None)
+    p.add_argument("--context-model", type=Path, default=None,
+                   help="seed000: a pct forest with its recipe (experiments.seed000 --save-model) that names each failure")
     p.add_argument("--trials", type=int, default=50)
     p.add_argument("--episodes", type=int, default=200)
     args = p.parse_args(argv)
@@ -297,7 +338,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.experiment == "seed001":
             figures = seed001(args.cell, work, trials=args.trials, seed=args.seed, profile=args.profile, progress=show)
         elif args.experiment == "seed000":
-            figures = seed000(args.cell, work, seed=args.seed, profile=args.profile, progress=show)
+            figures = seed000(args.cell, work, seed=args.seed, profile=args.profile, progress=show,
+                              context_model=args.context_model)
         else:
             figures = autonomy(args.cell, work, episodes=args.episodes, seed=args.seed, profile=args.profile,
                                progress=show)

@@ -534,7 +534,7 @@ def discussion(results: dict[str, Any]) -> list[str]:
 ALL_TABLES = (3, 4, 6)
 #: the report's parts beyond seed 002's tables (``--tables``): each measured by its own module
 #: and kept under ``results[part]`` with its own provenance
-EXTRA_PARTS = ("learning", "seed004", "seed000")
+EXTRA_PARTS = ("seed000", "learning", "seed004")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -556,7 +556,7 @@ def measure_extra(part: str, data: Path, scale: ExtraScale, log: Callable[[str],
                   cells_dir: Path = Path("cells")) -> dict[str, Any]:
     """The figures of one extra part (:data:`EXTRA_PARTS`)."""
     if part == "learning":
-        from experiments import learning
+        from experiments import learning, seed000
 
         cell = cells_dir / "pih_single_arm.yaml"
         work = data / "learning"
@@ -570,9 +570,14 @@ def measure_extra(part: str, data: Path, scale: ExtraScale, log: Callable[[str],
             out = {"seed001": learning.seed001(cell, work / "seed001", trials=scale.learning_trials, progress=show)}
             out["seed001_realistic"] = learning.seed001(cell, work / "seed001-realistic", trials=scale.learning_trials,
                                                         profile="realistic", progress=show)
-            out["seed000"] = learning.seed000(cell, work / "seed000", progress=show)
+            # section 4.3 names each failure with seed 000's forest, trained without the 5 mm cases
+            # as the paper's was, when the seed000 part's campaign is there
+            campaign, context_model = data / "seed000" / "pih", None
+            if (campaign / "manifest.json").is_file():
+                context_model = seed000.train_model(campaign, work / "pct_without_5mm", exclude_mm=5)
+            out["seed000"] = learning.seed000(cell, work / "seed000", context_model=context_model, progress=show)
             out["autonomy"] = learning.autonomy(cell, work / "autonomy", episodes=scale.autonomy_episodes, progress=show)
-        except learning.LearningExperimentError as exc:
+        except (learning.LearningExperimentError, seed000.Seed000Error) as exc:
             raise ReportError(f"learning: {exc}") from None
         return out
     if part == "seed004":

@@ -309,18 +309,21 @@ def run(campaign: str | Path, *, seed: int = 0, splits: int = 10, clus: bool = T
 
 
 def train_model(campaign: str | Path, out: str | Path, *, kind: str = "all", seed: int = 0,
-                net: Any = None) -> Path:
+                net: Any = None, exclude_mm: int | None = None) -> Path:
     """Fit seed 000's forest on every attempt of ``campaign`` and save it to ``out`` with its
     feature recipe (:class:`classifiers.context_input.ContextFeatures`), so that a cell's
     ``context`` guard computes the same features live from an ``observe`` skill's observation.
     ``net``: a fitted mask network, saved with the model: live masks then come from it (the
-    training features too), else from the camera's own instance masks."""
+    training features too), else from the camera's own instance masks. ``exclude_mm``: leave
+    every case of that magnitude out (seed 000 section 4.3's model knew no 5 mm case)."""
     from classifiers import storage
 
     try:
         records = load(campaign)
     except ContextCampaignError as exc:
         raise Seed000Error(str(exc)) from None
+    if exclude_mm is not None:
+        records = [r for r in records if not r.label.endswith(f"/{exclude_mm}")]
     masks: MaskSource = truth_masks
     if net is not None:
         predicted = {int(r.meta["id"]): net.predict_masks(r.rgb) for r in records}
@@ -333,7 +336,8 @@ def train_model(campaign: str | Path, out: str | Path, *, kind: str = "all", see
         f.masks, f.net = "network", net
     X = np.asarray([f.vector(r.wrench(f.sensor), {o: masks(r, o) for o in f.objects} if f.uses_vision else None)
                     for r in records])
-    max_mm = max(int(r.label.split("/")[2]) for r in records if r.label != "none")
+    # the whole hierarchy, magnitudes left out included: a guard may compare with any of them
+    max_mm = max([int(r.label.split("/")[2]) for r in records if r.label != "none"] + [exclude_mm or 0])
     h = pih_hierarchy(max_mm)
     model = PCTClassifier(n_estimators=TREES, max_features=math.isqrt(X.shape[1]) + 1, hierarchy=h.nodes,
                           random_state=seed, features=f.names()).fit(X, [r.label for r in records])

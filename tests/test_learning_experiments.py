@@ -53,3 +53,21 @@ def test_bad_arguments_are_one_line(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "experiments.learning", "seed000", "--cell", str(missing),
                            "--work", str(tmp_path / "w")], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and re.search(r"nope\.yaml", proc.stderr) and "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_seed000_names_each_failure_with_the_context_forest(tmp_path: Path) -> None:
+    """Section 4.3 with the shipped context forest: each failure named (its direction the
+    lookup's label prefix), the demonstrations stored with their paths."""
+    cell, _ = fast_cell(tmp_path)
+    model = Path(__file__).resolve().parents[1] / "models" / "pih_single_arm" / "pct_context"
+    s = learning.seed000(cell, tmp_path / "s0", context_model=model)
+    assert [x["context"] for x in s["steps"]] == [["x", "x-"], ["x", "x-"], ["x", "x+"], ["x", "x-"]], s
+    assert s["steps"][0]["demonstrated"] and s["steps"][1]["from_store"], s
+    assert s["steps"][3]["from_store"] and s["solved"][3], s  # 5 mm: from the x- strategies
+    from skills.learning.store import SqliteStore
+
+    with SqliteStore(tmp_path / "s0" / "strategies.sqlite") as store:
+        paths = sorted(tuple(x.labels) for x in store.find("pih_single_arm", "insert"))
+    assert paths == [("x", "x+", "4"), ("x", "x-", "6")]
+    text = learning.section({"seed000": s})
+    assert "x/x-" in text and "named by the `pct` forest" in text

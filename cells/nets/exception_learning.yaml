@@ -3,7 +3,10 @@
 #   within h   -> generalise by LWR and execute, insert; count the outcome for the strategies
 #                 it was weighted from; on a failure roll back to where it failed and
 #   none close -> ask for a demonstration, store it, insert.
-# At most one demonstration per failure. Outcomes: `solved` or `unsolved`. The cell file's
+# At most one demonstration per failure. Outcomes: `solved` or `unsolved`. Where the policy
+# knows the failure's label path (a `context` guard: `path`, e.g. [x, x-, 6]), strategies are
+# stored with it and looked up among those whose path starts with `labels` (e.g. [x, x-]);
+# empty lists: by the context vector alone. The cell file's
 # `learning:` block names the store and h (docs/learning.md); the actions are its skill
 # instances: recall (recall_strategy), demonstrate (demonstration: the sim operator or cell teach),
 # count (strategy_outcome), insert, lift (retract), back (move_to), press (move_max).
@@ -12,13 +15,13 @@ uses:
   events: [skill.done, skill.failed]
   actions: [recall, demonstrate, count, insert, lift, back, press]
 places:
-  l0_recall: {tokens: 1, action: {name: recall, params: {wrench: "=token.failure_wrench"}}}
+  l0_recall: {tokens: 1, action: {name: recall, params: {wrench: "=token.failure_wrench", labels: "=token.labels"}}}
   l1_insert: {action: insert}
   l2_count: {action: {name: count, params: {strategies: "=token.used", success: "=token.ok"}}}
   l3_lift: {action: lift}
   l4_back: {action: {name: back, params: {pose: "=token.above_failure"}}}
   l5_press: {action: press}
-  l6_demonstrate: {action: {name: demonstrate, params: {context: "=token.context", seed: "=cycle"}}}
+  l6_demonstrate: {action: {name: demonstrate, params: {context: "=token.context", labels: "=token.path", seed: "=cycle"}}}
   l7_insert: {action: insert}
   solved: {final: solved}
   unsolved: {final: unsolved}

@@ -7,7 +7,7 @@ uses:
   events: [skill.done, skill.failed]
   actions: [approach, settle, insert]
 places:
-  s1_approach: {tokens: 1, action: approach}
+  s1_approach: {tokens: [{labels: [], path: []}], action: approach}   # no label path: strategies by context alone
   s1_settle: {action: settle}
   s2_insert: {action: insert}
   s3_learn: {subnet: learning}

@@ -94,7 +94,7 @@ class RecallStrategy(_LoopSkill):
             return
         if answer is None:
             self._answer = Outcome.done(found=False, context=self._ctx_vec, strategies=[], known=len(book),
-                                        pose=ctx.arm(self.arm_name).pose.tolist())
+                                        labels=list(p.labels), pose=ctx.arm(self.arm_name).pose.tolist())
             return
         self._found = answer
         self._start_dmp(ctx, answer.dmp)
@@ -109,7 +109,7 @@ class RecallStrategy(_LoopSkill):
             return None
         a = self._found
         extra = {"found": True, "context": self._ctx_vec, "strategies": list(a.strategy_ids),
-                 "weights": list(a.weights), "nearest": a.nearest}
+                 "weights": list(a.weights), "nearest": a.nearest, "labels": list(self.params.labels)}
         return Outcome(out.event, {**out.data, **extra})
 
     def on_resume(self, ctx: SkillContext) -> None:
