@@ -552,6 +552,18 @@ class ExtraScale:
     seed000_splits: int = 10
 
 
+#: ExtraScale's fields as command-line options (``--learning-trials``, ...), with their help
+EXTRA_OPTIONS = (
+    ("learning_trials", "learning: seed 001's trials per profile (the paper's 50)"),
+    ("autonomy_episodes", "learning: episodes of the autonomy curve"),
+    ("contact_cycles", "seed004: contact-state campaign cycles per clearance"),
+    ("seed004_splits", "seed004: random splits (the paper's 100)"),
+    ("seed000_attempts", "seed000: attempts per failure case (the paper's 3)"),
+    ("seed000_successes", "seed000: attempts with no error (the paper's 60)"),
+    ("seed000_splits", "seed000: random 80/20 splits"),
+)
+
+
 def measure_extra(part: str, data: Path, scale: ExtraScale, log: Callable[[str], None],
                   cells_dir: Path = Path("cells")) -> dict[str, Any]:
     """The figures of one extra part (:data:`EXTRA_PARTS`)."""
@@ -877,20 +889,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="measure only these tables and parts (seed 002's 3, 4, 6; "
                         f"{', '.join(EXTRA_PARTS)}); with --json naming an earlier run's results, the "
                         "others are kept from it (default: all)")
-    p.add_argument("--learning-trials", type=_positive_int, default=ExtraScale.learning_trials,
-                   help="learning: seed 001's trials per profile (default: the paper's 50)")
-    p.add_argument("--autonomy-episodes", type=_positive_int, default=ExtraScale.autonomy_episodes,
-                   help="learning: episodes of the autonomy curve (default 200)")
-    p.add_argument("--contact-cycles", type=_positive_int, default=ExtraScale.contact_cycles,
-                   help="seed004: contact-state campaign cycles per clearance (default 20)")
-    p.add_argument("--seed004-splits", type=_positive_int, default=ExtraScale.seed004_splits,
-                   help="seed004: random splits (default: the paper's 100)")
-    p.add_argument("--seed000-attempts", type=_positive_int, default=ExtraScale.seed000_attempts,
-                   help="seed000: attempts per failure case (default: the paper's 3)")
-    p.add_argument("--seed000-successes", type=_positive_int, default=ExtraScale.seed000_successes,
-                   help="seed000: attempts with no error (default: the paper's 60)")
-    p.add_argument("--seed000-splits", type=_positive_int, default=ExtraScale.seed000_splits,
-                   help="seed000: random 80/20 splits (default 10)")
+    for field, text in EXTRA_OPTIONS:
+        p.add_argument(f"--{field.replace('_', '-')}", type=_positive_int, default=getattr(ExtraScale, field),
+                       help=f"{text} (default {getattr(ExtraScale, field)})")
     p.add_argument("--render-only", type=Path, metavar="JSON",
                    help="measure nothing: render --out from the results JSON of an earlier run")
     args = p.parse_args(argv)
@@ -929,8 +930,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             results = build([c for c in args.cells.split(",") if c] if numeric else [], scale, args.data,
                             tables=numeric, log=log, profiles=args.profiles,
                             validation_profile=args.validation_profile, workers=args.workers)
-            extra = ExtraScale(args.learning_trials, args.autonomy_episodes, args.contact_cycles, args.seed004_splits,
-                               args.seed000_attempts, args.seed000_successes, args.seed000_splits)
+            extra = ExtraScale(**{field: getattr(args, field) for field, _ in EXTRA_OPTIONS})
             for part in args.tables:
                 if part in EXTRA_PARTS:
                     t0 = time.monotonic()
