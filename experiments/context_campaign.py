@@ -227,10 +227,10 @@ def _settled(skills: list[dict[str, Any]]) -> dict[str, list[float]] | None:
 class Snapshots:
     """The cell's camera and its drivers' sensor frames, on the controller's session."""
 
-    def __init__(self, session: Any, cell: str, camera: str) -> None:
+    def __init__(self, session: Any, cell: str, camera: str, driver: str) -> None:
         keys = CellKeys(cell)
         self._camera = CommandClient(session, keys.camera(camera), timeout=10.0)
-        self._info = CommandClient(session, keys.hw_info("sim"), timeout=5.0)
+        self._info = CommandClient(session, keys.hw_info(driver), timeout=5.0)
         self.origins: dict[str, list[float]] | None = None
 
     def sensor_origins(self) -> dict[str, list[float]]:
@@ -283,7 +283,7 @@ def collect(cell_path: str | Path, out: str | Path, *, seed: int = 0, attempts: 
                      net=cell.base_dir / NET) as run:
             ctl = run.controller
             assert ctl is not None
-            cams = Snapshots(ctl.session, spec.cell, spec.hardware.camera.name)
+            cams = Snapshots(ctl.session, spec.cell, spec.hardware.camera.name, spec.hardware.driver)
             try:
                 for a in todo:
                     ok = _one(run, cams, a, out, peg)
