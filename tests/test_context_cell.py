@@ -81,3 +81,43 @@ def test_the_shipped_model_carries_its_recipe_and_reads_an_observation() -> None
     ctx = model.context_one(x)
     assert ctx.path in model.class_hierarchy.nodes
     assert "observation camera" in str(obs) and len(str(obs)) < 200
+
+
+def test_a_bad_observation_fails_safe_with_a_classifier_error() -> None:
+    """NaN wrenches, a snapshot of another size, a missing sensor: the guard is false, the engine
+    reports a guard fault and the bank a classifier.error naming the classifier."""
+    import petri
+    from controller.guards import GuardBank
+    from skills import Readings
+
+    model = load(ROOT / "models" / "pih_single_arm" / "pct_context")
+    errors: list[tuple] = []
+    bank = GuardBank({"failure_context": model}, Readings(["wrist"]), on_error=lambda *a: errors.append(a))
+    env = petri.Environment().event("seen")
+    env.function("context", bank.context, context=True)
+    net = petri.loads_yaml("""
+net: n
+uses: {events: [seen], functions: [context]}
+places: {observed: {tokens: 1}, ok: {}, err: {}}
+transitions:
+  t_ok: {in: [observed], out: [ok], on: seen, guard: "context('failure_context', event.o).path == 'none'"}
+  t_err: {in: [observed], out: [err], on: seen, guard: "context('failure_context', event.o).path != 'none'"}
+""")
+    shape = model.context_recipe.mean_masks["peg"].shape
+    good = {"wrist": np.array([0.0, 0.0, -10.0, 0.0, 0.0, 0.0])}
+
+    def obs(wrench: dict, size: tuple[int, int] = shape) -> Observation:
+        return Observation(t=0.0, camera="camera", rgb=np.zeros((*size, 3), dtype=np.uint8),
+                           labels=np.zeros(size, dtype=np.int64), names={}, wrench=wrench)
+
+    bad = [obs({"wrist": np.array([np.nan] * 6)}), obs(good, (10, 10)), obs({"fixture": good["wrist"]})]
+    for o in bad:
+        rec = petri.Recorder()
+        e = petri.Engine(net, env, observers=[rec])
+        e.post("seen", {"o": o})
+        e.run_until_idle()
+        assert e.marking() == {"observed": 1}
+        assert rec.faults and rec.faults[0].kind == "guard"
+    assert len(errors) >= 3 and all(err[1] == "failure_context" for err in errors)
+    text = " | ".join(err[2] for err in errors)
+    assert "6 finite" in text and "the model's images" in text and "no wrist wrench" in text
