@@ -295,6 +295,8 @@ def collect(cell_path: str | Path, out: str | Path, *, seed: int = 0, attempts: 
                 cams.close()
     except (BusError, CommandError) as exc:
         raise ContextCampaignError(f"{out}: {exc} (the attempts stored so far are kept)") from None
+    except RunError as exc:  # the run could not start (e.g. another driver on its endpoint)
+        raise ContextCampaignError(str(exc)) from None
     return {"campaign": str(out), "stored_now": stored, "missed": missed,
             "attempts": len(stored_ids(out)), "wall_s": round(time.monotonic() - t0, 1)}
 

@@ -130,3 +130,22 @@ def test_the_path_rules() -> None:
     assert seed000.signed_mm("x/x-/6", "y") == 0.0
     assert seed000.signed_mm("y/y+", "y") == 0.0
     assert seed000.signed_mm("none", "x") == 0.0
+
+
+def test_cell_collect_runs_the_campaign_and_refuses_what_it_cannot(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    out = tmp_path / "c"
+    cmd = [sys.executable, "-m", "controller.cli.main", "collect", str(CELL), "--campaign", "seed000",
+           "--out", str(out), "--attempts", "1", "--successes", "1", "--max-mm", "1"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    counts = json.loads(proc.stdout)
+    assert counts["attempts"] == 5 and counts["stored_now"] + counts["missed"] == 5
+    assert sorted(r.label for r in cc.load(out)) == sorted(["none", "x/x-/1", "x/x+/1", "y/y-/1", "y/y+/1"])
+    bad = subprocess.run([*cmd, "--workers", "2"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode != 0 and len(bad.stderr.strip().splitlines()) == 1 and "--workers" in bad.stderr
+    other = subprocess.run([*cmd[:-2], "--max-mm", "2"], capture_output=True, text=True, timeout=120)
+    assert other.returncode != 0 and "holds another campaign" in other.stderr
+    assert "Traceback" not in bad.stderr + other.stderr

@@ -1,4 +1,5 @@
-"""``cell collect CELL.yaml --campaign seed002 --out DIR``: record a labelled F/T dataset."""
+"""``cell collect CELL.yaml --campaign seed002|seed000 --out DIR``: record a labelled dataset
+(seed 002's F/T samples, or seed 000's failure-context attempts with camera snapshots)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from controller.cli.errors import CliError
 TASKS = ("orientation", "centering")  # experiments.campaign.TASKS, without importing it here
 
 ORDER = 30
-CAMPAIGNS = ("seed002",)
+CAMPAIGNS = ("seed002", "seed000")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -24,10 +25,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "collect",
         help="run a data campaign on a simulated cell and store a labelled dataset",
         description=(
-            "Run seed 002's acquisition protocol: approach with a known position error, stop at "
-            "first contact, let the force settle, record every F/T sensor with the class. "
-            "Resumable: run the same command again after an interruption and it continues "
-            "where it stopped, with no sample lost or duplicated."
+            "seed002: seed 002's acquisition protocol: approach with a known position error, stop "
+            "at first contact, let the force settle, record every F/T sensor with the class. "
+            "seed000: seed 000's failure-context protocol: the hole displaced along x or y by "
+            "1..--max-mm mm, --attempts each, plus --successes without error, stopped at 10 N; "
+            "each attempt's wrenches, camera snapshot and label path "
+            "(experiments/context_campaign.py). Resumable: run the same command again after an "
+            "interruption and it continues where it stopped, with no sample lost or duplicated."
         ),
     )
     p.add_argument("cell", type=Path, metavar="CELL.yaml")
@@ -46,6 +50,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run the samples on the workers of this Dask scheduler (tcp://HOST:PORT; "
                         "the distributed extra; workers need the cell's files at the same path)")
+    p.add_argument("--attempts", type=positive_int, default=3, help="seed000: attempts per failure case (default 3)")
+    p.add_argument("--successes", type=non_negative_int, default=60, help="seed000: attempts with no error (default 60)")
+    p.add_argument("--max-mm", type=positive_int, default=10, help="seed000: the largest offset, mm (default 10)")
     p.add_argument("--record", action="store_true",
                    help="also record the campaign's streams into runs/<run-id>/run.mcap (off: a "
                         "2000-sample campaign is hours of 1 kHz F/T, most of a gigabyte)")
@@ -53,6 +60,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def handler(args: argparse.Namespace) -> int:
+    if args.campaign == "seed000":
+        return _seed000(args)
     from controller.cellfile import CellError
     from controller.episode import EpisodeError
     from controller.runner import RunError, RunInterrupted, load, stop_on_signals
@@ -76,6 +85,35 @@ def handler(args: argparse.Namespace) -> int:
                        "the same command again to go on", exit_code=1) from None
     except EpisodeError as exc:  # the simulator went away mid-campaign
         raise CliError(f"{args.out}: {exc}; the samples stored so far are kept", exit_code=1) from None
+    json.dump(counts, sys.stdout, indent=2)
+    print()
+    return 0
+
+
+def _seed000(args: argparse.Namespace) -> int:
+    """Seed 000's context campaign (:mod:`experiments.context_campaign`)."""
+    from controller.episode import EpisodeError
+    from controller.runner import RunInterrupted, stop_on_signals
+    from experiments import context_campaign as cc
+
+    if args.workers > 1 or args.scheduler is not None or args.record:
+        raise CliError("--campaign seed000 runs one simulator (no --workers, --scheduler or --record)")
+    try:
+        planned = cc.plan(args.seed, attempts=args.attempts, successes=args.successes, max_mm=args.max_mm)
+        todo = sum(1 for _ in cc.pending(planned, args.out)) if (args.out / cc.MANIFEST).is_file() else len(planned)
+        with stop_on_signals(), _Bar(todo, len(planned) - todo) as bar:
+            counts = cc.collect(args.cell, args.out, seed=args.seed, attempts=args.attempts, successes=args.successes,
+                                max_mm=args.max_mm, endpoint=args.endpoint, profile=args.profile,
+                                runs_root=args.runs, on_attempt=bar.update)
+    except cc.ContextCampaignError as exc:
+        raise CliError(str(exc)) from None
+    except OSError as exc:
+        raise CliError(f"{args.out}: {exc.strerror or exc}") from None
+    except RunInterrupted as exc:
+        raise CliError(f"{args.out}: interrupted ({exc}); the attempts stored so far are kept: run "
+                       "the same command again to go on", exit_code=1) from None
+    except EpisodeError as exc:
+        raise CliError(f"{args.out}: {exc}; the attempts stored so far are kept", exit_code=1) from None
     json.dump(counts, sys.stdout, indent=2)
     print()
     return 0
