@@ -90,10 +90,18 @@ skills:                           # named skill instances the nets' places run
   lift: {type: retract, params: {distance_m: 0.015}}
   shift: {type: move_to, params: {speed_mps: 0.02}}
 classifiers:                      # named classifier instances the guards call
-  failure_context: {type: pct, model: ../models/pih_single_arm/pct_context}       # contact point + peg mask
+  # seed 000's classes (the model's must be these; cell validate checks, and every path, level
+  # and label a guard compares with): none / x, y -> x+, x-, y+, y- -> the error in mm
+  failure_context:                # contact point + peg mask
+    type: pct
+    model: ../models/pih_single_arm/pct_context
+    hierarchy: {none: , x: {x+: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10], x-: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]}, y: {y+: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10], y-: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]}}
   # the same forest on the contact point alone: swap it in when the camera is out (far less sure
   # of the magnitude: docs/results.md, seed 000)
-  failure_context_ft: {type: pct, model: ../models/pih_single_arm/pct_context_ft}
+  failure_context_ft:
+    type: pct
+    model: ../models/pih_single_arm/pct_context_ft
+    hierarchy: {none: , x: {x+: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10], x-: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]}, y: {y+: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10], y-: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]}}
 nets:
   main: nets/pih_context.yaml
 paths:                            # the trained models live beside cells/ (docs/cells.md, paths)

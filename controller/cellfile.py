@@ -63,6 +63,10 @@ class ClassifierSpec(Strict):
     inputs: dict[str, str] = Field(default_factory=dict)
     #: guards read the mean of the sensors over this window (the raw sample is noisy)
     window_s: float = Field(default=0.1, gt=0.0, le=4.0)
+    #: a hierarchical classifier's classes as the cell names them (seed 000: ``none`` / ``x``,
+    #: ``y`` -> ``x+`` ... -> ``1``..``10``): nested mappings and lists, each name a class; the
+    #: model's hierarchy must be exactly this one
+    hierarchy: dict[str, Any] | list[Any] | None = None
 
 
 class NetsSpec(Strict):

@@ -60,8 +60,33 @@ def load_models(cell: Cell) -> tuple[dict[str, Any], list[str]]:
             problems.append(f"{cell.where('classifiers', name, 'model')}: classifiers.{name}: the model "
                             f"in {c.model} is a {model.kind!r}, not a {c.type!r}")
             continue
+        if c.hierarchy is not None:
+            problem = hierarchy_problem(c.hierarchy, model)
+            if problem is not None:
+                problems.append(f"{cell.where('classifiers', name, 'hierarchy')}: classifiers.{name}.hierarchy: {problem}")
+                continue
         models[name] = model
     return models, problems
+
+
+def hierarchy_problem(tree: Any, model: Any) -> str | None:
+    """Why the cell's ``hierarchy:`` of a classifier is not its model's (None: it is)."""
+    from classifiers.pct import Hierarchy
+
+    try:
+        cell_h = Hierarchy.from_tree(tree) if isinstance(tree, dict) else Hierarchy.from_tree({str(n): None for n in tree})
+    except (ValueError, TypeError) as exc:
+        return f"not a class hierarchy: {exc}"
+    model_h = getattr(model, "class_hierarchy", None)
+    if model_h is None:
+        return "the model is not hierarchical (a pct model is)"
+    ours, theirs = set(cell_h.nodes), set(model_h.nodes)
+    if ours == theirs:
+        return None
+    missing, extra = sorted(ours - theirs), sorted(theirs - ours)
+    parts = ([f"the model lacks {', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''}"] if missing else []) + \
+            ([f"the model also has {', '.join(extra[:4])}{' ...' if len(extra) > 4 else ''}"] if extra else [])
+    return "; ".join(parts)
 
 
 def check_cell(path: str | Path) -> list[str]:

@@ -121,3 +121,18 @@ transitions:
     assert len(errors) >= 3 and all(err[1] == "failure_context" for err in errors)
     text = " | ".join(err[2] for err in errors)
     assert "6 finite" in text and "the model's images" in text and "no wrist wrench" in text
+
+
+def test_the_cell_files_hierarchy_must_be_the_models() -> None:
+    from controller.validate import hierarchy_problem
+
+    model = load(ROOT / "models" / "pih_single_arm" / "pct_context")
+    mags = list(range(1, 11))
+    tree = {"none": None, "x": {"x+": mags, "x-": mags}, "y": {"y+": mags, "y-": mags}}
+    assert hierarchy_problem(tree, model) is None
+    short = {"none": None, "x": {"x+": mags[1:], "x-": mags}, "y": {"y+": mags, "y-": mags}}
+    assert hierarchy_problem(short, model) == "the model also has x/x+/1"
+    ring = {**tree, "bad_part": None}
+    assert hierarchy_problem(ring, model) == "the model lacks bad_part"
+    assert "not a class hierarchy" in hierarchy_problem({"x": 3}, model)
+    assert "not hierarchical" in hierarchy_problem(["a", "b"], object())
