@@ -299,6 +299,11 @@ def run(campaign: str | Path, *, seed: int = 0, splits: int = 10, clus: bool = T
     figures: dict[str, Any] = {"campaign": str(campaign), "attempts": len(records),
                                "inserted": sum(bool(r.meta["inserted"]) for r in records),
                                "classes": len({r.label for r in records}), "seed": seed}
+    # how much the wrist's torque at the stop says of the error: with none, and at 6 mm
+    tq = {lab: [float(np.hypot(*r.wrench("wrist")[3:5])) for r in records
+                if (r.label == "none") == (lab == "none") and (lab == "none" or r.label.endswith("/6"))]
+          for lab in ("none", "6mm")}
+    figures["wrist_torque_nm"] = {k: round(float(np.median(v)), 4) if v else None for k, v in tq.items()}
     figures["levels"] = levels(records, h, seed=seed, splits=splits, log=log)
     figures["unseen_5mm"] = unseen_5mm(records, h, seed=seed, mm=unseen_mm)
     figures["clus"] = clus_row(records, h, seed=seed, splits=splits) if clus else {"level_accuracy": None, "reason": "not asked for (--no-clus)"}
@@ -451,6 +456,11 @@ def section(figures: dict[str, Any], *, intro: bool = True) -> str:
         f"{_met(u['rmse_x_mm'] is not None and u['rmse_x_mm'] <= GOALS['rmse_x_mm'])}), RMSE_y {u['rmse_y_mm']} mm "
         f"(paper 1.91, goal < 1.91: {_met(u['rmse_y_mm'] is not None and u['rmse_y_mm'] < GOALS['rmse_y_mm'])}).",
     ]
+    tq = figures.get("wrist_torque_nm") or {}
+    if tq.get("none") is not None and tq.get("6mm") is not None:
+        text.append(f"- **What the F/T sees.** At the stop the wrist's torque (|Tx, Ty|, median) is {tq['none']:.3f} N m "
+                    f"with no error and {tq['6mm']:.3f} N m with a 6 mm one: the contact point (eq. 1) can tell the "
+                    "error only where the first is small against the second.")
     if c.get("level_accuracy") is None:
         text.append(f"- **CLUS.** Not run: {c.get('reason')}.")
     else:
