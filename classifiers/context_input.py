@@ -6,7 +6,7 @@ masks of a camera snapshot, into the vector a ``pct`` model classifies: the cont
 mask features of eq. 10 against the mean no-error mask of the training data (eq. 8). The same
 object computes the campaign's training features (``experiments.seed000``) and the live ones
 (the controller's ``context`` guard), so the two cannot drift apart. It is saved beside the
-model it belongs to (:meth:`files`, :meth:`load`): ``context_features.json`` and
+model it belongs to (:meth:`files`, :meth:`load`; :func:`attach_recipe` after loading the model): ``context_features.json`` and
 ``context_masks.npz`` (no pickle), and, when its live masks come from a mask network, the
 network in ``masknet/``.
 """
@@ -200,3 +200,14 @@ class ContextFeatures:
     def present(directory: str | os.PathLike[str]) -> bool:
         """Whether a model directory carries a recipe."""
         return (Path(directory) / META_FILE).is_file()
+
+
+def attach_recipe(model: Any, directory: str | os.PathLike[str]) -> Any:
+    """``model`` (loaded from ``directory``) with the directory's recipe as ``model.context_recipe``
+    when it has one; :class:`ModelFormatError` if the recipe's features are not the model's."""
+    if ContextFeatures.present(directory):
+        recipe = ContextFeatures.load(directory)
+        if recipe.names() != list(model.input_spec.features):
+            raise ModelFormatError(f"{Path(directory) / META_FILE}: its features are not the model's input features")
+        model.context_recipe = recipe
+    return model

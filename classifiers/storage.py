@@ -31,7 +31,6 @@ import numpy as np
 
 from classifiers import registry, safeload
 from classifiers.base import GuardClassifier
-from classifiers.context_input import META_FILE, ContextFeatures
 from classifiers.errors import ClassifierError, ModelFormatError
 from classifiers.spec import InputSpec
 from petri import limits
@@ -242,11 +241,6 @@ def load(directory: str | os.PathLike[str]) -> GuardClassifier:
         raise ModelFormatError(f"{directory / meta['weights']['file']}: {exc}") from None
     model._bind()
     safeload.check_not_constant(model, directory, ModelFormatError)
-    if ContextFeatures.present(directory):  # a context model's feature recipe (seed 000)
-        recipe = ContextFeatures.load(directory)
-        if recipe.names() != list(spec.features):
-            raise ModelFormatError(f"{directory / META_FILE}: its features are not the model's input features")
-        model.context_recipe = recipe
     return model
 
 

@@ -19,6 +19,7 @@ from typing import Any
 import classifiers
 import petri
 import skills
+from classifiers.context_input import attach_recipe
 from controller.cellfile import Cell, CellError, load_cell
 from controller.environment import build_environment
 from controller.forcelimits import over_limit
@@ -52,7 +53,7 @@ def load_models(cell: Cell) -> tuple[dict[str, Any], list[str]]:
             continue
         path = cell.resolve(c.model)
         try:
-            model = classifiers.load_sequence(path) if sequence else classifiers.load(path)
+            model = classifiers.load_sequence(path) if sequence else attach_recipe(classifiers.load(path), path)
         except (classifiers.ClassifierError, OSError, ValueError) as exc:
             problems.append(f"{cell.where('classifiers', name, 'model')}: classifiers.{name}.model: {exc}")
             continue

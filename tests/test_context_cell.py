@@ -20,12 +20,13 @@ from bus.messages import ControllerCommand
 from bus.rpc import CommandClient
 from bus.testing import free_port
 from classifiers import load
-from classifiers.context_input import ContextFeatures
+from classifiers.context_input import ContextFeatures, attach_recipe
 from controller.runner import CellRun
 from skills.camera import Observation
 
 ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "cells" / "pih_single_arm_context.yaml"
+MODEL = ROOT / "models" / "pih_single_arm" / "pct_context"
 
 pytestmark = pytest.mark.slow
 
@@ -67,7 +68,7 @@ def test_the_cell_names_the_context_corrects_it_and_takes_a_swap(tmp_path: Path)
 
 
 def test_the_shipped_model_carries_its_recipe_and_reads_an_observation() -> None:
-    model = load(ROOT / "models" / "pih_single_arm" / "pct_context")
+    model = attach_recipe(load(MODEL), MODEL)
     recipe = model.context_recipe
     assert isinstance(recipe, ContextFeatures) and recipe.kind == "all"
     assert recipe.names() == list(model.input_spec.features)
@@ -90,7 +91,7 @@ def test_a_bad_observation_fails_safe_with_a_classifier_error() -> None:
     from controller.guards import GuardBank
     from skills import Readings
 
-    model = load(ROOT / "models" / "pih_single_arm" / "pct_context")
+    model = attach_recipe(load(MODEL), MODEL)
     errors: list[tuple] = []
     bank = GuardBank({"failure_context": model}, Readings(["wrist"]), on_error=lambda *a: errors.append(a))
     env = petri.Environment().event("seen")
@@ -126,7 +127,7 @@ transitions:
 def test_the_cell_files_hierarchy_must_be_the_models() -> None:
     from controller.validate import hierarchy_problem
 
-    model = load(ROOT / "models" / "pih_single_arm" / "pct_context")
+    model = attach_recipe(load(MODEL), MODEL)
     mags = list(range(1, 11))
     tree = {"none": None, "x": {"x+": mags, "x-": mags}, "y": {"y+": mags, "y-": mags}}
     assert hierarchy_problem(tree, model) is None
