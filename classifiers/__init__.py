@@ -8,7 +8,14 @@
 
 See ``docs/classifiers.md``. This package imports nothing else of petricell but the generic
 :mod:`petri.registry`.
+
+The camera's part masks come from :class:`MaskNet` (:mod:`classifiers.segmentation`, a
+feature extractor rather than a guard: ``from classifiers import MaskNet, class_map``); its
+names are resolved on first use, so that ``import classifiers`` does not import torch.
 """
+
+import importlib
+from typing import Any
 
 from classifiers.base import GuardClassifier
 from classifiers.binding import GuardModel, check_binding
@@ -45,6 +52,17 @@ def make(kind: str, /, **params: object) -> GuardClassifier | SequenceModel:
                                  f"{', '.join(CLASSIFIERS.names())}; sequence models: {', '.join(SEQUENCES.names())})")
 
 
+#: names of modules that import torch, loaded when first asked for
+_LAZY = {name: "classifiers.segmentation" for name in ("ImageInputError", "MaskNet", "class_map", "mask_iou")}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'classifiers' has no attribute {name!r}")
+    return getattr(importlib.import_module(module), name)
+
+
 __all__ = [
     "CLASSIFIERS",
     "SEQUENCES",
@@ -54,19 +72,23 @@ __all__ = [
     "DatasetError",
     "GuardClassifier",
     "GuardModel",
+    "ImageInputError",
     "InputSpec",
+    "MaskNet",
     "ModelFormatError",
     "SequenceModel",
     "SeriesInputError",
     "Streamer",
     "UnknownClassifierError",
     "check_binding",
+    "class_map",
     "create",
     "default_features",
     "get",
     "load",
     "load_sequence",
     "make",
+    "mask_iou",
     "model_type",
     "names",
     "register",
