@@ -44,7 +44,7 @@ import math
 import os
 import shutil
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -342,10 +342,15 @@ class MaskNet(BaseEstimator):
 
     # -- training ----------------------------------------------------------------------------
 
-    def fit(self, images: Sequence[Any], targets: Sequence[Any]) -> MaskNet:
+    def fit(self, images: Sequence[Any], targets: Sequence[Any], *,
+            on_epoch: Callable[[int, MaskNet], None] | None = None) -> MaskNet:
         """Train on RGB images ``(H, W, 3)`` (uint8, or floats in 0..255) and their class maps
         ``(H, W)`` (:func:`class_map`); sizes may differ between images. Bad input raises
-        :class:`ImageInputError` naming the index of the first bad item."""
+        :class:`ImageInputError` naming the index of the first bad item.
+
+        ``on_epoch(epoch, self)``, if given, is called after each epoch with the network as it
+        is (usable for ``predict``): to follow held-out IoU while training. It changes nothing
+        of the training."""
         try:
             self._check_params()
         except ValueError as exc:
@@ -413,6 +418,10 @@ class MaskNet(BaseEstimator):
                     sched.step()
                     running += float(loss.detach())
                 history.append(running / steps_per_epoch)
+                if on_epoch is not None:
+                    net.eval()
+                    self.network_, self.history_ = net, {"train_loss": list(history)}
+                    on_epoch(len(history), self)
         net.eval()
         self.network_ = net
         self.history_ = {"train_loss": history}

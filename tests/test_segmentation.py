@@ -114,8 +114,8 @@ def test_a_short_training_finds_the_peg_on_held_out_renders(data: dict, net: Mas
     pred = np.stack([net.predict(x) for x in data["Xt"]])
     assert pred.shape == (4, 240, 320) and pred.dtype == np.int64
     iou = mask_iou(pred, np.stack(data["Yt"]), CLASSES)
-    # measured 0.9x for the peg (docs/classifiers.md); a net that learnt nothing scores 0, one
-    # that paints the peg's colour roughly well under 0.7
+    # measured: 0.93 (peg), 0.98 (plate), 0.95 (arm); the same net after 1 or 3 epochs instead
+    # of 20 scores 0.0 on the peg (docs/classifiers.md)
     assert iou["peg"] > 0.8, iou
     assert iou["plate"] > 0.7 and iou["arm"] > 0.7, iou
     assert net.history_["train_loss"][-1] < net.history_["train_loss"][0]
