@@ -141,13 +141,21 @@ def test_any_image_size_is_padded_and_cropped_back(net: MaskNet, data: dict) -> 
 
 
 def test_training_is_deterministic_for_a_random_state(data: dict) -> None:
-    def fit() -> MaskNet:
-        return MaskNet(classes=CLASSES, epochs=1, crops_per_image=1, batch_size=4, crop=32,
-                       random_state=3).fit(data["X"][:4], data["Y"][:4])
+    seen: list[tuple[int, int]] = []
 
-    a, b = fit(), fit()
-    sa, sb = a.network_.state_dict(), b.network_.state_dict()
-    assert all(np.array_equal(sa[k].numpy(), sb[k].numpy()) for k in sa)
+    def fit(seed: int = 3, **kw: object) -> MaskNet:
+        return MaskNet(classes=CLASSES, epochs=2, crops_per_image=1, batch_size=4, crop=32,
+                       random_state=seed).fit(data["X"][:4], data["Y"][:4], **kw)
+
+    def same(a: MaskNet, b: MaskNet) -> bool:
+        sa, sb = a.network_.state_dict(), b.network_.state_dict()
+        return all(np.array_equal(sa[k].numpy(), sb[k].numpy()) for k in sa)
+
+    a = fit()
+    # following the training (predicting after each epoch) changes nothing of it
+    b = fit(on_epoch=lambda epoch, net: seen.append((epoch, net.predict(data["Xt"][0]).shape[0])))
+    assert same(a, b) and seen == [(1, 240), (2, 240)]
+    assert not same(a, fit(seed=4))
 
 
 # -- storage -------------------------------------------------------------------------------------
