@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pybullet as pb
@@ -49,12 +51,16 @@ class Camera:
         self.fx = self.fy  # square pixels: pybullet's fov is the vertical one
         self.cx, self.cy = cfg.width / 2, cfg.height / 2
 
-    def snapshot(self, parts: dict[int, str]) -> Snapshot:
-        """Render now; ``parts`` maps pybullet body ids to part names (others are background)."""
+    def snapshot(self, parts: dict[int, str], light: Mapping[str, Any] | None = None) -> Snapshot:
+        """Render now; ``parts`` maps pybullet body ids to part names (others are background).
+
+        ``light``: ``getCameraImage``'s light arguments (``lightDirection``,
+        ``lightAmbientCoeff``, ``lightDiffuseCoeff``), those given only: pybullet's defaults
+        otherwise (the nominal image)."""
         cfg = self.cfg
         _, _, rgba, zbuf, seg = pb.getCameraImage(
             cfg.width, cfg.height, self.view, self.proj, renderer=self.renderer,
-            physicsClientId=self.c,
+            physicsClientId=self.c, **dict(light or {}),
         )
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(cfg.height, cfg.width, 4)[:, :, :3].copy()
         body = np.asarray(seg, dtype=np.int64).reshape(cfg.height, cfg.width)  # body id, -1: none

@@ -2,7 +2,8 @@
 
 A profile (``hardware.sim.profiles.NAME``, picked by ``cell run/collect --profile NAME``) is a
 set of ranges ``[low, high]``; each episode draws every one of them uniformly from its own
-generator, ``numpy.random.default_rng([seed, 2])``, so the draws are a function of the
+generator, ``numpy.random.default_rng([seed, 2])`` (the camera's light from
+``default_rng([seed, 5])``), so the draws are a function of the
 episode seed alone and never shift the streams the nominal cell draws from (errors from
 ``default_rng(seed)``, noise from ``default_rng([seed, 1])``): the nominal profile (no ranges)
 gives exactly the cell without profiles. Keys, units and where each range comes from:
@@ -31,7 +32,15 @@ KEYS: dict[str, int] = {
     "damping_scale": 1,
     "camera_rgb_std": 1,  # grey levels
     "camera_depth_std_m": 1,
+    # the camera's light (pybullet's TinyRenderer): drawn from a generator of their own
+    "light_azimuth_deg": 1,  # direction toward the light, about the world z from +x
+    "light_elevation_deg": 1,  # above the horizontal plane
+    "light_ambient": 1,
+    "light_diffuse": 1,
 }
+#: the keys of :data:`KEYS` drawn from ``default_rng([seed, 5])``: added after the others
+#: existed, so they do not shift the draws of the physics and sensor keys
+LIGHT_KEYS: tuple[str, ...] = ("light_azimuth_deg", "light_elevation_deg", "light_ambient", "light_diffuse")
 SENSOR_KEYS: dict[str, int] = {
     "ft_bias_force_n": 3,
     "ft_bias_torque_nm": 3,
@@ -75,6 +84,8 @@ class Profile:
         rng = np.random.default_rng([int(seed), 2])
         values: dict[str, tuple[float, ...]] = {}
         for k, n in KEYS.items():
+            if k in LIGHT_KEYS:
+                continue
             u = rng.random(n)
             if k in self.ranges:
                 lo, hi = self.ranges[k]
@@ -87,6 +98,12 @@ class Profile:
                 if k in self.ranges:
                     lo, hi = self.ranges[k]
                     per_sensor[s][k] = tuple(float(lo + (hi - lo) * x) for x in u)
+        light = np.random.default_rng([int(seed), 5])
+        for k in LIGHT_KEYS:
+            u = light.random(KEYS[k])
+            if k in self.ranges:
+                lo, hi = self.ranges[k]
+                values[k] = tuple(float(lo + (hi - lo) * x) for x in u)
         return Draw(self.name, int(seed), values, per_sensor)
 
 

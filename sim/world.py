@@ -58,6 +58,28 @@ def _rotvec_quat(r: Vec) -> Quat:
     return (r[0] * k, r[1] * k, r[2] * k, math.cos(ang / 2))
 
 
+#: the light's direction when the profile draws only one of azimuth and elevation (deg)
+LIGHT_AZIMUTH_DEG, LIGHT_ELEVATION_DEG = 0.0, 60.0
+
+
+def camera_light(d: Draw) -> dict[str, object]:
+    """The profile's light as ``getCameraImage`` arguments: the direction toward the light
+    from ``light_azimuth_deg`` (about the world z, from +x) and ``light_elevation_deg`` (above
+    the horizontal), ``light_ambient``, ``light_diffuse``; only what the profile draws (none:
+    pybullet's default light, the nominal image)."""
+    out: dict[str, object] = {}
+    az, el = d.get("light_azimuth_deg"), d.get("light_elevation_deg")
+    if az is not None or el is not None:
+        a = math.radians(LIGHT_AZIMUTH_DEG if az is None else az)
+        e = math.radians(LIGHT_ELEVATION_DEG if el is None else el)
+        out["lightDirection"] = [math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)]
+    if d.get("light_ambient") is not None:
+        out["lightAmbientCoeff"] = d.get("light_ambient")
+    if d.get("light_diffuse") is not None:
+        out["lightDiffuseCoeff"] = d.get("light_diffuse")
+    return out
+
+
 @dataclass
 class Held:
     """A part rigidly held by an arm (a fixed constraint stands in for the fingers' grip)."""
@@ -233,11 +255,12 @@ class CellWorld:
         return self.errors
 
     def _configure_profile(self, d: Draw | None) -> None:
-        """The profile's sensor effects, grasp slip and camera noise (nothing when nominal)."""
+        """The profile's sensor effects, grasp slip, camera noise and light (nothing when nominal)."""
         self.slip_m = 0.0
         self._slip: tuple[float, float] | None = None
         self._slip_sensor: FTSensor | None = None
         self._cam_noise = (0.0, 0.0)
+        self.light: dict[str, object] = {}
         if d is None or d.empty:
             return
         for i, (name, s) in enumerate(self.sensors.items()):
@@ -256,6 +279,7 @@ class CellWorld:
             self._slip_sensor = self.sensors.get(wrist) if wrist else None
         self._cam_noise = (d.get("camera_rgb_std", 0.0) or 0.0, d.get("camera_depth_std_m", 0.0) or 0.0)
         self._cam_rng = np.random.default_rng([self.seed, 4])
+        self.light = camera_light(d)
 
     def _update_slip(self) -> None:
         """Grasp slip under load: an axial force on the peg above the drawn threshold pushes it
@@ -389,7 +413,7 @@ class CellWorld:
 
     def snapshot(self) -> Snapshot:
         """Camera image with instance masks (does not advance time)."""
-        snap = self.camera.snapshot(self.part_names)
+        snap = self.camera.snapshot(self.part_names, self.light)
         rgb_std, depth_std = self._cam_noise
         if rgb_std > 0.0:
             noisy = snap.rgb.astype(np.float64) + self._cam_rng.normal(0.0, rgb_std, snap.rgb.shape)

@@ -13,7 +13,7 @@ from controller.cellfile import CellError, load_cell
 from controller.simproc import sim_config, with_profile
 from sim.config import CellConfig, from_dict
 from sim.injection import resolve
-from sim.profile import KEYS, SENSOR_KEYS, Profile
+from sim.profile import KEYS, LIGHT_KEYS, SENSOR_KEYS, Profile
 from sim.world import CellWorld
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -154,6 +154,34 @@ def test_realistic_world_is_reproducible(world_factory) -> None:
     assert np.array_equal(fa, fb)
     snap = a.snapshot()
     assert snap.rgb.dtype == np.uint8 and a.truth()["profile"]["profile"] == "realistic"
+
+
+def test_the_light_is_drawn_on_its_own_and_changes_the_image_only(world_factory) -> None:
+    real = _sim_cell("realistic")
+    sensors = [s.name for s in real.sensors]
+    lit = real.sim.profile
+    unlit = Profile("test", {k: v for k, v in lit.ranges.items() if k not in LIGHT_KEYS})
+    assert set(lit.ranges) - set(unlit.ranges) == set(LIGHT_KEYS)
+    for seed in range(5):
+        a, b = lit.draw(seed, sensors), unlit.draw(seed, sensors)
+        # the light keys come from a generator of their own: every other draw is unchanged
+        assert {k: v for k, v in a.values.items() if k not in LIGHT_KEYS} == b.values and a.sensors == b.sensors
+    w_lit, w_lit2 = world_factory(real), world_factory(real)
+    w_unlit = world_factory(dataclasses.replace(real, sim=dataclasses.replace(real.sim, profile=unlit)))
+    d = lit.draw(real.sim.seed, sensors)
+    az, el = (np.radians(d.get(k)) for k in ("light_azimuth_deg", "light_elevation_deg"))
+    assert w_lit.light == {"lightDirection": pytest.approx([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)]),
+                           "lightAmbientCoeff": d.get("light_ambient"), "lightDiffuseCoeff": d.get("light_diffuse")}
+    assert w_unlit.light == {} and world_factory(_sim_cell()).light == {}
+    s_lit, s_unlit = w_lit.snapshot(), w_unlit.snapshot()
+    assert np.array_equal(s_lit.labels, s_unlit.labels)  # the same scene ...
+    plate = s_lit.mask("plate")
+    shift = np.abs(s_lit.rgb[plate].astype(float).mean() - s_unlit.rgb[plate].astype(float).mean())
+    assert shift > 3.0, shift  # ... under another light (camera noise alone moves the mean < 0.5)
+    assert np.array_equal(w_lit2.snapshot().rgb, s_lit.rgb)  # reproducible from the seed
+    lit_seeds = {tuple(np.round(world.light["lightDirection"], 6)) for world in (w_lit,)}
+    w_lit.reset(seed=real.sim.seed + 1)
+    assert tuple(np.round(w_lit.light["lightDirection"], 6)) not in lit_seeds
 
 
 def test_the_draws_travel_in_the_injection_message() -> None:

@@ -195,6 +195,10 @@ class ProfileSpec(Strict):
     ft_jitter_s: Range(0.0, 0.01) | None = None
     camera_rgb_std: Range(0.0, 50.0) | None = None
     camera_depth_std_m: Range(0.0, 0.05) | None = None
+    light_azimuth_deg: Range(-360.0, 360.0) | None = None
+    light_elevation_deg: Range(0.0, 90.0) | None = None
+    light_ambient: Range(0.0, 1.0) | None = None
+    light_diffuse: Range(0.0, 1.0) | None = None
 
 
 class SimSpec(Strict):
