@@ -627,14 +627,12 @@ def _seed004(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Pa
 def _seed000(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Path) -> dict[str, Any]:
     """Seed 000's figures under ``nominal`` (with the mask network's rows) and ``realistic``: each
     profile's PiH context campaign (resumable) then :func:`experiments.seed000.run`."""
-    from classifiers.segmentation import MaskNet
-
     from experiments import context_campaign, seed000
 
     out: dict[str, Any] = {}
     for profile in ("nominal", "realistic"):
         where = root / ("pih" if profile == "nominal" else f"pih-{profile}")
-        factory = (lambda: MaskNet(classes=("arm", "peg", "plate"), random_state=0)) if profile == "nominal" else None
+        factory = seed000.mask_net if profile == "nominal" else None
         try:
             counts = context_campaign.collect(
                 cell, where, attempts=scale.seed000_attempts, successes=scale.seed000_successes,

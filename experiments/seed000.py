@@ -250,17 +250,37 @@ def clus_row(records: Sequence[Record], h: Hierarchy, *, seed: int = 0, splits: 
             "note": "CLUS's leaf probabilities, each ancestor the sum of its children (experiments.clus.up_the_hierarchy)"}
 
 
+#: the mask network's epochs here: 10 reach a held-out peg IoU of 0.988 on 150 sim images
+#: (docs/benchmarks.md, bench/segmentation_training.py), in about a third of the default 30's time
+MASK_EPOCHS = 10
+#: the parts the cell's camera sees (the simulator's part names)
+MASK_CLASSES = ("arm", "peg", "plate")
+
+
+def mask_net(seed: int = 0, epochs: int = MASK_EPOCHS) -> Any:
+    """The mask network the figures and the shipped model train (:class:`classifiers.segmentation.MaskNet`)."""
+    from classifiers.segmentation import MaskNet
+
+    return MaskNet(classes=MASK_CLASSES, epochs=epochs, random_state=seed)
+
+
+def _class_map(r: Record) -> np.ndarray:
+    from classifiers.segmentation import class_map
+
+    return class_map(r.labels, r.names, MASK_CLASSES)
+
+
 def network_rows(records: Sequence[Record], h: Hierarchy, net_factory: Callable[[], Any], *, seed: int = 0,
                  log: Callable[[str], None] = lambda _m: None) -> dict[str, Any]:
     """The main split again, the vision features from a mask network trained on the training
     split's images (the simulator's masks as its targets), with its IoU on the test images."""
-    from classifiers.segmentation import class_map, mask_iou
+    from classifiers.segmentation import mask_iou
 
     train, test = _split(records, seed)
-    classes = tuple(sorted({n for r in records for n in r.names.values()}))
+    classes = MASK_CLASSES
     net = net_factory()
     t0 = time.perf_counter()
-    net.fit([r.rgb for r in train], [class_map(r.labels, r.names, classes) for r in train])
+    net.fit([r.rgb for r in train], [_class_map(r) for r in train])
     fit_s = time.perf_counter() - t0
     log(f"mask network trained in {fit_s:.0f} s")
     predicted: dict[int, dict[str, np.ndarray]] = {}
@@ -269,7 +289,7 @@ def network_rows(records: Sequence[Record], h: Hierarchy, net_factory: Callable[
         predicted[int(r.meta["id"])] = net.predict_masks(r.rgb)
     for r in test:
         pred_map = net.predict(r.rgb)
-        ious.append(mask_iou(pred_map, class_map(r.labels, r.names, classes), classes))
+        ious.append(mask_iou(pred_map, _class_map(r), classes))
 
     def from_net(record: Record, part: str) -> np.ndarray:
         return predicted[int(record.meta["id"])][part]
@@ -491,20 +511,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--save-model", type=Path, default=None, metavar="DIR",
                    help="instead: fit the forest on every attempt and save it with its feature recipe")
     p.add_argument("--kind", choices=("all", "vision", "ft"), default="all", help="--save-model's features")
+    p.add_argument("--mask-epochs", type=int, default=MASK_EPOCHS, help="the mask network's training epochs")
     args = p.parse_args(argv)
+    factory = None
+    if args.masks == "network":
+        def factory() -> Any:
+            return mask_net(seed=args.seed, epochs=args.mask_epochs)
+
     if args.save_model is not None:
         try:
-            print(train_model(args.campaign, args.save_model, kind=args.kind, seed=args.seed))
-        except Seed000Error as exc:
+            net = None
+            if factory is not None:  # trained on every attempt's image, saved with the forest
+                records = load(args.campaign)
+                net = factory().fit([r.rgb for r in records], [_class_map(r) for r in records])
+            print(train_model(args.campaign, args.save_model, kind=args.kind, seed=args.seed, net=net))
+        except (Seed000Error, ContextCampaignError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         return 0
-    factory = None
-    if args.masks == "network":
-        from classifiers.segmentation import MaskNet
-
-        def factory() -> Any:
-            return MaskNet(classes=("arm", "peg", "plate"), random_state=args.seed)
 
     try:
         figures, text = run(args.campaign, seed=args.seed, splits=args.splits, clus=not args.no_clus,

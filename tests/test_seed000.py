@@ -104,8 +104,12 @@ def test_bad_campaign_files_fail_in_one_line(campaign: Path, tmp_path: Path) -> 
         cc.load(tmp_path)
 
 
+def tiny_net() -> object:
+    return seed000.mask_net(epochs=1)
+
+
 def test_the_figures_come_out_with_the_issue_keys(campaign: Path) -> None:
-    figures, text = seed000.run(campaign, splits=2, clus=False, unseen_mm=2)
+    figures, text = seed000.run(campaign, splits=2, clus=False, unseen_mm=2, net_factory=tiny_net)
     pub = seed000.public_results(figures)["seed000"]["pih"]
     for kind in ("all", "vision", "ft"):
         acc = pub[kind]["level_accuracy"]
@@ -123,6 +127,31 @@ def test_the_figures_come_out_with_the_issue_keys(campaign: Path) -> None:
     assert np.median(r[:, 2]) == pytest.approx(150.0, abs=1.0)
     assert np.all(np.abs(r[:, :2]) < 6.0)
     assert not any(math.isnan(v) for v in pub["all"]["level_accuracy"])
+    nm = pub["network_masks"]  # the vision rows again, the masks from a (one-epoch) network
+    assert set(nm["test_iou"]) == {"arm", "peg", "plate"} and all(0.0 <= v <= 1.0 for v in nm["test_iou"].values())
+    assert len(nm["all"]["level_accuracy"]) == 3 and "network masks" in text
+
+
+def test_a_model_saved_with_its_mask_network_reads_a_live_observation(campaign: Path, tmp_path: Path) -> None:
+    """The shipped kind of model: the forest, its recipe and the mask network in one directory;
+    the controller's loader attaches them and an observation's masks come from the network."""
+    from classifiers import load
+    from classifiers.context_input import attach_recipe
+    from skills.camera import Observation
+
+    records = cc.load(campaign)
+    net = tiny_net().fit([r.rgb for r in records], [seed000._class_map(r) for r in records])
+    where = seed000.train_model(campaign, tmp_path / "ctx", net=net)
+    model = attach_recipe(load(where), where)
+    recipe = model.context_recipe
+    assert recipe.masks == "network" and recipe.net is not None
+    r = next(x for x in records if x.label == "x/x-/2")
+    # the observation carries no instance labels at all: a real camera's
+    obs = Observation(t=0.0, camera="camera", rgb=r.rgb, labels=np.zeros(r.labels.shape, dtype=np.int64), names={},
+                      wrench={"wrist": r.wrench("wrist")})
+    x = recipe.from_observation(obs)
+    assert x.shape == (len(recipe.names()),) and np.isfinite(x).all()
+    assert model.context_one(x).path in model.class_hierarchy.nodes
 
 
 def test_the_path_rules() -> None:
