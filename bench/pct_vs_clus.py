@@ -92,9 +92,10 @@ def main() -> None:
     print("clus_up: CLUS's probabilities with each ancestor set to the sum of its children (see up_the_hierarchy)")
     print(f"{'model':7} {'level 1':>8} {'level 2':>8} {'level 3':>8} {'AUPRC':>7} {'train s':>8} {'predict s':>10}")
     for name, r in rows.items():
-        if "skipped" in r:
-            print(f"{name:6} skipped: {r['skipped']}")
-            report[name] = {"level_accuracy": None, "skipped": r["skipped"]}
+        if "skipped" in r or "failed" in r:
+            why = r.get("skipped") or r["failed"]
+            print(f"{name:6} {'skipped' if 'skipped' in r else 'failed'}: {why}")
+            report[name] = {"level_accuracy": None, "skipped": why}
             continue
         acc = level_accuracy(h, r["P"], yte)
         auprc = pooled_auprc(h, r["P"], yte)

@@ -64,9 +64,16 @@ def up_the_hierarchy(h: Hierarchy, P: np.ndarray) -> np.ndarray:
     return P
 
 
+#: CLUS 2.12.8 sometimes dies with a NullPointerException in one of its tree-building threads
+#: (``WHTDStatistic.getMean``: ``m_ParentStat`` is null; measured: the same split then ran on
+#: the next try): a run is tried this many times more
+CLUS_RETRIES = 2
+
+
 def run_clus(h: Hierarchy, Xtr: np.ndarray, ytr: np.ndarray, Xte: np.ndarray, *, trees: int, k: int,
              min_leaf: int, seed: int) -> dict[str, Any]:
-    """Train and test CLUS through pyclus; ``{"skipped": reason}`` where it cannot run."""
+    """Train and test CLUS through pyclus; ``{"skipped": reason}`` where it cannot run,
+    ``{"failed": reason}`` where it ran and failed (:data:`CLUS_RETRIES` more tries first)."""
     if shutil.which("java") is None:
         return {"skipped": "no Java runtime (java not on PATH): install a JRE (e.g. openjdk-17-jre-headless)"}
     try:
@@ -96,13 +103,21 @@ def run_clus(h: Hierarchy, Xtr: np.ndarray, ytr: np.ndarray, Xte: np.ndarray, *,
     model = Ensemble(n_trees=trees, feature_subset=k, min_leaf_size=min_leaf, random_state=seed, verbose=0,
                      ensemble_method="RForest", Hierarchical_WType="ExpAvgParentWeight",
                      Hierarchical_WParam=0.75, **CLUS_EXTRA)
-    t0 = time.perf_counter()
-    model.fit(Xtr.tolist(), [[_clus_name(p)] for p in ytr], hierarchy_shape="Tree",
-              hierarchy=[_clus_name(n) for n in h.nodes])
-    fit_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    out = model.predict(Xte.tolist())
-    predict_s = time.perf_counter() - t0
+    failures = []
+    for _ in range(1 + CLUS_RETRIES):
+        try:
+            t0 = time.perf_counter()
+            model.fit(Xtr.tolist(), [[_clus_name(p)] for p in ytr], hierarchy_shape="Tree",
+                      hierarchy=[_clus_name(n) for n in h.nodes])
+            fit_s = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            out = model.predict(Xte.tolist())
+            predict_s = time.perf_counter() - t0
+            break
+        except RuntimeError as exc:  # pyclus: the JVM exited non-zero (its error is on stderr)
+            failures.append(str(exc).splitlines()[0][:200])
+    else:
+        return {"failed": f"CLUS failed {len(failures)} times: {failures[-1]}"}
     key = "forest"
     raw = np.asarray(out[key], dtype=np.float64)
     order = [h.index[n] for n in (next(p for p in h.nodes if _clus_name(p) == c) for c in names)]

@@ -233,8 +233,10 @@ def unseen_5mm(records: Sequence[Record], h: Hierarchy, *, seed: int = 0, kind: 
 
 
 def clus_row(records: Sequence[Record], h: Hierarchy, *, seed: int = 0, splits: int = 1) -> dict[str, Any]:
-    """CLUS with all features on the same splits as :func:`levels`, or why it could not run."""
-    accs, fit_s, predict_s = [], 0.0, 0.0
+    """CLUS with all features on the same splits as :func:`levels` (those it failed on left out
+    and counted), or why it could not run at all."""
+    accs, fit_s, predict_s, failed = [], 0.0, 0.0, []
+    first: list[float] | None = None
     for i in range(max(1, splits)):
         train, test = _split(records, split_seed(seed, i))
         Xtr, Xte = matrices(train, test, "all")
@@ -242,11 +244,18 @@ def clus_row(records: Sequence[Record], h: Hierarchy, *, seed: int = 0, splits: 
         r = run_clus(h, Xtr, np.asarray([x.label for x in train]), Xte, trees=TREES, k=k, min_leaf=1, seed=seed + i)
         if "skipped" in r:
             return {"level_accuracy": None, "reason": r["skipped"]}
-        accs.append(level_accuracy(h, up_the_hierarchy(h, r["P"]), np.asarray([x.label for x in test])))
+        if "failed" in r:
+            failed.append(f"split {i}: {r['failed']}")
+            continue
+        acc = level_accuracy(h, up_the_hierarchy(h, r["P"]), np.asarray([x.label for x in test]))
+        first = acc if i == 0 else first
+        accs.append(acc)
         fit_s += r["fit_s"]
         predict_s += r["predict_s"]
-    return {"level_accuracy": _r4(accs[0]), "over_splits": {**_mean_sd(accs), "n": len(accs)},
-            "fit_s": round(fit_s / len(accs), 2), "predict_s": round(predict_s / len(accs), 3),
+    if not accs:
+        return {"level_accuracy": None, "reason": failed[0]}
+    return {"level_accuracy": _r4(first) if first is not None else None, "over_splits": {**_mean_sd(accs), "n": len(accs)},
+            "failed_splits": failed, "fit_s": round(fit_s / len(accs), 2), "predict_s": round(predict_s / len(accs), 3),
             "note": "CLUS's leaf probabilities, each ancestor the sum of its children (experiments.clus.up_the_hierarchy)"}
 
 
@@ -383,8 +392,9 @@ def public_results(figures: dict[str, Any]) -> dict[str, Any]:
     u = figures["unseen_5mm"]
     pih["unseen_5mm"] = {k: u[k] for k in ("direction_accuracy", "rmse_x_mm", "rmse_y_mm")}
     c = figures["clus"]
-    pih["clus"] = ({"level_accuracy": c["over_splits"]["mean"], "split0": c["level_accuracy"], "over_splits": c["over_splits"]}
-                   if c.get("level_accuracy") is not None else {"level_accuracy": None, "reason": c.get("reason")})
+    pih["clus"] = ({"level_accuracy": c["over_splits"]["mean"], "split0": c["level_accuracy"], "over_splits": c["over_splits"],
+                    "failed_splits": len(c.get("failed_splits") or [])}
+                   if c.get("over_splits") is not None else {"level_accuracy": None, "reason": c.get("reason")})
     if "network_masks" in figures:
         n = figures["network_masks"]
         pih["network_masks"] = {"vision": {"level_accuracy": n["vision"]["level_accuracy"]},
@@ -428,7 +438,7 @@ def section(figures: dict[str, Any], *, intro: bool = True) -> str:
     def row(name: str, r: dict[str, Any], paper: Sequence[float] | None = None, by_axis: dict[str, Any] | None = None) -> str:
         m, sd = r["over_splits"]["mean"], r["over_splits"]["sd"]
         cells = [f"{_pct(mi)} +- {100 * si:.1f}" for mi, si in zip(m, sd, strict=True)]
-        first = " / ".join(_pct(v) for v in r["level_accuracy"])
+        first = " / ".join(_pct(v) for v in r["level_accuracy"]) if r.get("level_accuracy") else "failed"
         axis = f"{_pct(by_axis['x'])} / {_pct(by_axis['y'])}" if by_axis else ""
         return (f"| {name} | {' | '.join(cells)} | {first} | {axis} | "
                 f"{' / '.join(_pct(p) for p in paper) if paper else ''} |")
@@ -440,7 +450,7 @@ def section(figures: dict[str, Any], *, intro: bool = True) -> str:
         row("all, flat RandomForest(50)", lv["flat_rf"]),
     ]
     c = figures["clus"]
-    if c.get("level_accuracy") is not None:
+    if c.get("over_splits") is not None:
         lines.append(row("all, CLUS", c))
     if "network_masks" in figures:
         nm = figures["network_masks"]
@@ -481,11 +491,12 @@ def section(figures: dict[str, Any], *, intro: bool = True) -> str:
         text.append(f"- **What the F/T sees.** At the stop the wrist's torque (|Tx, Ty|, median) is {tq['none']:.3f} N m "
                     f"with no error and {tq['6mm']:.3f} N m with a 6 mm one: the contact point (eq. 1) can tell the "
                     "error only where the first is small against the second.")
-    if c.get("level_accuracy") is None:
+    if c.get("over_splits") is None:
         text.append(f"- **CLUS.** Not run: {c.get('reason')}.")
     else:
         ok = all(p >= q for p, q in zip(a, c["over_splits"]["mean"], strict=True))
-        text.append(f"- **CLUS** on the same {c['over_splits']['n']} splits and features (pyclus 1.0.1; its leaf "
+        failed = f" ({len(c['failed_splits'])} more failed inside CLUS: {c['failed_splits'][0]})" if c.get("failed_splits") else ""
+        text.append(f"- **CLUS** on the same {c['over_splits']['n']} splits{failed} and features (pyclus 1.0.1; its leaf "
                     "probabilities with each ancestor the sum of its children): mean "
                     + " / ".join(_pct(v) for v in c["over_splits"]["mean"])
                     + f", {c['fit_s']} s to train per split against pct's {lv['all']['fit_s']} s; pct at least as "
