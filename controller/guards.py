@@ -363,8 +363,15 @@ class GuardBank:
         mapping = self.inputs.get(name, {})
         recipe = getattr(model, "context_recipe", None)
         if recipe is not None and hasattr(data, "rgb") and hasattr(data, "wrench"):
-            # an observe skill's snapshot + wrenches: the model's own feature recipe (seed 000)
-            return recipe.from_observation(data), ("observation", id(data))
+            # an observe skill's snapshot + wrenches: the model's own feature recipe (seed 000);
+            # its vector (a mask network's pass: ~0.1 s) is computed once per snapshot, however
+            # many guards ask
+            key = ("observation", id(data))
+            vec = self._memo.get((f"features:{name}", key))
+            if vec is None:
+                vec = recipe.from_observation(data)
+                self._memo[(f"features:{name}", key)] = vec
+            return vec, key
         if data is None:
             window = self.windows.get(name, 0.1)
             readings = {s: self.readings.mean(mapping.get(s, s), window) for s in spec.sensors}
