@@ -73,6 +73,10 @@ hardware:
         ft_jitter_s: [0.0, 0.002]
         camera_rgb_std: [1.0, 4.0]
         camera_depth_std_m: [0.0005, 0.002]
+        light_azimuth_deg: [0.0, 360.0]    # the room's light: any side, 30-80 deg high, dimmer or brighter
+        light_elevation_deg: [30.0, 80.0]
+        light_ambient: [0.45, 0.7]
+        light_diffuse: [0.25, 0.5]
       drifted:                   # "the same cell weeks later": shifted friction, a worn hole, sensor bias and gain moved one way
         friction: [0.4, 0.6]
         clearance_m: [0.0004, 0.0006]
