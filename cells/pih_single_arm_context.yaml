@@ -93,6 +93,9 @@ skills:                           # named skill instances the nets' places run
   observe: {type: observe, params: {camera: camera}}
   lift: {type: retract, params: {distance_m: 0.015}}
   shift: {type: move_to, params: {speed_mps: 0.02}}
+  # the direction without the size: slide toward it pressing lightly until the rim drops away
+  # (seed 002's lateral search, as the shipped cell's, reaching 12 mm: the campaign's errors go to 10)
+  search: {type: lateral_search, params: {speed_mps: 0.004, max_distance_m: 0.012, press_n: 6.0, f_lateral: 12.0, drop_m: 0.001, after_drop_m: 0.0025}}
 classifiers:                      # named classifier instances the guards call
   # seed 000's classes (the model's must be these; cell validate checks, and every path, level
   # and label a guard compares with): none / x, y -> x+, x-, y+, y- -> the error in mm

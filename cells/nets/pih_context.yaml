@@ -3,23 +3,27 @@
 # wrenches) and a `pct` forest names its context, a label path of the cell's hierarchy
 # (none / x, y -> x+, x-, y+, y- -> 1..10 mm). `none`: the peg is in. Any other path: the
 # label says where the hole is, so the peg lifts, moves by the classified offset and goes down
-# again; at most two corrections. Each decision (the path and its confidence) is in the run log.
+# again; a path that names the direction but not the size (its level 3 below the forest's 0.5)
+# sends the peg searching along that direction instead (the lateral search, pressing lightly
+# until it drops in); at most two corrections. Each decision (the path and its confidence) is in the run log.
 # A peg that went more than 10 mm deep (TCP below z = 35 mm: the tip is 45 mm past the TCP) is
 # in whatever the camera says: the forest learnt its contexts with the hole where the policy
 # expects it, and after a correction the inserted peg stands where the hole really is, a view
 # no training attempt had.
-#   s1 press down to 10 N, s1 settle, s2 observe -> context; s3 lift, s4 shift by the context.
+#   s1 press down to 10 N, s1 settle, s2 observe -> context; s3 lift, s4 shift by the context;
+#   s5 search along the context's direction.
 net: pih_context
 uses:
   events: [skill.done, skill.failed]
   functions: [context]
-  actions: [approach, settle, observe, lift, shift]
+  actions: [approach, settle, observe, lift, shift, search]
 places:
-  s1_approach: {tokens: [{tries: 0, dx: 0.0, dy: 0.0, z: 1.0}], action: approach}
+  s1_approach: {tokens: [{tries: 0, dx: 0.0, dy: 0.0, z: 1.0, toward: 0.0}], action: approach}
   s1_settle: {action: settle}
   s2_observe: {action: observe}
   s3_lift: {action: lift}
   s4_shift: {action: {name: shift, params: {offset: "=[token.dx, token.dy, 0.0]"}}}
+  s5_search: {action: {name: search, params: {toward_deg: "=token.toward"}}}
   inserted: {final: success}
   failed: {final: failed}
 transitions:
@@ -35,21 +39,32 @@ transitions:
     in: [s2_observe]
     out: [s3_lift]
     on: skill.done
-    guard: "token.z >= 0.035 and context('failure_context', event.observation).path != 'none' and token.tries < 2"
+    guard: "token.z >= 0.035 and context('failure_context', event.observation).path != 'none' and context('failure_context', event.observation).level[3] is not None and token.tries < 2"
     set:
       tries: "token.tries + 1"
       # x/x-/6: the hole is 6 mm toward -x of where the policy expected it
       dx: "(0.001 * float(context('failure_context', event.observation).level[3] or 0) * (1 if context('failure_context', event.observation).level[2] == 'x+' else -1)) if context('failure_context', event.observation).level[1] == 'x' else 0.0"
       dy: "(0.001 * float(context('failure_context', event.observation).level[3] or 0) * (1 if context('failure_context', event.observation).level[2] == 'y+' else -1)) if context('failure_context', event.observation).level[1] == 'y' else 0.0"
-  t2_give_up:
+  t2_search:                          # the direction, not the size: search along it
+    in: [s2_observe]
+    out: [s5_search]
+    on: skill.done
+    guard: "token.z >= 0.035 and context('failure_context', event.observation).path != 'none' and context('failure_context', event.observation).level[3] is None and context('failure_context', event.observation).level[2] is not None and token.tries < 2"
+    set:
+      tries: "token.tries + 1"
+      toward: "0.0 if context('failure_context', event.observation).level[2] == 'x+' else 90.0 if context('failure_context', event.observation).level[2] == 'y+' else 180.0 if context('failure_context', event.observation).level[2] == 'x-' else 270.0"
+  t2_give_up:                         # two corrections spent, or not even a direction
     in: [s2_observe]
     out: [failed]
     on: skill.done
-    guard: "token.z >= 0.035 and context('failure_context', event.observation).path != 'none' and token.tries >= 2"
+    guard: "token.z >= 0.035 and context('failure_context', event.observation).path != 'none' and (token.tries >= 2 or context('failure_context', event.observation).level[2] is None)"
   t3_lifted: {in: [s3_lift], out: [s4_shift], on: skill.done}
   t4_shifted: {in: [s4_shift], out: [s1_approach], on: skill.done}
+  t5_found: {in: [s5_search], out: [s1_approach], on: skill.done, guard: "event.found"}
+  t5_missed: {in: [s5_search], out: [failed], on: skill.done, guard: "not event.found"}
   f1: {in: [s1_approach], out: [failed], on: skill.failed}
   f1b: {in: [s1_settle], out: [failed], on: skill.failed}
   f2: {in: [s2_observe], out: [failed], on: skill.failed}
   f3: {in: [s3_lift], out: [failed], on: skill.failed}
   f4: {in: [s4_shift], out: [failed], on: skill.failed}
+  f5: {in: [s5_search], out: [failed], on: skill.failed}
