@@ -40,7 +40,7 @@ def test_the_cell_names_the_context_corrects_it_and_takes_a_swap(tmp_path: Path)
         first = run.cycle(0, 0, (-0.006, 0.0), reason="test")
         assert run.controller is not None
         client = CommandClient(run.controller.session, CellKeys("pih_single_arm_context").ctl_cmd, timeout=5.0)
-        for t in ("t2_in", "t2_correct", "t2_give_up"):
+        for t in ("t2_in", "t2_correct", "t2_search", "t2_give_up"):
             ack = client.call(ControllerCommand(id=0, command="swap", transition=t, classifier="failure_context_ft"))
             assert ack.detail == {"transition": t, "classifier": "failure_context_ft"}
         second = run.cycle(1, 1, (0.0, 0.004), reason="test")
