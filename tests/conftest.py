@@ -60,3 +60,19 @@ def session(endpoint: str) -> Iterator[object]:
 def module_session(endpoint: str) -> Iterator[object]:
     """One session to ``endpoint`` for a whole module (its tests reuse it)."""
     yield from _session_to(endpoint)
+
+
+@pytest.fixture(scope="session")
+def primitive_campaign(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny real task-primitive campaign (experiments.primitive_campaign) against the sim:
+    demonstrator 0 with 2 sequences, demonstrator 1 with 1 (planned 5 s each: one insertion and
+    one place and pick-up are always planned, so ~20 s of sim each). Shared by the campaign's and
+    seed 003's tests, which take it as read-only."""
+    from bus.testing import free_port
+    from experiments import primitive_campaign as pc
+
+    out = tmp_path_factory.mktemp("primitives") / "data"
+    for demonstrators, sequences in ((1, 2), (2, 1)):
+        pc.collect(ROOT / "cells" / "pih_single_arm.yaml", out, demonstrators=demonstrators, sequences=sequences,
+                   seed=0, duration_s=5.0, endpoint=lambda: f"tcp/127.0.0.1:{free_port()}")
+    return out
