@@ -48,6 +48,7 @@ import argparse
 import copy
 import json
 import math
+import socket
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -492,6 +493,13 @@ def collect(cell_path: str | Path, out: str | Path, *, demonstrators: int, seque
             "wall_s": round(time.monotonic() - t0, 1)}
 
 
+def free_endpoint() -> str:
+    """A loopback endpoint on a port that was free a moment ago (never the cells' 7447)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{int(s.getsockname()[1])}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m experiments.primitive_campaign collect|show ...``; prints JSON."""
     ap = argparse.ArgumentParser(prog="python -m experiments.primitive_campaign", description=__doc__.splitlines()[0])
@@ -519,12 +527,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.demonstrators < 1 or args.sequences < 1 or not 5.0 <= args.duration <= 100.0:
         ap.error("--demonstrators and --sequences must be at least 1, --duration 5-100 s (cycle_timeout_s is 120)")
-    from experiments.report import free_port
-
     try:
         summary = collect(args.cell, args.out, demonstrators=args.demonstrators, sequences=args.sequences,
                           seed=args.seed, duration_s=args.duration, runs_root=args.runs,
-                          endpoint=args.endpoint or (lambda: f"tcp/127.0.0.1:{free_port()}"),
+                          endpoint=args.endpoint or free_endpoint,
                           log=lambda m: print(m, file=sys.stderr, flush=True))
     except PrimitiveCampaignError as exc:
         print(f"primitive_campaign: error: {exc}", file=sys.stderr)
