@@ -86,7 +86,7 @@ models: setup
 	done
 
 # Seed 002's Tables 3, 4 and 6 on the sim, per cell and profile, then the learning experiments
-# (seeds 001 and 000) and seed 004's contact states -> docs/results.md and docs/results.json
+# (seeds 001 and 000), seed 004's contact states and seed 003's Table IV -> docs/results.md and docs/results.json
 # (experiments/report.py). Datasets go to data/report (cell collect, resumable: a re-run reuses
 # them); Table 4 validates on each cell's `drifted` profile. The paper's scale by default, which
 # takes hours here; smaller: make report REPORT_TRAIN=320 REPORT_CYCLES=24 REPORT_SPLITS=10 ...
@@ -97,14 +97,19 @@ REPORT_VALIDATION ?= 159,130,240,120,35
 REPORT_CYCLES ?= 40
 # A part of the report (e.g. REPORT_TABLES=6 after a change to the cells, or =learning), the
 # others kept from data/report/results.json
-REPORT_TABLES ?= 3,4,6,learning,seed004
+REPORT_TABLES ?= 3,4,6,learning,seed004,seed003
 REPORT_PROFILES ?= nominal,realistic
 REPORT_SPLITS ?= 100
+# seed 003: runs per model of Table IV (the paper's 10), and the primitive campaign's size
+REPORT_SEED003_RUNS ?= 10
+REPORT_DEMONSTRATORS ?= 10
+REPORT_SEQUENCES ?= 3
 report: setup
 	$(BIN)/python -m experiments.report --cells $(REPORT_CELLS) --profiles $(REPORT_PROFILES) \
 	  --train-samples $(REPORT_TRAIN) --centering-samples $(REPORT_CENTERING) \
 	  --validation-samples $(REPORT_VALIDATION) --cycles $(REPORT_CYCLES) --tables $(REPORT_TABLES) \
-	  --seed004-splits $(REPORT_SPLITS) \
+	  --seed004-splits $(REPORT_SPLITS) --seed003-runs $(REPORT_SEED003_RUNS) \
+	  --primitive-demonstrators $(REPORT_DEMONSTRATORS) --primitive-sequences $(REPORT_SEQUENCES) \
 	  --workers $(WORKERS) --json data/report/results.json --results-json docs/results.json --out docs/results.md
 
 clean:

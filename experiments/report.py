@@ -534,7 +534,7 @@ def discussion(results: dict[str, Any]) -> list[str]:
 ALL_TABLES = (3, 4, 6)
 #: the report's parts beyond seed 002's tables (``--tables``): each measured by its own module
 #: and kept under ``results[part]`` with its own provenance
-EXTRA_PARTS = ("learning", "seed004")
+EXTRA_PARTS = ("learning", "seed004", "seed003")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -546,6 +546,10 @@ class ExtraScale:
     #: seed 004: cycles per clearance of the contact-state campaign, and random splits
     contact_cycles: int = 20
     seed004_splits: int = 100
+    #: seed 003: demonstrators and sequences of each in the task-primitive campaign, and runs per model
+    primitive_demonstrators: int = 10
+    primitive_sequences: int = 3
+    seed003_runs: int = 10
 
 
 def measure_extra(part: str, data: Path, scale: ExtraScale, log: Callable[[str], None],
@@ -573,6 +577,8 @@ def measure_extra(part: str, data: Path, scale: ExtraScale, log: Callable[[str],
         return out
     if part == "seed004":
         return _seed004(data / "seed004", scale, log, cells_dir / "pih_single_arm.yaml")
+    if part == "seed003":
+        return _seed003(data / "seed003", scale, log, cells_dir / "pih_single_arm.yaml")
     raise ReportError(f"no report part {part!r} (parts: {', '.join(map(str, (*ALL_TABLES, *EXTRA_PARTS)))})")
 
 
@@ -601,13 +607,34 @@ def _seed004(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Pa
     return {"figures": figures, "section": section}
 
 
+#: seed 003: planned seconds per demonstration sequence (experiments.primitive_campaign)
+SEED003_DURATION_S = 30.0
+
+
+def _seed003(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Path) -> dict[str, Any]:
+    """Seed 003's Table IV: the task-primitive campaign (campaign seed 0, resumable: the stored
+    sequences count; a free loopback port per sequence) then :func:`experiments.seed003.run`."""
+    from experiments import primitive_campaign, seed003
+
+    try:
+        primitive_campaign.collect(cell, root / "primitives", demonstrators=scale.primitive_demonstrators,
+                                   sequences=scale.primitive_sequences, seed=0, duration_s=SEED003_DURATION_S,
+                                   runs_root=root / "runs", endpoint=lambda: f"tcp/127.0.0.1:{free_port()}",
+                                   log=lambda m: log(f"seed003: {m}"))
+        figures, section = seed003.run(root / "primitives", runs=scale.seed003_runs,
+                                       log=lambda m: log(f"seed003: {m}"))
+    except (primitive_campaign.PrimitiveCampaignError, seed003.Seed003Error) as exc:
+        raise ReportError(f"seed003: {exc}") from None
+    return {"figures": figures, "section": section}
+
+
 def render_extra(part: str, figures: dict[str, Any]) -> str:
     """The markdown section of an extra part."""
     if part == "learning":
         from experiments import learning
 
         return learning.section(figures)
-    if part == "seed004":
+    if part in ("seed004", "seed003"):
         return str(figures.get("section", ""))
     return ""
 
@@ -622,6 +649,10 @@ def public_extra(part: str, figures: dict[str, Any]) -> dict[str, Any]:
         from experiments import seed004
 
         return seed004.public_results(figures["figures"])
+    if part == "seed003":
+        from experiments import seed003
+
+        return seed003.public_results(figures["figures"])
     return {}
 
 
@@ -844,6 +875,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="seed004: contact-state campaign cycles per clearance (default 20)")
     p.add_argument("--seed004-splits", type=_positive_int, default=ExtraScale.seed004_splits,
                    help="seed004: random splits (default: the paper's 100)")
+    p.add_argument("--primitive-demonstrators", type=_positive_int, default=ExtraScale.primitive_demonstrators,
+                   help="seed003: demonstrators of the task-primitive campaign (default 10; the last 3 unseen)")
+    p.add_argument("--primitive-sequences", type=_positive_int, default=ExtraScale.primitive_sequences,
+                   help="seed003: sequences per demonstrator (default 3)")
+    p.add_argument("--seed003-runs", type=_positive_int, default=ExtraScale.seed003_runs,
+                   help="seed003: runs per model (default: the paper's 10)")
     p.add_argument("--render-only", type=Path, metavar="JSON",
                    help="measure nothing: render --out from the results JSON of an earlier run")
     args = p.parse_args(argv)
@@ -882,7 +919,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             results = build([c for c in args.cells.split(",") if c] if numeric else [], scale, args.data,
                             tables=numeric, log=log, profiles=args.profiles,
                             validation_profile=args.validation_profile, workers=args.workers)
-            extra = ExtraScale(args.learning_trials, args.autonomy_episodes, args.contact_cycles, args.seed004_splits)
+            extra = ExtraScale(args.learning_trials, args.autonomy_episodes, args.contact_cycles, args.seed004_splits,
+                               args.primitive_demonstrators, args.primitive_sequences, args.seed003_runs)
             for part in args.tables:
                 if part in EXTRA_PARTS:
                     t0 = time.monotonic()
