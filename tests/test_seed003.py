@@ -51,6 +51,13 @@ def test_table_iv_on_a_tiny_campaign(primitive_campaign: Path, tmp_path: Path,
     for quoted in ("0.777 ± 0.032", "0.625 ± 0.065", "0.705 ± 0.043", "0.396 ± 0.062", "Table IV", "77.7%", "62.5%"):
         assert quoted in section, quoted
     assert section.count("met") + section.count("missed") >= 4
+    # the report's seed003 part renders and publishes these as they are
+    from experiments import report
+
+    part = {"figures": figures, "section": section}
+    assert report.render_extra("seed003", part) == section
+    assert report.public_extra("seed003", part) == public_results(figures)
+    assert report._tables("3,seed003") == (3, "seed003") and "seed003" in report.EXTRA_PARTS
 
 
 def test_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
