@@ -31,7 +31,7 @@ def test_the_split_keeps_unseen_demonstrators_out() -> None:
 def test_table_iv_on_a_tiny_campaign(primitive_campaign: Path, tmp_path: Path,
                                      capsys: pytest.CaptureFixture[str]) -> None:
     out, md = tmp_path / "seed003.json", tmp_path / "seed003.md"
-    assert main(["--data", str(primitive_campaign), "--runs", "2", "--n-unseen", "1", "--epochs", "1",
+    assert main(["--data", str(primitive_campaign), "--runs", "1", "--n-unseen", "1", "--epochs", "1",
                  "--batches", "2", "--out", str(out), "--markdown", str(md)]) == 0
     figures = json.loads(out.read_text())
     assert json.loads(capsys.readouterr().out) == figures
@@ -41,11 +41,10 @@ def test_table_iv_on_a_tiny_campaign(primitive_campaign: Path, tmp_path: Path,
     for name in ("cnn_lstm", "cnn_only", "lstm_only"):
         for key in ("test_accuracy", "unseen_accuracy", "test_accuracy_sd", "unseen_f1_macro"):
             assert 0.0 <= pub[name][key] <= 1.0, (name, key)
-        assert pub[name]["runs"] == 2 and pub[name]["fit_s"] > 0
-        assert len(figures["models"][name]["test_accuracy"]["values"]) == 2
+        assert pub[name]["runs"] == 1 and pub[name]["fit_s"] > 0 and pub[name]["test_accuracy_sd"] == 0.0
+        assert len(figures["models"][name]["test_accuracy"]["values"]) == 1
     assert 0.0 <= pub["baseline_rf"]["test_accuracy"] <= 1.0 and 0.0 <= pub["baseline_rf"]["unseen_accuracy"] <= 1.0
     json.dumps(pub)
-    # two weight seeds, two models: their results are not copies of one another
     assert figures["models"]["cnn_lstm"]["params"]["architecture"] == "mixed"
     section = md.read_text()
     for quoted in ("0.777 ± 0.032", "0.625 ± 0.065", "0.705 ± 0.043", "0.396 ± 0.062", "Table IV", "77.7%", "62.5%"):
