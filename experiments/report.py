@@ -534,7 +534,7 @@ def discussion(results: dict[str, Any]) -> list[str]:
 ALL_TABLES = (3, 4, 6)
 #: the report's parts beyond seed 002's tables (``--tables``): each measured by its own module
 #: and kept under ``results[part]`` with its own provenance
-EXTRA_PARTS = ("seed000", "learning", "seed004")
+EXTRA_PARTS = ("seed000", "learning", "seed004", "seed003")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -550,6 +550,10 @@ class ExtraScale:
     seed000_attempts: int = 3
     seed000_successes: int = 60
     seed000_splits: int = 10
+    #: seed 003: demonstrators and sequences of each in the task-primitive campaign, and runs per model
+    primitive_demonstrators: int = 10
+    primitive_sequences: int = 3
+    seed003_runs: int = 10
 
 
 #: ExtraScale's fields as command-line options (``--learning-trials``, ...), with their help
@@ -561,6 +565,9 @@ EXTRA_OPTIONS = (
     ("seed000_attempts", "seed000: attempts per failure case (the paper's 3)"),
     ("seed000_successes", "seed000: attempts with no error (the paper's 60)"),
     ("seed000_splits", "seed000: random 80/20 splits"),
+    ("primitive_demonstrators", "seed003: demonstrators of the task-primitive campaign (the last 3 unseen)"),
+    ("primitive_sequences", "seed003: sequences per demonstrator"),
+    ("seed003_runs", "seed003: runs per model of Table IV (the paper's 10)"),
 )
 
 
@@ -596,6 +603,8 @@ def measure_extra(part: str, data: Path, scale: ExtraScale, log: Callable[[str],
         return _seed004(data / "seed004", scale, log, cells_dir / "pih_single_arm.yaml")
     if part == "seed000":
         return _seed000(data / "seed000", scale, log, cells_dir / "pih_single_arm.yaml")
+    if part == "seed003":
+        return _seed003(data / "seed003", scale, log, cells_dir / "pih_single_arm.yaml")
     raise ReportError(f"no report part {part!r} (parts: {', '.join(map(str, (*ALL_TABLES, *EXTRA_PARTS)))})")
 
 
@@ -648,13 +657,34 @@ def _seed000(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Pa
     return {"figures": out, "section": seed000.sections(out)}
 
 
+#: seed 003: planned seconds per demonstration sequence (experiments.primitive_campaign)
+SEED003_DURATION_S = 30.0
+
+
+def _seed003(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Path) -> dict[str, Any]:
+    """Seed 003's Table IV: the task-primitive campaign (campaign seed 0, resumable: the stored
+    sequences count; a free loopback port per sequence) then :func:`experiments.seed003.run`."""
+    from experiments import primitive_campaign, seed003
+
+    try:
+        primitive_campaign.collect(cell, root / "primitives", demonstrators=scale.primitive_demonstrators,
+                                   sequences=scale.primitive_sequences, seed=0, duration_s=SEED003_DURATION_S,
+                                   runs_root=root / "runs", endpoint=lambda: f"tcp/127.0.0.1:{free_port()}",
+                                   log=lambda m: log(f"seed003: {m}"))
+        figures, section = seed003.run(root / "primitives", runs=scale.seed003_runs,
+                                       log=lambda m: log(f"seed003: {m}"))
+    except (primitive_campaign.PrimitiveCampaignError, seed003.Seed003Error) as exc:
+        raise ReportError(f"seed003: {exc}") from None
+    return {"figures": figures, "section": section}
+
+
 def render_extra(part: str, figures: dict[str, Any]) -> str:
     """The markdown section of an extra part."""
     if part == "learning":
         from experiments import learning
 
         return learning.section(figures)
-    if part in ("seed004", "seed000"):
+    if part in ("seed004", "seed000", "seed003"):
         return str(figures.get("section", ""))
     return ""
 
@@ -673,6 +703,10 @@ def public_extra(part: str, figures: dict[str, Any]) -> dict[str, Any]:
         from experiments import seed000
 
         return seed000.public_results_profiles(figures["figures"])
+    if part == "seed003":
+        from experiments import seed003
+
+        return seed003.public_results(figures["figures"])
     return {}
 
 
