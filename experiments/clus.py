@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import re
 import shutil
 import time
 from typing import Any
@@ -115,7 +116,8 @@ def run_clus(h: Hierarchy, Xtr: np.ndarray, ytr: np.ndarray, Xte: np.ndarray, *,
             predict_s = time.perf_counter() - t0
             break
         except RuntimeError as exc:  # pyclus: the JVM exited non-zero (its error is on stderr)
-            failures.append(str(exc).splitlines()[0][:200])
+            code = re.search(r"exited with code (-?\d+)", str(exc))
+            failures.append(f"the JVM exited with code {code.group(1)}" if code else str(exc).splitlines()[0][:120])
     else:
         return {"failed": f"CLUS failed {len(failures)} times: {failures[-1]}"}
     key = "forest"

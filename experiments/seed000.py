@@ -203,8 +203,8 @@ def levels(records: Sequence[Record], h: Hierarchy, *, seed: int = 0, splits: in
         log(f"split {i + 1}/{splits}: all {_r4(out['all']['splits'][-1])}, ft {_r4(out['ft']['splits'][-1])}, "
             f"vision {_r4(out['vision']['splits'][-1])}")
     for k in out:
-        out[k]["over_splits"] = _mean_sd(out[k].pop("splits"))
-        out[k]["over_splits"]["n"] = max(1, splits)
+        out[k]["per_split"] = [_r4(a) for a in out[k].pop("splits")]
+        out[k]["over_splits"] = {**_mean_sd(out[k]["per_split"]), "n": max(1, splits)}
     return out
 
 
@@ -235,7 +235,7 @@ def unseen_5mm(records: Sequence[Record], h: Hierarchy, *, seed: int = 0, kind: 
 def clus_row(records: Sequence[Record], h: Hierarchy, *, seed: int = 0, splits: int = 1) -> dict[str, Any]:
     """CLUS with all features on the same splits as :func:`levels` (those it failed on left out
     and counted), or why it could not run at all."""
-    accs, fit_s, predict_s, failed = [], 0.0, 0.0, []
+    accs, fit_s, predict_s, failed, ran = [], 0.0, 0.0, [], []
     first: list[float] | None = None
     for i in range(max(1, splits)):
         train, test = _split(records, split_seed(seed, i))
@@ -250,12 +250,13 @@ def clus_row(records: Sequence[Record], h: Hierarchy, *, seed: int = 0, splits: 
         acc = level_accuracy(h, up_the_hierarchy(h, r["P"]), np.asarray([x.label for x in test]))
         first = acc if i == 0 else first
         accs.append(acc)
+        ran.append(i)
         fit_s += r["fit_s"]
         predict_s += r["predict_s"]
     if not accs:
         return {"level_accuracy": None, "reason": failed[0]}
     return {"level_accuracy": _r4(first) if first is not None else None, "over_splits": {**_mean_sd(accs), "n": len(accs)},
-            "failed_splits": failed, "fit_s": round(fit_s / len(accs), 2), "predict_s": round(predict_s / len(accs), 3),
+            "splits_run": ran, "failed_splits": failed, "fit_s": round(fit_s / len(accs), 2), "predict_s": round(predict_s / len(accs), 3),
             "note": "CLUS's leaf probabilities, each ancestor the sum of its children (experiments.clus.up_the_hierarchy)"}
 
 
@@ -393,7 +394,7 @@ def public_results(figures: dict[str, Any]) -> dict[str, Any]:
     pih["unseen_5mm"] = {k: u[k] for k in ("direction_accuracy", "rmse_x_mm", "rmse_y_mm")}
     c = figures["clus"]
     pih["clus"] = ({"level_accuracy": c["over_splits"]["mean"], "split0": c["level_accuracy"], "over_splits": c["over_splits"],
-                    "failed_splits": len(c.get("failed_splits") or [])}
+                    "failed_splits": len(c.get("failed_splits") or []), "splits_run": c.get("splits_run")}
                    if c.get("over_splits") is not None else {"level_accuracy": None, "reason": c.get("reason")})
     if "network_masks" in figures:
         n = figures["network_masks"]
@@ -494,13 +495,17 @@ def section(figures: dict[str, Any], *, intro: bool = True) -> str:
     if c.get("over_splits") is None:
         text.append(f"- **CLUS.** Not run: {c.get('reason')}.")
     else:
-        ok = all(p >= q for p, q in zip(a, c["over_splits"]["mean"], strict=True))
+        # pct on the very splits CLUS ran (it may have failed on some)
+        ran = c.get("splits_run") or list(range(c["over_splits"]["n"]))
+        per = lv["all"].get("per_split")
+        same = np.mean([per[i] for i in ran], axis=0).tolist() if per else a
+        ok = all(p >= q for p, q in zip(same, c["over_splits"]["mean"], strict=True))
         failed = f" ({len(c['failed_splits'])} more failed inside CLUS: {c['failed_splits'][0]})" if c.get("failed_splits") else ""
         text.append(f"- **CLUS** on the same {c['over_splits']['n']} splits{failed} and features (pyclus 1.0.1; its leaf "
                     "probabilities with each ancestor the sum of its children): mean "
                     + " / ".join(_pct(v) for v in c["over_splits"]["mean"])
-                    + f", {c['fit_s']} s to train per split against pct's {lv['all']['fit_s']} s; pct at least as "
-                    f"accurate at every level (means): {_met(ok)}.")
+                    + f" (pct on the same splits: {' / '.join(_pct(v) for v in same)}), {c['fit_s']} s to train per "
+                    f"split against pct's {lv['all']['fit_s']} s; pct at least as accurate at every level: {_met(ok)}.")
     if "network_masks" in figures:
         nm = figures["network_masks"]
         text.append(f"- **Masks from the network.** Trained on the {nm['train_images']} training images in "
