@@ -20,7 +20,6 @@ module's ``state_dict`` (no pickle) and inference runs the same torch module.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from contextlib import contextmanager
 
 import numpy as np
 import torch
@@ -29,20 +28,13 @@ from torch import nn
 from classifiers.errors import ModelFormatError
 from classifiers.sequence import DEFAULT_RATE_HZ, SequenceModel, StreamCore
 from classifiers.spec import split_feature, wrench_features
+from classifiers.torchutil import threads
 
 ARCHITECTURES = ("mixed", "cnn_only", "lstm_only")
 #: seed 003's normalisation, by the channel's first letter: f (N), m or t (Nm), v (m/s)
 DIVISORS = {"f": 50.0, "m": 5.0, "t": 5.0, "v": 0.5}
 
 
-@contextmanager
-def _threads(n: int):  # type: ignore[no-untyped-def]
-    previous = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(previous)
 
 
 class _Net(nn.Module):
@@ -202,7 +194,7 @@ class CNNLSTMModel(SequenceModel):
         accept = np.where(present, counts[present].min() / np.maximum(counts, 1), 0.0)
         rng = np.random.default_rng(int(self.random_state))
         sub = self._subindex()
-        with torch.random.fork_rng(devices=[]), _threads(int(self.n_threads)):
+        with torch.random.fork_rng(devices=[]), threads(int(self.n_threads)):
             torch.manual_seed(int(self.random_state))
             net = self._network()
             opt = torch.optim.Adam(net.parameters(), lr=float(self.learning_rate))
@@ -244,7 +236,7 @@ class CNNLSTMModel(SequenceModel):
         sub = self._subindex()
         first = len(padded) - n - (self.geometry()[2] - 1)
         out = []
-        with torch.inference_mode(), _threads(int(self.n_threads)):
+        with torch.inference_mode(), threads(int(self.n_threads)):
             for s in range(0, n, 256):
                 ends = np.arange(first + s, first + min(n, s + 256))
                 xb = torch.from_numpy(np.ascontiguousarray(padded[ends[:, None, None] + sub[None]]))

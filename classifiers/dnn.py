@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Mapping, Sequence
-from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -24,6 +23,7 @@ import torch
 from classifiers.base import GuardClassifier, check_shape, layer_arrays
 from classifiers.errors import ModelFormatError
 from classifiers.scaling import StandardScaling
+from classifiers.torchutil import threads
 
 
 def _relu(a: np.ndarray) -> np.ndarray:
@@ -41,14 +41,6 @@ CENTERING_ACTIONS: tuple[str, ...] = ("+x", "-x", "-y", "+y", "insert")
 TABLE1_PATTERN: dict[str, int] = {a: i + 1 for i, a in enumerate(CENTERING_ACTIONS)}
 
 
-@contextmanager
-def _torch_threads(n: int):  # type: ignore[no-untyped-def]
-    previous = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(previous)
 
 
 class DNNClassifier(StandardScaling, GuardClassifier):
@@ -118,7 +110,7 @@ class DNNClassifier(StandardScaling, GuardClassifier):
                 X, y, test_size=self.validation_fraction, random_state=self.random_state, stratify=stratify
             )
         Xs = self._learn_scaling(X)
-        with _torch_threads(self.n_threads):
+        with threads(self.n_threads):
             network = self._train(Xs, y, None if X_val is None else self._apply_scaling(X_val), y_val)
         self.network_ = network
         self.layers_ = [

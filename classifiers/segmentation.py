@@ -42,10 +42,7 @@ import io
 import json
 import math
 import os
-import shutil
-import tempfile
 from collections.abc import Callable, Mapping, Sequence
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -57,8 +54,9 @@ from torch.nn import functional as F
 
 from classifiers import safeload
 from classifiers.errors import ClassifierError, ClassifierInputError, ModelFormatError
+from classifiers.modeldir import replace_directory
+from classifiers.torchutil import threads
 from petri import limits
-from petri.durable import atomic_write_bytes, fsync_dir
 
 MODEL_FORMAT = "petricell.segmentation"
 FORMAT_VERSION = 1
@@ -140,14 +138,6 @@ def mask_iou(pred: Any, truth: Any, classes: Sequence[str] = DEFAULT_CLASSES) ->
 # -- the network -------------------------------------------------------------------------------
 
 
-@contextmanager
-def _threads(n: int):  # type: ignore[no-untyped-def]
-    previous = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(previous)
 
 
 def _block(cin: int, cout: int) -> nn.Sequential:
@@ -391,7 +381,7 @@ class MaskNet(BaseEstimator):
         steps_per_epoch = max(1, -(-n_crops // int(self.batch_size)))
         total = steps_per_epoch * int(self.epochs)
         history: list[float] = []
-        with torch.random.fork_rng(devices=[]), _threads(int(self.n_threads)):
+        with torch.random.fork_rng(devices=[]), threads(int(self.n_threads)):
             torch.manual_seed(int(self.random_state))
             net = self._network()
             opt = torch.optim.Adam(net.parameters(), lr=float(self.learning_rate), weight_decay=float(self.weight_decay))
@@ -471,7 +461,7 @@ class MaskNet(BaseEstimator):
         h, w = x.shape[:2]
         m = self._multiple()
         xp = _pad_to(x.astype(np.float32) / 255.0, -(-h // m) * m, -(-w // m) * m, None)
-        with torch.inference_mode(), _threads(int(self.n_threads)):
+        with torch.inference_mode(), threads(int(self.n_threads)):
             logits = self.network_(torch.from_numpy(np.ascontiguousarray(xp.transpose(2, 0, 1)))[None])
             p = torch.softmax(logits[0], dim=0).numpy()
         return p[:, :h, :w].transpose(1, 2, 0).astype(np.float64)
@@ -517,23 +507,7 @@ class MaskNet(BaseEstimator):
             "weights": {"file": WEIGHTS_FILE, "sha256": hashlib.sha256(blob).hexdigest(),
                         "arrays": {k: {"shape": list(a.shape), "dtype": a.dtype.str} for k, a in arrays.items()}},
         }
-        target.parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
-        try:
-            atomic_write_bytes(staging / WEIGHTS_FILE, blob)
-            atomic_write_bytes(staging / MODEL_FILE, (json.dumps(meta, indent=2) + "\n").encode())
-            if target.exists():
-                old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
-                os.replace(target, old)
-                os.replace(staging, target)
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                os.replace(staging, target)
-            fsync_dir(target.parent)
-        finally:
-            if staging.exists():
-                shutil.rmtree(staging, ignore_errors=True)
-        return target
+        return replace_directory(target, {WEIGHTS_FILE: blob, MODEL_FILE: (json.dumps(meta, indent=2) + "\n").encode()})
 
     @classmethod
     def load(cls, directory: str | os.PathLike[str]) -> MaskNet:

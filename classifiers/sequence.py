@@ -29,8 +29,6 @@ import io
 import json
 import math
 import os
-import shutil
-import tempfile
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from fractions import Fraction
@@ -47,6 +45,7 @@ from classifiers.errors import (
     ModelFormatError,
     UnknownClassifierError,
 )
+from classifiers.modeldir import replace_directory
 from classifiers.spec import InputSpec, default_features
 from petri import limits
 from petri.registry import Registry
@@ -542,25 +541,7 @@ def save_sequence(model: SequenceModel, directory: str | os.PathLike[str]) -> Pa
         "weights": {"file": WEIGHTS_FILE, "sha256": hashlib.sha256(blob).hexdigest(),
                     "arrays": {k: {"shape": list(a.shape), "dtype": a.dtype.str} for k, a in arrays.items()}},
     }
-    target.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
-    try:
-        for name, data in ((WEIGHTS_FILE, blob), (MODEL_FILE, (json.dumps(meta, indent=2) + "\n").encode())):
-            with open(staging / name, "wb") as f:
-                f.write(data)
-                f.flush()
-                os.fsync(f.fileno())
-        if target.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
-            os.replace(target, old)
-            os.replace(staging, target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(staging, target)
-    finally:
-        if staging.exists():
-            shutil.rmtree(staging, ignore_errors=True)
-    return target
+    return replace_directory(target, {WEIGHTS_FILE: blob, MODEL_FILE: (json.dumps(meta, indent=2) + "\n").encode()})
 
 
 def model_type(directory: str | os.PathLike[str]) -> str:

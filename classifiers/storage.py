@@ -21,8 +21,6 @@ import hashlib
 import io
 import json
 import os
-import shutil
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -32,9 +30,9 @@ import numpy as np
 from classifiers import registry, safeload
 from classifiers.base import GuardClassifier
 from classifiers.errors import ClassifierError, ModelFormatError
+from classifiers.modeldir import replace_directory
 from classifiers.spec import InputSpec
 from petri import limits
-from petri.durable import atomic_write_bytes, fsync_dir
 
 MODEL_FORMAT = "petricell.classifier"
 FORMAT_VERSION = 1
@@ -117,35 +115,8 @@ def save(
         "sha256": hashlib.sha256(blob).hexdigest(),
         "arrays": {k: {"shape": list(a.shape), "dtype": a.dtype.str} for k, a in arrays.items()},
     }
-    target.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
-    try:
-        _write_synced(staging / WEIGHTS_FILE, blob)
-        _write_synced(staging / MODEL_FILE, (json.dumps(meta, indent=2) + "\n").encode())
-        for name, content in extra_files.items():
-            _write_synced(staging / name, content)
-        if target.exists():
-            # Rename the old model onto a fresh empty directory (allowed for directories).
-            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
-            os.replace(target, old)
-            os.replace(staging, target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(staging, target)
-        _fsync_dir(target.parent)
-    finally:
-        if staging.exists():
-            shutil.rmtree(staging, ignore_errors=True)
-    return target
-
-
-def _write_synced(path: Path, data: bytes) -> None:
-    # the one durable write of the project (unique temp name, fsync, rename, directory fsync)
-    atomic_write_bytes(path, data)
-
-
-def _fsync_dir(path: Path) -> None:
-    fsync_dir(path)
+    files = {WEIGHTS_FILE: blob, MODEL_FILE: (json.dumps(meta, indent=2) + "\n").encode(), **extra_files}
+    return replace_directory(target, files)
 
 
 def read_meta(directory: str | os.PathLike[str]) -> dict[str, Any]:
