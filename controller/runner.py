@@ -36,7 +36,7 @@ import signal
 import threading
 import time
 from collections import Counter
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -165,6 +165,36 @@ def with_learning(cell: Cell) -> Cell:
     out = copy.copy(cell)
     out.spec = spec.model_copy(update={"nets": spec.nets.model_copy(update={"main": spec.nets.learning}),
                                        "bindings": {t: c for t, c in spec.bindings.items() if t in known}})
+    return out
+
+
+def with_instances(cell: Cell, *, skills: Mapping[str, Mapping[str, Any]] | None = None,
+                   classifiers: Mapping[str, Mapping[str, Any]] | None = None, learning_net: str | None = None,
+                   roots: Sequence[str | Path] = ()) -> Cell:
+    """``cell`` with more skill and classifier instances (as the cell file writes them:
+    ``{"observe": {"type": "observe"}}``), another ``nets.learning`` and more ``paths.roots``, in
+    memory (the file is untouched); :class:`RunError` naming the key of an instance that is not
+    one. What an experiment needs to run a cell variant without editing its YAML."""
+    from pydantic import ValidationError
+
+    from controller.cellfile import ClassifierSpec, SkillSpec
+
+    spec = cell.spec
+    try:
+        more_skills = {n: SkillSpec.model_validate(dict(v)) for n, v in (skills or {}).items()}
+        more_classifiers = {n: ClassifierSpec.model_validate(dict(v)) for n, v in (classifiers or {}).items()}
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise RunError(f"{cell.path}: {'.'.join(map(str, err['loc'])) or 'instance'}: {err['msg']}") from None
+    update: dict[str, Any] = {
+        "skills": {**spec.skills, **more_skills},
+        "classifiers": {**spec.classifiers, **more_classifiers},
+        "paths": spec.paths.model_copy(update={"roots": [*spec.paths.roots, *map(str, roots)]}),
+    }
+    if learning_net is not None:
+        update["nets"] = spec.nets.model_copy(update={"learning": learning_net})
+    out = copy.copy(cell)
+    out.spec = spec.model_copy(update=update)
     return out
 
 

@@ -65,18 +65,13 @@ CONTEXT_NET = "nets/pih_learn_context.yaml"
 def with_context(cell: Any, model: Path) -> Any:
     """``cell`` whose learning net names each failure with the ``pct`` forest in ``model``
     (:data:`CONTEXT_NET`: an ``observe`` skill and a ``failure_context`` classifier added)."""
-    from controller.cellfile import ClassifierSpec, SkillSpec
+    from controller.runner import with_instances
 
-    spec = cell.spec
     model = Path(model).resolve()
-    out = copy.copy(cell)
-    out.spec = spec.model_copy(update={
-        "nets": spec.nets.model_copy(update={"learning": CONTEXT_NET}),
-        "skills": {**spec.skills, "observe": SkillSpec(type="observe", params={"camera": spec.hardware.camera.name})},
-        "classifiers": {**spec.classifiers, "failure_context": ClassifierSpec(type="pct", model=str(model))},
-        "paths": spec.paths.model_copy(update={"roots": [*spec.paths.roots, str(model.parent)]}),
-    })
-    return out
+    return with_instances(
+        cell, skills={"observe": {"type": "observe", "params": {"camera": cell.spec.hardware.camera.name}}},
+        classifiers={"failure_context": {"type": "pct", "model": str(model)}},
+        learning_net=CONTEXT_NET, roots=[model.parent])
 
 
 def configure(cell_path: str | Path, store: Path, *, errors: dict[str, Any], demonstrator: str = "sim",

@@ -45,7 +45,6 @@ the sim runs lock-step, so the series are too up to the sim's own determinism.
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import math
 import socket
@@ -57,7 +56,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from classifiers.dataset import DatasetWriter, create_dataset, load_dataset
 from classifiers.errors import DatasetError
@@ -285,8 +283,7 @@ def net(steps: Sequence[Step], name: str) -> dict[str, Any]:
 
 def configure(cell_path: str | Path) -> Any:
     """The cell with the demonstration skills (:data:`SKILLS`) and no injected error, in memory."""
-    from controller.cellfile import SkillSpec
-    from controller.runner import RunError, load
+    from controller.runner import RunError, load, with_instances
 
     try:
         cell = load(cell_path)
@@ -299,10 +296,9 @@ def configure(cell_path: str | Path) -> Any:
         raise PrimitiveCampaignError(f"{cell_path}: the campaign needs a single arm holding the peg")
     if SENSOR not in {s.name for s in spec.hardware.ft_sensors}:
         raise PrimitiveCampaignError(f"{cell_path}: no F/T sensor named {SENSOR!r}")
-    skills = {**spec.skills, **{name: SkillSpec(type=kind) for name, kind in SKILLS.items()}}
-    errors = spec.run.errors.model_copy(update={"pattern": "none"})
-    out = copy.copy(cell)
-    out.spec = spec.model_copy(update={"skills": skills, "run": spec.run.model_copy(update={"errors": errors})})
+    out = with_instances(cell, skills={name: {"type": kind} for name, kind in SKILLS.items()})
+    errors = out.spec.run.errors.model_copy(update={"pattern": "none"})
+    out.spec = out.spec.model_copy(update={"run": out.spec.run.model_copy(update={"errors": errors})})
     return out
 
 
@@ -377,7 +373,8 @@ def run_sequence(cell: Any, steps: Sequence[Step], net_path: Path, *, seed: int,
     from controller.runner import CellRun, RunError
 
     net_path.parent.mkdir(parents=True, exist_ok=True)
-    net_path.write_text(yaml.safe_dump(net(steps, net_path.stem), sort_keys=False))
+    # JSON is YAML (1.2): the net file is written without a YAML library (experiments edit no YAML)
+    net_path.write_text(json.dumps(net(steps, net_path.stem), indent=1) + "\n")
     try:
         with CellRun(cell, net=net_path, endpoint=endpoint, runs_root=runs_root, record=True) as run:
             summary = run.run(1, seed)

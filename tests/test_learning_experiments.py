@@ -29,9 +29,19 @@ def test_seed001_generalises_from_demonstrated_grasps(tmp_path: Path) -> None:
 
 
 def test_seed000_steps_and_the_autonomy_curve(tmp_path: Path) -> None:
+    """Section 4.3 with the shipped context forest naming each failure (its direction the
+    lookup's label prefix, the demonstrations stored with their paths), then the curve."""
     cell, _ = fast_cell(tmp_path)
-    s = learning.seed000(cell, tmp_path / "s0")
+    model = Path(__file__).resolve().parents[1] / "models" / "pih_single_arm" / "pct_context"
+    s = learning.seed000(cell, tmp_path / "s0", context_model=model)
     assert [x["step"] for x in s["steps"]] == [x[0] for x in learning.SEED000_STEPS]
+    assert [x["context"] for x in s["steps"]] == [["x", "x-"], ["x", "x-"], ["x", "x+"], ["x", "x-"]], s
+    assert s["steps"][3]["from_store"] and s["solved"][3], s  # 5 mm: from the x- strategies
+    from skills.learning.store import SqliteStore
+
+    with SqliteStore(tmp_path / "s0" / "strategies.sqlite") as store:
+        paths = sorted(tuple(x.labels) for x in store.find("pih_single_arm", "insert"))
+    assert paths == [("x", "x+", "4"), ("x", "x-", "6")]
     assert s["steps"][0]["demonstrated"] and s["steps"][0]["solved"], s
     assert s["steps"][1]["from_store"] and not s["steps"][1]["demonstrated"], s  # the same failure again
     assert not s["steps"][3]["demonstrated"]  # no operator for 5 mm: the store or nothing
@@ -43,6 +53,7 @@ def test_seed000_steps_and_the_autonomy_curve(tmp_path: Path) -> None:
     assert "after_20_demonstrations" in pub["autonomy"]
     text = learning.section({"seed000": s, "autonomy": a})
     assert "x/-/5 by LWR" in text and "Autonomy over 3 episodes" in text
+    assert "x/x-" in text and "named by the `pct` forest" in text
 
 
 def test_bad_arguments_are_one_line(tmp_path: Path) -> None:
@@ -54,20 +65,3 @@ def test_bad_arguments_are_one_line(tmp_path: Path) -> None:
                            "--work", str(tmp_path / "w")], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and re.search(r"nope\.yaml", proc.stderr) and "Traceback" not in proc.stderr, proc.stderr
 
-
-def test_seed000_names_each_failure_with_the_context_forest(tmp_path: Path) -> None:
-    """Section 4.3 with the shipped context forest: each failure named (its direction the
-    lookup's label prefix), the demonstrations stored with their paths."""
-    cell, _ = fast_cell(tmp_path)
-    model = Path(__file__).resolve().parents[1] / "models" / "pih_single_arm" / "pct_context"
-    s = learning.seed000(cell, tmp_path / "s0", context_model=model)
-    assert [x["context"] for x in s["steps"]] == [["x", "x-"], ["x", "x-"], ["x", "x+"], ["x", "x-"]], s
-    assert s["steps"][0]["demonstrated"] and s["steps"][1]["from_store"], s
-    assert s["steps"][3]["from_store"] and s["solved"][3], s  # 5 mm: from the x- strategies
-    from skills.learning.store import SqliteStore
-
-    with SqliteStore(tmp_path / "s0" / "strategies.sqlite") as store:
-        paths = sorted(tuple(x.labels) for x in store.find("pih_single_arm", "insert"))
-    assert paths == [("x", "x+", "4"), ("x", "x-", "6")]
-    text = learning.section({"seed000": s})
-    assert "x/x-" in text and "named by the `pct` forest" in text
