@@ -22,7 +22,7 @@ from __future__ import annotations
 import io
 import math
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +58,23 @@ def read_model_json(directory: Path, error: type[ClassifierError], name: str = "
         return read_json(path, error, name)
     except FileNotFoundError:
         raise error(f"{path}: missing (not a model directory)") from None
+
+
+def key_reader(meta: Mapping[str, Any], path: Path, error: type[ClassifierError]) -> Callable[..., Any]:
+    """``need(key, kind, where=meta, prefix="")``: ``where[key]`` if it is there and of ``kind``
+    (a bool is no int), else ``error`` naming ``path`` and the key (``prefix`` + ``key``). The
+    one way every model loader reads its ``model.json``'s keys."""
+
+    def need(key: str, kind: type | tuple[type, ...], where: Any = None, prefix: str = "") -> Any:
+        where = meta if where is None else where
+        if not isinstance(where, Mapping) or key not in where:
+            raise error(f"{path}: missing key '{prefix}{key}'")
+        value = where[key]
+        if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+            raise error(f"{path}: key '{prefix}{key}' has the wrong type ({type(value).__name__})")
+        return value
+
+    return need
 
 
 def read_blob(path: Path, max_bytes: int, error: type[ClassifierError], what: str) -> bytes:

@@ -574,13 +574,7 @@ def load_sequence(directory: str | os.PathLike[str]) -> SequenceModel:
     if not safeload.finite_numbers(meta):
         raise ModelFormatError(f"{path}: a NaN or an infinity: a model must be finite")
 
-    def need(key: str, kind: type | tuple[type, ...], where: Any = None, prefix: str = "") -> Any:
-        where = meta if where is None else where
-        if not isinstance(where, dict) or key not in where:
-            raise ModelFormatError(f"{path}: missing key '{prefix}{key}'")
-        if not isinstance(where[key], kind) or (kind is int and isinstance(where[key], bool)):
-            raise ModelFormatError(f"{path}: key '{prefix}{key}' has the wrong type ({type(where[key]).__name__})")
-        return where[key]
+    need = safeload.key_reader(meta, path, ModelFormatError)
 
     if need("format", str) != MODEL_FORMAT:
         raise ModelFormatError(f"{path}: key 'format' is {meta['format']!r}, expected {MODEL_FORMAT!r}")

@@ -129,13 +129,7 @@ def read_meta(directory: str | os.PathLike[str]) -> dict[str, Any]:
     if not safeload.finite_numbers(meta):
         raise ModelFormatError(f"{path}: holds NaN or Infinity: every number of a model must be finite")
 
-    def need(key: str, kind: type | tuple[type, ...], where: Mapping[str, Any] = meta, prefix: str = "") -> Any:
-        if key not in where:
-            raise ModelFormatError(f"{path}: missing key '{prefix}{key}'")
-        value = where[key]
-        if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
-            raise ModelFormatError(f"{path}: key '{prefix}{key}' has the wrong type ({type(value).__name__})")
-        return value
+    need = safeload.key_reader(meta, path, ModelFormatError)
 
     if need("format", str) != MODEL_FORMAT:
         raise ModelFormatError(f"{path}: key 'format' is {meta['format']!r}, expected {MODEL_FORMAT!r}")

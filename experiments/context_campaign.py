@@ -277,6 +277,8 @@ def collect(cell_path: str | Path, out: str | Path, *, seed: int = 0, attempts: 
     todo = list(pending(plan(seed, attempts=attempts, successes=successes, max_mm=max_mm), out))
     stored = missed = 0
     t0 = time.monotonic()
+    if not todo:  # nothing to collect: no simulator to start (it took ~9 s to say so)
+        return {"campaign": str(out), "stored_now": 0, "missed": 0, "attempts": len(stored_ids(out)), "wall_s": 0.0}
     endpoint = endpoint or f"tcp/127.0.0.1:{free_port()}"
     try:
         with CellRun(cell, endpoint=endpoint, runs_root=runs_root or out / "runs", record=False,
