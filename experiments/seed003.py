@@ -30,7 +30,6 @@ From Python: ``figures, section = run(data, runs=10)``; ``public_results(figures
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from collections.abc import Sequence
@@ -42,6 +41,7 @@ from sklearn.metrics import f1_score
 
 import classifiers
 from classifiers.errors import ClassifierError
+from experiments.outputs import write_outputs
 from experiments.primitive_campaign import PRIMITIVES, RATE_HZ, PrimitiveCampaignError, load_series
 
 ARCHITECTURES = ("mixed", "cnn_only", "lstm_only")
@@ -277,13 +277,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         figures, section = run(args.data, runs=args.runs, seed=args.seed, unseen=args.unseen, n_unseen=args.n_unseen,
                                epochs=args.epochs, batches=args.batches, n_threads=args.threads, log=log)
-        text = json.dumps(figures, indent=2)
-        for path, content in ((args.out, text + "\n"), (args.markdown, section)):
-            if path is not None:
-                try:
-                    path.write_text(content)
-                except OSError as exc:
-                    raise Seed003Error(f"{path}: cannot write: {exc.strerror}") from None
+        text = write_outputs(figures, section, args.out, args.markdown, Seed003Error)
     except Seed003Error as exc:
         print(f"seed003: error: {exc}", file=sys.stderr)
         return 2

@@ -30,7 +30,6 @@ is the ``seed004`` entry of ``docs/results.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from collections.abc import Sequence
@@ -42,6 +41,7 @@ import numpy as np
 import classifiers
 from classifiers.errors import ClassifierError
 from experiments.contact_campaign import CONTACT_STATES, ContactCampaignError, load_series
+from experiments.outputs import write_outputs
 
 #: the campaigns' wrist F/T rate (experiments.contact_campaign records the 1 kHz sensor)
 RATE_HZ = 1000.0
@@ -325,13 +325,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         figures, section = run(args.tight, args.loose, splits=args.splits, seed=args.seed,
                                test_fraction=args.test_fraction, log=log)
-        text = json.dumps(figures, indent=2)
-        for path, content in ((args.out, text + "\n"), (args.markdown, section)):
-            if path is not None:
-                try:
-                    path.write_text(content)
-                except OSError as exc:
-                    raise Seed004Error(f"{path}: cannot write: {exc.strerror}") from None
+        text = write_outputs(figures, section, args.out, args.markdown, Seed004Error)
     except Seed004Error as exc:
         print(f"seed004: error: {exc}", file=sys.stderr)
         return 2
