@@ -100,7 +100,9 @@ class ErrorSpec(Strict):
     002's directions in turn, ``random``: a uniform direction and a radius uniform within
     ``jitter_m`` of ``radius_m``, ``fixed``), or a grasp offset along one TCP axis
     (``grasp_line``: ``values_m`` in turn, or uniform in ``range_m`` when no values are given;
-    seed 001 section VI)."""
+    seed 001 section VI). ``bad_part_every``: every n-th cycle (indices n-1, 2n-1, ...) gets the
+    sim's bad part (``hardware.sim.errors.bad_part``; oversize when that is none) and no
+    offset: seed 000's deformed rings; 0, never."""
 
     pattern: Literal["none", "ring", "random", "fixed", "grasp_line"] = "ring"
     radius_m: float = Field(default=0.004, ge=0.0, le=0.05)
@@ -111,6 +113,7 @@ class ErrorSpec(Strict):
     values_m: list[Annotated[float, Field(ge=-0.02, le=0.02, allow_inf_nan=False)]] = Field(
         default_factory=list, max_length=1000, description="grasp_line: the offsets, cycle by cycle")
     range_m: tuple[float, float] = Field(default=(-0.0045, 0.0045), description="grasp_line: uniform range")
+    bad_part_every: int = Field(default=0, ge=0, le=1000, description="every n-th cycle a bad part (0: never)")
 
     @field_validator("range_m")
     @classmethod

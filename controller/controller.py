@@ -148,14 +148,15 @@ class Controller:
             self.runtime.finish_run()
         return results
 
-    def run_cycle(self, index: int, seed: int, offset: tuple[float, float] | None = None) -> CycleResult:
-        """One cycle: reset the sim with a fresh error (``offset``, or drawn from the cell's
-        ``run.errors``), run the net to an outcome. Raises :class:`EpisodeError` when a
-        simulator cannot be reset."""
+    def run_cycle(self, index: int, seed: int, offset: tuple[float, float] | None = None,
+                  bad_part: bool | None = None) -> CycleResult:
+        """One cycle: reset the sim with a fresh error (``offset`` and ``bad_part``, or drawn
+        from the cell's ``run.errors``), run the net to an outcome. Raises
+        :class:`EpisodeError` when a simulator cannot be reset."""
         wall0 = time.monotonic()
         injection: dict[str, Any] = {}
         if self.episode is not None:
-            injection = self.episode.prepare(index, seed, offset)
+            injection = self.episode.prepare(index, seed, offset, bad_part)
         self.adapter.tare()
         if not self.simulated:
             # a real driver's clock is its own: start the cycle at its newest sample

@@ -57,6 +57,12 @@ def draw_offset(spec: CellSpec, index: int, seed: int) -> tuple[float, float]:
     return (float(r * math.cos(angle)), float(r * math.sin(angle)))
 
 
+def is_bad_part(spec: CellSpec, index: int) -> bool:
+    """Whether cycle ``index`` gets a bad part (``run.errors.bad_part_every``)."""
+    n = spec.run.errors.bad_part_every
+    return n > 0 and index % n == n - 1
+
+
 def draw_grasp(spec: CellSpec, index: int, seed: int) -> tuple[float, float, float] | None:
     """Cycle ``index``'s grasp offset (m, TCP frame) for ``run.errors.pattern: grasp_line``:
     ``values_m`` in turn, else uniform in ``range_m`` from the cycle's seed; None otherwise."""
@@ -96,14 +102,18 @@ class SimEpisode:
         with self._lock:
             return as_dict(self._truth)
 
-    def prepare(self, index: int, seed: int, offset: tuple[float, float] | None = None) -> dict[str, Any]:
-        """Inject cycle ``index``'s error (``offset``, or drawn from ``run.errors``) and reset
-        the sim; returns the injection as the sim reports it. Raises :class:`EpisodeError`."""
+    def prepare(self, index: int, seed: int, offset: tuple[float, float] | None = None,
+                bad_part: bool | None = None) -> dict[str, Any]:
+        """Inject cycle ``index``'s error (``offset`` and ``bad_part``, or drawn from
+        ``run.errors``) and reset the sim; returns the injection as the sim reports it. Raises
+        :class:`EpisodeError`."""
         spec = self.runtime.spec
         drawn = offset is None
-        grasp = draw_grasp(spec, index, seed) if drawn else None
+        if bad_part is None:
+            bad_part = drawn and is_bad_part(spec, index)
+        grasp = draw_grasp(spec, index, seed) if drawn and not bad_part else None
         if offset is None:
-            offset = (0.0, 0.0) if grasp is not None else draw_offset(spec, index, seed)
+            offset = (0.0, 0.0) if grasp is not None or bad_part else draw_offset(spec, index, seed)
         rt, adapter = self.runtime, self.adapter
         done: ResetDone | None = None
         for attempt in range(RESET_ATTEMPTS):
@@ -115,7 +125,8 @@ class SimEpisode:
             with self._lock:
                 self._truth = None
             try:
-                self._inject.call(InjectRequest(id=0, seed=int(seed), hole_offset_m=offset, grasp_offset_m=grasp))
+                self._inject.call(InjectRequest(id=0, seed=int(seed), hole_offset_m=offset, grasp_offset_m=grasp,
+                                                bad_part=True if bad_part else None))  # None: the sim's own setting
                 done = self._reset.call(ResetRequest(id=0, seed=int(seed)))
             except BusError as exc:
                 with rt.lock:
@@ -141,11 +152,16 @@ class SimEpisode:
         if not adapter.wait_held(LIVE_AFTER_RESET_S):
             log.warning("the sim did not reach the cycle's start in %s s", LIVE_AFTER_RESET_S)
         inj = as_dict(done.injection) if done is not None else {}
-        if spec.run.errors.pattern == "ring" and drawn:
+        if spec.run.errors.pattern == "ring" and drawn and not bad_part:
             inj["error_class"] = index % spec.run.errors.directions
         return inj
 
     @staticmethod
     def judge(outcome: str, truth: Mapping[str, Any]) -> bool:
-        """Success: the sim says the peg is inserted (the net's word when there is no truth)."""
-        return bool(truth.get("inserted")) if truth else outcome == "success"
+        """Success: the sim says the peg is inserted, or, for a bad part, the net rejected it
+        (the net's word when there is no truth)."""
+        if not truth:
+            return outcome == "success"
+        if (truth.get("injection") or {}).get("bad_part"):
+            return outcome == "rejected"
+        return bool(truth.get("inserted"))

@@ -414,6 +414,8 @@ def _join(*reasons: str | None) -> str:
 
 def _error_label(r: CycleResult) -> str:
     inj = r.injection
+    if inj.get("bad_part"):
+        return "bad part"
     if "error_class" in inj:
         return f"class {inj['error_class']}"
     off = inj.get("hole_offset_m")
@@ -748,14 +750,15 @@ class CellRun:
         return "completed", None
 
     def cycle(self, index: int, seed: int, offset: tuple[float, float] | None = None,
-              *, reason: str = "campaign") -> CycleResult:
-        """One cycle with the hole ``offset`` (m, world x/y) injected: a campaign's sample.
-        The first call starts the run (``reason`` goes to the lifecycle log)."""
+              *, bad_part: bool | None = None, reason: str = "campaign") -> CycleResult:
+        """One cycle with the hole ``offset`` (m, world x/y) and, if ``bad_part``, the sim's bad
+        part injected: a campaign's sample. The first call starts the run (``reason`` goes to
+        the lifecycle log)."""
         ctl = self._ctl()
         if not self._started:
             ctl.lifecycle.apply("start", reason)
             self._started = True
-        return ctl.run_cycle(index, seed, offset)
+        return ctl.run_cycle(index, seed, offset, bad_part)
 
 
 def run_cell(

@@ -38,8 +38,9 @@ from controller.observe.recording import reader
 from fastcell import alive, children, cmdline, fast_cell
 from waiting import wait_until
 
-#: how many kills (PETRICELL_KILLS=20 for more; the default keeps the test near 90 s)
-KILLS = int(os.environ.get("PETRICELL_KILLS", "15"))
+#: how many kills (PETRICELL_KILLS=20 for more; the default keeps the test near 50 s: the
+#: delays are still spread over the whole run, one kill per 1.5 s of its life)
+KILLS = int(os.environ.get("PETRICELL_KILLS", "8"))
 #: the kill delays (s after the start) are spread over this span: a one-cycle run of this cell
 #: ends about 11 s after its start (its imports done: see ZYGOTE)
 SPAN = (0.3, 12.0)

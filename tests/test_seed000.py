@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -34,11 +36,22 @@ def test_plan_covers_every_case_and_spreads_the_successes() -> None:
         cc.plan(0, attempts=0)
 
 
+def _collect_cmd(out: Path, *more: str) -> list[str]:
+    return [sys.executable, "-m", "controller.cli.main", "collect", str(CELL), "--campaign", "seed000",
+            "--out", str(out), *more]
+
+
 @pytest.fixture(scope="module")
 def campaign(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The issue's command, ``cell collect CELL --campaign seed000``, on a small campaign (its
+    counts, printed as JSON, beside it in counts.json): one simulator start for the module."""
     out = tmp_path_factory.mktemp("seed000") / "pih"
-    counts = cc.collect(CELL, out, attempts=2, successes=4, max_mm=2)
-    assert counts["stored_now"] + counts["missed"] == 20
+    proc = subprocess.run(_collect_cmd(out, "--attempts", "2", "--successes", "4", "--max-mm", "2"),
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    counts = json.loads(proc.stdout)
+    assert counts["attempts"] == 20 and counts["stored_now"] + counts["missed"] == 20
+    (out.parent / "counts.json").write_text(proc.stdout, encoding="utf-8")
     return out
 
 
@@ -161,20 +174,12 @@ def test_the_path_rules() -> None:
     assert seed000.signed_mm("none", "x") == 0.0
 
 
-def test_cell_collect_runs_the_campaign_and_refuses_what_it_cannot(tmp_path: Path) -> None:
-    import subprocess
-    import sys
-
-    out = tmp_path / "c"
-    cmd = [sys.executable, "-m", "controller.cli.main", "collect", str(CELL), "--campaign", "seed000",
-           "--out", str(out), "--attempts", "1", "--successes", "1", "--max-mm", "1"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    counts = json.loads(proc.stdout)
-    assert counts["attempts"] == 5 and counts["stored_now"] + counts["missed"] == 5
-    assert sorted(r.label for r in cc.load(out)) == sorted(["none", "x/x-/1", "x/x+/1", "y/y-/1", "y/y+/1"])
+def test_cell_collect_runs_the_campaign_and_refuses_what_it_cannot(campaign: Path) -> None:
+    labels = {r.label for r in cc.load(campaign)}
+    assert labels == {"none"} | {f"{a}/{a}{s}/{mm}" for a in "xy" for s in "+-" for mm in (1, 2)}
+    cmd = _collect_cmd(campaign, "--attempts", "2", "--successes", "4", "--max-mm", "2")
     bad = subprocess.run([*cmd, "--workers", "2"], capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and len(bad.stderr.strip().splitlines()) == 1 and "--workers" in bad.stderr
-    other = subprocess.run([*cmd[:-2], "--max-mm", "2"], capture_output=True, text=True, timeout=120)
+    other = subprocess.run([*cmd[:-2], "--max-mm", "3"], capture_output=True, text=True, timeout=120)
     assert other.returncode != 0 and "holds another campaign" in other.stderr
     assert "Traceback" not in bad.stderr + other.stderr
