@@ -101,8 +101,8 @@ class ErrorSpec(Strict):
     ``jitter_m`` of ``radius_m``, ``fixed``), or a grasp offset along one TCP axis
     (``grasp_line``: ``values_m`` in turn, or uniform in ``range_m`` when no values are given;
     seed 001 section VI). ``bad_part_every``: every n-th cycle (indices n-1, 2n-1, ...) gets the
-    sim's bad part (``hardware.sim.errors.bad_part``; oversize when that is none) and no
-    offset: seed 000's deformed rings; 0, never."""
+    sim's bad part (``hardware.sim.errors.bad_part``, or its ``bad_part_kind`` when that is
+    none) and no offset: seed 000's deformed rings; 0, never."""
 
     pattern: Literal["none", "ring", "random", "fixed", "grasp_line"] = "ring"
     radius_m: float = Field(default=0.004, ge=0.0, le=0.05)

@@ -26,7 +26,7 @@ from typing import Any
 from sim.profile import NOMINAL, Profile
 
 FORMAT = "petricell.sim/1"
-PEG_SHAPES = ("square", "round")
+PEG_SHAPES = ("square", "round", "ring")
 BAD_PARTS = ("none", "oversize", "bent")
 
 
@@ -78,14 +78,26 @@ class CameraConfig:
 
 
 @dataclass(frozen=True)
+class LugConfig:
+    """A ring's two lugs, at its +y and -y sides: width (tangential), reach (radial, beyond
+    the ring's surface), height, and their lower face's height above the ring's tip."""
+
+    width: float
+    reach: float
+    height: float
+    from_tip: float
+
+
+@dataclass(frozen=True)
 class PegConfig:
-    """The peg: ``size`` is the side (square) or the diameter (round)."""
+    """The peg: ``size`` is the side (square) or the diameter (round, ring); a ring has lugs."""
 
     shape: str
     size: float
     length: float
     mass: float
     grasp_from_top: float
+    lugs: LugConfig | None = None
 
 
 @dataclass(frozen=True)
@@ -95,6 +107,7 @@ class HoleConfig:
     clearance: float
     chamfer: float
     depth: float
+    notch_depth: float = 0.0  # a ring's lug notches, below the rim
 
 
 @dataclass(frozen=True)
@@ -146,6 +159,7 @@ class ErrorConfig:
     grasp_angle_offset_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
     bad_part: str = "none"
     bad_part_amount_m: float = 0.0
+    bad_part_kind: str = "oversize"  # the bad part an injection asks for when bad_part is none
     randomize: Randomize = field(default_factory=Randomize)
 
 
@@ -281,6 +295,7 @@ def _errors(r: _Reader) -> ErrorConfig:
         grasp_angle_offset_rad=tuple(math.radians(a) for a in r.vector("grasp_angle_offset_deg", 3)),  # type: ignore[arg-type]
         bad_part=r.choice("bad_part", BAD_PARTS),
         bad_part_amount_m=r.number("bad_part_amount_m"),
+        bad_part_kind=r.choice("bad_part_kind", BAD_PARTS[1:]) if "bad_part_kind" in r.data else "oversize",
         randomize=Randomize(
             hole_offset_m=rnd.range_("hole_offset_m"),
             friction=rnd.range_("friction"),
@@ -291,6 +306,32 @@ def _errors(r: _Reader) -> ErrorConfig:
     )
 
 
+def _peg(peg: _Reader) -> PegConfig:
+    shape = peg.choice("shape", PEG_SHAPES)
+    lugs = None
+    if shape == "ring":
+        lug = peg.child("lugs")
+        lugs = LugConfig(width=lug.positive("width"), reach=lug.positive("reach"), height=lug.positive("height"),
+                         from_tip=lug.positive("from_tip"))
+    return PegConfig(shape=shape, size=peg.positive("size"), length=peg.positive("length"), mass=peg.positive("mass"),
+                     grasp_from_top=peg.number("grasp_from_top"), lugs=lugs)
+
+
+def _hole(hole: _Reader, peg: _Reader) -> HoleConfig:
+    cfg = HoleConfig(clearance=hole.number("clearance"), chamfer=hole.number("chamfer"),
+                     depth=hole.positive("depth"),
+                     notch_depth=hole.number("notch_depth") if "notch_depth" in hole.data else 0.0)
+    if peg.data.get("shape") == "ring":
+        lug = peg.data["lugs"]
+        # seated, the ring's tip is on the hole's floor: its lugs must clear their notches' floor
+        floor = cfg.depth - cfg.notch_depth
+        if not 0.0 < cfg.notch_depth < cfg.depth:
+            hole.fail("notch_depth", f"a ring's notches must be deeper than 0 and shallower than the hole, got {cfg.notch_depth}")
+        if lug["from_tip"] <= floor:
+            peg.fail("lugs.from_tip", f"must be above the notches' floor ({floor:.4f} m above a seated ring's tip), got {lug['from_tip']}")
+    return cfg
+
+
 def _sim(r: _Reader) -> SimConfig:
     peg, hole, part, noise = r.child("peg"), r.child("hole"), r.child("hole_part"), r.child("noise")
     return SimConfig(
@@ -299,11 +340,8 @@ def _sim(r: _Reader) -> SimConfig:
         gravity=r.number("gravity"),
         seed=r.integer("seed"),
         friction=r.number("friction"),
-        peg=PegConfig(shape=peg.choice("shape", PEG_SHAPES), size=peg.positive("size"),
-                      length=peg.positive("length"), mass=peg.positive("mass"),
-                      grasp_from_top=peg.number("grasp_from_top")),
-        hole=HoleConfig(clearance=hole.number("clearance"), chamfer=hole.number("chamfer"),
-                        depth=hole.positive("depth")),
+        peg=_peg(peg),
+        hole=_hole(hole, peg),
         hole_part=HolePartConfig(mount=part.text("mount"), size=part.vector("size", 2),  # type: ignore[arg-type]
                                  thickness=part.positive("thickness"), mass=part.positive("mass"),
                                  position=part.vector("position", 3),  # type: ignore[arg-type]

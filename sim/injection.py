@@ -84,7 +84,7 @@ def resolve(cell: CellConfig, errors: ErrorConfig, seed: int, overrides: dict[st
         ov = dict(overrides)
         if "bad_part" in ov:
             want = ov.pop("bad_part")
-            kind = errors.bad_part if errors.bad_part != "none" else "oversize"
+            kind = errors.bad_part if errors.bad_part != "none" else errors.bad_part_kind
             ov["bad_part"] = kind if want else "none"
         if "sensor_bias" in ov:
             unknown = sorted(set(ov["sensor_bias"]) - set(bias))

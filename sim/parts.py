@@ -6,6 +6,15 @@ hole, a ring of 32) from the floor up the wall and along the rim chamfer; withou
 boxes (square) or plain sector prisms (round). Its frame has its origin at the centre of the
 back (bottom) face and z out of the hole's opening; the opening is at ``z = thickness``.
 The peg's frame has its origin at the nominal tip and z along the peg towards its top.
+
+A ``ring`` (seed 000's copper sliding ring) is a round peg with two lugs, boxes at its +y and
+-y sides; its hole part is the round hole with, for each lug, a notch: the rim's sectors over
+the lug's angle stop ``notch_depth`` below the rim, and the square frame around the ring of
+sectors stands back far enough to leave the notch room for the lug. A ring goes home only if
+its body enters the hole and both lugs their notches. A bent ring (the bad part) has one lug
+twisted out of line about the ring's axis, so that lug lands on the rim beside its notch and
+the ring stays proud. The deformation is plastic and rigid: the bent ring is one rigid body of
+another shape, with no elastic give (docs/sim.md, "The ring", says why).
 """
 
 from __future__ import annotations
@@ -14,11 +23,14 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from sim.config import HoleConfig, HolePartConfig, PegConfig
+from sim.config import HoleConfig, HolePartConfig, LugConfig, PegConfig
 
 ROUND_SEGMENTS = 32
 DEFAULT_OVERSIZE = 0.001  # m over the nominal peg size: bigger than any allowed clearance
 DEFAULT_BEND = 0.002  # m of lateral tip displacement of a bent peg
+DEFAULT_LUG_TWIST = 0.005  # m of tangential displacement of a bent ring's lug
+LUG_SLACK = 0.001  # m of room beside a lug in its notch (each side, at the hole's wall)
+LUG_ROOM = 0.0025  # m between a lug's end and the frame that closes its notch
 # pybullet's URDF importer gives convex-hull meshes a 1 mm collision margin (the hull is
 # inflated by it); the mesh pieces are drawn that much smaller so their surfaces end up exact.
 MESH_MARGIN = 0.001
@@ -147,10 +159,27 @@ def _sector_piece(k: int, n: int, r0_bottom: float, r0_top: float, r1: float, z0
     ]
 
 
+def notched_sectors(n: int, a: float, lugs: LugConfig) -> set[int]:
+    """The sectors of a ring of ``n`` around a round hole of radius ``a`` that a lug at +y or -y
+    (with :data:`LUG_SLACK` beside it) overlaps: those are cut down to the notch floor."""
+    half = math.pi / n
+    psi = math.asin(min(1.0, (lugs.width / 2 + LUG_SLACK) / a))
+    out = set()
+    for k in range(n):
+        th = 2 * half * k
+        for phi in (math.pi / 2, 3 * math.pi / 2):
+            gap = abs((th - phi + math.pi) % (2 * math.pi) - math.pi)
+            if gap < psi + half:
+                out.add(k)
+    return out
+
+
 def build_hole_part(
-    out_dir: Path, part: HolePartConfig, hole: HoleConfig, peg_shape: str, peg_size: float, clearance: float, fixture: bool
+    out_dir: Path, part: HolePartConfig, hole: HoleConfig, peg_shape: str, peg_size: float, clearance: float, fixture: bool,
+    lugs: LugConfig | None = None,
 ) -> HoleGeometry:
-    """Write the hole part's URDF (with a fixed mount and a sensor joint when ``fixture``)."""
+    """Write the hole part's URDF (with a fixed mount and a sensor joint when ``fixture``); a
+    ``ring`` peg's part gets a notch for each of its ``lugs``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     hw, hl = part.size[0] / 2, part.size[1] / 2
     th, depth, ch = part.thickness, hole.depth, hole.chamfer
@@ -179,7 +208,19 @@ def build_hole_part(
         # ring out to r1, then a square frame whose inner corners the ring covers
         r1 = 1.5 * (a + ch) + 0.003
         b = ((a + ch) + r1 / math.sqrt(2)) / 2
+        notched: set[int] = set()
+        if peg_shape == "ring":
+            assert lugs is not None, "a ring needs its lugs"
+            # the frame stands back past the lugs' ends; the ring of sectors still covers its corners
+            b = peg_size / 2 + lugs.reach + LUG_ROOM
+            r1 = max(r1, b * math.sqrt(2) + 0.0005)
+            notched = notched_sectors(n, a, lugs)
         for k in range(n):
+            if k in notched:  # the notch: the sector from the floor up to the notch's floor only
+                m = MESH_MARGIN
+                z_notch = th - hole.notch_depth
+                pieces.append(_mesh(out_dir / f"notch{k}.obj", _sector_piece(k, n, a + m, a + m, r1, z_wall0 + m, z_notch - m), grey))
+                continue
             if z_wall1 > z_wall0 and ch <= 0:
                 m = MESH_MARGIN
                 pieces.append(_mesh(out_dir / f"ring{k}.obj", _sector_piece(k, n, a + m, a + m, r1, z_wall0 + m, z_wall1 - m), grey))
@@ -205,8 +246,29 @@ def build_hole_part(
     return HoleGeometry(urdf=urdf, half_opening=a, chamfer=ch, depth=depth, thickness=th, com=com)
 
 
+def _lugs(peg: PegConfig, size: float, twist: float, color: str) -> str:
+    """A ring's two lugs, at its own +x and -x (``twist`` m turns the +x one about the axis).
+
+    The peg's frame is turned 90 degrees about its axis from the TCP's (the hand's grasp
+    frame), so with the cells' home pose (TCP x along world x) the lugs stand at world -y and
+    +y, where the hole part has its notches."""
+    lugs = peg.lugs
+    assert lugs is not None
+    r = size / 2
+    inset = 0.001  # into the ring's body, so that lug and ring are one solid
+    span = lugs.reach + inset
+    zc = lugs.from_tip + lugs.height / 2
+    out = ""
+    for phi, turn in ((0.0, twist / (r + lugs.reach / 2)), (math.pi, 0.0)):
+        ang = phi + turn
+        rc = r - inset + span / 2
+        out += _box((rc * math.cos(ang), rc * math.sin(ang), zc), (span, lugs.width, lugs.height), (0, 0, ang), color)
+    return out
+
+
 def build_peg(out_dir: Path, peg: PegConfig, bad_part: str, amount: float) -> PegGeometry:
-    """Write the peg's URDF; ``bad_part`` 'oversize' widens it, 'bent' kinks its lower half."""
+    """Write the peg's URDF; ``bad_part`` 'oversize' widens it, 'bent' kinks its lower half
+    (a ring: twists one lug out of line by ``amount``, default :data:`DEFAULT_LUG_TWIST`)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     size, length = peg.size, peg.length
     if bad_part == "oversize":
@@ -221,7 +283,11 @@ def build_peg(out_dir: Path, peg: PegConfig, bad_part: str, amount: float) -> Pe
         return f"<collision>{org}{geo}</collision><visual>{org}{geo}{orange}</visual>"
 
     tip = (0.0, 0.0, 0.0)
-    if bad_part == "bent":
+    if peg.shape == "ring":
+        twist = (amount or DEFAULT_LUG_TWIST) if bad_part == "bent" else 0.0
+        copper = '<material name="lugs"><color rgba="0.85 0.45 0.2 1"/></material>'
+        pieces = shape((0, 0, length / 2), length) + _lugs(peg, size, twist, copper)
+    elif bad_part == "bent":
         offset = amount or DEFAULT_BEND
         half = length / 2
         beta = math.asin(min(1.0, offset / half))

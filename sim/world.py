@@ -158,7 +158,7 @@ class CellWorld:
         part_cfg = cell.sim.hole_part
         fixture = part_cfg.mount == "fixture"
         self.hole_geo: HoleGeometry = build_hole_part(
-            cycle_dir, part_cfg, cell.sim.hole, peg_cfg.shape, peg_cfg.size, e.clearance_m, fixture
+            cycle_dir, part_cfg, cell.sim.hole, peg_cfg.shape, peg_cfg.size, e.clearance_m, fixture, peg_cfg.lugs
         )
         # arms
         self.arms: dict[str, PandaArm] = {}

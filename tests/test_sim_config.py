@@ -87,6 +87,30 @@ def test_bad_sim_blocks_fail_in_the_schema_with_positions(tmp_path: Path, old: s
     assert f"{key}:" in written or new.strip() == "", (hits[0], written)
 
 
+@pytest.mark.parametrize(
+    ("old", "new", "where"),
+    [
+        ("shape: ring", "shape: round", "hardware.sim.peg: Value error, lugs: only a ring has lugs"),
+        ("      lugs: {width: 0.006, reach: 0.003, height: 0.005, from_tip: 0.0125}\n", "",
+         "hardware.sim.peg: Value error, a ring needs its lugs"),
+        ("notch_depth: 0.008", "notch_depth: 0.0", "hardware.sim.hole.notch_depth: a ring's notches"),
+        ("from_tip: 0.0125", "from_tip: 0.011", "hardware.sim.peg.lugs.from_tip: must be above the notches' floor"),
+        ("height: 0.005", "height: 0.025", "hardware.sim.peg.lugs.height: the lugs must end below the grasp"),
+    ],
+)
+def test_a_bad_ring_fails_in_the_schema_with_positions(tmp_path: Path, old: str, new: str, where: str) -> None:
+    text = (CELLS / "ring_insertion.yaml").read_text()
+    assert old in text
+    path = tmp_path / "ring_insertion.yaml"
+    path.write_text(text.replace(old, new))
+    with pytest.raises(CellError) as err:
+        load_cell(path)
+    hits = [p for p in err.value.problems if where in p]
+    assert hits, err.value.problems
+    file, line, col, _ = hits[0].split(":", 3)
+    assert file == str(path) and line.isdigit() and col.isdigit()
+
+
 def test_grasp_angle_is_handed_over_in_degrees_and_built_in_radians(tmp_path: Path) -> None:
     path = _write(tmp_path, "grasp_angle_offset_deg: [0.0, 0.0, 0.0]", "grasp_angle_offset_deg: [3.0, 0.0, 0.0]")
     config = sim_config(load_cell(path))

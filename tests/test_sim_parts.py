@@ -93,3 +93,59 @@ def test_square_and_round_pegs_insert_at_seed_004s_tight_and_loose_clearances(sh
         assert w.truth()["inserted"]
     finally:
         w.close()
+
+
+def _ring(offset: tuple[float, float], bad_part: str = "none") -> CellWorld:
+    cell = from_dict(sim_config(load_cell(CELLS / "ring_insertion.yaml")))
+    return CellWorld(cell.with_errors(replace(cell.sim.errors, hole_offset_m=offset, bad_part=bad_part)))
+
+
+@pytest.mark.parametrize(("offset", "bad_part", "depth_mm"), [
+    ((0.0, 0.0), "none", 20.0),     # body in the slot, both lugs in their notches: seated
+    ((0.0, 0.0), "bent", 12.5),     # one lug twisted out of line: on the rim, the notch depth proud
+    ((0.002, 0.0), "none", None),   # off target: the body on the chamfer, not in
+])
+def test_the_ring_seats_only_with_both_lugs_in_their_notches(offset: tuple[float, float], bad_part: str,
+                                                              depth_mm: float | None) -> None:
+    w = _ring(offset, bad_part)
+    try:
+        assert 2000 * w.hole_geo.half_opening == pytest.approx(30.4)
+        _descend(w)
+        t = w.truth()
+        assert t["inserted"] == (depth_mm == 20.0), t
+        if depth_mm is not None:
+            assert 1000 * t["insertion_depth_m"] == pytest.approx(depth_mm, abs=0.3)
+        else:
+            assert 1000 * t["insertion_depth_m"] < 10.0
+    finally:
+        w.close()
+
+
+def test_a_ring_turned_a_quarter_lands_its_lugs_on_the_rim(tmp_path: Path) -> None:
+    """The notches, not the body, stop a ring whose lugs are out of line: built parts dropped
+    into the slot under gravity, the ring turned 90 degrees about its axis or not."""
+    from sim.config import HoleConfig, HolePartConfig
+    from sim.parts import build_hole_part, build_peg, notched_sectors
+
+    cell = from_dict(sim_config(load_cell(CELLS / "ring_insertion.yaml")))
+    peg, hole = cell.sim.peg, cell.sim.hole
+    assert isinstance(hole, HoleConfig) and peg.lugs is not None
+    assert notched_sectors(32, 0.0152, peg.lugs) == {7, 8, 9, 23, 24, 25}  # 3 sectors at +y and at -y
+    part = HolePartConfig(mount="fixture", size=(0.16, 0.16), thickness=0.03, mass=2.0, position=(0, 0, -0.03), standoff=0.0)
+    g = build_hole_part(tmp_path, part, hole, "ring", peg.size, hole.clearance, True, peg.lugs)
+    r = build_peg(tmp_path, peg, "none", 0.0)
+    depths = {}
+    for yaw in (90.0, 0.0):
+        c = pb.connect(pb.DIRECT)
+        try:
+            pb.setGravity(0, 0, -9.81, physicsClientId=c)
+            pb.loadURDF(str(g.urdf), (0, 0, -0.03), useFixedBase=True, physicsClientId=c)
+            q = pb.getQuaternionFromEuler((0, 0, yaw * 3.141592653589793 / 180))
+            body = pb.loadURDF(str(r.urdf), (0, 0, 0.03), q, flags=pb.URDF_USE_IMPLICIT_CYLINDER, physicsClientId=c)
+            for _ in range(2000):
+                pb.stepSimulation(physicsClientId=c)
+            z = pb.getBasePositionAndOrientation(body, physicsClientId=c)[0][2] - peg.length / 2
+            depths[yaw] = -1000 * z
+        finally:
+            pb.disconnect(c)
+    assert depths[90.0] == pytest.approx(20.0, abs=0.2) and depths[0.0] == pytest.approx(12.5, abs=0.2), depths

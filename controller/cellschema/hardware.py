@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
 NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}$"
 
@@ -109,14 +109,36 @@ class CameraSpec(BaseModel):
 # -- hardware.sim ------------------------------------------------------------------------------
 
 
-class PegSpec(Strict):
-    """The peg: ``size`` is the side (square) or the diameter (round)."""
+class LugSpec(Strict):
+    """A ring's two lugs (seed 000's copper sliding ring): boxes standing out of the ring at
+    its +y and -y sides, ``reach`` beyond its surface, their lower face ``from_tip`` above the
+    ring's tip; the hole part has a notch for each (``hole.notch_depth``)."""
 
-    shape: Literal["square", "round"] = "square"
+    width: Num(0.001, 0.03) = 0.006
+    reach: Num(0.001, 0.02) = 0.003
+    height: Num(0.001, 0.03) = 0.005
+    from_tip: Num(0.0, 0.1) = 0.0125
+
+
+class PegSpec(Strict):
+    """The peg: ``size`` is the side (square) or the diameter (round, ring). A ``ring`` is a
+    round part with two lugs (``lugs``) that must enter their notches too: a multiple
+    peg-in-hole."""
+
+    shape: Literal["square", "round", "ring"] = "square"
     size: Num(0.005, 0.08) = 0.03
     length: Num(0.02, 0.15) = 0.06
     mass: Num(0.001, 2.0) = 0.1
     grasp_from_top: Num(0.0, 0.1) = 0.015
+    lugs: LugSpec | None = Field(default=None, description="ring only: its two lugs")
+
+    @model_validator(mode="after")
+    def _lugs_of_a_ring(self) -> PegSpec:
+        if self.shape == "ring" and self.lugs is None:
+            raise ValueError("a ring needs its lugs: {width, reach, height, from_tip}")
+        if self.shape != "ring" and self.lugs is not None:
+            raise ValueError(f"lugs: only a ring has lugs (this peg is {self.shape})")
+        return self
 
 
 class HoleSpec(Strict):
@@ -125,6 +147,7 @@ class HoleSpec(Strict):
     clearance: Num(0.0, 0.002) = 0.0003
     chamfer: Num(0.0, 0.005) = 0.0015
     depth: Num(0.005, 0.1) = 0.02
+    notch_depth: Num(0.0, 0.1) = Field(default=0.0, description="ring: depth of the lugs' notches below the rim")
 
 
 class HolePartSpec(Strict):
@@ -163,8 +186,11 @@ class SimErrorsSpec(Strict):
     error_radius_m: Num(0.0, 0.035) = 0.004
     grasp_offset_m: Vec3(-0.02, 0.02) = (0.0, 0.0, 0.0)
     grasp_angle_offset_deg: Vec3(-28.0, 28.0) = (0.0, 0.0, 0.0)
-    bad_part: Literal["none", "oversize", "bent"] = "none"
+    bad_part: Literal["none", "oversize", "bent"] = Field(
+        default="none", description="bent: a peg's lower half kinked, or a ring's lug twisted out of line")
     bad_part_amount_m: Num(0.0, 0.02) = 0.0
+    bad_part_kind: Literal["oversize", "bent"] = Field(
+        default="oversize", description="the bad part a cycle gets when one is asked for and bad_part is none")
     randomize: RandomizeSpec = Field(default_factory=RandomizeSpec)
 
 
@@ -286,6 +312,18 @@ def sim_problems(hw: HardwareSpec) -> list[Problem]:
         out.append(((*sp, "hole_part", "mount"), f"must be 'fixture' or an arm name ({', '.join(sorted(names))})", False))
     if sim.hole.depth > part.thickness - 0.002:
         out.append(((*sp, "hole", "depth"), f"must leave a 2 mm floor in the {part.thickness} m thick part", False))
+    lugs = sim.peg.lugs
+    if lugs is not None:
+        floor = sim.hole.depth - sim.hole.notch_depth  # a seated ring's tip to its notches' floor
+        if not 0.0 < sim.hole.notch_depth < sim.hole.depth:
+            out.append(((*sp, "hole", "notch_depth"), "a ring's notches must be deeper than 0 and shallower than the hole", False))
+        elif lugs.from_tip <= floor:
+            out.append(((*sp, "peg", "lugs", "from_tip"),
+                        f"must be above the notches' floor, {floor:.4f} m above a seated ring's tip", False))
+        if lugs.from_tip + lugs.height >= sim.peg.length - sim.peg.grasp_from_top:
+            out.append(((*sp, "peg", "lugs", "height"), "the lugs must end below the grasp", False))
+        if 2 * (sim.peg.size / 2 + lugs.reach + 0.0025) + 0.01 > min(part.size):
+            out.append(((*sp, "hole_part", "size"), "too small for the ring's notches (5 mm of wall needed)", False))
     if sim.peg.size + sim.hole.clearance + 2 * sim.hole.chamfer > min(part.size) - 0.01:
         out.append(((*sp, "hole_part", "size"), "too small for the hole (5 mm of wall needed)", False))
     if part.mount != "fixture" and any(s.mount == "fixture" for s in hw.ft_sensors):
