@@ -2,7 +2,10 @@
 
 The peg-in-hole protocol: the hole is displaced along x or y by -10..10 mm in 1 mm steps (40
 failure cases), each attempted ``attempts`` times (paper: 3), plus ``successes`` attempts with
-no offset (paper: 60); 180 entries in all. The robot moves down until the force passes 10 N
+no offset (paper: 60); 180 entries in all. A task with bad parts (the copper ring's, section 3.3)
+adds ``bad_parts`` attempts with the simulator's bad part (``hardware.sim.errors.bad_part``;
+oversize when that is none) and no offset, labelled ``bad_part``
+(:func:`classifiers.pct.ring_hierarchy`'s level-1 class). The robot moves down until the force passes 10 N
 (``nets/collect_contact.yaml``: the approach holds 10 N, then waits for the force to settle)
 and at the stop the campaign keeps, per attempt:
 
@@ -11,9 +14,10 @@ and at the stop the campaign keeps, per attempt:
 - a camera snapshot of the outcome: RGB, the simulator's instance labels and their part names
   (the labels are the segmentation network's training targets and the ground-truth ablation);
 - the peg's geometry (shape, size, length, where it is grasped);
-- the label path of the hierarchy (``none``, ``x/x-/6``: :func:`classifiers.pct.pih_hierarchy`),
-  the injected offset, the cycle's seed and the simulator's ground truth (inserted or not, the
-  peg and hole poses).
+- the label path of the hierarchy (``none``, ``x/x-/6``, ``bad_part``:
+  :func:`classifiers.pct.pih_hierarchy`, :func:`classifiers.pct.ring_hierarchy`), whether the
+  part was the bad one, the injected offset, the cycle's seed and the simulator's ground truth
+  (inserted or not, the peg and hole poses).
 
 Each attempt is one file ``attempts/<id>.npz`` (arrays and a JSON header; written to a
 temporary name and renamed, so a killed campaign leaves no half attempt) and one line of
@@ -56,13 +60,15 @@ class ContextCampaignError(Exception):
 
 @dataclass(frozen=True)
 class Attempt:
-    """One planned attempt: id, index, cycle seed, hole offset (m, world x/y), label path."""
+    """One planned attempt: id, index, cycle seed, hole offset (m, world x/y), label path, and
+    whether the sim's bad part is injected (then with no offset)."""
 
     attempt_id: int
     index: int
     seed: int
     offset: tuple[float, float]
     label: str
+    bad_part: bool = False
 
 
 def label_of(axis: str, mm: int) -> str:
@@ -73,26 +79,41 @@ def label_of(axis: str, mm: int) -> str:
     return f"{axis}/{axis}{sign}/{abs(mm)}"
 
 
-def plan(seed: int = 0, *, attempts: int = 3, successes: int = 60, max_mm: int = 10) -> list[Attempt]:
+BAD_PART = "bad_part"
+
+
+def plan(seed: int = 0, *, attempts: int = 3, successes: int = 60, max_mm: int = 10,
+         bad_parts: int = 0) -> list[Attempt]:
     """The attempts of a campaign, in order; deterministic in ``seed``.
 
     Round ``r`` of ``attempts`` tries every failure case once (x then y, -max..max mm) and a
-    share of the successes, so a campaign stopped early still covers every case."""
-    if attempts < 1 or successes < 0 or max_mm < 1:
-        raise ValueError("attempts and max_mm must be at least 1, successes at least 0")
+    share of the successes and of the ``bad_parts``, so a campaign stopped early still covers
+    every case. With ``bad_parts=0`` the plan (and so every id) is the one campaigns had before
+    bad parts existed: their directories still resume."""
+    for name, value, least in (("attempts", attempts, 1), ("max_mm", max_mm, 1), ("successes", successes, 0),
+                               ("bad_parts", bad_parts, 0)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < least:
+            raise ValueError(f"{name} must be a whole number of at least {least}, got {value!r}")
     cases = [(axis, mm) for axis in "xy" for mm in range(-max_mm, max_mm + 1) if mm != 0]
     order: list[tuple[str, int]] = []
     for r in range(attempts):
         n_ok = successes // attempts + (r < successes % attempts)
-        # the round's successes spread evenly between its failure cases
-        keyed = [(i / len(cases), c) for i, c in enumerate(cases)] + [((j + 0.5) / n_ok, ("x", 0)) for j in range(n_ok)]
+        n_bad = bad_parts // attempts + (r < bad_parts % attempts)
+        # the round's successes and bad parts spread evenly between its failure cases (a sort
+        # is stable: on equal keys a failure case comes first, then a success, then a bad part)
+        keyed = ([(i / len(cases), c) for i, c in enumerate(cases)] + [((j + 0.5) / n_ok, ("x", 0)) for j in range(n_ok)]
+                 + [((j + 0.5) / n_bad, (BAD_PART, 0)) for j in range(n_bad)])
         order += [c for _, c in sorted(keyed, key=lambda kc: kc[0])]
     out: list[Attempt] = []
     for case in order:
         i = len(out)
         axis, mm = case
+        aid, cycle_seed = seed * 1_000_000 + i, seed * 1_000_003 + i
+        if axis == BAD_PART:
+            out.append(Attempt(aid, i, cycle_seed, (0.0, 0.0), BAD_PART, bad_part=True))
+            continue
         offset = (mm / 1000.0, 0.0) if axis == "x" else (0.0, mm / 1000.0)
-        out.append(Attempt(seed * 1_000_000 + i, i, seed * 1_000_003 + i, offset, label_of(axis, mm)))
+        out.append(Attempt(aid, i, cycle_seed, offset, label_of(axis, mm)))
     return out
 
 
@@ -108,7 +129,10 @@ def _manifest(out: Path, protocol: dict[str, Any]) -> None:
             raise ContextCampaignError(f"{path}: not a campaign manifest ({type(exc).__name__})") from None
         if not isinstance(have, dict) or have.get("format") != FORMAT:
             raise ContextCampaignError(f"{path}: not a {FORMAT} manifest")
-        if have.get("protocol") != protocol:
+        old = have.get("protocol")
+        if isinstance(old, dict):  # a manifest from before bad parts had none
+            old = {"bad_parts": 0, **old}
+        if old != protocol:
             raise ContextCampaignError(f"{path}: holds another campaign (protocol {have.get('protocol')})")
         return
     out.mkdir(parents=True, exist_ok=True)
@@ -162,6 +186,11 @@ class Record:
     @property
     def label(self) -> str:
         return str(self.meta["label"])
+
+    @property
+    def bad_part(self) -> bool:
+        """Whether the attempt had the sim's bad part (a record from before bad parts: no)."""
+        return bool(self.meta.get("bad_part", False))
 
     def wrench(self, sensor: str) -> np.ndarray:
         return np.asarray(self.meta["wrench"][sensor], dtype=np.float64)
@@ -249,19 +278,20 @@ class Snapshots:
 
 
 def collect(cell_path: str | Path, out: str | Path, *, seed: int = 0, attempts: int = 3, successes: int = 60,
-            max_mm: int = 10, endpoint: str | None = None, profile: str | None = None,
+            max_mm: int = 10, bad_parts: int = 0, endpoint: str | None = None, profile: str | None = None,
             runs_root: str | Path | None = None,
             on_attempt: Callable[[Attempt, bool], None] | None = None) -> dict[str, Any]:
     """Run every pending attempt of the campaign on the cell's simulator and store it; counts.
 
     ``endpoint`` defaults to a free loopback port (never the cell's own: another run may be on
     it). An attempt whose cycle faulted is run again once; one with no settled contact at all is
-    missed (counted, not stored)."""
+    missed (counted, not stored). ``bad_parts``: attempts with the sim's bad part (:func:`plan`)."""
     from bus.testing import free_port
     from controller.runner import CellRun, RunError, with_profile
     from controller.runner import load as load_cell
 
     out = Path(out)
+    planned = plan(seed, attempts=attempts, successes=successes, max_mm=max_mm, bad_parts=bad_parts)
     try:
         cell = with_profile(load_cell(cell_path), profile)
     except RunError as exc:
@@ -270,11 +300,11 @@ def collect(cell_path: str | Path, out: str | Path, *, seed: int = 0, attempts: 
     if spec.hardware.sim is None or spec.hardware.camera is None:
         raise ContextCampaignError(f"{cell_path}: the campaign needs a simulated cell with a camera")
     protocol = {"campaign": "seed000", "cell": spec.cell, "seed": seed, "attempts": attempts,
-                "successes": successes, "max_mm": max_mm, "profile": profile or "nominal", "net": NET}
+                "successes": successes, "max_mm": max_mm, "bad_parts": bad_parts, "profile": profile or "nominal", "net": NET}
     _manifest(out, protocol)
     p = spec.hardware.sim.peg  # the part geometry the contact point needs (seed 000 eq. 1-2)
     peg = {"shape": p.shape, "size": p.size, "length": p.length, "grasp_from_top": p.grasp_from_top}
-    todo = list(pending(plan(seed, attempts=attempts, successes=successes, max_mm=max_mm), out))
+    todo = list(pending(planned, out))
     stored = missed = 0
     t0 = time.monotonic()
     if not todo:  # nothing to collect: no simulator to start (it took ~9 s to say so)
@@ -305,7 +335,9 @@ def collect(cell_path: str | Path, out: str | Path, *, seed: int = 0, attempts: 
 
 def _one(run: Any, cams: Snapshots, a: Attempt, out: Path, peg: dict[str, Any]) -> bool:
     for _ in range(2):
-        result = run.cycle(a.index, a.seed, a.offset, reason="campaign seed000")
+        # a bad part's cycle is the same net (collect_contact: down to 10 N, settle): the net
+        # says success when the contact settled, the record's label and flag say it was bad
+        result = run.cycle(a.index, a.seed, a.offset, bad_part=a.bad_part or None, reason="campaign seed000")
         if result.outcome != "fault":
             break
     wrench = _settled(result.skills) if result.outcome == "success" else None
@@ -314,7 +346,7 @@ def _one(run: Any, cams: Snapshots, a: Attempt, out: Path, peg: dict[str, Any]) 
     rgb, labels, names = cams.take()
     truth = result.truth or {}
     record = {
-        "id": a.attempt_id, "index": a.index, "seed": a.seed, "label": a.label,
+        "id": a.attempt_id, "index": a.index, "seed": a.seed, "label": a.label, "bad_part": a.bad_part,
         "offset_m": list(a.offset), "wrench": wrench, "sensor_origin": cams.sensor_origins(),
         "inserted": bool(truth.get("inserted", False)),
         "insertion_depth_m": float(truth.get("insertion_depth_m", 0.0)),
@@ -336,6 +368,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--attempts", type=int, default=3)
     p.add_argument("--successes", type=int, default=60)
     p.add_argument("--max-mm", type=int, default=10)
+    p.add_argument("--bad-parts", type=int, default=0, help="attempts with the sim's bad part (default 0)")
     p.add_argument("--profile", default=None)
     args = p.parse_args(argv)
 
@@ -344,7 +377,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         counts = collect(args.cell, args.out, seed=args.seed, attempts=args.attempts, successes=args.successes,
-                         max_mm=args.max_mm, profile=args.profile, on_attempt=show)
+                         max_mm=args.max_mm, bad_parts=args.bad_parts, profile=args.profile, on_attempt=show)
     except (ContextCampaignError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -183,3 +183,80 @@ def test_cell_collect_runs_the_campaign_and_refuses_what_it_cannot(campaign: Pat
     other = subprocess.run([*cmd[:-2], "--max-mm", "3"], capture_output=True, text=True, timeout=120)
     assert other.returncode != 0 and "holds another campaign" in other.stderr
     assert "Traceback" not in bad.stderr + other.stderr
+
+
+# -- a task with bad parts (the copper ring's protocol, section 3.3) ------------------------------
+
+
+def test_plan_with_bad_parts_spreads_them_like_the_successes() -> None:
+    p = cc.plan(0, attempts=3, successes=60, max_mm=10, bad_parts=20)
+    assert len(p) == 200
+    labels = [a.label for a in p]
+    assert labels.count("bad_part") == 20 and labels.count("none") == 60
+    bad = [a for a in p if a.bad_part]
+    assert [a.label for a in bad] == ["bad_part"] * 20 and all(a.offset == (0.0, 0.0) for a in bad)
+    assert not any(a.bad_part for a in p if a.label != "bad_part")
+    # every round has its share (7, 7, 6), and within a round they are apart, not bunched
+    rounds = [labels[:67], labels[67:134], labels[134:]]
+    assert [r.count("bad_part") for r in rounds] == [7, 7, 6]
+    at = [i for i, lab in enumerate(rounds[0]) if lab == "bad_part"]
+    assert np.diff(at).min() >= 5
+    assert len({a.attempt_id for a in p}) == 200 and len({a.seed for a in p}) == 200
+    assert p == cc.plan(0, attempts=3, successes=60, max_mm=10, bad_parts=20)
+    assert {a.attempt_id for a in cc.plan(1, bad_parts=20)}.isdisjoint(a.attempt_id for a in p)
+    # no bad parts: the plan campaigns had before (their ids, so their directories resume)
+    assert cc.plan(0, attempts=2, successes=4, max_mm=2, bad_parts=0) == cc.plan(0, attempts=2, successes=4, max_mm=2)
+    assert [a.label for a in cc.plan(0, attempts=1, successes=2, max_mm=1, bad_parts=2)] == [
+        "x/x-/1", "x/x+/1", "none", "bad_part", "y/y-/1", "y/y+/1", "none", "bad_part"]
+    with pytest.raises(ValueError, match="bad_parts"):
+        cc.plan(0, bad_parts=-1)
+
+
+@pytest.fixture(scope="module")
+def ring_campaign(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``cell collect CELL --campaign seed000 --bad-parts 2`` on the single-arm cell (its bad part
+    is the sim's default, oversize): 2 rounds of the 4 one-mm cases, a success and a bad part."""
+    out = tmp_path_factory.mktemp("seed000-bad") / "bad"
+    proc = subprocess.run(_collect_cmd(out, "--attempts", "2", "--successes", "2", "--max-mm", "1", "--bad-parts", "2"),
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["attempts"] == 12
+    return out
+
+
+def test_a_campaign_with_bad_parts_labels_and_flags_them(ring_campaign: Path) -> None:
+    records = cc.load(ring_campaign)
+    assert [r.label for r in records] == [a.label for a in cc.plan(0, attempts=2, successes=2, max_mm=1, bad_parts=2)]
+    bad = [r for r in records if r.label == "bad_part"]
+    assert len(bad) == 2 and all(r.bad_part and r.meta["bad_part"] is True for r in bad)
+    assert not any(r.bad_part for r in records if r.label != "bad_part")
+    assert all(r.meta["offset_m"] == [0.0, 0.0] for r in bad)
+    assert not any(r.meta["inserted"] for r in bad)  # the oversize peg stops on the plate
+    assert all(r.meta["inserted"] for r in records if r.label == "none")
+    # the camera sees it: the bad peg out of the hole shows more of itself than a good one in it
+    assert min(r.mask("peg").sum() for r in bad) > max(r.mask("peg").sum() for r in records if r.label == "none") + 50
+    assert json.loads((ring_campaign / cc.MANIFEST).read_text())["protocol"]["bad_parts"] == 2
+    with pytest.raises(cc.ContextCampaignError, match="holds another campaign"):
+        cc.collect(CELL, ring_campaign, attempts=2, successes=2, max_mm=1, bad_parts=3)
+
+
+def test_a_manifest_from_before_bad_parts_still_resumes(campaign: Path, tmp_path: Path) -> None:
+    old = _copy(campaign, tmp_path / "old")
+    manifest = json.loads((old / cc.MANIFEST).read_text())
+    del manifest["protocol"]["bad_parts"]
+    (old / cc.MANIFEST).write_text(json.dumps(manifest), encoding="utf-8")
+    again = cc.collect(CELL, old, attempts=2, successes=4, max_mm=2)  # nothing to do: no simulator
+    assert again["stored_now"] == 0 and again["attempts"] == 20
+    assert not any(r.bad_part for r in cc.load(old))  # its records have no flag: not bad
+    with pytest.raises(cc.ContextCampaignError, match="holds another campaign"):
+        cc.collect(CELL, old, attempts=2, successes=4, max_mm=2, bad_parts=1)
+
+
+def test_bad_parts_minus_one_fails_in_one_line(tmp_path: Path) -> None:
+    for cmd in (_collect_cmd(tmp_path / "a", "--bad-parts", "-1"),
+                [sys.executable, "-m", "experiments.context_campaign", str(CELL), "--out", str(tmp_path / "b"),
+                 "--bad-parts", "-1"]):
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2, proc.stderr
+        assert len(proc.stderr.strip().splitlines()) == 1 and "bad" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

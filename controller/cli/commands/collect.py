@@ -53,6 +53,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--attempts", type=positive_int, default=3, help="seed000: attempts per failure case (default 3)")
     p.add_argument("--successes", type=non_negative_int, default=60, help="seed000: attempts with no error (default 60)")
     p.add_argument("--max-mm", type=positive_int, default=10, help="seed000: the largest offset, mm (default 10)")
+    p.add_argument("--bad-parts", type=non_negative_int, default=0,
+                   help="seed000: attempts with the sim's bad part and no offset, labelled bad_part (default 0)")
     p.add_argument("--record", action="store_true",
                    help="also record the campaign's streams into runs/<run-id>/run.mcap (off: a "
                         "2000-sample campaign is hours of 1 kHz F/T, most of a gigabyte)")
@@ -99,11 +101,12 @@ def _seed000(args: argparse.Namespace) -> int:
     if args.workers > 1 or args.scheduler is not None or args.record:
         raise CliError("--campaign seed000 runs one simulator (no --workers, --scheduler or --record)")
     try:
-        planned = cc.plan(args.seed, attempts=args.attempts, successes=args.successes, max_mm=args.max_mm)
+        planned = cc.plan(args.seed, attempts=args.attempts, successes=args.successes, max_mm=args.max_mm,
+                          bad_parts=args.bad_parts)
         todo = sum(1 for _ in cc.pending(planned, args.out)) if (args.out / cc.MANIFEST).is_file() else len(planned)
         with stop_on_signals(), _Bar(todo, len(planned) - todo) as bar:
             counts = cc.collect(args.cell, args.out, seed=args.seed, attempts=args.attempts, successes=args.successes,
-                                max_mm=args.max_mm, endpoint=args.endpoint, profile=args.profile,
+                                max_mm=args.max_mm, bad_parts=args.bad_parts, endpoint=args.endpoint, profile=args.profile,
                                 runs_root=args.runs, on_attempt=bar.update)
     except cc.ContextCampaignError as exc:
         raise CliError(str(exc)) from None
