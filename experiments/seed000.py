@@ -12,12 +12,19 @@ measures, on one campaign (:mod:`experiments.context_campaign`):
 - ``flat_rf``: scikit-learn's RandomForestClassifier(50) on the leaf labels, same features and
   splits (its level-k answer is its leaf's ancestor);
 - ``unseen_5mm``: every 5 mm case left out of training (section 4.1): the direction at levels
-  1-2 of each left-out attempt, and RMSE_x, RMSE_y of the magnitude the full path gives;
+  1-2 of each left-out attempt, and RMSE_x, RMSE_y of the magnitude the full path gives (only
+  where the campaign has 5 mm cases: the paper measured it for the PiH task alone);
 - ``clus``: CLUS on the main split where it can run (:func:`experiments.clus.run_clus`), else
   the reason;
 - ``network_masks`` (when a mask network is given or ``train_masks`` asks for one): the vision
   and all-features rows again with the masks of :class:`classifiers.segmentation.MaskNet`
   trained on the training split's images, beside the simulator's masks (the ablation).
+
+A campaign with bad parts (records labelled ``bad_part``: the copper ring's task, section 3.3,
+Figure 14) is classified into :func:`classifiers.pct.ring_hierarchy`, whose level 1 has
+``bad_part`` beside ``none``, ``x`` and ``y``; any other into :func:`classifiers.pct.pih_hierarchy`.
+``task`` (``pih`` or ``ring``) names the figures' task: the paper's figures beside them and the
+``seed000.<task>`` key of ``docs/results.json``.
 
 Accuracy at level k is over the test attempts whose true path reaches k (level 1: all; levels
 2-3: the failures), a hit when the predicted path's first k classes are the true ones; the path
@@ -25,6 +32,7 @@ descends to the most probable child at every level (:func:`experiments.clus.leve
 The mean no-error mask (eq. 8) is the training split's, never the test's.
 
     python -m experiments.seed000 --campaign data/seed000/pih --splits 10 --out seed000.json
+    python -m experiments.seed000 --campaign data/seed000/ring --task ring --out seed000-ring.json
 """
 
 from __future__ import annotations
@@ -44,11 +52,13 @@ from sklearn.model_selection import train_test_split
 
 from classifiers.context_features import peg_box
 from classifiers.context_input import ContextFeatures
-from classifiers.pct import Hierarchy, PCTClassifier, pih_hierarchy
+from classifiers.pct import Hierarchy, PCTClassifier, pih_hierarchy, ring_hierarchy
 from experiments.clus import level_accuracy, run_clus, up_the_hierarchy
-from experiments.context_campaign import ContextCampaignError, Record, load
+from experiments.context_campaign import BAD_PART, ContextCampaignError, Record, load
 
 FEATURE_SETS = ("all", "vision", "ft")
+#: the tasks whose figures the paper gives (section 4.2: Figure 13 the PiH's, Figure 14 the ring's)
+TASKS = ("pih", "ring")
 #: the objects of interest of the PiH task (section 3.6: the peg only)
 OBJECTS = ("peg",)
 TREES = 50
@@ -56,7 +66,8 @@ TREES = 50
 PAPER: dict[str, Any] = {
     "pih": {"all": [0.98, 1.0, 0.68], "vision": [0.98, 1.0, 0.68], "ft": [0.92, 0.95, 0.61],
             "level3_x": {"all": 0.55, "vision": 0.5, "ft": 0.5}, "level3_y": {"all": 0.5, "vision": 0.55, "ft": 0.35}},
-    "ring": {"all": [0.88, 0.88, 0.81], "vision": [0.85, 0.85, 0.62], "ft": [0.81, 0.77, 0.77]},
+    "ring": {"all": [0.88, 0.88, 0.81], "vision": [0.85, 0.85, 0.62], "ft": [0.81, 0.77, 0.77],
+             "level3_x": {"all": 0.67, "vision": 0.5, "ft": 0.58}, "level3_y": {"all": 0.9, "vision": 0.6, "ft": 0.9}},
     "unseen_5mm": {"direction_accuracy": 1.0, "rmse_x_mm": 1.0, "rmse_y_mm": 1.91},
 }
 #: the issue's goals (PiH)
@@ -65,6 +76,24 @@ GOALS = {"levels": [0.98, 1.0, 0.85], "unseen_direction": 1.0, "rmse_x_mm": 1.0,
 
 class Seed000Error(Exception):
     """The figures cannot be computed from this campaign; the message is one line."""
+
+
+# -- the hierarchy ------------------------------------------------------------------------------
+
+
+def max_offset_mm(records: Sequence[Record]) -> int:
+    """The largest offset magnitude (mm) among the attempts' labels (``x/x-/6`` -> 6)."""
+    mags = [int(r.label.split("/")[2]) for r in records if r.label not in ("none", BAD_PART)]
+    if not mags:
+        raise Seed000Error("the campaign has no attempt with an offset: no hierarchy below level 1")
+    return max(mags)
+
+
+def hierarchy_of(records: Sequence[Record], max_mm: int | None = None) -> Hierarchy:
+    """The campaign's hierarchy: the ring's (``bad_part`` at level 1) when any attempt is labelled
+    ``bad_part``, else the PiH's; magnitudes up to ``max_mm`` (default: the largest seen)."""
+    mm = max_offset_mm(records) if max_mm is None else max_mm
+    return ring_hierarchy(mm) if any(r.label == BAD_PART for r in records) else pih_hierarchy(mm)
 
 
 # -- features -----------------------------------------------------------------------------------
@@ -145,6 +174,15 @@ def level3_by_axis(h: Hierarchy, P: np.ndarray, truth: Sequence[str]) -> dict[st
     return out
 
 
+def level1_by_class(h: Hierarchy, P: np.ndarray, truth: Sequence[str]) -> dict[str, float]:
+    """Level-1 accuracy of each true level-1 class apart (``bad_part``: how many bad parts were
+    named so)."""
+    pred = [h.nodes[h.descend(p, 0.0)[0]] for p in P.tolist()]
+    top = [t.split("/")[0] for t in truth]
+    return {c: round(float(np.mean([p == t for p, t in zip(pred, top, strict=True) if t == c])), 4)
+            for c in sorted(set(top))}
+
+
 def signed_mm(path: str, axis: str) -> float:
     """The offset a label path says along ``axis`` (mm): ``x/x-/6`` -> -6 along x, 0 along y."""
     parts = path.split("/")
@@ -193,7 +231,8 @@ def levels(records: Sequence[Record], h: Hierarchy, *, seed: int = 0, splits: in
             acc = level_accuracy(h, P, yte)
             out[kind]["splits"].append(acc)
             if i == 0:
-                out[kind].update(level_accuracy=_r4(acc), level3=level3_by_axis(h, P, list(yte)), fit_s=round(fit_s, 2),
+                out[kind].update(level_accuracy=_r4(acc), level3=level3_by_axis(h, P, list(yte)),
+                                 level1_by_class=level1_by_class(h, P, list(yte)), fit_s=round(fit_s, 2),
                                  features=feature_names(kind), train=len(train), test=len(test))
             if kind == "all":
                 acc_rf = level_accuracy(h, flat_proba(h, Xtr, ytr, Xte, seed + i), yte)
@@ -313,29 +352,57 @@ def network_rows(records: Sequence[Record], h: Hierarchy, net_factory: Callable[
     return out
 
 
+def _check_split(campaign: str | Path, records: Sequence[Record]) -> None:
+    """A stratified split needs two attempts of every level-2 class: one to train, one to test."""
+    level2 = ["/".join(r.label.split("/")[:2]) for r in records]
+    few = sorted(c for c in set(level2) if level2.count(c) < 2)
+    if few:
+        raise Seed000Error(f"{campaign}: {len(records)} attempts, {few[0]!r} has {level2.count(few[0])}: too few "
+                           "for an 80/20 split by class (every level-2 class needs 2)")
+
+
+def _protocol(campaign: str | Path) -> dict[str, Any]:
+    """The campaign manifest's protocol (its cell, scale and bad parts), {} if unreadable."""
+    from experiments.context_campaign import MANIFEST
+
+    try:
+        protocol = json.loads((Path(campaign) / MANIFEST).read_text(encoding="utf-8")).get("protocol")
+    except (OSError, ValueError, AttributeError):
+        return {}
+    return protocol if isinstance(protocol, dict) else {}
+
+
 def run(campaign: str | Path, *, seed: int = 0, splits: int = 10, clus: bool = True, unseen_mm: int = 5,
-        net_factory: Callable[[], Any] | None = None,
+        net_factory: Callable[[], Any] | None = None, task: str = "pih",
         log: Callable[[str], None] = lambda _m: None) -> tuple[dict[str, Any], str]:
-    """Every figure of the module doc on one PiH campaign; ``(figures, markdown section)``."""
+    """Every figure of the module doc on one campaign of ``task`` (:data:`TASKS`);
+    ``(figures, markdown section)``."""
+    if task not in TASKS:
+        raise Seed000Error(f"task {task!r}: not one of {', '.join(TASKS)}")
     try:
         records = load(campaign)
     except ContextCampaignError as exc:
         raise Seed000Error(str(exc)) from None
-    if len(records) < 20:
-        raise Seed000Error(f"{campaign}: {len(records)} attempts: too few for an 80/20 split by class")
+    _check_split(campaign, records)
     t0 = time.monotonic()
-    max_mm = max(int(r.label.split("/")[2]) for r in records if r.label != "none")
-    h = pih_hierarchy(max_mm)
-    figures: dict[str, Any] = {"campaign": str(campaign), "attempts": len(records),
+    h = hierarchy_of(records)
+    figures: dict[str, Any] = {"campaign": str(campaign), "task": task, "attempts": len(records),
+                               "hierarchy": "ring" if BAD_PART in h.index else "pih",
+                               "bad_parts": sum(r.label == BAD_PART for r in records),
                                "inserted": sum(bool(r.meta["inserted"]) for r in records),
-                               "classes": len({r.label for r in records}), "seed": seed}
+                               "classes": len({r.label for r in records}), "seed": seed,
+                               "protocol": _protocol(campaign)}
     # how much the wrist's torque at the stop says of the error: with none, and at 6 mm
     tq = {lab: [float(np.hypot(*r.wrench("wrist")[3:5])) for r in records
                 if (r.label == "none") == (lab == "none") and (lab == "none" or r.label.endswith("/6"))]
           for lab in ("none", "6mm")}
     figures["wrist_torque_nm"] = {k: round(float(np.median(v)), 4) if v else None for k, v in tq.items()}
     figures["levels"] = levels(records, h, seed=seed, splits=splits, log=log)
-    figures["unseen_5mm"] = unseen_5mm(records, h, seed=seed, mm=unseen_mm)
+    if any(r.label.endswith(f"/{unseen_mm}") for r in records):
+        figures["unseen_5mm"] = unseen_5mm(records, h, seed=seed, mm=unseen_mm)
+    else:  # the ring's campaign in the paper was too coarse for it; a small one of ours may be too
+        figures["unseen_5mm"] = {"direction_accuracy": None, "rmse_x_mm": None, "rmse_y_mm": None,
+                                 "magnitude_mm": unseen_mm, "reason": f"the campaign has no {unseen_mm} mm case"}
     figures["clus"] = clus_row(records, h, seed=seed, splits=splits) if clus else {"level_accuracy": None, "reason": "not asked for (--no-clus)"}
     if net_factory is not None:
         figures["network_masks"] = network_rows(records, h, net_factory, seed=seed, log=log)
@@ -345,7 +412,8 @@ def run(campaign: str | Path, *, seed: int = 0, splits: int = 10, clus: bool = T
 
 def train_model(campaign: str | Path, out: str | Path, *, kind: str = "all", seed: int = 0,
                 net: Any = None, exclude_mm: int | None = None) -> Path:
-    """Fit seed 000's forest on every attempt of ``campaign`` and save it to ``out`` with its
+    """Fit seed 000's forest on every attempt of ``campaign`` (in :func:`hierarchy_of`'s hierarchy:
+    with bad parts, ``bad_part`` is one of its classes) and save it to ``out`` with its
     feature recipe (:class:`classifiers.context_input.ContextFeatures`), so that a cell's
     ``context`` guard computes the same features live from an ``observe`` skill's observation.
     ``net``: a fitted mask network, saved with the model: live masks then come from it (the
@@ -371,9 +439,9 @@ def train_model(campaign: str | Path, out: str | Path, *, kind: str = "all", see
         f.masks, f.net = "network", net
     X = np.asarray([f.vector(r.wrench(f.sensor), {o: masks(r, o) for o in f.objects} if f.uses_vision else None)
                     for r in records])
-    # the whole hierarchy, magnitudes left out included: a guard may compare with any of them
-    max_mm = max([int(r.label.split("/")[2]) for r in records if r.label != "none"] + [exclude_mm or 0])
-    h = pih_hierarchy(max_mm)
+    # the whole hierarchy, magnitudes left out included: a guard may compare with any of them;
+    # the ring's (bad_part a level-1 class) when the campaign has bad parts
+    h = hierarchy_of(records, max(max_offset_mm(records), exclude_mm or 0))
     model = PCTClassifier(n_estimators=TREES, max_features=math.isqrt(X.shape[1]) + 1, hierarchy=h.nodes,
                           random_state=seed, features=f.names()).fit(X, [r.label for r in records])
     target = storage.save(model, out, extra_files=f.files())
@@ -385,28 +453,42 @@ def train_model(campaign: str | Path, out: str | Path, *, kind: str = "all", see
 
 
 def public_results(figures: dict[str, Any]) -> dict[str, Any]:
-    """The ``seed000`` entry of ``docs/results.json`` for the PiH task (the issue's keys)."""
+    """The ``seed000`` entry of ``docs/results.json`` for the figures' task (the issue's keys):
+    ``seed000.pih`` or ``seed000.ring``."""
+    task = figures.get("task", "pih")
     lv = figures["levels"]
     # level_accuracy: the mean over the splits (one split's 36 test attempts vary by +-10 points)
-    pih: dict[str, Any] = {k: {"level_accuracy": lv[k]["over_splits"]["mean"], "split0": lv[k]["level_accuracy"],
-                               "over_splits": lv[k]["over_splits"]} for k in (*FEATURE_SETS, "flat_rf")}
+    entry: dict[str, Any] = {k: {"level_accuracy": lv[k]["over_splits"]["mean"], "split0": lv[k]["level_accuracy"],
+                                 "over_splits": lv[k]["over_splits"]} for k in (*FEATURE_SETS, "flat_rf")}
     u = figures["unseen_5mm"]
-    pih["unseen_5mm"] = {k: u[k] for k in ("direction_accuracy", "rmse_x_mm", "rmse_y_mm")}
+    entry["unseen_5mm"] = {k: u[k] for k in ("direction_accuracy", "rmse_x_mm", "rmse_y_mm", "reason") if k in u}
     c = figures["clus"]
-    pih["clus"] = ({"level_accuracy": c["over_splits"]["mean"], "split0": c["level_accuracy"], "over_splits": c["over_splits"],
-                    "failed_splits": len(c.get("failed_splits") or []), "splits_run": c.get("splits_run")}
-                   if c.get("over_splits") is not None else {"level_accuracy": None, "reason": c.get("reason")})
+    entry["clus"] = ({"level_accuracy": c["over_splits"]["mean"], "split0": c["level_accuracy"], "over_splits": c["over_splits"],
+                      "failed_splits": len(c.get("failed_splits") or []), "splits_run": c.get("splits_run")}
+                     if c.get("over_splits") is not None else {"level_accuracy": None, "reason": c.get("reason")})
     if "network_masks" in figures:
         n = figures["network_masks"]
-        pih["network_masks"] = {"vision": {"level_accuracy": n["vision"]["level_accuracy"]},
-                                "all": {"level_accuracy": n["all"]["level_accuracy"]}, "test_iou": n["test_iou"]}
-    pih["attempts"] = figures["attempts"]
-    return {"seed000": {"pih": pih}}
+        entry["network_masks"] = {"vision": {"level_accuracy": n["vision"]["level_accuracy"]},
+                                  "all": {"level_accuracy": n["all"]["level_accuracy"]}, "test_iou": n["test_iou"]}
+    entry["attempts"] = figures["attempts"]
+    entry["hierarchy"] = figures.get("hierarchy", "pih")
+    entry["bad_parts"] = figures.get("bad_parts", 0)
+    if task == "ring":
+        entry["bad_part_level1"] = (lv["all"].get("level1_by_class") or {}).get(BAD_PART)
+    return {"seed000": {task: entry}}
 
 
-def public_results_profiles(by_profile: dict[str, dict[str, Any]]) -> dict[str, Any]:
+def not_measured(reason: str) -> dict[str, Any]:
+    """A task's ``docs/results.json`` entry when its figures were not measured: the same keys,
+    null, and why."""
+    return {"reason": reason, **{k: {"level_accuracy": None} for k in FEATURE_SETS},
+            "clus": {"level_accuracy": None, "reason": reason}}
+
+
+def public_results_profiles(by_profile: dict[str, dict[str, Any]], ring: dict[str, Any] | None = None) -> dict[str, Any]:
     """The ``seed000`` entry for figures under several profiles: ``seed000.pih`` is the nominal
-    profile's (the issue's keys), ``seed000.<profile>.pih`` each other's."""
+    profile's (the issue's keys), ``seed000.<profile>.pih`` each other's; with ``ring`` (the
+    ring task's figures, or ``{"skipped": reason}``), ``seed000.ring`` beside them."""
     out: dict[str, Any] = {}
     for profile, figures in by_profile.items():
         pih = public_results(figures)["seed000"]["pih"]
@@ -414,7 +496,16 @@ def public_results_profiles(by_profile: dict[str, dict[str, Any]]) -> dict[str, 
             out["pih"] = pih
         else:
             out[profile] = {"pih": pih}
+    if ring is not None:
+        out["ring"] = not_measured(ring["skipped"]) if "skipped" in ring else public_results(ring)["seed000"]["ring"]
     return {"seed000": out}
+
+
+def ring_section(ring: dict[str, Any]) -> str:
+    """The markdown of the ring task's figures, or of why they were not measured."""
+    if "skipped" in ring:
+        return f"### The copper ring's task (section 3.3, Figure 14)\n\nNot measured: {ring['skipped']}."
+    return section(ring)
 
 
 def sections(by_profile: dict[str, dict[str, Any]]) -> str:
@@ -433,21 +524,28 @@ def _met(ok: bool) -> str:
 
 def section(figures: dict[str, Any], *, intro: bool = True) -> str:
     """The markdown of docs/results.md's seed 000 section (``intro=False``: without its heading
-    and introduction, under a heading naming the figures' profile)."""
+    and introduction, under a heading naming the figures' profile). The ring's figures
+    (``task`` ``ring``) get their own heading, the paper's Figure 14 beside them."""
+    task = figures.get("task", "pih")
+    paper = PAPER[task]
     lv, u = figures["levels"], figures["unseen_5mm"]
     n = lv["all"]["over_splits"]["n"]
-    def row(name: str, r: dict[str, Any], paper: Sequence[float] | None = None, by_axis: dict[str, Any] | None = None) -> str:
+
+    def row(name: str, r: dict[str, Any], kind: str | None = None, by_axis: dict[str, Any] | None = None) -> str:
         m, sd = r["over_splits"]["mean"], r["over_splits"]["sd"]
         cells = [f"{_pct(mi)} +- {100 * si:.1f}" for mi, si in zip(m, sd, strict=True)]
         first = " / ".join(_pct(v) for v in r["level_accuracy"]) if r.get("level_accuracy") else "failed"
         axis = f"{_pct(by_axis['x'])} / {_pct(by_axis['y'])}" if by_axis else ""
-        return (f"| {name} | {' | '.join(cells)} | {first} | {axis} | "
-                f"{' / '.join(_pct(p) for p in paper) if paper else ''} |")
+        theirs = ""
+        if kind is not None:
+            theirs = (" / ".join(_pct(p) for p in paper[kind])
+                      + f"; level 3 x / y {_pct(paper['level3_x'][kind])} / {_pct(paper['level3_y'][kind])}")
+        return f"| {name} | {' | '.join(cells)} | {first} | {axis} | {theirs} |"
 
     lines = [
         "| features | level 1 | level 2 | level 3 | split 0 (l1 / l2 / l3) | split 0 level 3, x / y | paper (l1 / l2 / l3) |",
         "| --- | --- | --- | --- | --- | --- | --- |",
-        *[row(kind, lv[kind], PAPER["pih"][kind], lv[kind]["level3"]) for kind in FEATURE_SETS],
+        *[row(kind, lv[kind], kind, lv[kind]["level3"]) for kind in FEATURE_SETS],
         row("all, flat RandomForest(50)", lv["flat_rf"]),
     ]
     c = figures["clus"]
@@ -459,14 +557,29 @@ def section(figures: dict[str, Any], *, intro: bool = True) -> str:
             lines.append(f"| {kind}, network masks (split 0) | | | | {' / '.join(_pct(v) for v in nm[kind]['level_accuracy'])} | | |")
     a = lv["all"]["over_splits"]["mean"]  # the goals are judged on the mean: one split's 36 attempts vary a lot
     goal = GOALS["levels"]
-    head = [
-        "## Seed 000: failure context from the contact point and the peg's mask (issue 15)",
-        "",
-        "Kovač et al., *Determining exception context in assembly operations from multimodal data* "
-        "(`python -m experiments.seed000`), the peg-in-hole task on the single-arm cell "
-        "(`experiments/context_campaign.py`: the hole displaced along x or y, stopped at 10 N).",
-        "",
-    ] if intro else [f"### Under the `{figures.get('profile', '?')}` profile", ""]
+    if task == "ring":
+        cell = (figures.get("protocol") or {}).get("cell", "?")
+        head = [
+            "### The copper ring's task (section 3.3, Figure 14)",
+            "",
+            f"The `{cell}` cell's context campaign with {figures.get('bad_parts', 0)} attempts with the simulator's "
+            "bad part (no offset; label `bad_part`) beside the offsets and the successes, classified into the ring's "
+            "hierarchy (`bad_part` a level-1 class beside `none`, `x` and `y`: `classifiers.pct.ring_hierarchy`). "
+            "The paper's database is real insertions (offsets of 1-3 mm and deformed parts, at least four "
+            "attempts per case in each of four slots); its figures are beside ours, never adjusted.",
+            "",
+        ]
+    elif intro:
+        head = [
+            "## Seed 000: failure context from the contact point and the peg's mask (issue 15)",
+            "",
+            "Kovač et al., *Determining exception context in assembly operations from multimodal data* "
+            "(`python -m experiments.seed000`), the peg-in-hole task on the single-arm cell "
+            "(`experiments/context_campaign.py`: the hole displaced along x or y, stopped at 10 N).",
+            "",
+        ]
+    else:
+        head = [f"### Under the `{figures.get('profile', '?')}` profile", ""]
     text = [
         *head,
         f"{figures['attempts']} attempts ({figures['classes']} classes; {figures['inserted']} ended inserted by the "
@@ -478,15 +591,28 @@ def section(figures: dict[str, Any], *, intro: bool = True) -> str:
         "",
         *lines,
         "",
-        f"- **Goals (issue 15, PiH), on the mean over the {n} splits with all features.** Level 1 >= 98%: "
-        f"{_met(a[0] >= goal[0])} ({_pct(a[0])}); level 2 = 100%: {_met(a[1] >= goal[1])} ({_pct(a[1])}); "
-        f"level 3 >= 85%: {_met(a[2] >= goal[2])} ({_pct(a[2])}).",
-        f"- **Unseen magnitude (section 4.1).** All {u['held_out']} {u['magnitude_mm']} mm attempts left out of training: direction "
-        f"(levels 1-2) right for {_pct(u['direction_accuracy'])} (paper 100%; goal 100%: "
-        f"{_met(u['direction_accuracy'] >= 1.0)}); RMSE_x {u['rmse_x_mm']} mm (paper 1, goal <= 1: "
-        f"{_met(u['rmse_x_mm'] is not None and u['rmse_x_mm'] <= GOALS['rmse_x_mm'])}), RMSE_y {u['rmse_y_mm']} mm "
-        f"(paper 1.91, goal < 1.91: {_met(u['rmse_y_mm'] is not None and u['rmse_y_mm'] < GOALS['rmse_y_mm'])}).",
     ]
+    if task == "pih":
+        text.append(
+            f"- **Goals (issue 15, PiH), on the mean over the {n} splits with all features.** Level 1 >= 98%: "
+            f"{_met(a[0] >= goal[0])} ({_pct(a[0])}); level 2 = 100%: {_met(a[1] >= goal[1])} ({_pct(a[1])}); "
+            f"level 3 >= 85%: {_met(a[2] >= goal[2])} ({_pct(a[2])}).")
+    else:
+        bp = (lv["all"].get("level1_by_class") or {}).get(BAD_PART)
+        text.append(
+            f"- **Against Figure 14, on the mean over the {n} splits with all features.** Level 1 {_pct(a[0])} "
+            f"(paper {_pct(paper['all'][0])}), level 2 {_pct(a[1])} ({_pct(paper['all'][1])}), level 3 {_pct(a[2])} "
+            f"({_pct(paper['all'][2])}); split 0's bad parts named `bad_part` at level 1: {_pct(bp)}.")
+    if u.get("direction_accuracy") is None:
+        text.append(f"- **Unseen magnitude (section 4.1).** Not measured: {u.get('reason', 'no such case')}"
+                    + (" (the paper measured it for the PiH task alone)." if task == "ring" else "."))
+    else:
+        text.append(
+            f"- **Unseen magnitude (section 4.1).** All {u['held_out']} {u['magnitude_mm']} mm attempts left out of training: direction "
+            f"(levels 1-2) right for {_pct(u['direction_accuracy'])} (paper 100%; goal 100%: "
+            f"{_met(u['direction_accuracy'] >= 1.0)}); RMSE_x {u['rmse_x_mm']} mm (paper 1, goal <= 1: "
+            f"{_met(u['rmse_x_mm'] is not None and u['rmse_x_mm'] <= GOALS['rmse_x_mm'])}), RMSE_y {u['rmse_y_mm']} mm "
+            f"(paper 1.91, goal < 1.91: {_met(u['rmse_y_mm'] is not None and u['rmse_y_mm'] < GOALS['rmse_y_mm'])}).")
     tq = figures.get("wrist_torque_nm") or {}
     if tq.get("none") is not None and tq.get("6mm") is not None:
         text.append(f"- **What the F/T sees.** At the stop the wrist's torque (|Tx, Ty|, median) is {tq['none']:.3f} N m "
@@ -518,6 +644,8 @@ def section(figures: dict[str, Any], *, intro: bool = True) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m experiments.seed000", description=__doc__.splitlines()[0])
     p.add_argument("--campaign", required=True, type=Path)
+    p.add_argument("--task", choices=TASKS, default="pih",
+                   help="the campaign's task: pih (Figure 13's figures beside ours) or ring (Figure 14's)")
     p.add_argument("--splits", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-clus", action="store_true")
@@ -548,7 +676,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         figures, text = run(args.campaign, seed=args.seed, splits=args.splits, clus=not args.no_clus,
-                            net_factory=factory, log=lambda m: print(m, file=sys.stderr, flush=True))
+                            net_factory=factory, task=args.task, log=lambda m: print(m, file=sys.stderr, flush=True))
     except Seed000Error as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -260,3 +260,42 @@ def test_bad_parts_minus_one_fails_in_one_line(tmp_path: Path) -> None:
         assert proc.returncode == 2, proc.stderr
         assert len(proc.stderr.strip().splitlines()) == 1 and "bad" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_the_figures_of_a_campaign_with_bad_parts_use_the_ring_hierarchy(ring_campaign: Path, campaign: Path,
+                                                                          tmp_path: Path) -> None:
+    from classifiers import load
+    from classifiers.context_input import attach_recipe
+
+    records = cc.load(ring_campaign)
+    h = seed000.hierarchy_of(records)
+    assert h.level_names[1] == {"none", "bad_part", "x", "y"}
+    assert "bad_part" not in seed000.hierarchy_of(cc.load(campaign)).index  # no bad part: the PiH's
+    figures, text = seed000.run(ring_campaign, splits=2, clus=False, task="ring")
+    assert figures["hierarchy"] == "ring" and figures["bad_parts"] == 2
+    pub = seed000.public_results(figures)["seed000"]
+    assert set(pub) == {"ring"}
+    ring = pub["ring"]
+    for kind in ("all", "vision", "ft"):
+        acc = ring[kind]["level_accuracy"]
+        assert len(acc) == 3 and all(0.0 <= a <= 1.0 for a in acc)
+    assert "bad_part" in figures["levels"]["all"]["level1_by_class"]
+    assert 0.0 <= ring["bad_part_level1"] <= 1.0
+    assert ring["clus"]["level_accuracy"] is None and "not asked" in ring["clus"]["reason"]
+    # no 5 mm case in this campaign: not measured, and said so (the paper measured it for PiH alone)
+    assert ring["unseen_5mm"]["direction_accuracy"] is None and "5 mm" in ring["unseen_5mm"]["reason"]
+    assert "Figure 14" in text and "88.0% / 88.0% / 81.0%" in text and "Not measured" in text
+    assert "Goals (issue 15, PiH)" not in text
+    # the model --save-model writes knows the bad part as a class
+    where = seed000.train_model(ring_campaign, tmp_path / "ring_model")
+    model = attach_recipe(load(where), where)
+    assert "bad_part" in model.class_hierarchy.nodes
+    bad = next(r for r in records if r.label == "bad_part")
+    x = model.context_recipe.vector(bad.wrench("wrist"), {"peg": bad.mask("peg")})
+    assert model.context_one(x).path in model.class_hierarchy.nodes
+    with pytest.raises(seed000.Seed000Error, match="task"):
+        seed000.run(ring_campaign, task="cranfield")
+    # the report's entry when the ring's cell is missing: the same keys, null, and why
+    missing = seed000.public_results_profiles({}, {"skipped": "cells/ring_insertion.yaml: no such cell"})["seed000"]["ring"]
+    assert missing["all"]["level_accuracy"] is None and "no such cell" in missing["clus"]["reason"]
+
