@@ -550,6 +550,8 @@ class ExtraScale:
     seed000_attempts: int = 3
     seed000_successes: int = 60
     seed000_splits: int = 10
+    #: seed 000's ring task: attempts with the sim's bad part (beside the offsets and successes above)
+    seed000_bad_parts: int = 20
     #: seed 003: demonstrators and sequences of each in the task-primitive campaign, and runs per model
     primitive_demonstrators: int = 10
     primitive_sequences: int = 3
@@ -565,6 +567,7 @@ EXTRA_OPTIONS = (
     ("seed000_attempts", "seed000: attempts per failure case (the paper's 3)"),
     ("seed000_successes", "seed000: attempts with no error (the paper's 60)"),
     ("seed000_splits", "seed000: random 80/20 splits"),
+    ("seed000_bad_parts", "seed000: the ring task's attempts with a bad part"),
     ("primitive_demonstrators", "seed003: demonstrators of the task-primitive campaign (the last 3 unseen)"),
     ("primitive_sequences", "seed003: sequences per demonstrator"),
     ("seed003_runs", "seed003: runs per model of Table IV (the paper's 10)"),
@@ -602,7 +605,7 @@ def measure_extra(part: str, data: Path, scale: ExtraScale, log: Callable[[str],
     if part == "seed004":
         return _seed004(data / "seed004", scale, log, cells_dir / "pih_single_arm.yaml")
     if part == "seed000":
-        return _seed000(data / "seed000", scale, log, cells_dir / "pih_single_arm.yaml")
+        return _seed000(data / "seed000", scale, log, cells_dir / "pih_single_arm.yaml", cells_dir / RING_CELL)
     if part == "seed003":
         return _seed003(data / "seed003", scale, log, cells_dir / "pih_single_arm.yaml")
     raise ReportError(f"no report part {part!r} (parts: {', '.join(map(str, (*ALL_TABLES, *EXTRA_PARTS)))})")
@@ -633,9 +636,16 @@ def _seed004(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Pa
     return {"figures": figures, "section": section}
 
 
-def _seed000(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Path) -> dict[str, Any]:
+#: seed 000's second task, the copper ring (its cell, under cells/)
+RING_CELL = "ring_insertion.yaml"
+#: the ring campaign's largest offset (mm): the PiH campaign's scale (the paper's ring had 1-3 mm)
+RING_MAX_MM = 10
+
+
+def _seed000(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Path, ring_cell: Path) -> dict[str, Any]:
     """Seed 000's figures under ``nominal`` (with the mask network's rows) and ``realistic``: each
-    profile's PiH context campaign (resumable) then :func:`experiments.seed000.run`."""
+    profile's PiH context campaign (resumable) then :func:`experiments.seed000.run`; then the
+    ring task's (:func:`_seed000_ring`)."""
     from experiments import context_campaign, seed000
 
     out: dict[str, Any] = {}
@@ -654,7 +664,32 @@ def _seed000(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Pa
             raise ReportError(f"seed000 ({profile}): {exc}") from None
         figures["profile"] = profile
         out[profile] = figures
-    return {"figures": out, "section": seed000.sections(out)}
+    ring = _seed000_ring(root / "ring", scale, log, ring_cell)
+    return {"figures": out, "ring": ring, "section": seed000.sections(out) + "\n\n" + seed000.ring_section(ring)}
+
+
+def _seed000_ring(where: Path, scale: ExtraScale, log: Callable[[str], None], cell: Path, *,
+                  max_mm: int = RING_MAX_MM) -> dict[str, Any]:
+    """The ring task's figures (nominal profile; no mask network: its classes are the PiH
+    cell's parts): its context campaign with ``seed000_bad_parts`` bad parts (resumable), then
+    :func:`experiments.seed000.run` with ``task="ring"``; ``{"skipped": why}`` without its cell."""
+    from experiments import context_campaign, seed000
+
+    if not cell.is_file():
+        why = f"{cell}: no such cell (the ring task's cell is not in this checkout)"
+        log(f"seed000 (ring): skipped: {why}")
+        return {"skipped": why}
+    try:
+        counts = context_campaign.collect(
+            cell, where, attempts=scale.seed000_attempts, successes=scale.seed000_successes, max_mm=max_mm,
+            bad_parts=scale.seed000_bad_parts,
+            on_attempt=lambda a, ok: log(f"seed000 (ring): {a.index} {a.label} {'stored' if ok else 'missed'}"))
+        log(f"seed000 (ring): campaign {counts}")
+        figures, _ = seed000.run(where, splits=scale.seed000_splits, task="ring",
+                                 log=lambda m: log(f"seed000 (ring): {m}"))
+    except (context_campaign.ContextCampaignError, seed000.Seed000Error) as exc:
+        raise ReportError(f"seed000 (ring): {exc}") from None
+    return figures
 
 
 #: seed 003: planned seconds per demonstration sequence (experiments.primitive_campaign)
@@ -702,7 +737,8 @@ def public_extra(part: str, figures: dict[str, Any]) -> dict[str, Any]:
     if part == "seed000":
         from experiments import seed000
 
-        return seed000.public_results_profiles(figures["figures"])
+        # a run from before the ring task has no "ring": it says nothing of it
+        return seed000.public_results_profiles(figures["figures"], figures.get("ring"))
     if part == "seed003":
         from experiments import seed003
 

@@ -299,3 +299,23 @@ def test_the_figures_of_a_campaign_with_bad_parts_use_the_ring_hierarchy(ring_ca
     missing = seed000.public_results_profiles({}, {"skipped": "cells/ring_insertion.yaml: no such cell"})["seed000"]["ring"]
     assert missing["all"]["level_accuracy"] is None and "no such cell" in missing["clus"]["reason"]
 
+
+def test_the_reports_ring_part(ring_campaign: Path, tmp_path: Path) -> None:
+    """The report's seed000 part's ring task: skipped, and said so, without its cell; on a
+    campaign already collected (no simulator), its figures and docs/results.json's keys."""
+    from experiments import report
+
+    said: list[str] = []
+    scale = report.ExtraScale(seed000_attempts=2, seed000_successes=2, seed000_bad_parts=2, seed000_splits=2)
+    skipped = report._seed000_ring(tmp_path / "ring", scale, said.append, tmp_path / "ring_insertion.yaml")
+    assert "no such cell" in skipped["skipped"] and any("skipped" in m for m in said)
+    assert not (tmp_path / "ring").exists()
+    figures = report._seed000_ring(ring_campaign, scale, said.append, CELL, max_mm=1)
+    assert figures["task"] == "ring" and figures["levels"]["all"]["over_splits"]["n"] == 2
+    for ring in (figures, skipped):
+        pub = report.public_extra("seed000", {"figures": {}, "ring": ring, "section": ""})["seed000"]["ring"]
+        assert all(k in pub for k in ("all", "vision", "ft", "clus"))
+        assert pub["clus"]["level_accuracy"] is not None or pub["clus"]["reason"]
+    assert "ring" not in report.public_extra("seed000", {"figures": {}, "section": ""})["seed000"]  # an older run's
+    with pytest.raises(report.ReportError, match=r"seed000 \(ring\).*holds another campaign"):
+        report._seed000_ring(ring_campaign, scale, said.append, CELL)  # the report's max_mm is 10
