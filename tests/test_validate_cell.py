@@ -13,7 +13,8 @@ from controller.validate import check_cell
 from fastcell import shipped_cell_text
 
 ROOT = Path(__file__).resolve().parents[1]
-CELLS = ["pih_single_arm.yaml", "pih_dual_arm.yaml"]
+CELLS = sorted(p.name for p in (ROOT / "cells").glob("*.yaml"))  # every shipped cell
+NETS = sorted(p.name for p in (ROOT / "cells" / "nets").glob("*.yaml"))
 
 
 @pytest.mark.parametrize("name", CELLS)
@@ -21,8 +22,7 @@ def test_shipped_cells_validate(name: str) -> None:
     assert check_cell(ROOT / "cells" / name) == []
 
 
-@pytest.mark.parametrize("name", ["pih_insert.yaml", "pih_recovery.yaml", "collect_contact.yaml", "pih_learn.yaml",
-                                  "exception_learning.yaml"])
+@pytest.mark.parametrize("name", NETS)
 def test_shipped_nets_are_bounded_and_sound(name: str) -> None:
     r = petri.reachability(petri.load(ROOT / "cells" / "nets" / name))
     assert r.bounded and r.sound and r.num_deadlocks == 0
