@@ -279,18 +279,24 @@ class Snapshots:
 
 def collect(cell_path: str | Path, out: str | Path, *, seed: int = 0, attempts: int = 3, successes: int = 60,
             max_mm: int = 10, bad_parts: int = 0, endpoint: str | None = None, profile: str | None = None,
-            runs_root: str | Path | None = None,
+            runs_root: str | Path | None = None, workers: int = 1,
             on_attempt: Callable[[Attempt, bool], None] | None = None) -> dict[str, Any]:
     """Run every pending attempt of the campaign on the cell's simulator and store it; counts.
 
     ``endpoint`` defaults to a free loopback port (never the cell's own: another run may be on
     it). An attempt whose cycle faulted is run again once; one with no settled contact at all is
-    missed (counted, not stored). ``bad_parts``: attempts with the sim's bad part (:func:`plan`)."""
+    missed (counted, not stored). ``bad_parts``: attempts with the sim's bad part (:func:`plan`).
+    ``workers`` > 1: that many simulator + controller pairs, each in a process of its own on its
+    own endpoint (``endpoint``'s port + i, else free ports), each given every ``workers``-th
+    pending attempt; this process stores what they measure, so the campaign's files are the
+    same as one worker's (an attempt's cycle is a function of its seed, not of its worker)."""
     from bus.testing import free_port
     from controller.runner import CellRun, RunError, with_profile
     from controller.runner import load as load_cell
 
     out = Path(out)
+    if workers < 1:
+        raise ContextCampaignError(f"workers: at least 1, got {workers}")
     planned = plan(seed, attempts=attempts, successes=successes, max_mm=max_mm, bad_parts=bad_parts)
     try:
         cell = with_profile(load_cell(cell_path), profile)
@@ -309,6 +315,10 @@ def collect(cell_path: str | Path, out: str | Path, *, seed: int = 0, attempts: 
     t0 = time.monotonic()
     if not todo:  # nothing to collect: no simulator to start (it took ~9 s to say so)
         return {"campaign": str(out), "stored_now": 0, "missed": 0, "attempts": len(stored_ids(out)), "wall_s": 0.0}
+    if workers > 1:
+        stored, missed = _collect_parallel(cell, todo, out, peg, workers, endpoint, runs_root, on_attempt)
+        return {"campaign": str(out), "stored_now": stored, "missed": missed, "attempts": len(stored_ids(out)),
+                "wall_s": round(time.monotonic() - t0, 1), "workers": workers}
     endpoint = endpoint or f"tcp/127.0.0.1:{free_port()}"
     try:
         with CellRun(cell, endpoint=endpoint, runs_root=runs_root or out / "runs", record=False,
@@ -334,6 +344,16 @@ def collect(cell_path: str | Path, out: str | Path, *, seed: int = 0, attempts: 
 
 
 def _one(run: Any, cams: Snapshots, a: Attempt, out: Path, peg: dict[str, Any]) -> bool:
+    """Run attempt ``a`` and store it; whether it was stored (else missed)."""
+    measured = _measure(run, cams, a, peg)
+    if measured is not None:
+        store(out, *measured)
+    return measured is not None
+
+
+def _measure(run: Any, cams: Snapshots, a: Attempt,
+             peg: dict[str, Any]) -> tuple[dict[str, Any], dict[str, np.ndarray]] | None:
+    """Run attempt ``a``: its record and arrays, or None when it had no settled contact."""
     for _ in range(2):
         # a bad part's cycle is the same net (collect_contact: down to 10 N, settle): the net
         # says success when the contact settled, the record's label and flag say it was bad
@@ -342,7 +362,7 @@ def _one(run: Any, cams: Snapshots, a: Attempt, out: Path, peg: dict[str, Any]) 
             break
     wrench = _settled(result.skills) if result.outcome == "success" else None
     if wrench is None or not all(np.isfinite(v).all() for v in wrench.values()):
-        return False
+        return None
     rgb, labels, names = cams.take()
     truth = result.truth or {}
     record = {
@@ -355,9 +375,98 @@ def _one(run: Any, cams: Snapshots, a: Attempt, out: Path, peg: dict[str, Any]) 
         "names": {str(k): v for k, v in names.items()},
         "peg": peg,
     }
-    store(out, record, {"rgb": np.ascontiguousarray(rgb, dtype=np.uint8),
-                        "labels": np.ascontiguousarray(labels, dtype=np.uint16)})
-    return True
+    return record, {"rgb": np.ascontiguousarray(rgb, dtype=np.uint8),
+                    "labels": np.ascontiguousarray(labels, dtype=np.uint16)}
+
+
+def _collect_parallel(cell: Any, todo: list[Attempt], out: Path, peg: dict[str, Any], workers: int,
+                      endpoint: str | None, runs_root: str | Path | None,
+                      on_attempt: Callable[[Attempt, bool], None] | None) -> tuple[int, int]:
+    """:func:`collect` with ``workers`` processes; (stored, missed). A worker that fails or dies
+    is one line; what was stored before stays."""
+    import multiprocessing as mp
+    import queue
+
+    from experiments.campaign import CampaignError, worker_endpoints
+
+    try:
+        endpoints = worker_endpoints(workers, endpoint)
+    except CampaignError as exc:
+        raise ContextCampaignError(str(exc)) from None
+    sim = cell.spec.hardware.sim
+    job = {"parent": os.getpid(), "cell": str(cell.path), "profile": sim.profile if sim is not None else None,
+           "runs_root": str(runs_root or out / "runs"), "peg": peg}
+    ctx = mp.get_context("spawn")  # a fresh interpreter: no Zenoh session or thread inherited
+    results: Any = ctx.Queue()
+    by_index = {a.index: a for a in todo}
+    procs = [ctx.Process(target=_worker, args=(job, endpoints[i], _as_rows(todo[i::workers]), results), daemon=True)
+             for i in range(workers) if todo[i::workers]]
+    stored = missed = done = 0
+    errors: list[str] = []
+    try:
+        for p in procs:
+            p.start()
+        while done < len(procs):
+            try:
+                msg = results.get(timeout=1.0)
+            except queue.Empty:
+                if not any(p.is_alive() for p in procs) and results.empty():
+                    errors.append("a campaign worker died")
+                    break
+                continue
+            if msg[0] == "attempt":
+                _, index, measured = msg
+                if measured is not None:
+                    store(out, *measured)
+                stored += measured is not None
+                missed += measured is None
+                if on_attempt:
+                    on_attempt(by_index[index], measured is not None)
+            elif msg[0] == "done":
+                done += 1
+            else:  # "error"
+                done += 1
+                errors.append(msg[1])
+    finally:
+        for p in procs:
+            if p.pid is None:  # never started
+                continue
+            p.join(timeout=30.0)
+            if p.is_alive():
+                p.terminate()
+                p.join(timeout=10.0)
+    if errors:
+        raise ContextCampaignError(f"{out}: {errors[0]} (the attempts stored so far are kept)")
+    return stored, missed
+
+
+def _as_rows(attempts: Sequence[Attempt]) -> list[tuple[Any, ...]]:
+    return [(a.attempt_id, a.index, a.seed, tuple(a.offset), a.label, a.bad_part) for a in attempts]
+
+
+def _worker(job: dict[str, Any], endpoint: str, rows: list[tuple[Any, ...]], results: Any) -> None:
+    """One worker process: its own simulator and controller, its share of the attempts; each
+    measured attempt goes back to the collecting process, which stores it."""
+    try:
+        from controller.runner import CellRun, load, with_profile
+
+        cell = with_profile(load(job["cell"]), job["profile"])
+        spec = cell.spec
+        assert spec.hardware.camera is not None
+        with CellRun(cell, endpoint=endpoint, runs_root=job["runs_root"], record=False, net=cell.base_dir / NET) as run:
+            assert run.controller is not None
+            cams = Snapshots(run.controller.session, spec.cell, spec.hardware.camera.name, spec.hardware.driver)
+            try:
+                for aid, index, seed, offset, label, bad in rows:
+                    if os.getppid() != job["parent"]:
+                        return  # the collecting process died (SIGKILL): nobody stores what we would measure
+                    a = Attempt(aid, index, seed, tuple(offset), label, bad)
+                    results.put(("attempt", index, _measure(run, cams, a, job["peg"])))
+            finally:
+                cams.close()
+        results.put(("done",))
+    except Exception as exc:  # reported by the parent as one line
+        results.put(("error", f"worker on {endpoint}: {type(exc).__name__}: {exc}"))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -370,6 +479,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--max-mm", type=int, default=10)
     p.add_argument("--bad-parts", type=int, default=0, help="attempts with the sim's bad part (default 0)")
     p.add_argument("--profile", default=None)
+    p.add_argument("--workers", type=int, default=1, help="simulator + controller pairs, each a process (default 1)")
     args = p.parse_args(argv)
 
     def show(a: Attempt, ok: bool) -> None:
@@ -377,7 +487,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         counts = collect(args.cell, args.out, seed=args.seed, attempts=args.attempts, successes=args.successes,
-                         max_mm=args.max_mm, bad_parts=args.bad_parts, profile=args.profile, on_attempt=show)
+                         max_mm=args.max_mm, workers=args.workers, bad_parts=args.bad_parts, profile=args.profile, on_attempt=show)
     except (ContextCampaignError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

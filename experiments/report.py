@@ -551,7 +551,7 @@ class ExtraScale:
     seed000_successes: int = 60
     seed000_splits: int = 10
     #: seed 000's ring task: attempts with the sim's bad part (beside the offsets and successes above)
-    seed000_bad_parts: int = 20
+    seed000_bad_parts: int = 30  # the shipped ring models' campaign (models/ring_insertion/README.md)
     #: seed 003: demonstrators and sequences of each in the task-primitive campaign, and runs per model
     primitive_demonstrators: int = 10
     primitive_sequences: int = 3
@@ -669,10 +669,11 @@ def _seed000(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Pa
 
 
 def _seed000_ring(where: Path, scale: ExtraScale, log: Callable[[str], None], cell: Path, *,
-                  max_mm: int = RING_MAX_MM) -> dict[str, Any]:
-    """The ring task's figures (nominal profile; no mask network: its classes are the PiH
-    cell's parts): its context campaign with ``seed000_bad_parts`` bad parts (resumable), then
-    :func:`experiments.seed000.run` with ``task="ring"``; ``{"skipped": why}`` without its cell."""
+                  max_mm: int = RING_MAX_MM, net_factory: Callable[[], Any] | None = None) -> dict[str, Any]:
+    """The ring task's figures (nominal profile, with the mask network's rows: the ring cell's
+    camera names the same parts, arm, peg and plate): its context campaign with ``seed000_bad_parts`` bad parts (resumable), then
+    :func:`experiments.seed000.run` with ``task="ring"``; ``{"skipped": why}`` without its cell.
+    ``net_factory``: the mask network to train (default :func:`experiments.seed000.mask_net`)."""
     from experiments import context_campaign, seed000
 
     if not cell.is_file():
@@ -685,7 +686,7 @@ def _seed000_ring(where: Path, scale: ExtraScale, log: Callable[[str], None], ce
             bad_parts=scale.seed000_bad_parts,
             on_attempt=lambda a, ok: log(f"seed000 (ring): {a.index} {a.label} {'stored' if ok else 'missed'}"))
         log(f"seed000 (ring): campaign {counts}")
-        figures, _ = seed000.run(where, splits=scale.seed000_splits, task="ring",
+        figures, _ = seed000.run(where, splits=scale.seed000_splits, task="ring", net_factory=net_factory or seed000.mask_net,
                                  log=lambda m: log(f"seed000 (ring): {m}"))
     except (context_campaign.ContextCampaignError, seed000.Seed000Error) as exc:
         raise ReportError(f"seed000 (ring): {exc}") from None

@@ -62,6 +62,11 @@ TASKS = ("pih", "ring")
 #: the objects of interest of the PiH task (section 3.6: the peg only)
 OBJECTS = ("peg",)
 TREES = 50
+#: the fewest attempts in a leaf, for `pct` as for CLUS (``min_leaf``) and as in scikit-learn's
+#: forest: a campaign has 2-3 attempts of each magnitude, so a leaf of 2 cannot tell most
+#: level-3 classes apart (measured on the ring campaign of 2026-12-25, 10 splits: level 3
+#: 86.7% with 2, 93.8% with 1; CLUS 90.4%)
+MIN_LEAF = 1
 #: the paper's figures (section 4.1-4.2, Figures 12-14), fractions and mm
 PAPER: dict[str, Any] = {
     "pih": {"all": [0.98, 1.0, 0.68], "vision": [0.98, 1.0, 0.68], "ft": [0.92, 0.95, 0.61],
@@ -152,7 +157,8 @@ def matrices(train: Sequence[Record], test: Sequence[Record], kind: str,
 def fit_pct(X: np.ndarray, y: Sequence[str], h: Hierarchy, seed: int) -> PCTClassifier:
     """Seed 000's forest: 50 PCTs, w0 = 0.75, floor(sqrt(features)) + 1 features per node."""
     k = math.isqrt(X.shape[1]) + 1
-    return PCTClassifier(n_estimators=TREES, max_features=k, hierarchy=h.nodes, random_state=seed).fit(X, list(y))
+    return PCTClassifier(n_estimators=TREES, max_features=k, min_samples_leaf=MIN_LEAF, hierarchy=h.nodes,
+                         random_state=seed).fit(X, list(y))
 
 
 def flat_proba(h: Hierarchy, Xtr: np.ndarray, ytr: Sequence[str], Xte: np.ndarray, seed: int) -> np.ndarray:
@@ -280,7 +286,7 @@ def clus_row(records: Sequence[Record], h: Hierarchy, *, seed: int = 0, splits: 
         train, test = _split(records, split_seed(seed, i))
         Xtr, Xte = matrices(train, test, "all")
         k = math.isqrt(Xtr.shape[1]) + 1
-        r = run_clus(h, Xtr, np.asarray([x.label for x in train]), Xte, trees=TREES, k=k, min_leaf=1, seed=seed + i)
+        r = run_clus(h, Xtr, np.asarray([x.label for x in train]), Xte, trees=TREES, k=k, min_leaf=MIN_LEAF, seed=seed + i)
         if "skipped" in r:
             return {"level_accuracy": None, "reason": r["skipped"]}
         if "failed" in r:
@@ -442,8 +448,8 @@ def train_model(campaign: str | Path, out: str | Path, *, kind: str = "all", see
     # the whole hierarchy, magnitudes left out included: a guard may compare with any of them;
     # the ring's (bad_part a level-1 class) when the campaign has bad parts
     h = hierarchy_of(records, max(max_offset_mm(records), exclude_mm or 0))
-    model = PCTClassifier(n_estimators=TREES, max_features=math.isqrt(X.shape[1]) + 1, hierarchy=h.nodes,
-                          random_state=seed, features=f.names()).fit(X, [r.label for r in records])
+    model = PCTClassifier(n_estimators=TREES, max_features=math.isqrt(X.shape[1]) + 1, min_samples_leaf=MIN_LEAF,
+                          hierarchy=h.nodes, random_state=seed, features=f.names()).fit(X, [r.label for r in records])
     target = storage.save(model, out, extra_files=f.files())
     if net is not None:
         from classifiers.context_input import NET_DIR

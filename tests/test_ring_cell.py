@@ -46,3 +46,36 @@ def test_the_shipped_ring_forests_know_the_bad_part() -> None:
     for name in ("pct_context", "pct_context_ft"):
         model = load(ROOT / "models" / "ring_insertion" / name)
         assert {"none", "bad_part", "x/x+/10", "y/y-/1"} <= set(model.hierarchy)
+
+
+def _copy_of_the_cell(tmp_path: Path) -> Path:
+    """The ring cell in ``tmp_path`` (its learning store is made beside it), every path it
+    names made absolute."""
+    text = CELL.read_text()
+    for rel in ("nets/ring_context.yaml", "nets/ring_learn.yaml"):
+        text = text.replace(rel, str(ROOT / "cells" / rel))
+    text = text.replace("../models/", str(ROOT / "models") + "/")
+    text = text.replace("roots: [../models]", f"roots: [{ROOT / 'models'}, {ROOT / 'cells' / 'nets'}]")
+    path = tmp_path / "ring_insertion.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_the_ring_learns_where_it_jams_and_still_rejects_a_bent_ring(tmp_path: Path) -> None:
+    """``cell run --learning`` (nets/ring_learn.yaml): the slot 3 mm off jams the insertion;
+    the first time the simulated operator demonstrates, the second time the stored strategy
+    solves it; a bent ring goes to the bin without a demonstration."""
+    from controller import runner
+
+    cell = runner.with_learning(runner.load(_copy_of_the_cell(tmp_path)))
+    with CellRun(cell, endpoint=f"tcp/127.0.0.1:{free_port()}", runs_root=tmp_path / "runs", record=False) as run:
+        taught = run.cycle(0, 0, (0.003, 0.0), reason="test")
+        reused = run.cycle(1, 1, (0.003, 0.0), reason="test")
+        bent = run.cycle(2, 2, (0.0, 0.0), bad_part=True, reason="test")
+    kinds = [[s["kind"] for s in r.skills if s["event"] == "done"] for r in (taught, reused, bent)]
+    assert taught.success and "demonstration" in kinds[0], (taught.reason, kinds[0])
+    assert reused.success and "demonstration" not in kinds[1] and "strategy_outcome" in kinds[1], kinds[1]
+    recall = next(s for s in reused.skills if s["kind"] == "recall_strategy")
+    assert recall["data"]["found"], recall
+    assert bent.outcome == "rejected" and bent.success and "recall_strategy" not in kinds[2], kinds[2]
+    assert (tmp_path / "strategies" / "ring_insertion.sqlite").is_file()

@@ -178,11 +178,29 @@ def test_cell_collect_runs_the_campaign_and_refuses_what_it_cannot(campaign: Pat
     labels = {r.label for r in cc.load(campaign)}
     assert labels == {"none"} | {f"{a}/{a}{s}/{mm}" for a in "xy" for s in "+-" for mm in (1, 2)}
     cmd = _collect_cmd(campaign, "--attempts", "2", "--successes", "4", "--max-mm", "2")
-    bad = subprocess.run([*cmd, "--workers", "2"], capture_output=True, text=True, timeout=60)
-    assert bad.returncode != 0 and len(bad.stderr.strip().splitlines()) == 1 and "--workers" in bad.stderr
+    bad = subprocess.run([*cmd, "--scheduler", "tcp://127.0.0.1:1"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode != 0 and len(bad.stderr.strip().splitlines()) == 1 and "--scheduler" in bad.stderr
+    zero = subprocess.run([*cmd, "--workers", "0"], capture_output=True, text=True, timeout=60)
+    assert zero.returncode == 2 and len(zero.stderr.strip().splitlines()) == 1 and "--workers" in zero.stderr
     other = subprocess.run([*cmd[:-2], "--max-mm", "3"], capture_output=True, text=True, timeout=120)
     assert other.returncode != 0 and "holds another campaign" in other.stderr
-    assert "Traceback" not in bad.stderr + other.stderr
+    assert "Traceback" not in bad.stderr + other.stderr + zero.stderr
+
+
+def test_two_workers_collect_what_one_collected(campaign: Path, tmp_path: Path) -> None:
+    """The module's campaign again with two simulator + controller pairs: the same attempts,
+    the same settled wrenches and outcomes (an attempt's cycle is a function of its seed)."""
+    out = tmp_path / "two"
+    counts = cc.collect(CELL, out, attempts=2, successes=4, max_mm=2, workers=2)
+    assert counts["workers"] == 2 and counts["stored_now"] + counts["missed"] == 20
+    one = {r.meta["id"]: r for r in cc.load(campaign)}
+    two = {r.meta["id"]: r for r in cc.load(out)}
+    assert set(two) == set(one)
+    for aid, r in two.items():
+        assert r.label == one[aid].label and r.meta["inserted"] == one[aid].meta["inserted"]
+        for sensor in ("wrist", "fixture"):
+            assert np.allclose(r.wrench(sensor), one[aid].wrench(sensor), atol=1e-6), (aid, sensor)
+    assert [r.meta["index"] for r in cc.load(out)] == sorted(r.meta["index"] for r in cc.load(out))
 
 
 # -- a task with bad parts (the copper ring's protocol, section 3.3) ------------------------------
@@ -310,8 +328,9 @@ def test_the_reports_ring_part(ring_campaign: Path, tmp_path: Path) -> None:
     skipped = report._seed000_ring(tmp_path / "ring", scale, said.append, tmp_path / "ring_insertion.yaml")
     assert "no such cell" in skipped["skipped"] and any("skipped" in m for m in said)
     assert not (tmp_path / "ring").exists()
-    figures = report._seed000_ring(ring_campaign, scale, said.append, CELL, max_mm=1)
+    figures = report._seed000_ring(ring_campaign, scale, said.append, CELL, max_mm=1, net_factory=tiny_net)
     assert figures["task"] == "ring" and figures["levels"]["all"]["over_splits"]["n"] == 2
+    assert "network_masks" in figures
     for ring in (figures, skipped):
         pub = report.public_extra("seed000", {"figures": {}, "ring": ring, "section": ""})["seed000"]["ring"]
         assert all(k in pub for k in ("all", "vision", "ft", "clus"))

@@ -98,8 +98,8 @@ def _seed000(args: argparse.Namespace) -> int:
     from controller.runner import RunInterrupted, stop_on_signals
     from experiments import context_campaign as cc
 
-    if args.workers > 1 or args.scheduler is not None or args.record:
-        raise CliError("--campaign seed000 runs one simulator (no --workers, --scheduler or --record)")
+    if args.scheduler is not None or args.record:
+        raise CliError("--campaign seed000 runs on this machine's simulators (no --scheduler or --record)")
     try:
         planned = cc.plan(args.seed, attempts=args.attempts, successes=args.successes, max_mm=args.max_mm,
                           bad_parts=args.bad_parts)
@@ -107,7 +107,7 @@ def _seed000(args: argparse.Namespace) -> int:
         with stop_on_signals(), _Bar(todo, len(planned) - todo) as bar:
             counts = cc.collect(args.cell, args.out, seed=args.seed, attempts=args.attempts, successes=args.successes,
                                 max_mm=args.max_mm, bad_parts=args.bad_parts, endpoint=args.endpoint, profile=args.profile,
-                                runs_root=args.runs, on_attempt=bar.update)
+                                runs_root=args.runs, workers=args.workers, on_attempt=bar.update)
     except cc.ContextCampaignError as exc:
         raise CliError(str(exc)) from None
     except OSError as exc:
