@@ -665,31 +665,40 @@ def _seed000(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Pa
         figures["profile"] = profile
         out[profile] = figures
     ring = _seed000_ring(root / "ring", scale, log, ring_cell)
-    return {"figures": out, "ring": ring, "section": seed000.sections(out) + "\n\n" + seed000.ring_section(ring)}
+    ring_realistic = _seed000_ring(root / "ring-realistic", scale, log, ring_cell, profile="realistic")
+    text = seed000.sections(out) + "\n\n" + seed000.ring_section(ring)
+    if "skipped" not in ring_realistic:
+        text += "\n\n" + seed000.ring_section(ring_realistic)
+    return {"figures": out, "ring": ring, "ring_realistic": ring_realistic, "section": text}
 
 
 def _seed000_ring(where: Path, scale: ExtraScale, log: Callable[[str], None], cell: Path, *,
-                  max_mm: int = RING_MAX_MM, net_factory: Callable[[], Any] | None = None) -> dict[str, Any]:
+                  max_mm: int = RING_MAX_MM, net_factory: Callable[[], Any] | None = None,
+                  profile: str | None = None) -> dict[str, Any]:
     """The ring task's figures (nominal profile, with the mask network's rows: the ring cell's
     camera names the same parts, arm, peg and plate): its context campaign with ``seed000_bad_parts`` bad parts (resumable), then
     :func:`experiments.seed000.run` with ``task="ring"``; ``{"skipped": why}`` without its cell.
-    ``net_factory``: the mask network to train (default :func:`experiments.seed000.mask_net`)."""
+    ``net_factory``: the mask network to train (default :func:`experiments.seed000.mask_net`);
+    ``profile``: the cell's randomisation profile (then no network rows, as for the PiH task's)."""
     from experiments import context_campaign, seed000
 
+    name = "ring" if profile in (None, "nominal") else f"ring, {profile}"
     if not cell.is_file():
         why = f"{cell}: no such cell (the ring task's cell is not in this checkout)"
-        log(f"seed000 (ring): skipped: {why}")
+        log(f"seed000 ({name}): skipped: {why}")
         return {"skipped": why}
     try:
         counts = context_campaign.collect(
             cell, where, attempts=scale.seed000_attempts, successes=scale.seed000_successes, max_mm=max_mm,
-            bad_parts=scale.seed000_bad_parts,
-            on_attempt=lambda a, ok: log(f"seed000 (ring): {a.index} {a.label} {'stored' if ok else 'missed'}"))
-        log(f"seed000 (ring): campaign {counts}")
-        figures, _ = seed000.run(where, splits=scale.seed000_splits, task="ring", net_factory=net_factory or seed000.mask_net,
-                                 log=lambda m: log(f"seed000 (ring): {m}"))
+            bad_parts=scale.seed000_bad_parts, profile=profile,
+            on_attempt=lambda a, ok: log(f"seed000 ({name}): {a.index} {a.label} {'stored' if ok else 'missed'}"))
+        log(f"seed000 ({name}): campaign {counts}")
+        factory = None if profile not in (None, "nominal") else net_factory or seed000.mask_net
+        figures, _ = seed000.run(where, splits=scale.seed000_splits, task="ring", net_factory=factory,
+                                 log=lambda m: log(f"seed000 ({name}): {m}"))
     except (context_campaign.ContextCampaignError, seed000.Seed000Error) as exc:
-        raise ReportError(f"seed000 (ring): {exc}") from None
+        raise ReportError(f"seed000 ({name}): {exc}") from None
+    figures["profile"] = profile or "nominal"
     return figures
 
 
@@ -739,7 +748,11 @@ def public_extra(part: str, figures: dict[str, Any]) -> dict[str, Any]:
         from experiments import seed000
 
         # a run from before the ring task has no "ring": it says nothing of it
-        return seed000.public_results_profiles(figures["figures"], figures.get("ring"))
+        out = seed000.public_results_profiles(figures["figures"], figures.get("ring"))
+        ring_r = figures.get("ring_realistic")
+        if ring_r is not None and "skipped" not in ring_r:
+            out["seed000"].setdefault("realistic", {})["ring"] = seed000.public_results(ring_r)["seed000"]["ring"]
+        return out
     if part == "seed003":
         from experiments import seed003
 

@@ -565,8 +565,9 @@ def section(figures: dict[str, Any], *, intro: bool = True) -> str:
     goal = GOALS["levels"]
     if task == "ring":
         cell = (figures.get("protocol") or {}).get("cell", "?")
+        prof = figures.get("profile", "nominal")
         head = [
-            "### The copper ring's task (section 3.3, Figure 14)",
+            "### The copper ring's task (section 3.3, Figure 14)" + ("" if prof == "nominal" else f", under the `{prof}` profile"),
             "",
             f"The `{cell}` cell's context campaign with {figures.get('bad_parts', 0)} attempts with the simulator's "
             "bad part (no offset; label `bad_part`) beside the offsets and the successes, classified into the ring's "
