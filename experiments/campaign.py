@@ -291,46 +291,60 @@ class Campaign:
         by_id = {s.sample_id: s for s in todo}
         stored = missed = 0
         run_dirs: list[str] = []
-        done_workers = 0
-        errors: list[str] = []
-        try:
-            for p in procs:
-                p.start()
-            while done_workers < len(procs):
-                try:
-                    msg = results.get(timeout=1.0)
-                except queue.Empty:
-                    if not any(p.is_alive() for p in procs) and results.empty():
-                        errors.append("a campaign worker died")
-                        break
-                    continue
-                kind = msg[0]
-                if kind == "sample":
-                    _, sid, row, draws = msg
-                    if self.store_result(by_id[sid], row, draws, on_sample):
-                        stored += 1
-                    else:
-                        missed += 1
-                elif kind == "done":
-                    done_workers += 1
-                    run_dirs.append(msg[1])
-                else:  # "error"
-                    done_workers += 1
-                    errors.append(msg[1])
-        finally:
-            for p in procs:
-                if p.pid is None:  # never started
-                    continue
-                p.join(timeout=30.0)
-                if p.is_alive():
-                    p.terminate()
-                    p.join(timeout=10.0)
+
+        def take(msg: tuple[Any, ...]) -> None:
+            nonlocal stored, missed
+            if msg[0] == "sample":
+                _, sid, row, draws = msg
+                if self.store_result(by_id[sid], row, draws, on_sample):
+                    stored += 1
+                else:
+                    missed += 1
+            else:  # ("done", run_dir)
+                run_dirs.append(msg[1])
+
+        errors = drain_workers(procs, results, take)
         if errors:
             raise CampaignError(f"{self.out}: {errors[0]} (the samples stored so far are kept)")
         ds = self.writer.load()
         return {"dataset": str(self.out), "samples": len(ds), "stored_now": stored, "missed": missed,
                 "counts": ds.manifest["counts"], "wall_s": round(time.monotonic() - t0, 1),
                 "workers": workers, "run_dirs": sorted(run_dirs)}
+
+
+def drain_workers(procs: list[Any], results: Any, take: Callable[[tuple[Any, ...]], None]) -> list[str]:
+    """Start the worker processes ``procs`` and hand each message they put on ``results`` to
+    ``take`` until every one has said ``("done", ...)`` or ``("error", line)`` (``take`` sees
+    the "done" ones too); then reap them (terminated if they hang). The errors, one line each
+    ("a campaign worker died" if they all went without a word)."""
+    done = 0
+    errors: list[str] = []
+    try:
+        for p in procs:
+            p.start()
+        while done < len(procs):
+            try:
+                msg = results.get(timeout=1.0)
+            except queue.Empty:
+                if not any(p.is_alive() for p in procs) and results.empty():
+                    errors.append("a campaign worker died")
+                    break
+                continue
+            if msg[0] == "error":
+                done += 1
+                errors.append(msg[1])
+                continue
+            done += msg[0] == "done"
+            take(msg)
+    finally:
+        for p in procs:
+            if p.pid is None:  # never started
+                continue
+            p.join(timeout=30.0)
+            if p.is_alive():
+                p.terminate()
+                p.join(timeout=10.0)
+    return errors
 
 
 def worker_endpoints(n: int, endpoint: str | None) -> list[str]:

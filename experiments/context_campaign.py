@@ -385,9 +385,8 @@ def _collect_parallel(cell: Any, todo: list[Attempt], out: Path, peg: dict[str, 
     """:func:`collect` with ``workers`` processes; (stored, missed). A worker that fails or dies
     is one line; what was stored before stays."""
     import multiprocessing as mp
-    import queue
 
-    from experiments.campaign import CampaignError, worker_endpoints
+    from experiments.campaign import CampaignError, drain_workers, worker_endpoints
 
     try:
         endpoints = worker_endpoints(workers, endpoint)
@@ -401,40 +400,21 @@ def _collect_parallel(cell: Any, todo: list[Attempt], out: Path, peg: dict[str, 
     by_index = {a.index: a for a in todo}
     procs = [ctx.Process(target=_worker, args=(job, endpoints[i], _as_rows(todo[i::workers]), results), daemon=True)
              for i in range(workers) if todo[i::workers]]
-    stored = missed = done = 0
-    errors: list[str] = []
-    try:
-        for p in procs:
-            p.start()
-        while done < len(procs):
-            try:
-                msg = results.get(timeout=1.0)
-            except queue.Empty:
-                if not any(p.is_alive() for p in procs) and results.empty():
-                    errors.append("a campaign worker died")
-                    break
-                continue
-            if msg[0] == "attempt":
-                _, index, measured = msg
-                if measured is not None:
-                    store(out, *measured)
-                stored += measured is not None
-                missed += measured is None
-                if on_attempt:
-                    on_attempt(by_index[index], measured is not None)
-            elif msg[0] == "done":
-                done += 1
-            else:  # "error"
-                done += 1
-                errors.append(msg[1])
-    finally:
-        for p in procs:
-            if p.pid is None:  # never started
-                continue
-            p.join(timeout=30.0)
-            if p.is_alive():
-                p.terminate()
-                p.join(timeout=10.0)
+    stored = missed = 0
+
+    def take(msg: tuple[Any, ...]) -> None:
+        nonlocal stored, missed
+        if msg[0] != "attempt":
+            return  # ("done",)
+        _, index, measured = msg
+        if measured is not None:
+            store(out, *measured)
+        stored += measured is not None
+        missed += measured is None
+        if on_attempt:
+            on_attempt(by_index[index], measured is not None)
+
+    errors = drain_workers(procs, results, take)
     if errors:
         raise ContextCampaignError(f"{out}: {errors[0]} (the attempts stored so far are kept)")
     return stored, missed
