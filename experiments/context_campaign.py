@@ -11,6 +11,8 @@ and at the stop the campaign keeps, per attempt:
 
 - the settled wrench of every F/T sensor (the "force and torque measurements captured when the
   insertion was complete or stopped") and the wrist sensor's origin in the TCP frame;
+- every F/T sensor's series over the cycle (1 kHz, as seed 000's entries hold "the time series
+  of force and torque measurements"; :meth:`Record.ft`);
 - a camera snapshot of the outcome: RGB, the simulator's instance labels and their part names
   (the labels are the segmentation network's training targets and the ground-truth ablation);
 - the peg's geometry (shape, size, length, where it is grasped);
@@ -43,7 +45,8 @@ import numpy as np
 
 from bus.errors import BusError
 from bus.keys import CellKeys
-from bus.messages.hw import CameraRequest, InfoRequest
+from bus.messages.hw import CameraRequest, InfoRequest, WrenchBatch
+from bus.pubsub import subscribe_ordered
 from bus.rpc import CommandClient, CommandError
 
 NET = "nets/collect_contact.yaml"
@@ -182,6 +185,7 @@ class Record:
     rgb: np.ndarray
     labels: np.ndarray
     names: dict[int, str]
+    path: Path | None = None
 
     @property
     def label(self) -> str:
@@ -198,6 +202,21 @@ class Record:
     def mask(self, part: str) -> np.ndarray:
         ids = [i for i, n in self.names.items() if n == part]
         return np.isin(self.labels, ids)
+
+    def ft(self, sensor: str) -> tuple[np.ndarray, np.ndarray]:
+        """The attempt's F/T series of ``sensor``: times (s, the driver clock from the cycle's
+        reset) and wrenches (n, 6), read from its file when asked (they are not kept in memory)."""
+        where = self.path or "(no file)"
+        if sensor not in self.meta.get("series", []):
+            raise ContextCampaignError(f"{where}: no F/T series of {sensor!r} (have {self.meta.get('series', [])})")
+        try:
+            with np.load(self.path, allow_pickle=False) as z:  # type: ignore[arg-type]
+                t, w = z[f"ft_t_{sensor}"], z[f"ft_{sensor}"]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ContextCampaignError(f"{where}: not a campaign attempt ({type(exc).__name__})") from None
+        if t.ndim != 1 or w.shape != (len(t), 6) or not (np.isfinite(t).all() and np.isfinite(w).all()):
+            raise ContextCampaignError(f"{where}: the {sensor} series is not (n,) times and (n, 6) finite wrenches")
+        return t.astype(np.float64), w.astype(np.float64)
 
 
 def load(out: str | Path) -> list[Record]:
@@ -235,7 +254,7 @@ def _read(path: Path, meta: dict[str, Any]) -> Record:
         raise ContextCampaignError(f"{path}: not a campaign attempt ({type(exc).__name__})") from None
     if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3 or labels.shape != rgb.shape[:2]:
         raise ContextCampaignError(f"{path}: rgb {rgb.shape} {rgb.dtype} / labels {labels.shape} are not a snapshot")
-    return Record(meta, rgb, labels.astype(np.int64), names)
+    return Record(meta, rgb, labels.astype(np.int64), names, path)
 
 
 # -- collecting ---------------------------------------------------------------------------------
@@ -254,13 +273,41 @@ def _settled(skills: list[dict[str, Any]]) -> dict[str, list[float]] | None:
 
 
 class Snapshots:
-    """The cell's camera and its drivers' sensor frames, on the controller's session."""
+    """The cell's camera, its drivers' sensor frames and its F/T streams (``sensors``), on the
+    controller's session: :meth:`start_series` before an attempt's cycle, :meth:`series` after
+    it gives each sensor's samples of that cycle."""
 
-    def __init__(self, session: Any, cell: str, camera: str, driver: str) -> None:
+    def __init__(self, session: Any, cell: str, camera: str, driver: str, sensors: Sequence[str] = ()) -> None:
         keys = CellKeys(cell)
         self._camera = CommandClient(session, keys.camera(camera), timeout=10.0)
         self._info = CommandClient(session, keys.hw_info(driver), timeout=5.0)
         self.origins: dict[str, list[float]] | None = None
+        self._batches: dict[str, list[WrenchBatch]] = {s: [] for s in sensors}
+        routes = {keys.ft(s): (WrenchBatch, self._keep(s)) for s in sensors}
+        self._sub = subscribe_ordered(session, keys.prefix + "/**", routes) if routes else None
+
+    def _keep(self, sensor: str) -> Callable[[str, WrenchBatch], None]:
+        def on_batch(_key: str, msg: WrenchBatch) -> None:
+            self._batches[sensor].append(msg)  # list.append is atomic: the callback's thread may differ
+        return on_batch
+
+    def start_series(self) -> None:
+        for s in self._batches:
+            self._batches[s] = []
+
+    def series(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Each sensor's ``(t, wrench)`` since :meth:`start_series`, from the driver clock's
+        last restart on (the cycle's reset restarts it: what came before is the last cycle's).
+        How many samples came after the cycle's end depends on timing: the caller cuts there."""
+        out = {}
+        for s, batches in self._batches.items():
+            batches = list(batches)
+            t = np.concatenate([b.t for b in batches]) if batches else np.zeros(0)
+            w = np.concatenate([b.wrench for b in batches]) if batches else np.zeros((0, 6))
+            back = np.flatnonzero(np.diff(t) < 0)
+            first = int(back[-1]) + 1 if len(back) else 0
+            out[s] = (t[first:].astype(np.float64), w[first:].astype(np.float32))
+        return out
 
     def sensor_origins(self) -> dict[str, list[float]]:
         if self.origins is None:
@@ -273,6 +320,8 @@ class Snapshots:
         return snap.rgb, snap.masks, {p.id: p.name for p in snap.parts}
 
     def close(self) -> None:
+        if self._sub is not None:
+            self._sub.close()
         self._camera.close()
         self._info.close()
 
@@ -325,7 +374,8 @@ def collect(cell_path: str | Path, out: str | Path, *, seed: int = 0, attempts: 
                      net=cell.base_dir / NET) as run:
             ctl = run.controller
             assert ctl is not None
-            cams = Snapshots(ctl.session, spec.cell, spec.hardware.camera.name, spec.hardware.driver)
+            cams = Snapshots(ctl.session, spec.cell, spec.hardware.camera.name, spec.hardware.driver,
+                             [f.name for f in spec.hardware.ft_sensors])
             try:
                 for a in todo:
                     ok = _one(run, cams, a, out, peg)
@@ -357,6 +407,7 @@ def _measure(run: Any, cams: Snapshots, a: Attempt,
     for _ in range(2):
         # a bad part's cycle is the same net (collect_contact: down to 10 N, settle): the net
         # says success when the contact settled, the record's label and flag say it was bad
+        cams.start_series()
         result = run.cycle(a.index, a.seed, a.offset, bad_part=a.bad_part or None, reason="campaign seed000")
         if result.outcome != "fault":
             break
@@ -375,8 +426,13 @@ def _measure(run: Any, cams: Snapshots, a: Attempt,
         "names": {str(k): v for k, v in names.items()},
         "peg": peg,
     }
-    return record, {"rgb": np.ascontiguousarray(rgb, dtype=np.uint8),
-                    "labels": np.ascontiguousarray(labels, dtype=np.uint16)}
+    arrays = {"rgb": np.ascontiguousarray(rgb, dtype=np.uint8), "labels": np.ascontiguousarray(labels, dtype=np.uint16)}
+    series = cams.series()
+    for sensor, (t, w) in series.items():  # the cycle's F/T series, as seed 000's entries hold
+        keep = t <= result.sim_s + 1e-9  # up to the net's end: later samples came while the sim was held
+        arrays[f"ft_t_{sensor}"], arrays[f"ft_{sensor}"] = t[keep], w[keep]
+    record["series"] = sorted(series)
+    return record, arrays
 
 
 def _collect_parallel(cell: Any, todo: list[Attempt], out: Path, peg: dict[str, Any], workers: int,
@@ -435,7 +491,8 @@ def _worker(job: dict[str, Any], endpoint: str, rows: list[tuple[Any, ...]], res
         assert spec.hardware.camera is not None
         with CellRun(cell, endpoint=endpoint, runs_root=job["runs_root"], record=False, net=cell.base_dir / NET) as run:
             assert run.controller is not None
-            cams = Snapshots(run.controller.session, spec.cell, spec.hardware.camera.name, spec.hardware.driver)
+            cams = Snapshots(run.controller.session, spec.cell, spec.hardware.camera.name, spec.hardware.driver,
+                             [f.name for f in spec.hardware.ft_sensors])
             try:
                 for aid, index, seed, offset, label, bad in rows:
                     if os.getppid() != job["parent"]:

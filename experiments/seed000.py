@@ -632,7 +632,8 @@ def section(figures: dict[str, Any], *, intro: bool = True) -> str:
         ran = c.get("splits_run") or list(range(c["over_splits"]["n"]))
         per = lv["all"].get("per_split")
         same = np.mean([per[i] for i in ran], axis=0).tolist() if per else a
-        ok = all(p >= q for p, q in zip(same, c["over_splits"]["mean"], strict=True))
+        # at the figures' precision: CLUS's means are kept to 4 decimals, a tie must not read as a loss
+        ok = all(round(p, 4) >= round(q, 4) for p, q in zip(same, c["over_splits"]["mean"], strict=True))
         failed = f" ({len(c['failed_splits'])} more failed inside CLUS: {c['failed_splits'][0]})" if c.get("failed_splits") else ""
         text.append(f"- **CLUS** on the same {c['over_splits']['n']} splits{failed} and features (pyclus 1.0.1; its leaf "
                     "probabilities with each ancestor the sum of its children): mean "

@@ -71,6 +71,15 @@ def test_the_campaign_keeps_wrenches_snapshot_and_truth(campaign: Path) -> None:
     # the camera sees the outcome: a peg in the hole shows less of itself than one on the chamfer
     shown_in = max(x.mask("peg").sum() for x in none)
     assert all(x.mask("peg").sum() > shown_in + 50 for x in records if x.label.endswith("/2"))
+    # the cycle's F/T series, at 1 kHz from the reset to the stop: it ends pressed at the settled wrench
+    for x in records[:4]:
+        t, w = x.ft("wrist")
+        assert t[0] < 0.05 and np.all(np.diff(t) > 0) and np.allclose(np.diff(t), 0.001, atol=1e-6)
+        assert len(t) > 500 and w.shape == (len(t), 6)
+        assert np.abs(w[-50:].mean(axis=0)[2] - x.wrench("wrist")[2]) < 2.0, (w[-50:].mean(axis=0), x.wrench("wrist"))
+        assert x.ft("fixture")[0].shape == t.shape
+    with pytest.raises(cc.ContextCampaignError, match="no F/T series"):
+        records[0].ft("elbow")
 
 
 def test_a_campaign_resumes_and_survives_a_torn_line(campaign: Path, tmp_path: Path) -> None:
@@ -200,6 +209,9 @@ def test_two_workers_collect_what_one_collected(campaign: Path, tmp_path: Path) 
         assert r.label == one[aid].label and r.meta["inserted"] == one[aid].meta["inserted"]
         for sensor in ("wrist", "fixture"):
             assert np.allclose(r.wrench(sensor), one[aid].wrench(sensor), atol=1e-6), (aid, sensor)
+        t1, w1 = one[aid].ft("wrist")
+        t2, w2 = r.ft("wrist")
+        assert np.array_equal(t1, t2) and np.allclose(w1, w2, atol=1e-5), aid
     assert [r.meta["index"] for r in cc.load(out)] == sorted(r.meta["index"] for r in cc.load(out))
 
 
