@@ -2,7 +2,7 @@
 # (issue 15, seed 000): cells/pih_single_arm.yaml's hardware, seed 000's policy. The peg goes
 # straight down until 10 N; the `observe` skill takes a camera snapshot and the wrenches; the
 # `failure_context` classifier (a pct forest with its feature recipe: the contact point and the
-# peg's mask features, models/pih_single_arm/pct_context/README.md) names the context, and the
+# peg's and the plate's mask features, models/pih_single_arm/pct_context/README.md) names the context, and the
 # net (nets/pih_context.yaml) moves the peg by it and tries again. Errors: the hole displaced
 # along x or y (seed 000's cases), 1..10 mm.
 cell: pih_single_arm_context

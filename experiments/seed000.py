@@ -59,8 +59,12 @@ from experiments.context_campaign import BAD_PART, ContextCampaignError, Record,
 FEATURE_SETS = ("all", "vision", "ft")
 #: the tasks whose figures the paper gives (section 4.2: Figure 13 the PiH's, Figure 14 the ring's)
 TASKS = ("pih", "ring")
-#: the objects of interest of the PiH task (section 3.6: the peg only)
-OBJECTS = ("peg",)
+#: the objects of interest (section 3.6: for the PiH task the paper's are the peg only). Ours add
+#: the plate: the peg stops where the policy put it and the hole is what moves, so the plate's
+#: mask (the hole's opening a gap in it, beside the peg) says how far. Measured on the campaigns
+#: of 2026-12-25 (10 splits, all features): PiH level 3 94.2% -> 94.6%, the unseen 5 mm RMSE_x
+#: 1.58 -> 1.0 mm (x+5 read as x+7 with the peg alone); the ring's level 3 93.8% -> 95.4%
+OBJECTS = ("peg", "plate")
 TREES = 50
 #: the fewest attempts in a leaf, for `pct` as for CLUS (``min_leaf``) and as in scikit-learn's
 #: forest: a campaign has 2-3 attempts of each magnitude, so a leaf of 2 cannot tell most
