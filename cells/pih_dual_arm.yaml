@@ -110,6 +110,14 @@ skills:
   # compliant hole arm back is no insertion (it was: a cycle ended "centered" with the peg 17 mm in)
   insert: {type: insert, arm: peg_arm, params: {approach: "+y", goal_along_m: -0.0655, tolerance_m: 0.0005, speed_mps: 0.008, f_max: 25.0, stiffness: [400, 2000, 400, 150, 150, 150], relative_to: hole_arm}}
   center_step: {type: center, arm: peg_arm, params: {approach: "+y", step_m: 0.0005, lift_m: 0.0003, unload_n: 2.0, speed_mps: 0.01, stiffness: [2000, 2000, 2000, 150, 150, 150]}}
+  # seed 001's exception-learning loop where S8 gives up (nets/pih_insert_learn.yaml, run by
+  # `cell run --learning`): the loop's skills in the peg arm's frame (insertion along +y)
+  recall: {type: recall_strategy, arm: peg_arm, params: {f_max: 40.0}}
+  demonstrate: {type: demonstration, arm: peg_arm, params: {up: [0.0, -1.0, 0.0]}}   # up: away from the hole
+  count: {type: strategy_outcome}
+  lift: {type: retract, arm: peg_arm, params: {approach: "+y", distance_m: 0.015}}
+  back: {type: move_to, arm: peg_arm, params: {speed_mps: 0.02}}
+  press: {type: move_max, arm: peg_arm, params: {approach: "+y", speed_mps: 0.01, f_max: 8.0, hold_n: 10.0, max_distance_m: 0.03, timeout_s: 10}}
 classifiers:
   orientation: {type: threshold, model: ../models/pih_dual_arm/threshold_orientation}
   centering: {type: threshold, model: ../models/pih_dual_arm/threshold_centering}
@@ -123,8 +131,14 @@ classifiers:
 bindings: {t1_classified: orientation_dnn, r_classified: centering_dnn}
 nets:
   main: nets/pih_insert.yaml
+  learning: nets/pih_insert_learn.yaml   # cell run --learning: the same sequence, seed 001's loop where S8 gives up
 paths:                            # the trained models live beside cells/ (docs/cells.md, paths)
   roots: [../models]
+learning:                         # seed 001's exception strategies (docs/learning.md)
+  store: strategies/pih_dual_arm.sqlite   # beside the cell file; made on first use, kept across runs
+  task: insert
+  h: 0.8                          # LWR kernel radius in context units (N; torques x10)
+  demonstrator: sim               # the simulated operator knows where the hole is
 safety:
   force_limit_n: 120.0
   torque_limit_nm: 12.0

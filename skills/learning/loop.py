@@ -180,7 +180,13 @@ class Demonstration(_LoopSkill):
         if hole is None or peg is None:
             self._refused = "no ground truth with the peg's and the hole's pose: the sim demonstrator needs the simulator"
             return
-        self._correction = [float(hole[0] - peg[0]), float(hole[1] - peg[1])]
+        # across the insertion axis only (``up``: away from the hole; world z for a plate, the
+        # dual-arm cell's -y): the descent's depth is the policy's, not the demonstrator's
+        d = np.asarray(hole[:3], dtype=float) - np.asarray(peg[:3], dtype=float)
+        u = np.asarray(p.up, dtype=float)
+        u = u / (np.linalg.norm(u) or 1.0)
+        across = d - float(d @ u) * u
+        self._correction = [float(v) for v in across]
         link = ctx.arm(self.arm_name)
         q0 = _wfirst(link.pose)
         try:
