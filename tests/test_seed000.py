@@ -321,7 +321,7 @@ def test_the_figures_of_a_campaign_with_bad_parts_use_the_ring_hierarchy(ring_ca
     model = attach_recipe(load(where), where)
     assert "bad_part" in model.class_hierarchy.nodes
     bad = next(r for r in records if r.label == "bad_part")
-    x = model.context_recipe.vector(bad.wrench("wrist"), {"peg": bad.mask("peg")})
+    x = model.context_recipe.vector(bad.wrench("wrist"), {o: bad.mask(o) for o in model.context_recipe.objects})
     assert model.context_one(x).path in model.class_hierarchy.nodes
     with pytest.raises(seed000.Seed000Error, match="task"):
         seed000.run(ring_campaign, task="cranfield")
