@@ -3,8 +3,8 @@
 The peg-in-hole protocol: the hole is displaced along x or y by -10..10 mm in 1 mm steps (40
 failure cases), each attempted ``attempts`` times (paper: 3), plus ``successes`` attempts with
 no offset (paper: 60); 180 entries in all. A task with bad parts (the copper ring's, section 3.3)
-adds ``bad_parts`` attempts with the simulator's bad part (``hardware.sim.errors.bad_part``;
-oversize when that is none) and no offset, labelled ``bad_part``
+adds ``bad_parts`` attempts with the simulator's bad part (``hardware.sim.errors.bad_part``, or
+its ``bad_part_kind`` when that is none) and no offset, labelled ``bad_part``
 (:func:`classifiers.pct.ring_hierarchy`'s level-1 class). The robot moves down until the force passes 10 N
 (``nets/collect_contact.yaml``: the approach holds 10 N, then waits for the force to settle)
 and at the stop the campaign keeps, per attempt:
@@ -454,7 +454,7 @@ def _collect_parallel(cell: Any, todo: list[Attempt], out: Path, peg: dict[str, 
     ctx = mp.get_context("spawn")  # a fresh interpreter: no Zenoh session or thread inherited
     results: Any = ctx.Queue()
     by_index = {a.index: a for a in todo}
-    procs = [ctx.Process(target=_worker, args=(job, endpoints[i], _as_rows(todo[i::workers]), results), daemon=True)
+    procs = [ctx.Process(target=_worker, args=(job, endpoints[i], todo[i::workers], results), daemon=True)
              for i in range(workers) if todo[i::workers]]
     stored = missed = 0
 
@@ -476,11 +476,7 @@ def _collect_parallel(cell: Any, todo: list[Attempt], out: Path, peg: dict[str, 
     return stored, missed
 
 
-def _as_rows(attempts: Sequence[Attempt]) -> list[tuple[Any, ...]]:
-    return [(a.attempt_id, a.index, a.seed, tuple(a.offset), a.label, a.bad_part) for a in attempts]
-
-
-def _worker(job: dict[str, Any], endpoint: str, rows: list[tuple[Any, ...]], results: Any) -> None:
+def _worker(job: dict[str, Any], endpoint: str, attempts: list[Attempt], results: Any) -> None:
     """One worker process: its own simulator and controller, its share of the attempts; each
     measured attempt goes back to the collecting process, which stores it."""
     try:
@@ -494,11 +490,10 @@ def _worker(job: dict[str, Any], endpoint: str, rows: list[tuple[Any, ...]], res
             cams = Snapshots(run.controller.session, spec.cell, spec.hardware.camera.name, spec.hardware.driver,
                              [f.name for f in spec.hardware.ft_sensors])
             try:
-                for aid, index, seed, offset, label, bad in rows:
+                for a in attempts:
                     if os.getppid() != job["parent"]:
                         return  # the collecting process died (SIGKILL): nobody stores what we would measure
-                    a = Attempt(aid, index, seed, tuple(offset), label, bad)
-                    results.put(("attempt", index, _measure(run, cams, a, job["peg"])))
+                    results.put(("attempt", a.index, _measure(run, cams, a, job["peg"])))
             finally:
                 cams.close()
         results.put(("done",))

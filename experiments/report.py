@@ -643,27 +643,14 @@ RING_MAX_MM = 10
 
 
 def _seed000(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Path, ring_cell: Path) -> dict[str, Any]:
-    """Seed 000's figures under ``nominal`` (with the mask network's rows) and ``realistic``: each
-    profile's PiH context campaign (resumable) then :func:`experiments.seed000.run`; then the
-    ring task's (:func:`_seed000_ring`)."""
-    from experiments import context_campaign, seed000
+    """Seed 000's figures under ``nominal`` (with the mask network's rows) and ``realistic``: the
+    PiH task's, then the ring's (:func:`_seed000_ring`); each a resumable context campaign, then
+    :func:`experiments.seed000.run`."""
+    from experiments import seed000
 
-    out: dict[str, Any] = {}
-    for profile in ("nominal", "realistic"):
-        where = root / ("pih" if profile == "nominal" else f"pih-{profile}")
-        factory = seed000.mask_net if profile == "nominal" else None
-        try:
-            counts = context_campaign.collect(
-                cell, where, attempts=scale.seed000_attempts, successes=scale.seed000_successes,
-                profile=None if profile == "nominal" else profile,
-                on_attempt=lambda a, ok, p=profile: log(f"seed000 ({p}): {a.index} {a.label} {'stored' if ok else 'missed'}"))
-            log(f"seed000 ({profile}): campaign {counts}")
-            figures, _ = seed000.run(where, splits=scale.seed000_splits, net_factory=factory,
-                                     log=lambda m, p=profile: log(f"seed000 ({p}): {m}"))
-        except (context_campaign.ContextCampaignError, seed000.Seed000Error) as exc:
-            raise ReportError(f"seed000 ({profile}): {exc}") from None
-        figures["profile"] = profile
-        out[profile] = figures
+    out = {profile: _seed000_task(root / ("pih" if profile == "nominal" else f"pih-{profile}"), scale, log, cell,
+                                  name=profile, profile=profile)
+           for profile in ("nominal", "realistic")}
     ring = _seed000_ring(root / "ring", scale, log, ring_cell)
     ring_realistic = _seed000_ring(root / "ring-realistic", scale, log, ring_cell, profile="realistic")
     text = seed000.sections(out) + "\n\n" + seed000.ring_section(ring)
@@ -672,34 +659,43 @@ def _seed000(root: Path, scale: ExtraScale, log: Callable[[str], None], cell: Pa
     return {"figures": out, "ring": ring, "ring_realistic": ring_realistic, "section": text}
 
 
+def _seed000_task(where: Path, scale: ExtraScale, log: Callable[[str], None], cell: Path, *, name: str,
+                  profile: str | None, task: str = "pih", bad_parts: int = 0, max_mm: int = 10,
+                  net_factory: Callable[[], Any] | None = None) -> dict[str, Any]:
+    """One task's figures under one profile: its context campaign (resumable), then
+    :func:`experiments.seed000.run`; the mask network's rows under ``nominal`` only
+    (``net_factory``, default :func:`experiments.seed000.mask_net`). ``name`` tags the log."""
+    from experiments import context_campaign, seed000
+
+    nominal = profile in (None, "nominal")
+    try:
+        counts = context_campaign.collect(
+            cell, where, attempts=scale.seed000_attempts, successes=scale.seed000_successes, max_mm=max_mm,
+            bad_parts=bad_parts, profile=None if nominal else profile,
+            on_attempt=lambda a, ok: log(f"seed000 ({name}): {a.index} {a.label} {'stored' if ok else 'missed'}"))
+        log(f"seed000 ({name}): campaign {counts}")
+        figures, _ = seed000.run(where, splits=scale.seed000_splits, task=task,
+                                 net_factory=(net_factory or seed000.mask_net) if nominal else None,
+                                 log=lambda m: log(f"seed000 ({name}): {m}"))
+    except (context_campaign.ContextCampaignError, seed000.Seed000Error) as exc:
+        raise ReportError(f"seed000 ({name}): {exc}") from None
+    figures["profile"] = "nominal" if nominal else profile
+    return figures
+
+
 def _seed000_ring(where: Path, scale: ExtraScale, log: Callable[[str], None], cell: Path, *,
                   max_mm: int = RING_MAX_MM, net_factory: Callable[[], Any] | None = None,
                   profile: str | None = None) -> dict[str, Any]:
-    """The ring task's figures (nominal profile, with the mask network's rows: the ring cell's
-    camera names the same parts, arm, peg and plate): its context campaign with ``seed000_bad_parts`` bad parts (resumable), then
-    :func:`experiments.seed000.run` with ``task="ring"``; ``{"skipped": why}`` without its cell.
-    ``net_factory``: the mask network to train (default :func:`experiments.seed000.mask_net`);
-    ``profile``: the cell's randomisation profile (then no network rows, as for the PiH task's)."""
-    from experiments import context_campaign, seed000
-
+    """The ring task's figures (:func:`_seed000_task` with ``seed000_bad_parts`` bad parts; the
+    ring cell's camera names the same parts as the PiH cell's, arm, peg and plate, so the same
+    mask network serves); ``{"skipped": why}`` without its cell."""
     name = "ring" if profile in (None, "nominal") else f"ring, {profile}"
     if not cell.is_file():
         why = f"{cell}: no such cell (the ring task's cell is not in this checkout)"
         log(f"seed000 ({name}): skipped: {why}")
         return {"skipped": why}
-    try:
-        counts = context_campaign.collect(
-            cell, where, attempts=scale.seed000_attempts, successes=scale.seed000_successes, max_mm=max_mm,
-            bad_parts=scale.seed000_bad_parts, profile=profile,
-            on_attempt=lambda a, ok: log(f"seed000 ({name}): {a.index} {a.label} {'stored' if ok else 'missed'}"))
-        log(f"seed000 ({name}): campaign {counts}")
-        factory = None if profile not in (None, "nominal") else net_factory or seed000.mask_net
-        figures, _ = seed000.run(where, splits=scale.seed000_splits, task="ring", net_factory=factory,
-                                 log=lambda m: log(f"seed000 ({name}): {m}"))
-    except (context_campaign.ContextCampaignError, seed000.Seed000Error) as exc:
-        raise ReportError(f"seed000 ({name}): {exc}") from None
-    figures["profile"] = profile or "nominal"
-    return figures
+    return _seed000_task(where, scale, log, cell, name=name, profile=profile, task="ring",
+                         bad_parts=scale.seed000_bad_parts, max_mm=max_mm, net_factory=net_factory)
 
 
 #: seed 003: planned seconds per demonstration sequence (experiments.primitive_campaign)
@@ -748,11 +744,8 @@ def public_extra(part: str, figures: dict[str, Any]) -> dict[str, Any]:
         from experiments import seed000
 
         # a run from before the ring task has no "ring": it says nothing of it
-        out = seed000.public_results_profiles(figures["figures"], figures.get("ring"))
-        ring_r = figures.get("ring_realistic")
-        if ring_r is not None and "skipped" not in ring_r:
-            out["seed000"].setdefault("realistic", {})["ring"] = seed000.public_results(ring_r)["seed000"]["ring"]
-        return out
+        others = {"realistic": figures["ring_realistic"]} if "ring_realistic" in figures else None
+        return seed000.public_results_profiles(figures["figures"], figures.get("ring"), others)
     if part == "seed003":
         from experiments import seed003
 

@@ -495,10 +495,12 @@ def not_measured(reason: str) -> dict[str, Any]:
             "clus": {"level_accuracy": None, "reason": reason}}
 
 
-def public_results_profiles(by_profile: dict[str, dict[str, Any]], ring: dict[str, Any] | None = None) -> dict[str, Any]:
+def public_results_profiles(by_profile: dict[str, dict[str, Any]], ring: dict[str, Any] | None = None,
+                            ring_by_profile: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
     """The ``seed000`` entry for figures under several profiles: ``seed000.pih`` is the nominal
     profile's (the issue's keys), ``seed000.<profile>.pih`` each other's; with ``ring`` (the
-    ring task's figures, or ``{"skipped": reason}``), ``seed000.ring`` beside them."""
+    ring task's nominal figures, or ``{"skipped": reason}``), ``seed000.ring`` beside them, and
+    ``seed000.<profile>.ring`` for each of ``ring_by_profile`` that was measured."""
     out: dict[str, Any] = {}
     for profile, figures in by_profile.items():
         pih = public_results(figures)["seed000"]["pih"]
@@ -508,6 +510,9 @@ def public_results_profiles(by_profile: dict[str, dict[str, Any]], ring: dict[st
             out[profile] = {"pih": pih}
     if ring is not None:
         out["ring"] = not_measured(ring["skipped"]) if "skipped" in ring else public_results(ring)["seed000"]["ring"]
+    for profile, figures in (ring_by_profile or {}).items():
+        if "skipped" not in figures:
+            out.setdefault(profile, {})["ring"] = public_results(figures)["seed000"]["ring"]
     return {"seed000": out}
 
 
@@ -582,7 +587,7 @@ def section(figures: dict[str, Any], *, intro: bool = True) -> str:
         ]
     elif intro:
         head = [
-            "## Seed 000: failure context from the contact point and the peg's mask (issue 15)",
+            "## Seed 000: failure context from the contact point and the masks of the peg and the plate (issue 15)",
             "",
             "Kovač et al., *Determining exception context in assembly operations from multimodal data* "
             "(`python -m experiments.seed000`), the peg-in-hole task on the single-arm cell "

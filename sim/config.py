@@ -79,8 +79,9 @@ class CameraConfig:
 
 @dataclass(frozen=True)
 class LugConfig:
-    """A ring's two lugs, at its +y and -y sides: width (tangential), reach (radial, beyond
-    the ring's surface), height, and their lower face's height above the ring's tip."""
+    """A ring's two lugs, on opposite sides (:func:`sim.parts.build_peg` says where): width
+    (tangential), reach (radial, beyond the ring's surface), height, and their lower face's
+    height above the ring's tip."""
 
     width: float
     reach: float
@@ -317,19 +318,11 @@ def _peg(peg: _Reader) -> PegConfig:
                      grasp_from_top=peg.number("grasp_from_top"), lugs=lugs)
 
 
-def _hole(hole: _Reader, peg: _Reader) -> HoleConfig:
-    cfg = HoleConfig(clearance=hole.number("clearance"), chamfer=hole.number("chamfer"),
-                     depth=hole.positive("depth"),
-                     notch_depth=hole.number("notch_depth") if "notch_depth" in hole.data else 0.0)
-    if peg.data.get("shape") == "ring":
-        lug = peg.data["lugs"]
-        # seated, the ring's tip is on the hole's floor: its lugs must clear their notches' floor
-        floor = cfg.depth - cfg.notch_depth
-        if not 0.0 < cfg.notch_depth < cfg.depth:
-            hole.fail("notch_depth", f"a ring's notches must be deeper than 0 and shallower than the hole, got {cfg.notch_depth}")
-        if lug["from_tip"] <= floor:
-            peg.fail("lugs.from_tip", f"must be above the notches' floor ({floor:.4f} m above a seated ring's tip), got {lug['from_tip']}")
-    return cfg
+def _hole(hole: _Reader) -> HoleConfig:
+    # the checks across keys (a ring's notches against its lugs) are the cell schema's
+    # (controller.cellschema.hardware.sim_problems), like every other one of this block
+    return HoleConfig(clearance=hole.number("clearance"), chamfer=hole.number("chamfer"), depth=hole.positive("depth"),
+                      notch_depth=hole.number("notch_depth") if "notch_depth" in hole.data else 0.0)
 
 
 def _sim(r: _Reader) -> SimConfig:
@@ -341,7 +334,7 @@ def _sim(r: _Reader) -> SimConfig:
         seed=r.integer("seed"),
         friction=r.number("friction"),
         peg=_peg(peg),
-        hole=_hole(hole, peg),
+        hole=_hole(hole),
         hole_part=HolePartConfig(mount=part.text("mount"), size=part.vector("size", 2),  # type: ignore[arg-type]
                                  thickness=part.positive("thickness"), mass=part.positive("mass"),
                                  position=part.vector("position", 3),  # type: ignore[arg-type]

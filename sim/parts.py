@@ -7,8 +7,8 @@ boxes (square) or plain sector prisms (round). Its frame has its origin at the c
 back (bottom) face and z out of the hole's opening; the opening is at ``z = thickness``.
 The peg's frame has its origin at the nominal tip and z along the peg towards its top.
 
-A ``ring`` (seed 000's copper sliding ring) is a round peg with two lugs, boxes at its +y and
--y sides; its hole part is the round hole with, for each lug, a notch: the rim's sectors over
+A ``ring`` (seed 000's copper sliding ring) is a round peg with two lugs, boxes on opposite
+sides (at world +y and -y once grasped: :func:`_lugs`); its hole part is the round hole with, for each lug, a notch: the rim's sectors over
 the lug's angle stop ``notch_depth`` below the rim, and the square frame around the ring of
 sectors stands back far enough to leave the notch room for the lug. A ring goes home only if
 its body enters the hole and both lugs their notches. A bent ring (the bad part) has one lug

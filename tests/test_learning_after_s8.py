@@ -2,7 +2,7 @@
 where S8 gives up"): the dual-arm cell's ``nets.learning``, ``nets/pih_insert_learn.yaml``, is
 the shipped sequence whose S8 hands a failure it cannot center to the learning subnet; against
 the simulator, under the ``realistic`` profile (S8 gives up in 2 of its first 10 cycles with the
-centering steps cut to 0.01 mm; with the shipped steps it gives up less often still).
+centering steps cut to 0.01 mm, 2026-12-25).
 
 Cycle 1's failure, the first time: S8 tries its six centering steps and gives up, nothing is
 stored, the simulated operator demonstrates the correction across the insertion axis (x and z:

@@ -50,6 +50,17 @@ def _write(tmp_path: Path, old: str, new: str) -> Path:
     return p
 
 
+def _located(path: Path, where: str) -> tuple[str, str]:
+    """Load the broken cell ``path``: the first problem naming ``where`` and its line number."""
+    with pytest.raises(CellError) as err:
+        load_cell(path)
+    hits = [p for p in err.value.problems if where in p]
+    assert hits, err.value.problems
+    file, line, col, _ = hits[0].split(":", 3)
+    assert file == str(path) and line.isdigit() and col.isdigit()
+    return hits[0], line
+
+
 @pytest.mark.parametrize(
     ("old", "new", "where"),
     [
@@ -76,15 +87,10 @@ def _write(tmp_path: Path, old: str, new: str) -> Path:
 )
 def test_bad_sim_blocks_fail_in_the_schema_with_positions(tmp_path: Path, old: str, new: str, where: str) -> None:
     path = _write(tmp_path, old, new)
-    with pytest.raises(CellError) as err:
-        load_cell(path)
-    hits = [p for p in err.value.problems if where in p]
-    assert hits, err.value.problems
-    file, line, col, _ = hits[0].split(":", 3)
-    assert file == str(path) and col.isdigit()
+    hit, line = _located(path, where)
     key = where.split(":")[0].split(".")[-1].split("]")[-1].lstrip(".")
     written = path.read_text().splitlines()[int(line) - 1]
-    assert f"{key}:" in written or new.strip() == "", (hits[0], written)
+    assert f"{key}:" in written or new.strip() == "", (hit, written)
 
 
 @pytest.mark.parametrize(
@@ -103,12 +109,7 @@ def test_a_bad_ring_fails_in_the_schema_with_positions(tmp_path: Path, old: str,
     assert old in text
     path = tmp_path / "ring_insertion.yaml"
     path.write_text(text.replace(old, new))
-    with pytest.raises(CellError) as err:
-        load_cell(path)
-    hits = [p for p in err.value.problems if where in p]
-    assert hits, err.value.problems
-    file, line, col, _ = hits[0].split(":", 3)
-    assert file == str(path) and line.isdigit() and col.isdigit()
+    _located(path, where)
 
 
 def test_grasp_angle_is_handed_over_in_degrees_and_built_in_radians(tmp_path: Path) -> None:

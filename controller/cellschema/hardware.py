@@ -110,9 +110,10 @@ class CameraSpec(BaseModel):
 
 
 class LugSpec(Strict):
-    """A ring's two lugs (seed 000's copper sliding ring): boxes standing out of the ring at
-    its +y and -y sides, ``reach`` beyond its surface, their lower face ``from_tip`` above the
-    ring's tip; the hole part has a notch for each (``hole.notch_depth``)."""
+    """A ring's two lugs (seed 000's copper sliding ring): boxes standing out of the ring on
+    opposite sides (world +y and -y with the cells' home pose: docs/sim.md, "The ring"),
+    ``reach`` beyond its surface, their lower face ``from_tip`` above the ring's tip; the hole
+    part has a notch for each (``hole.notch_depth``)."""
 
     width: Num(0.001, 0.03) = 0.006
     reach: Num(0.001, 0.02) = 0.003
@@ -322,6 +323,7 @@ def sim_problems(hw: HardwareSpec) -> list[Problem]:
                         f"must be above the notches' floor, {floor:.4f} m above a seated ring's tip", False))
         if lugs.from_tip + lugs.height >= sim.peg.length - sim.peg.grasp_from_top:
             out.append(((*sp, "peg", "lugs", "height"), "the lugs must end below the grasp", False))
+        # the notch frame stands sim.parts.LUG_ROOM (2.5 mm) past the lugs' ends
         if 2 * (sim.peg.size / 2 + lugs.reach + 0.0025) + 0.01 > min(part.size):
             out.append(((*sp, "hole_part", "size"), "too small for the ring's notches (5 mm of wall needed)", False))
     if sim.peg.size + sim.hole.clearance + 2 * sim.hole.chamfer > min(part.size) - 0.01:
