@@ -56,6 +56,8 @@ MANIFEST_FILE = "manifest.json"
 LOCK_FILE = ".lock"
 REQUIRED_ARRAYS = ("X", "y", "sample_id")
 _DATA_FILE = re.compile(r"samples-\d{6,}\.npz")
+# how often a load reads the manifest again when an append replaced it meanwhile
+_READ_ATTEMPTS = 20
 
 
 @dataclass(frozen=True)
@@ -205,16 +207,23 @@ def _check_manifest(m: Any, mpath: Path) -> None:
 def load_dataset(path: str | os.PathLike[str]) -> Dataset:
     """Load and validate the dataset at ``path`` (its directory or its ``manifest.json``).
 
-    Raises :class:`DatasetError` naming the file and key on the first problem found.
+    Raises :class:`DatasetError` naming the file and key on the first problem found. Reading
+    takes no lock (a shipped dataset may be read-only): an append that lands between reading the
+    manifest and its arrays removes the arrays it named, so the load reads the new manifest again.
     """
-    root, m = read_manifest(path)
-    mpath = root / MANIFEST_FILE
-    dpath = root / m["data"]["file"]
     max_bytes = limits.limit("DATASET_BYTES")
-    try:
-        blob = safeload.read_blob(dpath, max_bytes, DatasetError, "the samples file")
-    except FileNotFoundError:
-        raise DatasetError(f"{dpath}: missing (named by {mpath} key 'data.file')") from None
+    for _ in range(_READ_ATTEMPTS):
+        root, m = read_manifest(path)
+        mpath = root / MANIFEST_FILE
+        dpath = root / m["data"]["file"]
+        try:
+            blob = safeload.read_blob(dpath, max_bytes, DatasetError, "the samples file")
+            break
+        except FileNotFoundError:
+            if read_manifest(path)[1]["data"]["file"] == m["data"]["file"]:
+                raise DatasetError(f"{dpath}: missing (named by {mpath} key 'data.file')") from None
+    else:
+        raise DatasetError(f"{mpath}: replaced {_READ_ATTEMPTS} times while being read (appends too fast to load)")
     digest = hashlib.sha256(blob).hexdigest()
     if digest != m["data"]["sha256"]:
         raise DatasetError(f"{dpath}: sha256 does not match {mpath} key 'data.sha256' (corrupted or replaced)")

@@ -247,3 +247,27 @@ def test_killed_writer_leaves_a_consistent_resumable_dataset(tmp_path: Path) -> 
     assert sum(ds.manifest["counts"].values()) == n + 20
     stray = [p.name for p in path.iterdir() if p.name not in (".lock", "manifest.json", ds.manifest["data"]["file"])]
     assert stray == []
+
+
+def test_a_load_raced_by_an_append_reads_the_new_arrays(tmp_path: Path, monkeypatch) -> None:
+    """An append landing between a reader's manifest and its arrays removes the arrays that
+    manifest named; the reader takes no lock, so it reads the new manifest again (the clean-clone
+    CI saw a campaign's progress poll fail here)."""
+    from classifiers import dataset
+
+    path = make(tmp_path)
+    read_blob = dataset.safeload.read_blob
+    raced = []
+
+    def append_first(*args, **kwargs):
+        if not raced:
+            raced.append(True)
+            DatasetWriter(path).append(np.ones((1, 12)), [3])  # the named file is gone after this
+        return read_blob(*args, **kwargs)
+
+    monkeypatch.setattr(dataset.safeload, "read_blob", append_first)
+    assert len(load_dataset(path)) == 7 and raced
+    monkeypatch.setattr(dataset.safeload, "read_blob", read_blob)
+    os.remove(path / load_dataset(path).manifest["data"]["file"])
+    with pytest.raises(DatasetError, match=r"samples-\d+\.npz: missing \(named by .*manifest\.json key 'data\.file'\)"):
+        load_dataset(path)
