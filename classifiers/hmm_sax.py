@@ -18,6 +18,9 @@ ones (the paper's "normalization coefficients of the training stage"):
    counted from the labelled training segments (majority label per segment) with additive
    ``smoothing``, and set on hmmlearn's ``CategoricalHMM`` (``init_params=""``, ``n_features`` =
    the alphabet so a symbol unseen in training cannot crash decoding, hmmlearn #464).
+7. (not the paper's; ``substates > 1``) each label a left-to-right chain of hidden sub-states,
+   a training segment's sub-state its place in its label's run: the HMM then counts segments
+   instead of drawing a geometric duration per label. Outputs stay per label.
 
 PAA and SAX are a few lines of numpy here: ``pyts`` compiles its numba kernels eagerly at every
 import (~18 s of CPU, ~50 s on a loaded machine), too much for a guard a controller loads.
@@ -97,6 +100,8 @@ class HMMSAXModel(SequenceModel):
     smoothing: pseudo-count added to every start, transition and emission count.
     algorithm: offline decoding, ``"viterbi"`` or ``"map"`` (per-segment posterior).
     random_state: seed of the k-means initialisation.
+    substates: hidden states a label (default 1, the paper's HMM): a chain of them models how
+        many segments a label lasts.
     features: ``sensor.channel`` names of the columns (default: the wrist wrench for 6).
     """
 
@@ -116,6 +121,7 @@ class HMMSAXModel(SequenceModel):
         smoothing: float = 1.0,
         algorithm: str = "viterbi",
         random_state: int = 0,
+        substates: int = 1,
         features: Sequence[str] | None = None,
     ) -> None:
         self.sample_rate_hz = sample_rate_hz
@@ -130,6 +136,7 @@ class HMMSAXModel(SequenceModel):
         self.smoothing = smoothing
         self.algorithm = algorithm
         self.random_state = random_state
+        self.substates = substates
         self.features = features
 
     # -- parameters ------------------------------------------------------------------------------
@@ -143,6 +150,25 @@ class HMMSAXModel(SequenceModel):
         if int(m) != m or m < 1:
             raise ValueError(f"n_segments must be a positive integer, got {m!r}")
         return int(m)
+
+    def _n_sub(self) -> int:
+        n = self.substates
+        if int(n) != n or n < 1:
+            raise ValueError(f"substates must be a positive integer, got {n!r}")
+        return int(n)
+
+    def _substates(self, lab: np.ndarray) -> np.ndarray:
+        """Hidden state of every segment: its label's chain, entered at the first sub-state and
+        left from the last; a run of ``R`` segments of one label spends ``R / n`` in each."""
+        n = self._n_sub()
+        out = lab * n
+        if n == 1:
+            return out
+        starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
+        ends = np.r_[starts[1:], len(lab)]
+        for b, e in zip(starts, ends, strict=True):
+            out[b:e] += (np.arange(e - b) * n) // (e - b)
+        return out
 
     def _hold(self) -> int:
         return max(0, round(self.dtf_hold_s * self.model_rate_hz()))
@@ -227,12 +253,15 @@ class HMMSAXModel(SequenceModel):
         self.sax_sd_ = np.array([allv.std() or 1.0])
         nb = int(self.n_breakpoints)
         self.breakpoints_ = stats.norm.ppf(np.arange(1, nb + 1) / (nb + 1))
-        n_sym, k, a = nb + 1, len(self.classes_), float(self.smoothing)
-        start = np.full(k, a)
-        trans = np.full((k, k), a)
+        n_sym, k, a = nb + 1, len(self.classes_) * self._n_sub(), float(self.smoothing)
+        # a row of start or transition pseudo-counts weighs what it does without sub-states:
+        # spread over k sub-states each, it would otherwise drown the counted transitions
+        start = np.full(k, a / self._n_sub())
+        trans = np.full((k, k), a / self._n_sub())
         emit = np.full((k, n_sym), a)
-        for v_, s_ in zip(vals, seg_labels, strict=True):
+        for v_, lab in zip(vals, seg_labels, strict=True):
             sym = self._symbols(v_)
+            s_ = self._substates(lab)
             start[s_[0]] += 1
             np.add.at(trans, (s_[:-1], s_[1:]), 1)
             np.add.at(emit, (s_, sym), 1)
@@ -244,7 +273,7 @@ class HMMSAXModel(SequenceModel):
         self._prepare_hmm()
 
     def _prepare_hmm(self) -> None:
-        hmm = CategoricalHMM(n_components=len(self.classes_), n_features=len(self.breakpoints_) + 1,
+        hmm = CategoricalHMM(n_components=len(self.startprob_), n_features=len(self.breakpoints_) + 1,
                              init_params="", params="", algorithm=self.algorithm)
         hmm.startprob_ = self.startprob_
         hmm.transmat_ = self.transmat_
@@ -257,7 +286,8 @@ class HMMSAXModel(SequenceModel):
         out = []
         for x in series:
             seg, sym = self._encode(x)
-            out.append(self.hmm_.predict_proba(sym[:, None])[seg])
+            p = self.hmm_.predict_proba(sym[:, None])
+            out.append(p.reshape(len(p), -1, self._n_sub()).sum(axis=2)[seg])
         return out
 
     def _decode(self, series: list[np.ndarray]) -> list[np.ndarray]:
@@ -265,7 +295,7 @@ class HMMSAXModel(SequenceModel):
         for x in series:
             seg, sym = self._encode(x)
             _, states = self.hmm_.decode(sym[:, None], algorithm=self.algorithm)
-            out.append(states[seg])
+            out.append(states[seg] // self._n_sub())
         return out
 
     def symbols(self, series: Any) -> list[np.ndarray]:
@@ -287,7 +317,7 @@ class HMMSAXModel(SequenceModel):
                 "emissionprob": self.emissionprob_, "segment_length": self.segment_length_}
 
     def _set_weights(self, arrays: Mapping[str, np.ndarray]) -> None:
-        c, k, nb = self.n_features_in_, len(self.classes_), int(self.n_breakpoints)
+        c, k, nb = self.n_features_in_, len(self.classes_) * self._n_sub(), int(self.n_breakpoints)
         self.taps_ = check_shape(arrays, "taps", (None,)).astype(np.float64)
         self.dtf_lo_ = check_shape(arrays, "dtf_low", (c,)).astype(np.float64)
         self.dtf_hi_ = check_shape(arrays, "dtf_high", (c,)).astype(np.float64)
@@ -316,10 +346,8 @@ class _HMMCore(StreamCore):
         self.zi: np.ndarray | None = None
         self.pending: list[float] = []
         self.alpha: np.ndarray | None = None
-        p = m.startprob_
-        self.idx, self.conf = int(p.argmax()), float(p.max())
-        self.logA = m.transmat_
-        self.B = m.emissionprob_
+        self.n_sub = m._n_sub()
+        self._report(m.startprob_)
 
     def current(self) -> tuple[int, float]:
         return self.idx, self.conf
@@ -348,4 +376,9 @@ class _HMMCore(StreamCore):
         a = a * m.emissionprob_[:, s]
         total = a.sum()
         self.alpha = a / total if total > 0 else np.full(len(a), 1.0 / len(a))
-        self.idx, self.conf = int(self.alpha.argmax()), float(self.alpha.max())
+        self._report(self.alpha)
+
+    def _report(self, p: np.ndarray) -> None:
+        # the label's probability is that of its whole chain of sub-states
+        labels = p.reshape(-1, self.n_sub).sum(axis=1)
+        self.idx, self.conf = int(labels.argmax()), float(labels.max())

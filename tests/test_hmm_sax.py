@@ -80,3 +80,45 @@ def test_filters() -> None:
     x[30:] = 50.0  # a real step
     y, _ = dtf(x, np.array([1.0]), np.array([10.0]), hold=2)
     assert y[20, 0] == 0.0 and y[40, 0] == 50.0
+
+
+def _twins(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Quiet, then two states of one force level (``press`` then ``hold``), each ~1/3 of the
+    series: only the count of segments tells the second from the first."""
+    rng = np.random.default_rng(seed)
+    lengths = rng.integers(900, 1100, size=3)
+    level = np.r_[0.0, 0.0, -10.0, 0.0, 0.0, 0.0]
+    x = np.vstack([np.zeros((lengths[0], 6)), np.tile(level, (lengths[1] + lengths[2], 1))])
+    x += rng.normal(size=x.shape) * 0.2
+    y = np.repeat(np.array(["quiet", "press", "hold"]), lengths)
+    return x, y
+
+
+def test_substate_chains_count_segments_where_emissions_agree() -> None:
+    """The paper's HMM has one hidden state a label, so a label's duration is geometric and
+    ``press`` and ``hold`` (one force level) cannot be told apart; chains of sub-states count
+    segments and find where one ends. Probabilities stay per label; the stream stays causal."""
+    X, Y = zip(*(_twins(s) for s in range(16)), strict=True)
+    Xt, Yt = zip(*(_twins(s) for s in range(100, 104)), strict=True)
+    plain = classifiers.make("hmm_sax", sample_rate_hz=500.0).fit(list(X), list(Y))
+    chain = classifiers.make("hmm_sax", sample_rate_hz=500.0, substates=10).fit(list(X), list(Y))
+    assert plain.score(list(Xt), list(Yt)) < 0.85 < 0.95 < chain.score(list(Xt), list(Yt))
+    assert chain.startprob_.shape == (30,) and chain.transmat_.shape == (30, 30)
+    proba = chain.predict_proba(list(Xt))
+    assert all(p.shape == (len(x), 3) and np.allclose(p.sum(axis=1), 1.0) for p, x in zip(proba, Xt, strict=True))
+    labels, conf = chain.predict_causal([Xt[0]])[0]
+    stream = chain.streamer()
+    assert [stream.push(row)[0] for row in Xt[0]] == labels.tolist()
+    assert conf.min() > 0.0 and conf.max() <= 1.0 + 1e-12
+
+
+def test_substates_are_saved_and_checked(tmp_path) -> None:
+    from classifiers.sequence import load_sequence, save_sequence
+
+    X, Y = zip(*(_twins(s) for s in range(6)), strict=True)
+    chain = classifiers.make("hmm_sax", sample_rate_hz=500.0, substates=4).fit(list(X), list(Y))
+    back = load_sequence(save_sequence(chain, tmp_path / "m"))
+    assert back.substates == 4
+    assert [p.tolist() for p in back.predict(list(X[:2]))] == [p.tolist() for p in chain.predict(list(X[:2]))]
+    with pytest.raises(ValueError, match="substates must be a positive integer"):
+        classifiers.make("hmm_sax", substates=0).fit(list(X), list(Y))
