@@ -52,7 +52,7 @@ def test_the_figures_on_a_small_campaign(campaigns: tuple[Path, Path], tmp_path:
     sc = figures["scale"]
     assert sc["tight_series"] == sc["loose_series"] == 3
     assert sc["main_train_series"] == 2 and sc["main_test_series"] == 1
-    for name in ("paa30", "kmeans10", "baseline_rf"):
+    for name in ("paa30", "kmeans10", "paa30_chain", "baseline_rf"):
         m = figures["main"][name]
         assert 0.0 <= m["accuracy"] <= 1.0 and m["fit_s"] > 0 and m["predict_s"] > 0
         assert sum(map(sum, m["confusion"])) == sc["main_test_samples"]
@@ -69,11 +69,13 @@ def test_the_figures_on_a_small_campaign(campaigns: tuple[Path, Path], tmp_path:
         assert 0.0 <= value <= 1.0
     assert pub["splits100"]["sd"] >= 0 and pub["splits100"]["n"] == 3
     assert pub["scale"]["tight_series"] == 3 and "fit_s" in pub["hmm_sax"]["paa30"]
+    assert pub["hmm_sax"]["paa30_chain"]["substates"] == 12 and 0.0 <= pub["splits100"]["paa30_chain"]["mean"] <= 1.0
+    assert set(figures["cross"]) == {"paa30", "paa30_chain", "baseline_rf"}
     json.dumps(pub)  # plain JSON
     # the report section puts the paper's figures, cited, beside the sim's
     section = md.read_text()
     for quoted in ("94%", "95%", "90%", "1.38%", "76%", "82.4%", "64%", "0.88 s", "11.86 s",
-                   "Fig. 14", "Table 3", "3 random splits"):
+                   "Fig. 14", "Table 3", "3 random splits", "12 sub-states a state"):
         assert quoted in section, quoted
 
 
