@@ -627,4 +627,6 @@ def load_sequence(directory: str | os.PathLike[str]) -> SequenceModel:
         model._set_weights(arrays)
     except ModelFormatError as exc:
         raise ModelFormatError(f"{blob_path}: {exc}") from None
+    except (TypeError, ValueError) as exc:  # a parameter the weights are shaped by is unusable
+        raise ModelFormatError(f"{path}: key 'params': {exc}") from None
     return model

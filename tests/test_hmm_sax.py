@@ -122,3 +122,15 @@ def test_substates_are_saved_and_checked(tmp_path) -> None:
     assert [p.tolist() for p in back.predict(list(X[:2]))] == [p.tolist() for p in chain.predict(list(X[:2]))]
     with pytest.raises(ValueError, match="substates must be a positive integer"):
         classifiers.make("hmm_sax", substates=0).fit(list(X), list(Y))
+    # a crafted model.json: one line naming the file and key, never a bare ValueError
+    import json
+
+    from classifiers.errors import ModelFormatError
+
+    meta = json.loads((tmp_path / "m" / "model.json").read_text())
+    for bad, why in ((0, "substates must be a positive integer"), ("x", "invalid literal"),
+                     (3, r"'startprob' has shape \(12,\), expected \(9,\)")):
+        meta["params"]["substates"] = bad
+        (tmp_path / "m" / "model.json").write_text(json.dumps(meta))
+        with pytest.raises(ModelFormatError, match=why):
+            load_sequence(tmp_path / "m")
