@@ -253,11 +253,12 @@ class HMMSAXModel(SequenceModel):
         self.sax_sd_ = np.array([allv.std() or 1.0])
         nb = int(self.n_breakpoints)
         self.breakpoints_ = stats.norm.ppf(np.arange(1, nb + 1) / (nb + 1))
-        n_sym, k, a = nb + 1, len(self.classes_) * self._n_sub(), float(self.smoothing)
+        n_sub = self._n_sub()
+        n_sym, k, a = nb + 1, len(self.classes_) * n_sub, float(self.smoothing)
         # a row of start or transition pseudo-counts weighs what it does without sub-states:
-        # spread over k sub-states each, it would otherwise drown the counted transitions
-        start = np.full(k, a / self._n_sub())
-        trans = np.full((k, k), a / self._n_sub())
+        # spread over n_sub sub-states a label, it would otherwise drown the counted transitions
+        start = np.full(k, a / n_sub)
+        trans = np.full((k, k), a / n_sub)
         emit = np.full((k, n_sym), a)
         for v_, lab in zip(vals, seg_labels, strict=True):
             sym = self._symbols(v_)
@@ -283,19 +284,19 @@ class HMMSAXModel(SequenceModel):
     # -- offline inference -----------------------------------------------------------------------
 
     def _proba(self, series: list[np.ndarray]) -> list[np.ndarray]:
-        out = []
+        out, n_sub = [], self._n_sub()
         for x in series:
             seg, sym = self._encode(x)
             p = self.hmm_.predict_proba(sym[:, None])
-            out.append(p.reshape(len(p), -1, self._n_sub()).sum(axis=2)[seg])
+            out.append(p.reshape(len(p), -1, n_sub).sum(axis=2)[seg])
         return out
 
     def _decode(self, series: list[np.ndarray]) -> list[np.ndarray]:
-        out = []
+        out, n_sub = [], self._n_sub()
         for x in series:
             seg, sym = self._encode(x)
             _, states = self.hmm_.decode(sym[:, None], algorithm=self.algorithm)
-            out.append(states[seg] // self._n_sub())
+            out.append(states[seg] // n_sub)
         return out
 
     def symbols(self, series: Any) -> list[np.ndarray]:
